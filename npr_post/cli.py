@@ -1,0 +1,190 @@
+"""The `npr-post` command line (SPEC §4).
+
+Every failure ends as one line on stderr, `npr-post: error: …`, and an exit code:
+0 success, 1 some items of a batch failed, 2 usage, 3 bad input data,
+4 no usable OpenGL context. `--debug` shows tracebacks and the GL driver.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import traceback
+from pathlib import Path
+
+from . import __version__
+from .camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE, orbit_camera
+from .errors import GLContextError, NprError, UsageError, first_line
+
+log = logging.getLogger("npr_post")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises UsageError (one line, exit 2) instead of printing usage."""
+
+    def error(self, message):
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 1024x768, got '{text}'") from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"width and height must be positive, got '{text}'")
+    return width, height
+
+
+def _vector3(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z such as 1,1,1, got '{text}'")
+    return values
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be greater than 0, got '{text}'")
+    return value
+
+
+def _fov(text: str) -> float:
+    value = _positive(text)
+    if not value < 180:
+        raise argparse.ArgumentTypeError(f"must be below 180 degrees, got '{text}'")
+    return value
+
+
+def _camera_flags() -> argparse.ArgumentParser:
+    flags = argparse.ArgumentParser(add_help=False)
+    group = flags.add_argument_group("camera and light (for mesh inputs)")
+    group.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
+                       help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+    group.add_argument("--azimuth", type=float, default=DEFAULT_AZIMUTH, metavar="DEG",
+                       help=f"orbit angle around +Y; 0 looks at the model's +Z side (default {DEFAULT_AZIMUTH:g})")
+    group.add_argument("--elevation", type=float, default=DEFAULT_ELEVATION, metavar="DEG",
+                       help=f"orbit angle above the horizon (default {DEFAULT_ELEVATION:g})")
+    group.add_argument("--distance", type=_positive, default=None, metavar="D",
+                       help="camera distance in bounding-sphere radii (default: frame the whole mesh)")
+    group.add_argument("--fov", type=_fov, default=DEFAULT_FOV, metavar="DEG",
+                       help=f"vertical field of view (default {DEFAULT_FOV:g})")
+    group.add_argument("--light", type=_vector3, default=DEFAULT_LIGHT, metavar="X,Y,Z",
+                       help="camera-space direction toward the light (default 1,1,1: up, right, front)")
+    return flags
+
+
+def _common_flags() -> argparse.ArgumentParser:
+    flags = argparse.ArgumentParser(add_help=False)
+    flags.add_argument("--debug", action="store_true", help="show tracebacks and the OpenGL driver in use")
+    flags.add_argument("-v", "--verbose", action="store_true", help="say what was assumed or repaired")
+    return flags
+
+
+def build_parser() -> argparse.ArgumentParser:
+    common = _common_flags()
+    parser = _Parser(prog="npr-post", parents=[common],
+                     description="Non-photorealistic rendering as an image-space compositing step.")
+    parser.add_argument("--version", action="version", version=f"npr-post {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    commands.required = True
+
+    from .gbuffer_file import COMPRESSIONS
+
+    render = commands.add_parser("render", parents=[common, _camera_flags()],
+                                 help="render a mesh's G-buffer to an EXR file",
+                                 description="Render a mesh's G-buffer (SPEC §2) to an EXR file.")
+    render.add_argument("mesh", metavar="MESH",
+                        help="OBJ, PLY, STL, OFF, glTF or GLB file, or a bundled mesh name (spot)")
+    render.add_argument("-o", "--output", required=True, metavar="OUT.exr", help="EXR file to write")
+    render.add_argument("--compression", choices=COMPRESSIONS, default="zip",
+                        help="lossless EXR compression (default zip)")
+    render.set_defaults(run=_render)
+    return parser
+
+
+def _render(args) -> int:
+    from .gbuffer_file import write_gbuffer
+    from .gbuffer_pass import render_gbuffer
+    from .files import check_not_input
+    from .mesh import load_mesh, resolve_mesh_path
+
+    output = Path(args.output)
+    if output.suffix.lower() != ".exr":
+        raise UsageError(f"render writes an EXR file; '{output}' does not end in .exr")
+    mesh_path = resolve_mesh_path(args.mesh)
+    check_not_input(output, [mesh_path])
+    mesh = load_mesh(mesh_path)
+    ctx = _context(args)
+    camera = _camera(args, mesh)
+    gbuffer = render_gbuffer(mesh, camera, args.light, ctx)
+    write_gbuffer(gbuffer, output, args.compression, inputs=[mesh_path])
+    coverage = float(gbuffer.coverage.mean())
+    print(f"wrote {output} ({camera.width}x{camera.height}, {mesh.triangle_count} triangles, "
+          f"{coverage:.0%} covered)")
+    return 0
+
+
+def _context(args):
+    from .gl_context import describe, get_context
+
+    ctx = get_context()
+    if args.debug:
+        log.debug("%s", describe(ctx))
+    return ctx
+
+
+def _camera(args, mesh):
+    centre, radius = mesh.bounding_sphere()
+    return orbit_camera(centre, radius, size=args.size, azimuth=args.azimuth, elevation=args.elevation,
+                        distance=args.distance, fov_y=args.fov)
+
+
+def _configure_logging(args) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("npr-post: %(message)s"))
+    log.handlers[:] = [handler]
+    log.propagate = False
+    log.setLevel(logging.DEBUG if args.debug else logging.INFO if args.verbose else logging.WARNING)
+    # trimesh logs its own warnings about files we already judge and report.
+    logging.getLogger("trimesh").setLevel(logging.DEBUG if args.debug else logging.CRITICAL)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        _configure_logging(args)
+        return args.run(args)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130, debug)
+    except NprError as exc:
+        return _fail(str(exc), exc.exit_code, debug)
+    except MemoryError:
+        return _fail("out of memory; try a smaller --size", 3, debug)
+    except Exception as exc:
+        if type(exc).__module__.startswith("moderngl"):
+            return _fail(f"the GPU failed: {first_line(exc)}", GLContextError.exit_code, debug)
+        # A bug in npr_post: still one line, with the way to see more.
+        return _fail(f"internal error: {type(exc).__name__}: {first_line(exc)} (rerun with --debug for a "
+                     "traceback)", 1, debug)
+
+
+def _fail(message: str, code: int, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    print(f"npr-post: error: {message}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""The G-buffer on the CPU: one float32 array per role (SPEC §2).
+
+Roles are the names pipelines use (`gbuffer.depth`, …); `CHANNELS` maps each EXR
+channel name to its role and component, and is the only table of that mapping.
+Arrays are (H, W) or (H, W, C), top row first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Blender's sentinel for "no surface" in planar depth; never Inf or NaN.
+BACKGROUND_DEPTH = 1.0e10
+
+# EXR channel → (role, component index or None for a scalar role).
+CHANNELS: dict[str, tuple[str, int | None]] = {
+    "A": ("coverage", None),
+    "Z": ("depth", None),
+    "N.X": ("normal", 0),
+    "N.Y": ("normal", 1),
+    "N.Z": ("normal", 2),
+    "NdotL": ("ndotl", None),
+    "UV.U": ("uv", 0),
+    "UV.V": ("uv", 1),
+    "Pref.X": ("pref", 0),
+    "Pref.Y": ("pref", 1),
+    "Pref.Z": ("pref", 2),
+    "silhouette": ("silhouette", None),
+    "id": ("id", None),
+}
+
+# Role → (components, background value).
+ROLES: dict[str, tuple[int, float]] = {
+    "coverage": (1, 0.0),
+    "depth": (1, BACKGROUND_DEPTH),
+    "normal": (3, 0.0),
+    "ndotl": (1, 0.0),
+    "uv": (2, 0.0),
+    "pref": (3, 0.0),
+    "silhouette": (1, 0.0),
+    "id": (1, 0.0),
+}
+
+
+@dataclass
+class GBuffer:
+    """A rendered or loaded G-buffer.
+
+    Matrices use the column-vector convention (p_cam = world_to_camera @ p_world).
+    `silhouette` is None until a silhouette pass has filled it.
+    """
+
+    coverage: np.ndarray  # (H, W)
+    depth: np.ndarray  # (H, W) planar, −z_camera; BACKGROUND_DEPTH off the surface
+    normal: np.ndarray  # (H, W, 3) unit, camera space, facing the camera
+    ndotl: np.ndarray  # (H, W) signed N·L
+    uv: np.ndarray  # (H, W, 2)
+    pref: np.ndarray  # (H, W, 3) object-space rest position
+    id: np.ndarray  # (H, W) object index, 0 for the background
+    world_to_camera: np.ndarray  # (4, 4)
+    world_to_ndc: np.ndarray  # (4, 4)
+    light: np.ndarray  # (3,) unit, camera space, toward the light
+    uv_source: str = "mesh"
+    silhouette: np.ndarray | None = None  # (H, W)
+    attributes: dict = field(default_factory=dict)  # other header attributes, kept on load
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height)."""
+        return int(self.coverage.shape[1]), int(self.coverage.shape[0])
+
+    def roles(self) -> dict[str, np.ndarray]:
+        """The role arrays that are present, by role name."""
+        return {name: getattr(self, name) for name in ROLES if getattr(self, name) is not None}
+
+    def channels(self) -> dict[str, np.ndarray]:
+        """Every present role split into its EXR channels, contiguous float32 (H, W)."""
+        out = {}
+        for channel, (role, component) in CHANNELS.items():
+            array = getattr(self, role)
+            if array is None:
+                continue
+            plane = array if component is None else array[..., component]
+            out[channel] = np.ascontiguousarray(plane, dtype=np.float32)
+        return out

@@ -1,0 +1,75 @@
+"""The one place that creates an OpenGL context.
+
+Headless EGL, OpenGL 4.5 core. Works on Mesa's llvmpipe and on a GPU vendor's EGL.
+One context per process: every pass, test and command shares it.
+
+Environment overrides, for machines with an unusual EGL install:
+  NPR_POST_LIBEGL      EGL library to load (default: glcontext's choice, libEGL.so.1)
+  NPR_POST_EGL_DEVICE  EGL device index (default 0)
+"""
+
+from __future__ import annotations
+
+import os
+
+from .errors import GLContextError
+
+REQUIRED_GL_VERSION = 450
+
+_context = None
+
+
+def get_context():
+    """Return the process-wide moderngl context, creating it on first use."""
+    global _context
+    if _context is None:
+        _context = _create_context()
+    return _context
+
+
+def _create_context():
+    try:
+        import moderngl
+    except ImportError as exc:  # pragma: no cover - moderngl is a dependency
+        raise GLContextError(f"moderngl is not importable ({exc}); reinstall npr_post") from exc
+
+    kwargs = {"backend": "egl", "require": REQUIRED_GL_VERSION}
+    libegl = os.environ.get("NPR_POST_LIBEGL")
+    if libegl:
+        kwargs["libegl"] = libegl
+    device = os.environ.get("NPR_POST_EGL_DEVICE")
+    if device:
+        try:
+            kwargs["device_index"] = int(device)
+        except ValueError:
+            raise GLContextError(f"NPR_POST_EGL_DEVICE must be a whole number, got {device!r}") from None
+    try:
+        return moderngl.create_standalone_context(**kwargs)
+    except Exception as exc:  # glcontext raises bare Exception with a useful message
+        raise GLContextError(f"no usable OpenGL {REQUIRED_GL_VERSION // 100}.{REQUIRED_GL_VERSION % 100 // 10} "
+                             f"context through EGL: {_explain(str(exc))}") from exc
+
+
+def _explain(message: str) -> str:
+    """Turn glcontext's terse messages into what is missing and what to do."""
+    if "not loaded" in message:
+        return (f"{message} (install Mesa's EGL, e.g. Debian's libegl1 and libgl1-mesa-dri, "
+                "or point NPR_POST_LIBEGL at your EGL library)")
+    if "device" in message:
+        return f"{message} (set NPR_POST_EGL_DEVICE to an existing device index)"
+    return message
+
+
+def describe(ctx) -> str:
+    """One line naming the vendor, renderer and GL version, for --debug."""
+    info = ctx.info
+    return f"OpenGL {info['GL_VERSION']} | {info['GL_VENDOR']} | {info['GL_RENDERER']}"
+
+
+def max_framebuffer_size(ctx) -> tuple[int, int]:
+    """Largest (width, height) a render target may have on this context."""
+    info = ctx.info
+    tex = int(info["GL_MAX_TEXTURE_SIZE"])
+    rbo = int(info.get("GL_MAX_RENDERBUFFER_SIZE", tex))
+    vp_w, vp_h = (int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
+    return min(tex, rbo, vp_w), min(tex, rbo, vp_h)

@@ -1,0 +1,323 @@
+"""Loading meshes into one flat, validated triangle soup for the G-buffer pass.
+
+Formats: OBJ, PLY, STL, OFF and glTF/GLB through trimesh; quads are triangulated.
+A scene with several objects (glTF nodes, OBJ objects) keeps each object apart
+through `object_id` (1, 2, …; 0 is the background's id in the G-buffer).
+
+World coordinates are the file's own units (glTF node transforms applied); the
+rest position `rest` is each object's own, untransformed coordinates (the G-buffer's
+`Pref`). Meshes are assumed +Y up, as OBJ and glTF are.
+
+What is repaired, and said in the log: degenerate faces (repeated indices or zero
+area) are dropped and counted; missing or unusable normals become smooth,
+angle-weighted vertex normals over positions welded across UV seams; missing UVs
+become the generated `planar_*` mapping below.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, first_line
+from .resources import bundled_mesh
+
+log = logging.getLogger("npr_post")
+
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+_TEXT_SUFFIXES = (".obj", ".off", ".gltf")
+_AXES = "xyz"
+
+
+@dataclass
+class Mesh:
+    """Triangles ready to draw; V vertices, F faces.
+
+    positions  (V, 3) float32  world position (file units)
+    rest       (V, 3) float32  object-space rest position (Pref)
+    normals    (V, 3) float32  unit vertex normals, world space
+    uvs        (V, 2) float32  texture coordinates
+    object_id  (V,)   float32  1-based object index
+    faces      (F, 3) uint32   indices into the vertex arrays
+    """
+
+    positions: np.ndarray
+    rest: np.ndarray
+    normals: np.ndarray
+    uvs: np.ndarray
+    object_id: np.ndarray
+    faces: np.ndarray
+    uv_source: str = "mesh"
+    name: str = "mesh"
+    object_names: list[str] = field(default_factory=list)
+    dropped_faces: int = 0
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.faces.shape[0])
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """Centre and radius of a sphere around the vertices the faces use.
+
+        Centre = middle of their bounding box (unused vertices never move the framing).
+        """
+        used = self.positions[np.unique(self.faces)].astype(np.float64)
+        lo, hi = used.min(axis=0), used.max(axis=0)
+        centre = (lo + hi) / 2.0
+        radius = float(np.sqrt(((used - centre) ** 2).sum(axis=1).max()))
+        if radius <= 0.0:
+            radius = 1.0
+        return centre, radius
+
+
+def resolve_mesh_path(name: str | Path) -> Path:
+    """A path as given, or the name of a bundled mesh (`spot`) when no such file exists."""
+    path = Path(name)
+    if path.exists():
+        return path
+    bundled = bundled_mesh(str(name))
+    if bundled is not None:
+        return bundled
+    raise InputError(f"mesh file '{name}' does not exist")
+
+
+def load_mesh(path: str | Path) -> Mesh:
+    """Read a mesh file, validate it and return it as a `Mesh`.
+
+    Raises InputError with one line naming the file and the problem.
+    """
+    path = resolve_mesh_path(path)
+    if not path.is_file():
+        raise InputError(f"mesh '{path}' is not a file")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(f"mesh '{path}': unsupported format '{suffix or path.name}' "
+                         f"(use one of {', '.join(MESH_SUFFIXES)})")
+    data = path.read_bytes()
+    if not data.strip():
+        raise InputError(f"mesh '{path}' is empty")
+    _check_encoding(path, suffix, data)
+
+    import trimesh
+
+    try:
+        scene = trimesh.load(str(path), force="scene", process=False)
+    except IndexError as exc:
+        raise InputError(f"mesh '{path}': a face refers to a vertex that does not exist ({exc})") from exc
+    except Exception as exc:  # trimesh's loaders raise many kinds for damaged files
+        raise InputError(f"mesh '{path}' could not be parsed as {suffix[1:].upper()}: {first_line(exc)}") from exc
+
+    objects = _scene_objects(scene)
+    if not objects:
+        raise InputError(f"mesh '{path}' contains no triangles")
+    return _assemble(path, objects)
+
+
+
+def _check_encoding(path: Path, suffix: str, data: bytes) -> None:
+    """Refuse binary garbage in text formats before a parser guesses at it."""
+    if suffix == ".stl":
+        # Binary STL: 80-byte header, uint32 count, 50 bytes a triangle.
+        if len(data) >= 84:
+            count = int.from_bytes(data[80:84], "little")
+            if 84 + 50 * count == len(data):
+                return
+        if not data.lstrip().lower().startswith(b"solid"):
+            raise InputError(f"mesh '{path}' is neither binary STL (size does not match its triangle count) "
+                             "nor ASCII STL (no 'solid' header)")
+        suffix = ".txt"
+    if suffix == ".ply":
+        if not data.startswith(b"ply"):
+            raise InputError(f"mesh '{path}' is not a PLY file (it does not start with 'ply')")
+        return
+    if suffix in (".glb",):
+        return
+    if b"\x00" in data:
+        raise InputError(f"mesh '{path}' is not a text {suffix[1:].upper()} file (it contains binary data)")
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"mesh '{path}' is not UTF-8 text (invalid byte at offset {exc.start})") from None
+
+
+def mesh_from_arrays(vertices, faces, normals=None, uvs=None, name: str = "mesh") -> Mesh:
+    """A `Mesh` from arrays (one object), validated and repaired like a loaded file.
+
+    vertices (V, 3), faces (F, 3) integer, optional normals (V, 3) and uvs (V, 2).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        raise InputError(f"mesh '{name}' contains no triangles")
+    obj = _Object(name, vertices, vertices, faces,
+                  None if normals is None else np.asarray(normals, dtype=np.float64).reshape(-1, 3),
+                  None if uvs is None else np.asarray(uvs, dtype=np.float64).reshape(-1, 2))
+    return _assemble(Path(name), [obj])
+
+
+@dataclass
+class _Object:
+    name: str
+    world: np.ndarray  # (V, 3) float64
+    rest: np.ndarray  # (V, 3) float64
+    faces: np.ndarray  # (F, 3) int64
+    normals: np.ndarray | None  # (V, 3) world space, from the file
+    uvs: np.ndarray | None  # (V, 2)
+
+
+def _scene_objects(scene) -> list[_Object]:
+    import trimesh
+
+    objects = []
+    for node in scene.graph.nodes_geometry:
+        transform, geometry_name = scene.graph[node]
+        geometry = scene.geometry[geometry_name]
+        if not isinstance(geometry, trimesh.Trimesh):
+            log.info("skipped '%s': a %s, not triangles", node, type(geometry).__name__)
+            continue
+        rest = np.asarray(geometry.vertices, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(geometry.faces, dtype=np.int64).reshape(-1, 3)
+        if len(faces) == 0:
+            continue
+        transform = np.asarray(transform, dtype=np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf vertices are judged later
+            world = rest @ transform[:3, :3].T + transform[:3, 3]
+        normals = None
+        # trimesh keeps normals read from the file in its cache; asking for them
+        # otherwise computes them from the unwelded vertices (creasing UV seams).
+        if "vertex_normals" in geometry._cache.cache:
+            file_normals = np.asarray(geometry.vertex_normals, dtype=np.float64).reshape(-1, 3)
+            if file_normals.shape == rest.shape:
+                # Normals transform by the inverse transpose of the linear part.
+                normals = file_normals @ np.linalg.inv(transform[:3, :3])
+        uvs = getattr(geometry.visual, "uv", None)
+        if uvs is not None:
+            uvs = np.asarray(uvs, dtype=np.float64)
+            if uvs.shape != (len(rest), 2) or not np.isfinite(uvs).all():
+                log.info("ignored the UVs of '%s': %s values for %d vertices", node, uvs.shape, len(rest))
+                uvs = None
+        objects.append(_Object(str(node), world, rest, faces, normals, uvs))
+    return objects
+
+
+def _assemble(path: Path, objects: list[_Object]) -> Mesh:
+    dropped = 0
+    kept: list[_Object] = []
+    for obj in objects:
+        vertex_count = len(obj.world)
+        bad = (obj.faces < 0) | (obj.faces >= vertex_count)
+        if bad.any():
+            index = int(obj.faces[bad][0])
+            raise InputError(f"mesh '{path}': object '{obj.name}' has a face index {index} "
+                             f"outside its {vertex_count} vertices")
+        used = np.unique(obj.faces)
+        finite = np.isfinite(obj.world[used]).all(axis=1)
+        if not finite.all():
+            raise InputError(f"mesh '{path}': {int((~finite).sum())} vertices used by faces are NaN or Inf "
+                             f"(object '{obj.name}')")
+        good = _non_degenerate(obj.world, obj.faces)
+        dropped += int((~good).sum())
+        obj.faces = obj.faces[good]
+        if len(obj.faces):
+            kept.append(obj)
+    if not kept:
+        raise InputError(f"mesh '{path}': all {dropped} faces are degenerate (zero area)")
+    if dropped:
+        log.warning("dropped %d degenerate faces (zero area or repeated vertices) from '%s'", dropped, path)
+
+    all_world = np.concatenate([o.world[np.unique(o.faces)] for o in kept])
+    lo, hi = all_world.min(axis=0), all_world.max(axis=0)
+    has_uvs = all(o.uvs is not None for o in kept)
+    if has_uvs:
+        uv_source = "mesh"
+    else:
+        uv_source, planar = _planar_mapping(lo, hi)
+        log.info("'%s' has no UVs on every object: generated the '%s' mapping", path, uv_source)
+
+    positions, rest, normals, uvs, ids, faces = [], [], [], [], [], []
+    offset = 0
+    for index, obj in enumerate(kept, start=1):
+        n = obj.normals
+        if n is None or not _usable_normals(n, obj.faces):
+            n = _smooth_normals(obj.world, obj.faces)
+        else:
+            n = n / np.linalg.norm(n, axis=1, keepdims=True).clip(1e-30)
+        positions.append(obj.world)
+        rest.append(obj.rest)
+        normals.append(n)
+        uvs.append(obj.uvs if has_uvs else planar(obj.world))
+        ids.append(np.full(len(obj.world), index, dtype=np.float64))
+        faces.append(obj.faces + offset)
+        offset += len(obj.world)
+
+    as32 = lambda parts: np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)  # noqa: E731
+    return Mesh(
+        positions=as32(positions),
+        rest=as32(rest),
+        normals=as32(normals),
+        uvs=as32(uvs),
+        object_id=as32(ids),
+        faces=np.ascontiguousarray(np.concatenate(faces), dtype=np.uint32),
+        uv_source=uv_source,
+        name=path.stem,
+        object_names=[o.name for o in kept],
+        dropped_faces=dropped,
+    )
+
+
+def _non_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Mask of faces with three distinct indices and an area above float32 noise."""
+    distinct = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    cross = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    # |(b−a)×(c−a)| = 2·area; relative to the longest edge² it is 2·sin of the smallest angle-ish.
+    longest = np.maximum.reduce([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1), ((a - c) ** 2).sum(1)])
+    return distinct & (cross > 1e-12 * longest) & (longest > 0)
+
+
+def _usable_normals(normals: np.ndarray, faces: np.ndarray) -> bool:
+    used = normals[np.unique(faces)]
+    length = np.linalg.norm(used, axis=1)
+    return bool(np.isfinite(used).all() and (length > 1e-8).all())
+
+
+def _smooth_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Angle-weighted vertex normals: n_v = normalize(Σ_f angle_f(v) · n_f).
+
+    Vertices at the same position (split by UV seams) are welded first so that
+    seams do not show as creases.
+    """
+    import trimesh
+
+    unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    welded_faces = inverse[faces]
+    tri = unique[welded_faces]
+    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True).clip(1e-300)
+    angles = trimesh.triangles.angles(tri)
+    welded = trimesh.geometry.weighted_vertex_normals(
+        vertex_count=len(unique), faces=welded_faces, face_normals=face_normals, face_angles=angles)
+    return np.asarray(welded, dtype=np.float64)[inverse]
+
+
+def _planar_mapping(lo: np.ndarray, hi: np.ndarray):
+    """The generated UV mapping `planar_<uv axes>`.
+
+    An orthographic projection along the bounding box's shortest axis:
+    u = (p_a − lo_a) / s, v = (p_b − lo_b) / s, where a is the longest axis, b the
+    second and s the longest extent, so texels are square and UVs lie in [0, 1].
+    Seam-free and smooth; surfaces parallel to the projection axis get stretched.
+    """
+    extent = hi - lo
+    order = np.argsort(-extent, kind="stable")
+    a, b = int(order[0]), int(order[1])
+    scale = float(extent[a]) if extent[a] > 0 else 1.0
+
+    def planar(world: np.ndarray) -> np.ndarray:
+        return np.stack([(world[:, a] - lo[a]) / scale, (world[:, b] - lo[b]) / scale], axis=1)
+
+    return f"planar_{_AXES[a]}{_AXES[b]}", planar

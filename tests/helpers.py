@@ -1,0 +1,47 @@
+"""Analytic geometry for the tests: rays from a G-buffer file's own matrices."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pixel_rays(world_to_camera: np.ndarray, world_to_ndc: np.ndarray, width: int, height: int):
+    """World-space origin (3,) and unit directions (H, W, 3) through every pixel centre.
+
+    Row 0 is the top of the image: NDC y = 1 − 2 (row + ½) / H.
+    """
+    cols, rows = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    ndc = np.stack([cols / width * 2 - 1, 1 - rows / height * 2, np.ones_like(cols), np.ones_like(cols)], -1)
+    far = ndc @ np.linalg.inv(world_to_ndc).T
+    far = far[..., :3] / far[..., 3:]
+    origin = np.linalg.inv(world_to_camera)[:3, 3]
+    direction = far - origin
+    return origin, direction / np.linalg.norm(direction, axis=-1, keepdims=True)
+
+
+def grow(mask: np.ndarray, pixels: int = 1) -> np.ndarray:
+    """Dilate a boolean mask by a square of half-width `pixels` (clamped borders)."""
+    out = mask.copy()
+    for _ in range(pixels):
+        padded = np.pad(out, 1, mode="edge")
+        out = np.zeros_like(out)
+        for dy in (0, 1, 2):
+            for dx in (0, 1, 2):
+                out |= padded[dy:dy + mask.shape[0], dx:dx + mask.shape[1]]
+    return out
+
+
+def sphere_mesh(centre, radius, subdivisions=5):
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(sphere.vertices) + np.asarray(centre), np.asarray(sphere.faces)
+
+
+def write_obj(path, vertices, faces, normals=None) -> None:
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in np.asarray(vertices, dtype=float)]
+    if normals is not None:
+        lines += [f"vn {x:.17g} {y:.17g} {z:.17g}" for x, y, z in np.asarray(normals, dtype=float)]
+    for face in np.asarray(faces) + 1:
+        lines.append("f " + " ".join(f"{i}//{i}" if normals is not None else str(i) for i in face))
+    path.write_text("\n".join(lines) + "\n")

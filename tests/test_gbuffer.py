@@ -1,0 +1,193 @@
+"""The G-buffer pass against analytic answers computed from the file's own matrices."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import grow, pixel_rays, sphere_mesh, write_obj
+
+from npr_post.gbuffer import BACKGROUND_DEPTH
+from npr_post.gbuffer_file import read_gbuffer
+
+WIDTH, HEIGHT = 161, 121  # odd and not square: catches transposed or off-by-one axes
+
+
+def _render_file(cli, tmp_path, mesh_path, *flags):
+    out = tmp_path / "out.exr"
+    code, _, err = cli("render", mesh_path, "-o", out, "--size", f"{WIDTH}x{HEIGHT}", *flags)
+    assert code == 0, err
+    return read_gbuffer(out)
+
+
+def _assert_background(g) -> None:
+    off = g.coverage == 0
+    assert off.any()
+    assert np.all(g.depth[off] == BACKGROUND_DEPTH)
+    for array in (g.normal, g.ndotl, g.uv, g.pref, g.id):
+        assert np.all(array[off] == 0)
+    for name, array in g.roles().items():
+        assert np.isfinite(array).all(), name
+    assert set(np.unique(g.coverage)) <= {0.0, 1.0}
+
+
+def test_sphere_matches_ray_intersection(cli, tmp_path):
+    centre, radius = np.array([0.8, -0.5, 1.5]), 0.7
+    vertices, faces = sphere_mesh(centre, radius)
+    write_obj(tmp_path / "sphere.obj", vertices, faces)  # no normals: computed smooth ones
+    g = _render_file(cli, tmp_path, tmp_path / "sphere.obj", "--azimuth", "37", "--elevation", "-23",
+                     "--light", "0.3,0.9,0.4")
+
+    origin, direction = pixel_rays(g.world_to_camera, g.world_to_ndc, WIDTH, HEIGHT)
+    # |o + t d − c|² = r²  →  t² + 2 b t + k = 0 with b = d·(o − c), k = |o − c|² − r²
+    oc = origin - centre
+    b = direction @ oc
+    disc = b * b - (oc @ oc - radius**2)
+    hit = disc > 0
+    t = -b - np.sqrt(np.where(hit, disc, 0))
+    point = origin + t[..., None] * direction
+    rotation = g.world_to_camera[:3, :3]
+    normal = ((point - centre) / radius) @ rotation.T
+    point_cam = point @ rotation.T + g.world_to_camera[:3, 3]
+    facing = -np.einsum("hwc,hwc->hw", direction, (point - centre) / radius)
+
+    # Coverage: the analytic disk, up to one pixel at its rim.
+    assert np.all(g.coverage[~grow(hit)] == 0)
+    assert np.all(g.coverage[~grow(~hit)] == 1)
+
+    inner = hit & (facing > 0.25) & (g.coverage == 1)  # away from the grazing rim
+    assert inner.sum() > 0.3 * hit.sum()
+    depth_error = np.abs(g.depth[inner] - (-point_cam[inner, 2])) / -point_cam[inner, 2]
+    assert depth_error.max() < 1e-3
+    cos = np.clip(np.einsum("nc,nc->n", g.normal[inner], normal[inner]), -1, 1)
+    assert np.degrees(np.arccos(cos)).max() < 1.0
+    assert np.abs(np.linalg.norm(g.normal[g.coverage == 1], axis=-1) - 1).max() < 1e-5
+    light = g.light / np.linalg.norm(g.light)
+    assert np.allclose(light, np.array([0.3, 0.9, 0.4]) / np.linalg.norm([0.3, 0.9, 0.4]), atol=1e-6)
+    covered = g.coverage == 1
+    assert np.abs(g.ndotl[covered] - g.normal[covered] @ light).max() < 1e-4
+    # Pref is the object-space point (one object, no transform: the world point).
+    assert np.abs(g.pref[inner] - point[inner]).max() < 2e-3 * radius
+    assert np.all(g.id[covered] == 1)
+    _assert_background(g)
+
+
+def test_plane_seen_obliquely(cli, tmp_path):
+    # The plane y = 0.3 + 0.2 x over x, z ∈ [−1, 1], two triangles, no normals.
+    corners = np.array([[-1, 0.1, -1], [1, 0.5, -1], [1, 0.5, 1], [-1, 0.1, 1]], dtype=float)
+    write_obj(tmp_path / "plane.obj", corners, [[0, 2, 1], [0, 3, 2]])
+    g = _render_file(cli, tmp_path, tmp_path / "plane.obj", "--azimuth", "-25", "--elevation", "40",
+                     "--distance", "2.2")
+
+    origin, direction = pixel_rays(g.world_to_camera, g.world_to_ndc, WIDTH, HEIGHT)
+    plane_normal = np.array([-0.2, 1.0, 0.0]) / np.linalg.norm([-0.2, 1.0, 0.0])
+    # n·(o + t d − p0) = 0 with p0 = (0, 0.3, 0)
+    t = -((origin - [0, 0.3, 0]) @ plane_normal) / (direction @ plane_normal)
+    point = origin + t[..., None] * direction
+    inside = (np.abs(point[..., 0]) <= 1) & (np.abs(point[..., 2]) <= 1) & (t > 0)
+    point_cam = point @ g.world_to_camera[:3, :3].T + g.world_to_camera[:3, 3]
+
+    assert np.all(g.coverage[~grow(inside)] == 0)
+    assert np.all(g.coverage[~grow(~inside)] == 1)
+    inner = inside & ~grow(~inside) & (g.coverage == 1)
+    assert np.abs(g.depth[inner] / -point_cam[inner, 2] - 1).max() < 1e-4
+    expected_normal = g.world_to_camera[:3, :3] @ plane_normal
+    expected_normal *= np.sign(expected_normal @ -point_cam[inner][0])  # the side facing the camera
+    cos = g.normal[inner] @ expected_normal
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.1
+    assert np.abs(g.ndotl[inner] - g.normal[inner] @ g.light).max() < 1e-4
+    assert g.uv_source.startswith("planar_")
+    _assert_background(g)
+
+
+def test_back_faces_of_open_meshes_face_the_camera(cli, tmp_path):
+    # Triangles wound away from the camera still get normals toward it (two-sided).
+    corners = np.array([[-1, 0, -1], [1, 0, -1], [1, 0, 1], [-1, 0, 1]], dtype=float)
+    write_obj(tmp_path / "down.obj", corners, [[0, 1, 2], [0, 2, 3]])  # normal −Y
+    g = _render_file(cli, tmp_path, tmp_path / "down.obj", "--elevation", "50")
+    covered = g.coverage == 1
+    assert covered.sum() > 1000
+    _, direction = pixel_rays(g.world_to_camera, g.world_to_ndc, WIDTH, HEIGHT)
+    toward_camera = -direction @ g.world_to_camera[:3, :3].T
+    assert np.all(np.einsum("nc,nc->n", g.normal[covered], toward_camera[covered]) > 0)
+
+
+def test_file_matrices_use_openexr_row_vector_convention(ctx, tmp_path):
+    import OpenEXR
+
+    from npr_post import load_mesh, orbit_camera, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    camera = orbit_camera(*mesh.bounding_sphere(), size=(96, 80), azimuth=215)
+    g = render_gbuffer(mesh, camera)
+    write_gbuffer(g, tmp_path / "spot.exr")
+    header = OpenEXR.File(str(tmp_path / "spot.exr"), header_only=True).header()
+    world_to_camera = np.asarray(header["worldToCamera"], dtype=np.float64)
+    world_to_ndc = np.asarray(header["worldToNDC"], dtype=np.float64)
+    covered = g.coverage == 1
+    # Imath: p' = p · M. For spot (one object, no transform) Pref is the world point.
+    homogeneous = np.concatenate([g.pref[covered], np.ones((covered.sum(), 1))], axis=1)
+    camera_points = homogeneous @ world_to_camera
+    assert np.abs(-camera_points[:, 2] / g.depth[covered] - 1).max() < 1e-4
+    clip = homogeneous @ world_to_ndc
+    ndc = clip[:, :2] / clip[:, 3:]
+    rows, cols = np.nonzero(covered)
+    assert np.abs((ndc[:, 0] + 1) / 2 * 96 - (cols + 0.5)).max() < 0.01 * 96
+    assert np.abs((1 - ndc[:, 1]) / 2 * 80 - (rows + 0.5)).max() < 0.01 * 80
+
+
+def test_exr_round_trip_is_bit_exact_and_follows_spec(ctx, tmp_path):
+    import OpenEXR
+
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(73, 51), azimuth=200))
+    path = write_gbuffer(g, tmp_path / "g.exr")
+    back = read_gbuffer(path)
+    for name, array in g.channels().items():
+        np.testing.assert_array_equal(back.channels()[name], array, err_msg=name)
+    np.testing.assert_array_equal(back.world_to_camera, g.world_to_camera.astype(np.float32))
+    np.testing.assert_array_equal(back.world_to_ndc, g.world_to_ndc.astype(np.float32))
+
+    exr = OpenEXR.File(str(path), separate_channels=True)
+    assert len(exr.parts) == 1
+    header = exr.header()
+    assert header["compression"] == OpenEXR.ZIP_COMPRESSION
+    assert header["type"] == OpenEXR.scanlineimage
+    assert header["npr_post/depth"] == "planar"
+    assert header["npr_post/normalSpace"] == "camera"
+    assert header["npr_post/uvSource"] == "mesh"
+    assert np.asarray(header["npr_post/light"]).dtype == np.float32
+    assert np.asarray(header["worldToCamera"]).dtype == np.float32  # M44f
+    names = {c.name for c in header["channels"]}
+    assert names == {"A", "Z", "N.X", "N.Y", "N.Z", "NdotL", "UV.U", "UV.V", "Pref.X", "Pref.Y", "Pref.Z", "id"}
+    for channel in exr.channels().values():
+        assert channel.type() == OpenEXR.FLOAT
+
+
+@pytest.mark.parametrize("compression", ["none", "rle", "zips", "piz"])
+def test_other_lossless_compressions_round_trip(ctx, tmp_path, compression):
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(40, 30)))
+    back = read_gbuffer(write_gbuffer(g, tmp_path / "g.exr", compression=compression))
+    for name, array in g.channels().items():
+        np.testing.assert_array_equal(back.channels()[name], array, err_msg=name)
+
+
+def test_targets_are_reused_and_resized(ctx):
+    from npr_post import load_mesh, orbit_camera
+    from npr_post.gbuffer_pass import gbuffer_pass
+
+    mesh = load_mesh("spot")
+    gpass = gbuffer_pass(ctx)
+    gpu_mesh = gpass.upload(mesh)
+    try:
+        small = gpass.draw(gpu_mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32)))
+        again = gpass.draw(gpu_mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32), azimuth=90))
+        assert again is small
+        bigger = gpass.draw(gpu_mesh, orbit_camera(*mesh.bounding_sphere(), size=(48, 40)))
+        assert bigger.size == (48, 40)
+    finally:
+        gpu_mesh.release()

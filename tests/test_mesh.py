@@ -1,0 +1,108 @@
+"""Mesh loading: formats, scenes, repairs and the generated UV mapping (no GPU)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from helpers import write_obj
+
+from npr_post.mesh import load_mesh, mesh_from_arrays
+
+CUBE_VERTICES = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+
+
+def test_quads_are_triangulated(tmp_path):
+    (tmp_path / "quad.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
+    mesh = load_mesh(tmp_path / "quad.obj")
+    assert mesh.triangle_count == 2
+    assert np.allclose(np.abs(mesh.normals[:, 2]), 1)
+
+
+def test_smooth_normals_are_angle_weighted():
+    # A cube corner at the origin: faces x=0, y=0, z=0, the z=0 one split into two
+    # triangles at the corner. Angle weighting gives (1,1,1)/√3 whatever the split;
+    # weighting by face count or area would lean toward the split face.
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, 1, 1], [1, 0, 1]], float)
+    faces = np.array([
+        [0, 2, 4], [0, 4, 1],  # z = 0 (split: 45° + 45° at the corner)
+        [0, 3, 5], [0, 5, 2],  # x = 0
+        [0, 1, 6], [0, 6, 3],  # y = 0
+    ])
+    mesh = mesh_from_arrays(vertices, faces)
+    corner = mesh.normals[0]
+    assert np.allclose(np.abs(corner), 1 / np.sqrt(3), atol=1e-6)
+
+
+def test_uv_seams_do_not_crease_normals(tmp_path):
+    # Two copies of the shared vertex (split by a UV seam) get the same normal.
+    sphere = trimesh.creation.icosphere(2)
+    vertices = np.concatenate([sphere.vertices, sphere.vertices[:1]])
+    faces = sphere.faces.copy()
+    first = np.nonzero((faces == 0).any(axis=1))[0][:2]
+    faces[first] = np.where(faces[first] == 0, len(vertices) - 1, faces[first])
+    mesh = mesh_from_arrays(vertices, faces)
+    assert np.allclose(mesh.normals[0], mesh.normals[-1], atol=1e-6)
+
+
+def test_file_normals_are_kept(tmp_path):
+    normals = np.tile([[0.0, 0.6, 0.8]], (4, 1))
+    write_obj(tmp_path / "n.obj", [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], [[0, 1, 2], [0, 2, 3]], normals)
+    mesh = load_mesh(tmp_path / "n.obj")
+    assert np.allclose(mesh.normals, normals[0], atol=1e-6)
+
+
+def test_generated_uvs_are_planar_and_documented(tmp_path):
+    vertices = CUBE_VERTICES * [4.0, 1.0, 2.0]
+    mesh = mesh_from_arrays(vertices, trimesh.convex.convex_hull(vertices).faces)
+    assert mesh.uv_source == "planar_xz"  # longest axis x, then z
+    assert np.allclose(mesh.uvs[:, 0], mesh.positions[:, 0] / 4.0)
+    assert np.allclose(mesh.uvs[:, 1], mesh.positions[:, 2] / 4.0)
+
+
+def test_mesh_uvs_are_used(tmp_path):
+    (tmp_path / "uv.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0.1 0.2\nvt 0.3 0.4\nvt 0.5 0.6\n"
+                                     "f 1/1 2/2 3/3\n")
+    mesh = load_mesh(tmp_path / "uv.obj")
+    assert mesh.uv_source == "mesh"
+    assert np.allclose(sorted(mesh.uvs[:, 0]), [0.1, 0.3, 0.5], atol=1e-6)
+
+
+def test_unused_vertices_do_not_move_the_framing(tmp_path):
+    (tmp_path / "u.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1000 1000 1000\nf 1 2 3\n")
+    centre, radius = load_mesh(tmp_path / "u.obj").bounding_sphere()
+    assert np.allclose(centre, [0.5, 0.5, 0]) and radius < 1
+
+
+def test_degenerate_faces_among_good_ones_are_dropped_and_counted(tmp_path, caplog):
+    (tmp_path / "d.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\nf 1 1 3\n")
+    with caplog.at_level("WARNING", logger="npr_post"):
+        mesh = load_mesh(tmp_path / "d.obj")
+    assert mesh.triangle_count == 1 and mesh.dropped_faces == 2
+    assert "dropped 2 degenerate faces" in caplog.text
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".stl", ".glb", ".off"])
+def test_other_formats_load(tmp_path, suffix):
+    box = trimesh.creation.box(extents=(1, 2, 3))
+    box.export(tmp_path / f"box{suffix}")
+    mesh = load_mesh(tmp_path / f"box{suffix}")
+    assert mesh.triangle_count == 12
+    assert np.allclose(mesh.positions.max(axis=0) - mesh.positions.min(axis=0), (1, 2, 3), atol=1e-5)
+
+
+def test_multi_object_scene_gets_ids_and_object_space_pref(tmp_path):
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.creation.box(extents=(1, 1, 1)), node_name="left",
+                       transform=trimesh.transformations.translation_matrix([-2, 0, 0]))
+    scene.add_geometry(trimesh.creation.icosphere(1), node_name="right",
+                       transform=trimesh.transformations.translation_matrix([2, 0, 0]))
+    scene.export(tmp_path / "two.glb")
+    mesh = load_mesh(tmp_path / "two.glb")
+    assert sorted(np.unique(mesh.object_id)) == [1.0, 2.0]
+    for index in (1.0, 2.0):
+        mine = mesh.object_id == index
+        # World positions carry the node transform; rest positions do not.
+        assert np.allclose(np.abs(mesh.positions[mine].mean(axis=0)[0]), 2, atol=0.05)
+        assert np.allclose(mesh.rest[mine].mean(axis=0), 0, atol=0.05)
+    assert len(mesh.object_names) == 2
