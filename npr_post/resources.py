@@ -6,21 +6,15 @@ checkout they are the repository's top-level `shaders/` and `data/` folders.
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
-_SOURCE_ROOT = Path(__file__).resolve().parent.parent
+_PACKAGE = Path(__file__).resolve().parent
 
 
 def resource_dir(name: str) -> Path:
     """Folder of a shipped resource kind: 'shaders' or 'data'."""
-    try:
-        packaged = Path(str(resources.files(f"npr_post.{name}")))
-        if packaged.is_dir():
-            return packaged
-    except ModuleNotFoundError:
-        pass
-    return _SOURCE_ROOT / name
+    installed = _PACKAGE / name
+    return installed if installed.is_dir() else _PACKAGE.parent / name
 
 
 def shader_source(filename: str) -> str:

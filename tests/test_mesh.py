@@ -9,9 +9,6 @@ from helpers import write_obj
 
 from npr_post.mesh import load_mesh, mesh_from_arrays
 
-CUBE_VERTICES = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
-
-
 def test_quads_are_triangulated(tmp_path):
     (tmp_path / "quad.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     mesh = load_mesh(tmp_path / "quad.obj")
@@ -53,8 +50,8 @@ def test_file_normals_are_kept(tmp_path):
 
 
 def test_generated_uvs_are_planar_and_documented(tmp_path):
-    vertices = CUBE_VERTICES * [4.0, 1.0, 2.0]
-    mesh = mesh_from_arrays(vertices, trimesh.convex.convex_hull(vertices).faces)
+    box = trimesh.creation.box(extents=(4.0, 1.0, 2.0))
+    mesh = mesh_from_arrays(box.vertices - box.vertices.min(axis=0), box.faces)
     assert mesh.uv_source == "planar_xz"  # longest axis x, then z
     assert np.allclose(mesh.uvs[:, 0], mesh.positions[:, 0] / 4.0)
     assert np.allclose(mesh.uvs[:, 1], mesh.positions[:, 2] / 4.0)
