@@ -50,7 +50,8 @@ def torus(triangles: int):
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     a, b = i * n + j, ((i + 1) % n) * n + j
     c, d = ((i + 1) % n) * n + (j + 1) % n, i * n + (j + 1) % n
-    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    # Quad by quad, row by row: the locality of a typical exporter's output.
+    faces = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], axis=2).reshape(-1, 3)
     return mesh_from_arrays(vertices, faces, uvs=np.stack([u, v], -1).reshape(-1, 2) / (2 * np.pi), name="torus")
 
 
@@ -63,6 +64,20 @@ def timed(function, runs: int, warmup: int = 3) -> list[float]:
         function()
         samples.append((time.perf_counter() - start) * 1e3)
     return samples
+
+
+def timed_pair(first, second, runs: int, warmup: int = 3) -> tuple[list[float], list[float]]:
+    """Alternate two functions run by run, so that drift on a shared machine hits both alike."""
+    for _ in range(warmup):
+        first()
+        second()
+    a, b = [], []
+    for _ in range(runs):
+        for function, samples in ((first, a), (second, b)):
+            start = time.perf_counter()
+            function()
+            samples.append((time.perf_counter() - start) * 1e3)
+    return a, b
 
 
 def summary(samples: list[float]) -> str:
@@ -120,13 +135,12 @@ def main() -> None:
             gpass.draw(gpu_mesh, camera)
             ctx.finish()
 
-        base = timed(run_baseline, args.runs)
-        ours = timed(run_pass, args.runs)
+        base, ours = timed_pair(run_baseline, run_pass, args.runs)
         targets = gpass.targets((width, height))
         readback = timed(lambda: gpass.read(targets, camera), max(5, args.runs // 4), warmup=1)
-        ratio = statistics.median(base) / statistics.median(ours)
+        ratio = statistics.median(b / o for b, o in zip(base, ours))
         print(f"{mesh.triangle_count:>9,} triangles  baseline {summary(base)}  npr_post {summary(ours)}  "
-              f"speed-up x{ratio:.2f}  read back {summary(readback)}")
+              f"speed-up x{ratio:.2f} (median of paired ratios)  read back {summary(readback)}")
         vao.release()
     assert ctx.error == "GL_NO_ERROR", ctx.error
 

@@ -152,23 +152,19 @@ class GBufferPass:
 
     def read(self, targets: GBufferTargets, camera: Camera, light=DEFAULT_LIGHT,
              uv_source: str = "mesh") -> GBuffer:
-        """Read the targets back into a CPU `GBuffer` (top row first already)."""
+        """Read the targets back into a CPU `GBuffer` (top row first already).
+
+        The role arrays are views into the three read buffers (no copies).
+        """
         width, height = targets.size
         planes = {}
         for name, texture in targets.textures.items():
-            buffer = np.empty((height, width, 4), dtype=np.float32)
-            texture.read_into(buffer)
-            planes[name] = buffer
+            planes[name] = np.empty((height, width, 4), dtype=np.float32)
+            texture.read_into(planes[name])
         nd, pc, un = planes["normal_depth"], planes["pref_coverage"], planes["uv_ndotl_id"]
-        c = np.ascontiguousarray
         return GBuffer(
-            coverage=c(pc[..., 3]),
-            depth=c(nd[..., 3]),
-            normal=c(nd[..., :3]),
-            ndotl=c(un[..., 2]),
-            uv=c(un[..., :2]),
-            pref=c(pc[..., :3]),
-            id=c(un[..., 3]),
+            coverage=pc[..., 3], depth=nd[..., 3], normal=nd[..., :3], ndotl=un[..., 2], uv=un[..., :2],
+            pref=pc[..., :3], id=un[..., 3],
             world_to_camera=camera.world_to_camera.copy(),
             world_to_ndc=camera.world_to_ndc,
             light=unit_light(light),
