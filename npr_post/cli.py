@@ -16,6 +16,7 @@ from pathlib import Path
 from . import __version__
 from .camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE, orbit_camera
 from .errors import GLContextError, NprError, UsageError, first_line
+from .pipeline import PipelineError
 
 log = logging.getLogger("npr_post")
 
@@ -77,8 +78,9 @@ def _camera_flags() -> argparse.ArgumentParser:
                        help="camera distance in bounding-sphere radii (default: frame the whole mesh)")
     group.add_argument("--fov", type=_fov, default=DEFAULT_FOV, metavar="DEG",
                        help=f"vertical field of view (default {DEFAULT_FOV:g})")
-    group.add_argument("--light", type=_vector3, default=DEFAULT_LIGHT, metavar="X,Y,Z",
-                       help="camera-space direction toward the light (default 1,1,1: up, right, front)")
+    group.add_argument("--light", type=_vector3, default=None, metavar="X,Y,Z",
+                       help="camera-space direction toward the light (default 1,1,1: up, right, front); "
+                            "on an EXR input it re-lights: N·L is recomputed from the normals")
     return flags
 
 
@@ -108,6 +110,28 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--compression", choices=COMPRESSIONS, default="zip",
                         help="lossless EXR compression (default zip)")
     render.set_defaults(run=_render)
+
+    stylize = commands.add_parser(
+        "stylize", parents=[common, _camera_flags()], help="stylise a mesh or a G-buffer EXR through a pipeline",
+        description="Run a pipeline on a mesh (rendered in the same process) or a G-buffer EXR and write its "
+                    "outputs. PNG/JPEG are 8-bit sRGB with alpha from coverage; EXR is linear float.")
+    stylize.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
+    stylize.add_argument("-p", "--pipeline", required=True, metavar="PIPELINE",
+                         help="a pipeline .toml file or a bundled pipeline name (see 'npr-post pipelines')")
+    stylize.add_argument("-o", dest="output", required=True, metavar="OUT",
+                         help="where the pipeline's 'color' output goes (.png, .jpg or .exr)")
+    stylize.add_argument("--output", dest="extra_outputs", action="append", default=[], metavar="NAME=PATH",
+                         help="also write the pipeline output NAME to PATH (repeatable)")
+    stylize.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                         help="override a parameter; VALUE is TOML (e.g. 3, 0.5, [0.8,0.5,0.3])")
+    stylize.set_defaults(run=_stylize)
+
+    nodes = commands.add_parser("nodes", parents=[common], help="list node types: sockets, parameters, docs")
+    nodes.add_argument("--json", action="store_true", help="print JSON")
+    nodes.set_defaults(run=_nodes)
+    pipelines = commands.add_parser("pipelines", parents=[common], help="list bundled pipelines")
+    pipelines.add_argument("--json", action="store_true", help="print JSON")
+    pipelines.set_defaults(run=_pipelines)
     return parser
 
 
@@ -125,11 +149,117 @@ def _render(args) -> int:
     mesh = load_mesh(mesh_path)
     ctx = _context(args)
     camera = _camera(args, mesh)
-    gbuffer = render_gbuffer(mesh, camera, args.light, ctx)
+    gbuffer = render_gbuffer(mesh, camera, args.light or DEFAULT_LIGHT, ctx)
     write_gbuffer(gbuffer, output, args.compression, inputs=[mesh_path])
     coverage = float(gbuffer.coverage.mean())
     print(f"wrote {output} ({camera.width}x{camera.height}, {mesh.triangle_count} triangles, "
           f"{coverage:.0%} covered)")
+    return 0
+
+
+def _stylize(args) -> int:
+    from .errors import InputError
+    from .files import check_not_input
+    from .gbuffer_file import read_gbuffer
+    from .images import check_image_path, write_output
+    from .mesh import load_mesh, resolve_mesh_path
+    from .pipeline import load_pipeline
+    from .stylize import Stylizer
+
+    pipeline = load_pipeline(args.pipeline, args.overrides)
+    for name in pipeline.culled:
+        log.warning("warning: node '%s' reaches no output and is skipped", name)
+    targets = _output_paths(args, pipeline)
+    is_exr = Path(args.input).suffix.lower() == ".exr"
+    source = Path(args.input) if is_exr else resolve_mesh_path(args.input)
+    if is_exr and not source.is_file():
+        raise InputError(f"G-buffer file '{source}' does not exist")
+    for path in targets.values():
+        check_image_path(path)
+        check_not_input(path, [source])
+
+    if is_exr:
+        gbuffer = read_gbuffer(source)
+        stylizer = Stylizer(_context(args))
+        gpu = stylizer.upload(gbuffer, args.light)
+    else:
+        mesh = load_mesh(source)
+        stylizer = Stylizer(_context(args))
+        gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT)
+    images = stylizer.run(pipeline, gpu, names=set(targets))
+    coverage = stylizer.coverage(gpu)
+    for name, path in targets.items():
+        write_output(path, images[name], pipeline.output_format(name), coverage, inputs=[source])
+        print(f"wrote {path} ({name})")
+    return 0
+
+
+def _output_paths(args, pipeline) -> dict[str, Path]:
+    """{output name: path}: -o for 'color', then each --output NAME=PATH."""
+    from .pipeline import _suggest
+
+    problems = []
+    targets: dict[str, Path] = {}
+    if "color" not in pipeline.outputs:
+        problems.append(f"pipeline '{pipeline.name}' has no 'color' output for -o (it has: "
+                        f"{', '.join(pipeline.outputs)})")
+    else:
+        targets["color"] = Path(args.output)
+    for text in args.extra_outputs:
+        name, sep, path = text.partition("=")
+        if not sep or not name or not path:
+            problems.append(f"--output '{text}': expected NAME=PATH (use -o for the color output)")
+        elif name not in pipeline.outputs:
+            problems.append(f"--output '{text}': pipeline '{pipeline.name}' has no output '{name}'"
+                            f"{_suggest(name, pipeline.outputs)} (it has: {', '.join(pipeline.outputs)})")
+        elif name in targets:
+            problems.append(f"--output '{text}': output '{name}' is already written to '{targets[name]}'")
+        else:
+            targets[name] = Path(path)
+    paths = [p.resolve() for p in targets.values()]
+    if len(set(paths)) < len(paths):
+        problems.append("two outputs would be written to the same file")
+    if problems:
+        raise UsageError("; ".join(problems))
+    return targets
+
+
+def _nodes(args) -> int:
+    import json
+
+    from .nodes import REGISTRY
+
+    described = [node.describe() for node in REGISTRY.values()]
+    if args.json:
+        print(json.dumps(described, indent=2))
+        return 0
+    for node in described:
+        print(f"{node['type']}: {node['doc']}")
+        for kind in ("inputs", "outputs"):
+            for socket in node[kind]:
+                optional = " (optional)" if socket.get("optional") else ""
+                print(f"  {kind[:-1]:<6} {socket['name']:<14} {socket['format']:<5} {socket['doc']}{optional}")
+        for param in node["params"]:
+            print(f"  param  {param['name']:<14} {param['kind']:<5} default {param['default']!s:<16} "
+                  f"range {param['range']}: {param['doc']}")
+        print()
+    return 0
+
+
+def _pipelines(args) -> int:
+    import json
+
+    from .pipeline import bundled_pipelines, load_pipeline
+
+    listed = []
+    for name, path in bundled_pipelines().items():
+        pipeline = load_pipeline(str(path))
+        listed.append({"name": name, "doc": pipeline.doc, "outputs": list(pipeline.outputs), "path": str(path)})
+    if args.json:
+        print(json.dumps(listed, indent=2))
+    else:
+        for item in listed:
+            print(f"{item['name']:<12} {item['doc']}  [outputs: {', '.join(item['outputs'])}]")
     return 0
 
 
@@ -167,6 +297,10 @@ def main(argv=None) -> int:
         return args.run(args)
     except KeyboardInterrupt:
         return _fail("interrupted", 130, debug)
+    except PipelineError as exc:
+        for line in exc.lines()[:-1]:
+            print(f"npr-post: error: {line}", file=sys.stderr)
+        return _fail(exc.lines()[-1], exc.exit_code, debug)
     except NprError as exc:
         return _fail(str(exc), exc.exit_code, debug)
     except MemoryError:

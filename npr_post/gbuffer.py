@@ -85,3 +85,48 @@ class GBuffer:
             plane = array if component is None else array[..., component]
             out[channel] = np.ascontiguousarray(plane, dtype=np.float32)
         return out
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Per-image values every node may read (GLSL uniforms u_light, u_ndc_to_ray, u_size).
+
+    ndc_to_ray = (1/P00, 1/P11, P02, P12) of the camera-to-NDC matrix P: the camera-space
+    ray through NDC (x, y) is ((x + P02)/P00, (y + P12)/P11, −1), and the point at planar
+    depth Z is Z times it.
+    """
+
+    width: int
+    height: int
+    light: tuple[float, float, float]
+    ndc_to_ray: tuple[float, float, float, float]
+
+    @classmethod
+    def of(cls, gbuffer: "GBuffer") -> "Frame":
+        width, height = gbuffer.size
+        return cls.from_matrices(width, height, gbuffer.light, gbuffer.world_to_camera, gbuffer.world_to_ndc)
+
+    @classmethod
+    def from_matrices(cls, width, height, light, world_to_camera, world_to_ndc) -> "Frame":
+        projection = np.asarray(world_to_ndc, dtype=np.float64) @ np.linalg.inv(world_to_camera)
+        p00, p11 = float(projection[0, 0]), float(projection[1, 1])
+        if not (np.isfinite([p00, p11]).all() and p00 != 0 and p11 != 0):
+            p00 = p11 = 1.0
+        light = np.asarray(light, dtype=np.float64)
+        light = light / max(float(np.linalg.norm(light)), 1e-30)
+        return cls(int(width), int(height), tuple(float(c) for c in light),
+                   (1.0 / p00, 1.0 / p11, float(projection[0, 2]), float(projection[1, 2])))
+
+
+def view_vectors(frame: Frame) -> np.ndarray:
+    """(H, W, 3) unit vectors from the surface toward the camera: normalize(−ray).
+
+    CPU twin of npr_view_vector in shaders/common.glsl. Pixel centres map to NDC as
+    x = 2 (col + ½)/W − 1, y = 1 − 2 (row + ½)/H (row 0 is the top).
+    """
+    sx, sy, ox, oy = (np.float32(v) for v in frame.ndc_to_ray)
+    cols = (np.arange(frame.width, dtype=np.float32) + np.float32(0.5)) / np.float32(frame.width)
+    rows = (np.arange(frame.height, dtype=np.float32) + np.float32(0.5)) / np.float32(frame.height)
+    u, v = np.meshgrid(cols, rows)
+    ray = np.stack([(u * 2 - 1 + ox) * sx, (1 - v * 2 + oy) * sy, -np.ones_like(u)], axis=-1)
+    return (-ray / np.linalg.norm(ray, axis=-1, keepdims=True)).astype(np.float32)

@@ -16,11 +16,24 @@ import numpy as np
 from .camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera
 from .errors import GLContextError, UsageError
 from .gbuffer import BACKGROUND_DEPTH, GBuffer
-from .gl_context import get_context, max_framebuffer_size
+from .gl_context import bind_idle_framebuffer, get_context, max_framebuffer_size
 from .mesh import Mesh
 from .resources import shader_source
 
 TARGETS = ("normal_depth", "pref_coverage", "uv_ndotl_id")
+# Where each role lives on the GPU: target and components. The one table of the
+# packing: the pass writes it (shaders/gbuffer.frag), read-back, upload and the
+# node executor read it.
+LAYOUT = {
+    "normal": ("normal_depth", "xyz"),
+    "depth": ("normal_depth", "w"),
+    "pref": ("pref_coverage", "xyz"),
+    "coverage": ("pref_coverage", "w"),
+    "uv": ("uv_ndotl_id", "xy"),
+    "ndotl": ("uv_ndotl_id", "z"),
+    "id": ("uv_ndotl_id", "w"),
+}
+_COMPONENT = {"x": 0, "y": 1, "z": 2, "w": 3}
 # Bytes per pixel the pass allocates: three RGBA32F targets and a 32-bit depth buffer.
 BYTES_PER_PIXEL = len(TARGETS) * 16 + 4
 _VERTEX_FORMAT = "3f 3f 3f 2f 1f"
@@ -88,7 +101,6 @@ class GBufferPass:
         self.background["background_depth"].value = BACKGROUND_DEPTH
         self.fullscreen = ctx.vertex_array(self.background, [])
         self._targets: GBufferTargets | None = None
-        self._idle = ctx.framebuffer(color_attachments=[ctx.renderbuffer((1, 1))])
 
     def upload(self, mesh: Mesh) -> GpuMesh:
         """Copy a mesh to the GPU once; draw it from any camera afterwards."""
@@ -106,15 +118,13 @@ class GBufferPass:
             return self._targets
         check_size(self.ctx, *size)
         if self._targets is not None:
-            # moderngl rebinds the previously bound framebuffer after creating one,
-            # so that must not be a released one (GL_INVALID_OPERATION); a standalone
-            # context has no default framebuffer to fall back on.
-            self._idle.use()
+            bind_idle_framebuffer(self.ctx)
             self._targets.release()
         textures = {}
         for name in TARGETS:
             texture = self.ctx.texture(size, 4, dtype="f4")
             texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)  # float textures default to LINEAR
+            texture.repeat_x = texture.repeat_y = False  # clamp to edge, as the CPU twins' borders
             textures[name] = texture
         depth = self.ctx.depth_renderbuffer(size)
         framebuffer = self.ctx.framebuffer(color_attachments=[textures[n] for n in TARGETS],
@@ -161,15 +171,30 @@ class GBufferPass:
         for name, texture in targets.textures.items():
             planes[name] = np.empty((height, width, 4), dtype=np.float32)
             texture.read_into(planes[name])
-        nd, pc, un = planes["normal_depth"], planes["pref_coverage"], planes["uv_ndotl_id"]
+        roles = {role: _select(planes[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
         return GBuffer(
-            coverage=pc[..., 3], depth=nd[..., 3], normal=nd[..., :3], ndotl=un[..., 2], uv=un[..., :2],
-            pref=pc[..., :3], id=un[..., 3],
+            **roles,
             world_to_camera=camera.world_to_camera.copy(),
             world_to_ndc=camera.world_to_ndc,
             light=unit_light(light),
             uv_source=uv_source,
         )
+
+
+def _select(plane: np.ndarray, swizzle: str) -> np.ndarray:
+    """The components `swizzle` of an (H, W, 4) plane, as a view; one component drops the axis."""
+    first, count = _COMPONENT[swizzle[0]], len(swizzle)
+    return plane[..., first] if count == 1 else plane[..., first:first + count]
+
+
+def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
+    """The G-buffer's roles packed into the pass's (H, W, 4) target layout, for upload."""
+    width, height = gbuffer.size
+    planes = {name: np.zeros((height, width, 4), dtype=np.float32) for name in TARGETS}
+    for role, (target, swizzle) in LAYOUT.items():
+        first, count = _COMPONENT[swizzle[0]], len(swizzle)
+        planes[target][..., first:first + count] = np.asarray(getattr(gbuffer, role)).reshape(height, width, count)
+    return planes
 
 
 def unit_light(light) -> np.ndarray:

@@ -73,3 +73,18 @@ def max_framebuffer_size(ctx) -> tuple[int, int]:
     rbo = int(info.get("GL_MAX_RENDERBUFFER_SIZE", tex))
     vp_w, vp_h = (int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
     return min(tex, rbo, vp_w), min(tex, rbo, vp_h)
+
+
+_idle: dict[int, object] = {}
+
+
+def bind_idle_framebuffer(ctx) -> None:
+    """Bind a 1x1 framebuffer that is never released.
+
+    Call before releasing the bound framebuffer: moderngl rebinds the previously
+    bound framebuffer after creating a new one, and a released one there is
+    GL_INVALID_OPERATION. A standalone context has no default framebuffer.
+    """
+    if id(ctx) not in _idle:
+        _idle[id(ctx)] = ctx.framebuffer(color_attachments=[ctx.renderbuffer((1, 1))])
+    _idle[id(ctx)].use()

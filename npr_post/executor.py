@@ -1,0 +1,290 @@
+"""Runs a pipeline `Plan` on the GPU: one generic executor for every per-pixel node.
+
+For each node it generates a fragment shader around the node's GLSL function —
+fetch each input (texture + swizzle, a derived value, or a neutral constant),
+call `void <type>(inputs…, params…, out outputs…)`, write each output to its own
+render target — compiles it once per process, and binds textures and uniforms
+by the declared names. Intermediate textures come from a pool keyed by size and
+components and go back after their last consumer. Nothing is read back between
+nodes.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import GLContextError, InputError
+from .gbuffer import Frame, GBuffer
+from .gbuffer_pass import LAYOUT, GBufferTargets, pack_targets
+from .gl_context import bind_idle_framebuffer
+from .node_types import FORMATS, GLSL_TYPES, PARAM_KINDS, NodeType
+from .pipeline import SOURCE, Plan, Ref
+from .resources import expand_includes, shader_source
+
+# Texture components that hold each socket format (vec3 rides in RGBA).
+TEXTURE_COMPONENTS = {"float": 1, "vec2": 2, "vec3": 4, "vec4": 4}
+_SWIZZLE = {"float": "x", "vec2": "xy", "vec3": "xyz", "vec4": "xyzw"}
+_PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3": "vec4({}, 1.0)", "vec4": "{}"}
+# G-buffer sockets computed in the shader instead of read from a texture.
+DERIVED = {"view": "npr_view_vector(uv)"}
+
+
+@dataclass
+class TextureValue:
+    """A socket's value on the GPU: a texture and the components that hold it."""
+
+    texture: object
+    swizzle: str
+
+
+@dataclass
+class GpuGBuffer:
+    """The G-buffer as textures, by role, with the frame uniforms of its camera."""
+
+    frame: Frame
+    roles: dict[str, TextureValue]
+    owned: list = field(default_factory=list)  # textures uploaded for it, released with it
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.frame.width, self.frame.height
+
+    def release(self) -> None:
+        for texture in self.owned:
+            texture.release()
+        self.owned.clear()
+
+
+def from_targets(targets: GBufferTargets, frame: Frame) -> GpuGBuffer:
+    """Wrap the G-buffer pass's render targets (no copy, no read-back)."""
+    roles = {role: TextureValue(targets.textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+    return GpuGBuffer(frame, roles)
+
+
+def upload_gbuffer(ctx, gbuffer: GBuffer) -> GpuGBuffer:
+    """Upload a CPU G-buffer once, in the same layout the pass renders."""
+    width, height = gbuffer.size
+    owned = []
+    textures = {}
+    for name, plane in pack_targets(gbuffer).items():
+        textures[name] = _texture(ctx, (width, height), 4, plane)
+        owned.append(textures[name])
+    roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+    if gbuffer.silhouette is not None:
+        texture = _texture(ctx, (width, height), 1, gbuffer.silhouette)
+        owned.append(texture)
+        roles["silhouette"] = TextureValue(texture, "x")
+    return GpuGBuffer(Frame.of(gbuffer), roles, owned)
+
+
+def _texture(ctx, size, components, data=None):
+    """Float32 texture with NEAREST filtering and clamp-to-edge (GL's defaults are LINEAR and repeat)."""
+    texture = ctx.texture(size, components, None if data is None else np.ascontiguousarray(data, dtype=np.float32),
+                          dtype="f4")
+    texture.filter = (ctx.NEAREST, ctx.NEAREST)
+    texture.repeat_x = texture.repeat_y = False
+    return texture
+
+
+class TexturePool:
+    """Textures keyed by (size, components); released ones are handed out again."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self._free: dict[tuple, list] = defaultdict(list)
+        self.live = 0
+        self.peak = 0
+        self.created = 0
+
+    def acquire(self, size: tuple[int, int], components: int):
+        free = self._free[(size, components)]
+        if free:
+            texture = free.pop()
+        else:
+            texture = _texture(self.ctx, size, components)
+            self.created += 1
+        self.live += 1
+        self.peak = max(self.peak, self.live)
+        return texture
+
+    def release(self, texture) -> None:
+        self.live -= 1
+        self._free[(texture.size, texture.components)].append(texture)
+
+    def reset_peak(self) -> None:
+        self.peak = self.live
+
+    def clear(self) -> None:
+        for textures in self._free.values():
+            for texture in textures:
+                texture.release()
+        self._free.clear()
+
+
+@dataclass
+class _Binding:
+    """How the generated shader gets one input: a texture, a derived value or a constant."""
+
+    kind: str  # "texture", "derived" or "constant"
+    swizzle: str = ""
+
+
+def generate_source(node_type: NodeType, bindings: dict[str, _Binding]) -> str:
+    """The fragment shader that runs `node_type` once per pixel."""
+    head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"', f'#include "{node_type.shader_file}"']
+    body = []
+    for socket in node_type.inputs:
+        glsl = GLSL_TYPES[socket.format]
+        binding = bindings[socket.name]
+        if binding.kind == "texture":
+            head.append(f"uniform sampler2D tex_{socket.name};")
+            body.append(f"    {glsl} i_{socket.name} = texture(tex_{socket.name}, uv).{binding.swizzle};")
+        elif binding.kind == "derived":
+            body.append(f"    {glsl} i_{socket.name} = {DERIVED[binding.swizzle]};")
+        else:
+            body.append(f"    {glsl} i_{socket.name} = {glsl}(0.0);")
+    for param in node_type.params:
+        head.append(f"uniform {PARAM_KINDS[param.kind]} p_{param.name};")
+    for location, socket in enumerate(node_type.outputs):
+        head.append(f"layout(location = {location}) out vec4 out_{socket.name};")
+        body.append(f"    {GLSL_TYPES[socket.format]} o_{socket.name};")
+    args = [f"i_{s.name}" for s in node_type.inputs] + [f"p_{p.name}" for p in node_type.params]
+    args += [f"o_{s.name}" for s in node_type.outputs]
+    body.append(f"    {node_type.name}({', '.join(args)});")
+    for socket in node_type.outputs:
+        body.append(f"    out_{socket.name} = {_PAD[socket.format].format('o_' + socket.name)};")
+    return expand_includes("\n".join(head + ["", "void main() {"] + body + ["}"]))
+
+
+_programs: dict[tuple[int, str], tuple] = {}
+
+
+def _program(ctx, source: str):
+    """Compile a generated shader once per process; returns (program, vertex array)."""
+    key = (id(ctx), source)
+    if key not in _programs:
+        try:
+            program = ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)
+        except Exception as exc:
+            raise GLContextError(f"a node shader failed to compile: {str(exc).strip().splitlines()[-1]}") from exc
+        if "clip_depth" in program:
+            program["clip_depth"].value = 0.0
+        _programs[key] = (program, ctx.vertex_array(program, []))
+    return _programs[key]
+
+
+class Executor:
+    """Runs plans on one context; keeps its texture pool between runs."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.pool = TexturePool(ctx)
+        self._framebuffers: dict[tuple, object] = {}
+        self._checked_out: list[TextureValue] = []
+
+    def run(self, plan: Plan, gbuffer: GpuGBuffer) -> dict[str, TextureValue]:
+        """Execute every step; returns the pipeline outputs (their textures stay checked out
+        of the pool until `release_outputs`)."""
+        missing = sorted({ref.socket for step in plan.steps for ref in step.node.inputs.values()
+                          if ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED}
+                         | {ref.socket for ref in plan.outputs.values()
+                            if ref.node == SOURCE and ref.socket not in gbuffer.roles})
+        if missing:
+            raise InputError(f"the input has no {', '.join(missing)} (the pipeline needs "
+                             f"{'them' if len(missing) > 1 else 'it'})")
+        values: dict[Ref, TextureValue] = {}
+        pooled: set[int] = set()
+        for step in plan.steps:
+            self._run_node(step.node, gbuffer, values, pooled)
+            for ref in step.release:
+                value = values.pop(ref, None)
+                if value is not None and id(value.texture) in pooled:
+                    pooled.discard(id(value.texture))
+                    self.pool.release(value.texture)
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GLContextError(f"a pipeline pass failed with {error}")
+        outputs = {}
+        for name, ref in plan.outputs.items():
+            outputs[name] = values[ref] if ref.node != SOURCE else gbuffer.roles[ref.socket]
+        self._checked_out = [v for v in outputs.values() if id(v.texture) in pooled]
+        return outputs
+
+    def release_outputs(self) -> None:
+        """Return the last run's output textures to the pool."""
+        for value in self._checked_out:
+            self.pool.release(value.texture)
+        self._checked_out = []
+
+    def _run_node(self, node, gbuffer: GpuGBuffer, values: dict, pooled: set) -> None:
+        node_type: NodeType = node.type
+        bindings, textures = {}, {}
+        for socket in node_type.inputs:
+            ref = node.inputs.get(socket.name)
+            if ref is None:
+                bindings[socket.name] = _Binding("constant")
+            elif ref.node == SOURCE and ref.socket in DERIVED:
+                bindings[socket.name] = _Binding("derived", ref.socket)
+            else:
+                value = gbuffer.roles[ref.socket] if ref.node == SOURCE else values[ref]
+                bindings[socket.name] = _Binding("texture", value.swizzle)
+                textures[socket.name] = value.texture
+        program, vao = _program(self.ctx, generate_source(node_type, bindings))
+
+        outputs = []
+        for socket in node_type.outputs:
+            texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
+            pooled.add(id(texture))
+            values[Ref(node.name, socket.name)] = TextureValue(texture, _SWIZZLE[socket.format])
+            outputs.append(texture)
+        self._framebuffer(outputs).use()
+        self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.BLEND | self.ctx.CULL_FACE)
+        _set_frame_uniforms(program, gbuffer.frame)
+        for param in node_type.params:
+            name = f"p_{param.name}"
+            if name in program:
+                value = node.params[param.name]
+                program[name].value = int(value) if param.kind in ("int", "bool") else value
+        for unit, (socket, texture) in enumerate(textures.items()):
+            program[f"tex_{socket}"].value = unit
+            texture.use(location=unit)
+        vao.render(vertices=3)
+
+    def _framebuffer(self, textures: list):
+        """A framebuffer per set of pooled output textures, kept as long as they are."""
+        key = tuple(t.glo for t in textures)
+        if key not in self._framebuffers:
+            self._framebuffers[key] = self.ctx.framebuffer(color_attachments=textures)
+        return self._framebuffers[key]
+
+    def close(self) -> None:
+        """Release the pool's textures and their framebuffers."""
+        bind_idle_framebuffer(self.ctx)
+        for framebuffer in self._framebuffers.values():
+            framebuffer.release()
+        self._framebuffers.clear()
+        self.release_outputs()
+        self.pool.clear()
+
+
+def _set_frame_uniforms(program, frame: Frame) -> None:
+    for name, value in (("u_light", frame.light), ("u_ndc_to_ray", frame.ndc_to_ray),
+                        ("u_size", (float(frame.width), float(frame.height)))):
+        if name in program:
+            program[name].value = value
+
+
+def read_value(value: TextureValue, fmt: str) -> np.ndarray:
+    """Read one socket's texture back: (H, W) for float, (H, W, C) otherwise; top row first."""
+    texture = value.texture
+    width, height = texture.size
+    buffer = np.empty((height, width, texture.components), dtype=np.float32)
+    texture.read_into(buffer)
+    first = "xyzw".index(value.swizzle[0])
+    count = FORMATS[fmt]
+    return buffer[..., first] if count == 1 else buffer[..., first:first + count]
+
+

@@ -1,0 +1,81 @@
+"""Writing pipeline outputs: PNG/JPEG as 8-bit sRGB, EXR as linear float (SPEC §1, §4).
+
+Colour outputs (vec3/vec4) are linear RGB: PNG and JPEG encode them with the sRGB
+transfer function, alpha stays linear (vec4's own alpha, else coverage); EXR keeps
+them linear float R, G, B, A. Data outputs (float, vec2) are not colours: PNG
+stores them as 8-bit clamp(x, 0, 1)·255 without a transfer function, EXR as float
+channels Y (float) or R, G (vec2). Every write is atomic.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UsageError
+from .files import atomic_output
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".exr")
+
+
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1: 12.92·x below 0.0031308, else 1.055·x^(1/2.4) − 0.055; input clamped to [0, 1]."""
+    x = np.clip(np.nan_to_num(linear, nan=0.0), 0.0, 1.0).astype(np.float64)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def to_8bit(values: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(values, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def check_image_path(path: Path) -> None:
+    if path.suffix.lower() not in IMAGE_SUFFIXES:
+        raise UsageError(f"cannot tell the image format of '{path}': use {', '.join(IMAGE_SUFFIXES)}")
+
+
+def write_output(path: str | Path, array: np.ndarray, fmt: str, coverage: np.ndarray | None = None,
+                 inputs=()) -> Path:
+    """Write one pipeline output; `coverage` is the alpha of vec3 colours."""
+    path = Path(path)
+    check_image_path(path)
+    array = np.asarray(array, dtype=np.float32)
+    if fmt == "vec3":
+        alpha = coverage if coverage is not None else np.ones(array.shape[:2], dtype=np.float32)
+        array = np.concatenate([array, np.asarray(alpha, dtype=np.float32)[..., None]], axis=-1)
+        fmt = "vec4"
+    if path.suffix.lower() == ".exr":
+        _write_exr(path, array, fmt, inputs)
+    else:
+        _write_8bit(path, array, fmt, inputs)
+    return path
+
+
+def _write_8bit(path: Path, array: np.ndarray, fmt: str, inputs) -> None:
+    import cv2
+
+    jpeg = path.suffix.lower() in (".jpg", ".jpeg")
+    if fmt == "vec4":
+        rgb = to_8bit(srgb_encode(array[..., :3]))
+        pixels = rgb[..., ::-1] if jpeg else np.concatenate([rgb[..., ::-1], to_8bit(array[..., 3:4])], axis=-1)
+    elif fmt == "vec2":
+        pixels = np.concatenate([np.zeros_like(array[..., :1]), array[..., 1:2], array[..., 0:1]], axis=-1)
+        pixels = to_8bit(pixels)
+    else:
+        pixels = to_8bit(array)
+    ok, encoded = cv2.imencode(".jpg" if jpeg else ".png", np.ascontiguousarray(pixels))
+    if not ok:
+        raise UsageError(f"could not encode '{path}'")
+    with atomic_output(path, inputs) as temp:
+        temp.write_bytes(encoded.tobytes())
+
+
+def _write_exr(path: Path, array: np.ndarray, fmt: str, inputs) -> None:
+    import OpenEXR
+
+    names = {"float": ["Y"], "vec2": ["R", "G"], "vec4": ["R", "G", "B", "A"]}[fmt]
+    planes = [array] if fmt == "float" else [array[..., i] for i in range(len(names))]
+    channels = {name: np.ascontiguousarray(plane, dtype=np.float32) for name, plane in zip(names, planes)}
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_output(path, inputs) as temp:
+        OpenEXR.File(header, channels).write(str(temp))

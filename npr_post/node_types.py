@@ -1,0 +1,144 @@
+"""Node declarations: what a node is, independent of how it runs.
+
+A node type names its GLSL function, its input and output sockets and its typed
+parameters. The executor (npr_post/executor.py) binds textures and uniforms by
+these names and calls the GLSL function `void <type>(inputs…, params…, out outputs…)`
+in declaration order; `check_glsl_signature` proves the shader agrees, so no
+name is kept in sync by a comment. Each type also names its CPU twin, a numpy
+function with the same formula: `cpu(inputs, params, frame) -> outputs`.
+
+Plain Python: nothing here imports moderngl.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Callable
+
+# Socket formats → components. vec3 travels in an RGBA texture (RGB32F is not
+# guaranteed renderable in GL 4.5).
+FORMATS = {"float": 1, "vec2": 2, "vec3": 3, "vec4": 4}
+GLSL_TYPES = {"float": "float", "vec2": "vec2", "vec3": "vec3", "vec4": "vec4"}
+
+# Parameter kinds → (GLSL type, Python check).
+PARAM_KINDS = {"float": "float", "int": "int", "color": "vec3", "bool": "bool"}
+
+
+@dataclass(frozen=True)
+class Socket:
+    name: str
+    format: str
+    doc: str
+    optional: bool = False  # unconnected, it reads `default` if set, else 0 in every component
+    default: str | None = None  # a reference such as "gbuffer.coverage"
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    kind: str  # a PARAM_KINDS key
+    default: object
+    doc: str
+    low: float | None = None
+    high: float | None = None
+
+    def describe_range(self) -> str:
+        if self.kind == "color":
+            return "each component in [0, 1]"
+        if self.low is None and self.high is None:
+            return "any"
+        return f"[{'-inf' if self.low is None else f'{self.low:g}'}, {'inf' if self.high is None else f'{self.high:g}'}]"
+
+    def check(self, value) -> str | None:
+        """None if `value` is valid for this parameter, else what is wrong."""
+        if self.kind == "bool":
+            return None if isinstance(value, bool) else f"expected true or false, got {value!r}"
+        if self.kind == "color":
+            ok = (isinstance(value, (list, tuple)) and len(value) == 3
+                  and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in value))
+            if not ok:
+                return f"expected a colour [r, g, b], got {value!r}"
+            if not all(0.0 <= c <= 1.0 for c in value):
+                return f"colour {list(value)} is out of range: {self.describe_range()}"
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"expected {'a whole number' if self.kind == 'int' else 'a number'}, got {value!r}"
+        if self.kind == "int" and not (isinstance(value, int) or float(value).is_integer()):
+            return f"expected a whole number, got {value!r}"
+        if value != value or (self.low is not None and value < self.low) or (self.high is not None and value > self.high):
+            return f"{value!r} is out of range {self.describe_range()}"
+        return None
+
+    def normalise(self, value):
+        if self.kind == "int":
+            return int(value)
+        if self.kind == "float":
+            return float(value)
+        if self.kind == "color":
+            return tuple(float(c) for c in value)
+        return bool(value)
+
+
+@dataclass(frozen=True)
+class NodeType:
+    name: str
+    doc: str
+    inputs: tuple[Socket, ...]
+    outputs: tuple[Socket, ...]
+    params: tuple[Param, ...]
+    cpu: Callable = field(compare=False)
+    shader: str = ""  # GLSL file in shaders/, default "<name>.glsl"
+
+    @property
+    def shader_file(self) -> str:
+        return self.shader or f"{self.name}.glsl"
+
+    def input(self, name: str) -> Socket | None:
+        return next((s for s in self.inputs if s.name == name), None)
+
+    def output(self, name: str) -> Socket | None:
+        return next((s for s in self.outputs if s.name == name), None)
+
+    def param(self, name: str) -> Param | None:
+        return next((p for p in self.params if p.name == name), None)
+
+    def defaults(self) -> dict:
+        return {p.name: p.normalise(p.default) for p in self.params}
+
+    def describe(self) -> dict:
+        """Everything `npr-post nodes` shows, as plain data."""
+        return {
+            "type": self.name,
+            "doc": self.doc,
+            "inputs": [{"name": s.name, "format": s.format, "doc": s.doc, "optional": s.optional} for s in self.inputs],
+            "outputs": [{"name": s.name, "format": s.format, "doc": s.doc} for s in self.outputs],
+            "params": [{"name": p.name, "kind": p.kind, "default": p.default, "range": p.describe_range(),
+                        "doc": p.doc} for p in self.params],
+        }
+
+
+def glsl_signature(node: NodeType) -> list[tuple[str, str, str]]:
+    """The (qualifier, GLSL type, name) list the node's GLSL function must have."""
+    args = [("in", GLSL_TYPES[s.format], s.name) for s in node.inputs]
+    args += [("in", PARAM_KINDS[p.kind], p.name) for p in node.params]
+    args += [("out", GLSL_TYPES[s.format], s.name) for s in node.outputs]
+    return args
+
+
+def check_glsl_signature(node: NodeType, source: str) -> str | None:
+    """None if `source` defines `void <name>(…)` matching the declaration, else the difference."""
+    match = re.search(rf"\bvoid\s+{re.escape(node.name)}\s*\(([^)]*)\)", source)
+    if not match:
+        return f"{node.shader_file} defines no function 'void {node.name}(...)'"
+    found = []
+    for arg in match.group(1).split(","):
+        words = arg.split()
+        if len(words) == 2:
+            words = ["in", *words]
+        found.append(tuple(words))
+    expected = glsl_signature(node)
+    if found != expected:
+        return (f"{node.shader_file}: {node.name}({', '.join(' '.join(a) for a in found)}) does not match the "
+                f"declaration ({', '.join(' '.join(a) for a in expected)})")
+    return None

@@ -1,0 +1,59 @@
+"""gooch: warm-to-cool technical-illustration shading (Gooch et al. 1998) with Phong highlights.
+
+    k_cool = (0, 0, b) + alpha · k_d,   k_warm = (y, y, 0) + beta · k_d
+    t      = (1 + N·L) / 2
+    color  = t · k_warm + (1 − t) · k_cool                  the lit side is warm
+           + specular · max(R·V, 0)^shininess   where N·L > 0,  R = 2 (N·L) N − L
+
+V is the per-pixel unit vector toward the camera (`gbuffer.view`). The slides
+print the blend with k_cool weighted by t; their text, Gooch et al. and
+Real-Time Rendering all put warm on the lit side, as here. GPU: shaders/gooch.glsl.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..node_types import NodeType, Param, Socket
+from ._math import F32, clamp, finite
+
+
+def gooch_cpu(inputs, params, frame):
+    x = clamp(finite(inputs["ndotl"]), -1.0, 1.0)[..., None]
+    kd = np.asarray(params["diffuse_color"], dtype=F32)
+    k_cool = np.array([0, 0, params["b"]], dtype=F32) + F32(params["alpha"]) * kd
+    k_warm = np.array([params["y"], params["y"], 0], dtype=F32) + F32(params["beta"]) * kd
+    t = (F32(1) + x) * F32(0.5)
+    color = (t * k_warm + (F32(1) - t) * k_cool).astype(F32)
+    if params["specular"] > 0:
+        n = clamp(finite(inputs["normal"]), -1.0, 1.0)  # unit normals lie in [-1, 1]; tames Inf
+        length = np.linalg.norm(n, axis=-1, keepdims=True)
+        n = n / np.where(length > 0, length, F32(1))
+        light = np.asarray(frame.light, dtype=F32)
+        r = F32(2) * x * n - light
+        rv = np.maximum(np.sum(r * clamp(finite(inputs["view"]), -1.0, 1.0), axis=-1, keepdims=True), F32(0))
+        highlight = F32(params["specular"]) * np.power(rv, F32(params["shininess"]))
+        color = color + np.where((x > 0) & (length > 0), highlight, F32(0))
+    return {"color": color.astype(F32)}
+
+
+GOOCH = NodeType(
+    name="gooch",
+    doc="Gooch warm/cool shading: lit side warm, dark side cool, with an optional Phong highlight.",
+    inputs=(
+        Socket("normal", "vec3", "unit camera-space normal"),
+        Socket("ndotl", "float", "signed N·L"),
+        Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)"),
+    ),
+    outputs=(Socket("color", "vec3", "linear RGB (a highlight may exceed 1)"),),
+    params=(
+        Param("b", "float", 0.55, "blue of the cool colour", 0.0, 1.0),
+        Param("y", "float", 0.3, "yellow of the warm colour", 0.0, 1.0),
+        Param("alpha", "float", 0.25, "share of the diffuse colour in the cool colour", 0.0, 1.0),
+        Param("beta", "float", 0.5, "share of the diffuse colour in the warm colour", 0.0, 1.0),
+        Param("diffuse_color", "color", [0.55, 0.55, 0.55], "the surface's own colour, k_d"),
+        Param("specular", "float", 0.5, "highlight strength; 0 turns it off", 0.0, 10.0),
+        Param("shininess", "float", 32.0, "Phong exponent: higher is a smaller highlight", 1.0, 1024.0),
+    ),
+    cpu=gooch_cpu,
+)

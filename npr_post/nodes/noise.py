@@ -1,0 +1,49 @@
+"""Seeded 3D gradient noise, the CPU twin of shaders/noise.glsl (same hash, same gradients)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._math import F32
+
+GRADIENTS = np.array([
+    [1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0],
+    [1, 0, 1], [-1, 0, 1], [1, 0, -1], [-1, 0, -1],
+    [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1]], dtype=F32)
+
+
+def hash3(cell: np.ndarray, seed: int) -> np.ndarray:
+    """uint32 hash of integer lattice points (..., 3): wrapping multiplies, as in GLSL."""
+    u = cell.astype(np.int32).view(np.uint32)
+    h = (np.uint32(seed) * np.uint32(0x9E3779B9)) ^ (u[..., 0] * np.uint32(0x85EBCA6B)) \
+        ^ (u[..., 1] * np.uint32(0xC2B2AE35)) ^ (u[..., 2] * np.uint32(0x27D4EB2F))
+    h ^= h >> np.uint32(16)
+    h *= np.uint32(0x7FEB352D)
+    h ^= h >> np.uint32(15)
+    h *= np.uint32(0x846CA68B)
+    h ^= h >> np.uint32(16)
+    return h
+
+
+def gradient_noise(p: np.ndarray, seed: int) -> np.ndarray:
+    """Noise at points p (..., 3), about [−1, 1]."""
+    with np.errstate(over="ignore"):
+        p = np.clip(np.asarray(p, dtype=F32), F32(-1e6), F32(1e6))
+        i = np.floor(p)
+        f = (p - i).astype(F32)
+        cell = i.astype(np.int32)
+        u = f * f * f * (f * (f * F32(6) - F32(15)) + F32(10))
+
+        def corner(dx, dy, dz):
+            offset = np.array([dx, dy, dz], dtype=np.int32)
+            g = GRADIENTS[hash3(cell + offset, seed) % np.uint32(12)]
+            return np.sum(g * (f - offset.astype(F32)), axis=-1)
+
+        def lerp(a, b, t):
+            return a * (F32(1) - t) + b * t
+
+        x00 = lerp(corner(0, 0, 0), corner(1, 0, 0), u[..., 0])
+        x10 = lerp(corner(0, 1, 0), corner(1, 1, 0), u[..., 0])
+        x01 = lerp(corner(0, 0, 1), corner(1, 0, 1), u[..., 0])
+        x11 = lerp(corner(0, 1, 1), corner(1, 1, 1), u[..., 0])
+        return lerp(lerp(x00, x10, u[..., 1]), lerp(x01, x11, u[..., 1]), u[..., 2]).astype(F32)

@@ -1,0 +1,19 @@
+// Helpers every generated node shader includes. Frame uniforms (npr_post/gbuffer.py Frame):
+//   u_light      camera-space unit vector toward the light
+//   u_ndc_to_ray (1/P00, 1/P11, P02, P12): camera ray through NDC (x, y) = ((x+P02)/P00, (y+P12)/P11, −1)
+//   u_size       image size in pixels
+uniform vec3 u_light;
+uniform vec4 u_ndc_to_ray;
+uniform vec2 u_size;
+
+// Texture uv (row 0 = top) → unit vector toward the camera. CPU twin: gbuffer.view_vectors.
+vec3 npr_view_vector(vec2 uv) {
+    vec2 ndc = vec2(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0);
+    vec3 ray = vec3((ndc + u_ndc_to_ray.zw) * u_ndc_to_ray.xy, -1.0);
+    return -normalize(ray);
+}
+
+// NaN → 0 (Inf is left for clamp to settle). CPU twin: nodes/_math.py finite().
+float npr_finite(float x) { return isnan(x) ? 0.0 : x; }
+vec2 npr_finite(vec2 v) { return vec2(npr_finite(v.x), npr_finite(v.y)); }
+vec3 npr_finite(vec3 v) { return vec3(npr_finite(v.x), npr_finite(v.y), npr_finite(v.z)); }

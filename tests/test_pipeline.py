@@ -1,0 +1,183 @@
+"""Pipeline files: parsing, every error kind at once, ordering, culling, lifetimes. No GPU."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from npr_post.pipeline import PipelineError, bundled_pipelines, load_pipeline, parse_pipeline
+
+CHAIN = """
+[pipeline]
+name = "chain"
+outputs = { color = "c.color" }
+
+[nodes.c]
+type = "composite"
+inputs = { base = "b.color", lines = "gbuffer.ndotl" }
+
+[nodes.b]
+type = "toon"
+inputs = { ndotl = "gbuffer.ndotl" }
+
+[nodes.unused]
+type = "gooch"
+inputs = { normal = "gbuffer.normal", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }
+"""
+
+
+def issues_of(text, overrides=()):
+    with pytest.raises(PipelineError) as caught:
+        parse_pipeline(text, "test.toml", overrides)
+    return caught.value.issues
+
+
+def test_order_is_computed_and_unreached_nodes_are_culled():
+    pipeline = parse_pipeline(CHAIN)
+    assert pipeline.order == ["b", "c"]  # file order is c, b
+    assert pipeline.culled == ["unused"]
+    assert "unused" not in pipeline.nodes
+    assert pipeline.nodes["c"].inputs["coverage"].socket == "coverage"  # the optional input's default
+    assert pipeline.sources() == {"ndotl", "coverage"}
+
+
+def test_every_problem_is_reported_at_once_with_suggestions():
+    text = """
+[pipeline]
+name = "broken"
+outputs = { color = "comp.colour" }
+extra = 1
+
+[nodes.comp]
+type = "composite"
+inputs = { base = "ton.color", lines = "gbuffer.normal", linez = "gbuffer.ndotl" }
+params = { line_colour = [0, 0, 0] }
+
+[nodes.ton]
+type = "tooon"
+
+[nodes.t2]
+type = "toon"
+params = { levels = 0, base_color = [2, 0, 0], ambient = "lots" }
+
+[nodes.g]
+type = "gooch"
+inputs = { normal = "gbuffer.normals", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }
+"""
+    issues = issues_of(text)
+    kinds = [issue.kind for issue in issues]
+    text_of = "\n".join(str(i) for i in issues)
+    assert kinds.count("unknown-key") == 1 and "extra" in text_of
+    assert "unknown-type" in kinds and "did you mean 'toon'" in text_of
+    assert "unknown-socket" in kinds and "did you mean 'lines'" in text_of  # linez
+    assert "did you mean 'color'" in text_of  # comp.colour
+    assert "did you mean 'normal'" in text_of  # gbuffer.normals
+    assert "unknown-param" in kinds and "did you mean 'line_color'" in text_of
+    assert "format-mismatch" in kinds and "takes float, but 'gbuffer.normal' is vec3" in text_of
+    assert kinds.count("out-of-range") == 2  # levels 0, base_color [2, 0, 0]
+    assert "bad-value" in kinds and "lots" in text_of
+    assert "missing-input" in kinds and "ndotl" in text_of  # t2 has no inputs
+    assert [i.node for i in issues if i.kind == "format-mismatch"] == ["comp"]
+
+
+def test_cycles_print_their_path():
+    # gooch takes a vec3 normal and gives a vec3 colour, so two can feed each other.
+    text = """
+[pipeline]
+outputs = { color = "a.color" }
+[nodes.a]
+type = "gooch"
+inputs = { normal = "b.color", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }
+[nodes.b]
+type = "gooch"
+inputs = { normal = "a.color", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }
+"""
+    issues = issues_of(text)
+    cycles = [i for i in issues if i.kind == "cycle"]
+    assert len(issues) == len(cycles) == 1
+    assert "a -> b -> a" in cycles[0].message
+
+
+def test_duplicate_outputs_and_keys():
+    text = CHAIN.replace('outputs = { color = "c.color" }', 'outputs = { color = "c.color", again = "c.color" }')
+    assert [i.kind for i in issues_of(text)] == ["duplicate-output"]
+    duplicated_key = CHAIN.replace('type = "toon"', 'type = "toon"\ntype = "gooch"')
+    assert [i.kind for i in issues_of(duplicated_key)] == ["duplicate"]
+
+
+def test_unknown_tables_node_references_and_reserved_names():
+    text = CHAIN + '\n[nodez]\n[nodes.gbuffer]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n'
+    text = text.replace('base = "b.color"', 'base = "bb.color"')
+    issues = issues_of(text)
+    kinds = {i.kind for i in issues}
+    assert {"unknown-table", "reserved-name", "unknown-node"} <= kinds
+    assert any("did you mean 'nodes'" in str(i) for i in issues)
+    assert any("did you mean 'b'" in str(i) for i in issues)
+
+
+def test_set_overrides_take_toml_values_and_are_validated():
+    pipeline = parse_pipeline(CHAIN, overrides=["b.levels=3", "b.base_color=[0.8,0.5,0.3]", "c.background_alpha=1"])
+    assert pipeline.nodes["b"].params["levels"] == 3
+    assert pipeline.nodes["b"].params["base_color"] == (0.8, 0.5, 0.3)
+    issues = issues_of(CHAIN, overrides=["b.levls=3", "bb.levels=3", "b.levels=99", "b.levels=many", "nonsense"])
+    assert [i.kind for i in issues] == ["unknown-param", "unknown-node", "out-of-range", "bad-value",
+                                        "bad-override"]
+
+
+def test_syntax_errors_are_one_issue():
+    assert [i.kind for i in issues_of("[pipeline\nname=")] == ["syntax"]
+
+
+def gooch_chain(length: int) -> str:
+    """gooch → gooch → … → composite: each gooch reads the previous one's colour as its normal."""
+    lines = ['[pipeline]', 'outputs = { color = "out.color" }']
+    previous = "gbuffer.normal"
+    for index in range(length):
+        lines += [f"[nodes.g{index}]", 'type = "gooch"',
+                  f'inputs = {{ normal = "{previous}", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }}']
+        previous = f"g{index}.color"
+    lines += ["[nodes.out]", 'type = "composite"', f'inputs = {{ base = "{previous}" }}']
+    return "\n".join(lines)
+
+
+def test_pool_reuse_keeps_a_chain_at_two_live_textures():
+    plan = parse_pipeline(gooch_chain(5)).plan()
+    assert [s.node.name for s in plan.steps] == ["g0", "g1", "g2", "g3", "g4", "out"]
+    # Each step writes its output while its input is still live, then frees the input.
+    assert plan.peak_live_textures() == 2
+    assert [str(r) for r in plan.steps[2].release] == ["g1.color"]
+
+
+def test_lifetimes_release_each_texture_after_its_last_reader():
+    plan = parse_pipeline(CHAIN).plan()
+    released = {step.node.name: [str(r) for r in step.release] for step in plan.steps}
+    assert released["c"] == ["b.color", "gbuffer.coverage", "gbuffer.ndotl"]
+    assert released["b"] == []
+
+
+def test_bundled_pipelines_are_valid_and_named_after_their_shading_node():
+    bundled = bundled_pipelines()
+    assert {"toon", "gooch", "hatching"} <= set(bundled)
+    for name in ("toon", "gooch", "hatching"):
+        pipeline = load_pipeline(name)
+        assert name in pipeline.nodes and pipeline.nodes[name].type.name == name
+        assert list(pipeline.outputs) == ["color"]
+        assert pipeline.doc
+
+
+def test_every_node_shader_matches_its_declaration():
+    from npr_post.node_types import check_glsl_signature
+    from npr_post.nodes import REGISTRY
+    from npr_post.resources import shader_source
+
+    for node in REGISTRY.values():
+        assert check_glsl_signature(node, shader_source(node.shader_file)) is None
+
+
+def test_graph_code_never_imports_moderngl():
+    code = ("import sys, npr_post.pipeline, npr_post.nodes, npr_post.node_types; "
+            "npr_post.pipeline.load_pipeline('toon'); print('moderngl' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "False"

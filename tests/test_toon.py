@@ -1,0 +1,48 @@
+"""toon: GPU against its CPU twin, band boundaries, NaN and Inf."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
+
+from npr_post.nodes.toon import TOON
+
+
+@pytest.mark.parametrize("seed,size", [(0, (67, 43)), (1, (31, 90))])
+@pytest.mark.parametrize("params", [{}, {"levels": 3, "feather": 0.3, "shadow_color": (0.1, 0.1, 0.4)}])
+def test_gpu_matches_cpu_twin(ctx, seed, size, params):
+    g = random_gbuffer(*size, seed=seed)
+    assert_twins_agree(run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"], "toon")
+
+
+def _single_row(values):
+    g = random_gbuffer(len(values), 1, seed=3, background_share=0.0)
+    g.ndotl[0, :] = np.asarray(values, dtype=np.float32)
+    return g
+
+
+def test_band_boundaries_are_exact(ctx):
+    values = [0.0, 0.25, 0.5, 0.75, 1.0, -0.5, 0.2499, 0.7501]
+    g = _single_row(values)
+    params = {"levels": 4, "ambient": 0.0, "base_color": (1.0, 1.0, 1.0)}
+    expected = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 0.0, 0.0, 0.75], dtype=np.float32)
+    for color in (run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
+        np.testing.assert_array_equal(color[0, :, 0], expected)
+
+
+def test_slides_formula_with_defaults(ctx):
+    g = random_gbuffer(40, 30, seed=5)
+    params = TOON.defaults()
+    x = np.maximum(g.ndotl, 0)
+    expected = np.asarray(params["base_color"]) * (params["ambient"] + (1 - params["ambient"])
+                                                   * (np.floor(x * params["levels"]) / params["levels"]))[..., None]
+    assert_twins_agree(run_gpu(ctx, g, "toon")["color"], expected.astype(np.float32), "toon")
+
+
+def test_nan_and_inf_never_produce_nan(ctx):
+    g = _single_row([np.nan, np.inf, -np.inf, 0.5])
+    params = {"ambient": 0.2, "base_color": (1.0, 1.0, 1.0), "levels": 5}
+    for color in (run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
+        assert np.isfinite(color).all()
+        np.testing.assert_allclose(color[0, :, 0], [0.2, 1.0, 0.2, 0.2 + 0.8 * 0.4], atol=1e-6)
