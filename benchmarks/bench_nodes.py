@@ -1,0 +1,137 @@
+"""Node and pipeline timings at 1080p, from a G-buffer already on the GPU, and end to end.
+
+    python benchmarks/bench_nodes.py [--size 1920x1080] [--runs 15]
+
+Reported as medians with the interquartile range, after warm-up (so program
+compilation is excluded and reported apart):
+  - each node type alone (a one-node pipeline fed from the G-buffer),
+  - each bundled pipeline (G-buffer on the GPU → colour output on the GPU),
+  - the same plus the read-back of the colour output,
+  - end to end: read a G-buffer EXR, upload, run, read back, write the PNG.
+The baseline in the same process is a trivial full-screen pass that fetches one
+RGBA32F texture and writes one (the floor any node pays on this machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_gbuffer import summary, timed  # noqa: E402
+
+import npr_post  # noqa: E402
+from npr_post.gbuffer_file import read_gbuffer, write_gbuffer  # noqa: E402
+from npr_post.gbuffer_pass import render_gbuffer  # noqa: E402
+from npr_post.gl_context import describe, get_context  # noqa: E402
+from npr_post.images import write_output  # noqa: E402
+from npr_post.nodes import REGISTRY  # noqa: E402
+from npr_post.pipeline import bundled_pipelines, load_pipeline, parse_pipeline  # noqa: E402
+from npr_post.stylize import Stylizer  # noqa: E402
+
+WIRING = {
+    "toon": 'ndotl = "gbuffer.ndotl"',
+    "gooch": 'normal = "gbuffer.normal", ndotl = "gbuffer.ndotl", view = "gbuffer.view"',
+    "hatching": 'uv = "gbuffer.uv", ndotl = "gbuffer.ndotl", pref = "gbuffer.pref"',
+    "composite": 'base = "gbuffer.normal", lines = "gbuffer.ndotl"',
+}
+
+TRIVIAL = """
+#version 450 core
+in vec2 uv;
+uniform sampler2D source;
+out vec4 color;
+void main() { color = texture(source, uv) * 0.5; }
+"""
+
+
+def single_node(type_name: str):
+    output = REGISTRY[type_name].outputs[0].name
+    return parse_pipeline(f'[pipeline]\noutputs = {{ {output} = "n.{output}" }}\n[nodes.n]\ntype = "{type_name}"\n'
+                          f"inputs = {{ {WIRING[type_name]} }}\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="1920x1080")
+    parser.add_argument("--runs", type=int, default=15)
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.size.split("x"))
+
+    ctx = get_context()
+    print(describe(ctx))
+    mesh = npr_post.load_mesh("spot")
+    camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(width, height), azimuth=215)
+    stylizer = Stylizer(ctx)
+    gpu = stylizer.render(mesh, camera)
+    ctx.finish()
+
+    from npr_post.resources import shader_source
+
+    trivial = ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=TRIVIAL)
+    trivial["clip_depth"].value = 0.0
+    trivial_vao = ctx.vertex_array(trivial, [])
+    target = ctx.texture((width, height), 4, dtype="f4")
+    target_fbo = ctx.framebuffer([target])
+    source = gpu.roles["normal"].texture
+
+    def trivial_pass():
+        target_fbo.use()
+        source.use(0)
+        trivial_vao.render(vertices=3)
+        ctx.finish()
+
+    base = timed(trivial_pass, args.runs)
+    floor = statistics.median(base)
+    print(f"\nat {width}x{height}, {args.runs} runs (median, IQR); ratio = time / trivial pass")
+    print(f"{'trivial pass (1 RGBA32F in, 1 out)':<44}{summary(base)}")
+
+    def gpu_only(pipeline):
+        def run():
+            stylizer.executor.run(pipeline.plan(), gpu)
+            ctx.finish()
+            stylizer.executor.release_outputs()
+        return run
+
+    for type_name in REGISTRY:
+        pipeline = single_node(type_name)
+        start = time.perf_counter()
+        gpu_only(pipeline)()
+        first = (time.perf_counter() - start) * 1e3
+        samples = timed(gpu_only(pipeline), args.runs)
+        print(f"{'node ' + type_name:<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}"
+              f"  (first run with compilation {first:.0f} ms)")
+
+    for name in bundled_pipelines():
+        pipeline = load_pipeline(name)
+        samples = timed(gpu_only(pipeline), args.runs)
+        readback = timed(lambda: stylizer.run(pipeline, gpu, names={"color"}), args.runs)
+        print(f"{'pipeline ' + name + ' (GPU only)':<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}")
+        print(f"{'pipeline ' + name + ' + read-back':<44}{summary(readback)}")
+
+    with tempfile.TemporaryDirectory() as folder:
+        exr = Path(folder) / "spot.exr"
+        write_gbuffer(render_gbuffer(mesh, camera, ctx=ctx), exr)
+        for name in bundled_pipelines():
+            pipeline = load_pipeline(name)
+
+            def end_to_end():
+                gbuffer = read_gbuffer(exr)
+                uploaded = stylizer.upload(gbuffer)
+                images = stylizer.run(pipeline, uploaded, names={"color"})
+                write_output(Path(folder) / "out.png", images["color"], pipeline.output_format("color"))
+                uploaded.release()
+
+            samples = timed(end_to_end, max(3, args.runs // 3), warmup=1)
+            print(f"{'end to end EXR -> ' + name + ' -> PNG':<44}{summary(samples)}")
+    stylizer.close()
+    assert ctx.error == "GL_NO_ERROR", ctx.error
+
+
+if __name__ == "__main__":
+    main()
