@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import __version__
 from .camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE, orbit_camera
+from .silhouette_pass import DEFAULT_WIDTH
 from .errors import GLContextError, NprError, UsageError, first_line
 from .pipeline import PipelineError
 
@@ -78,6 +79,9 @@ def _camera_flags() -> argparse.ArgumentParser:
                        help="camera distance in bounding-sphere radii (default: frame the whole mesh)")
     group.add_argument("--fov", type=_fov, default=DEFAULT_FOV, metavar="DEG",
                        help=f"vertical field of view (default {DEFAULT_FOV:g})")
+    group.add_argument("--silhouette-width", default=DEFAULT_WIDTH, metavar="W",
+                       help=f"silhouette line width: W x height / 480 pixels (Freestyle's convention), or Npx "
+                            f"(default {DEFAULT_WIDTH})")
     group.add_argument("--light", type=_vector3, default=None, metavar="X,Y,Z",
                        help="camera-space direction toward the light (default 1,1,1: up, right, front); "
                             "on an EXR input it re-lights: N·L is recomputed from the normals")
@@ -149,7 +153,7 @@ def _render(args) -> int:
     mesh = load_mesh(mesh_path)
     ctx = _context(args)
     camera = _camera(args, mesh)
-    gbuffer = render_gbuffer(mesh, camera, args.light or DEFAULT_LIGHT, ctx)
+    gbuffer = render_gbuffer(mesh, camera, args.light or DEFAULT_LIGHT, ctx, args.silhouette_width)
     write_gbuffer(gbuffer, output, args.compression, inputs=[mesh_path])
     coverage = float(gbuffer.coverage.mean())
     print(f"wrote {output} ({camera.width}x{camera.height}, {mesh.triangle_count} triangles, "
@@ -185,7 +189,9 @@ def _stylize(args) -> int:
     else:
         mesh = load_mesh(source)
         stylizer = Stylizer(_context(args))
-        gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT)
+        needs_silhouette = "silhouette" in pipeline.sources()
+        gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT,
+                              args.silhouette_width if needs_silhouette else None)
     images = stylizer.run(pipeline, gpu, names=set(targets))
     coverage = stylizer.coverage(gpu)
     for name, path in targets.items():

@@ -20,7 +20,7 @@ from .errors import GLContextError, InputError
 from .gbuffer import Frame, GBuffer
 from .gbuffer_pass import LAYOUT, GBufferTargets, pack_targets
 from .gl_context import bind_idle_framebuffer
-from .node_types import FORMATS, GLSL_TYPES, PARAM_KINDS, NodeType
+from .node_types import FORMATS, GLSL_TYPES, PARAM_KINDS, NodeType, Stage
 from .pipeline import SOURCE, Plan, Ref
 from .resources import expand_includes, shader_source
 
@@ -61,6 +61,8 @@ class GpuGBuffer:
 def from_targets(targets: GBufferTargets, frame: Frame) -> GpuGBuffer:
     """Wrap the G-buffer pass's render targets (no copy, no read-back)."""
     roles = {role: TextureValue(targets.textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+    if targets.has_silhouette:
+        roles["silhouette"] = TextureValue(targets.silhouette, "x")
     return GpuGBuffer(frame, roles)
 
 
@@ -132,29 +134,36 @@ class _Binding:
     swizzle: str = ""
 
 
-def generate_source(node_type: NodeType, bindings: dict[str, _Binding]) -> str:
-    """The fragment shader that runs `node_type` once per pixel."""
-    head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"', f'#include "{node_type.shader_file}"']
+def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Binding]) -> str:
+    """The fragment shader that runs one pass of `node_type` once per pixel."""
+    head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
     body = []
-    for socket in node_type.inputs:
+    for name in stage.reads:
+        socket = node_type.socket(name)
         glsl = GLSL_TYPES[socket.format]
-        binding = bindings[socket.name]
+        binding = bindings[name]
         if binding.kind == "texture":
-            head.append(f"uniform sampler2D tex_{socket.name};")
-            body.append(f"    {glsl} i_{socket.name} = texture(tex_{socket.name}, uv).{binding.swizzle};")
+            head.append(f"uniform sampler2D tex_{name};")
+            fetch = f"texture(tex_{name}, uv).{binding.swizzle}"
+            sampled = f"texture(tex_{name}, uv + vec2(offset) / u_size).{binding.swizzle}"
         elif binding.kind == "derived":
-            body.append(f"    {glsl} i_{socket.name} = {DERIVED[binding.swizzle]};")
+            fetch = sampled = DERIVED[binding.swizzle]
         else:
-            body.append(f"    {glsl} i_{socket.name} = {glsl}(0.0);")
+            fetch = sampled = f"{glsl}(0.0)"
+        if socket.sampled:
+            head.append(f"{glsl} {name}_at(ivec2 offset) {{ return {sampled}; }}")
+        else:
+            body.append(f"    {glsl} i_{name} = {fetch};")
     for param in node_type.params:
         head.append(f"uniform {PARAM_KINDS[param.kind]} p_{param.name};")
-    for location, socket in enumerate(node_type.outputs):
+    head.append(f'#include "{node_type.shader_file}"')
+    for location, socket in enumerate(stage.outputs):
         head.append(f"layout(location = {location}) out vec4 out_{socket.name};")
         body.append(f"    {GLSL_TYPES[socket.format]} o_{socket.name};")
-    args = [f"i_{s.name}" for s in node_type.inputs] + [f"p_{p.name}" for p in node_type.params]
-    args += [f"o_{s.name}" for s in node_type.outputs]
-    body.append(f"    {node_type.name}({', '.join(args)});")
-    for socket in node_type.outputs:
+    args = [f"i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
+    args += [f"p_{p.name}" for p in node_type.params] + [f"o_{s.name}" for s in stage.outputs]
+    body.append(f"    {stage.function}({', '.join(args)});")
+    for socket in stage.outputs:
         body.append(f"    out_{socket.name} = {_PAD[socket.format].format('o_' + socket.name)};")
     return expand_includes("\n".join(head + ["", "void main() {"] + body + ["}"]))
 
@@ -221,36 +230,51 @@ class Executor:
 
     def _run_node(self, node, gbuffer: GpuGBuffer, values: dict, pooled: set) -> None:
         node_type: NodeType = node.type
-        bindings, textures = {}, {}
+        inputs: dict[str, TextureValue | _Binding] = {}
         for socket in node_type.inputs:
             ref = node.inputs.get(socket.name)
             if ref is None:
-                bindings[socket.name] = _Binding("constant")
+                inputs[socket.name] = _Binding("constant")
             elif ref.node == SOURCE and ref.socket in DERIVED:
-                bindings[socket.name] = _Binding("derived", ref.socket)
+                inputs[socket.name] = _Binding("derived", ref.socket)
             else:
-                value = gbuffer.roles[ref.socket] if ref.node == SOURCE else values[ref]
-                bindings[socket.name] = _Binding("texture", value.swizzle)
-                textures[socket.name] = value.texture
-        program, vao = _program(self.ctx, generate_source(node_type, bindings))
+                inputs[socket.name] = gbuffer.roles[ref.socket] if ref.node == SOURCE else values[ref]
+        passes = node_type.passes()
+        internal = []
+        for index, stage in enumerate(passes):
+            outputs = []
+            for socket in stage.outputs:
+                texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
+                value = TextureValue(texture, _SWIZZLE[socket.format])
+                if index == len(passes) - 1:
+                    pooled.add(id(texture))
+                    values[Ref(node.name, socket.name)] = value
+                else:
+                    internal.append(texture)
+                    inputs[socket.name] = value
+                outputs.append(texture)
+            self._draw(node, stage, {name: inputs[name] for name in stage.reads}, outputs, gbuffer.frame)
+        for texture in internal:
+            self.pool.release(texture)
 
-        outputs = []
-        for socket in node_type.outputs:
-            texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
-            pooled.add(id(texture))
-            values[Ref(node.name, socket.name)] = TextureValue(texture, _SWIZZLE[socket.format])
-            outputs.append(texture)
+    def _draw(self, node, stage: Stage, inputs: dict, outputs: list, frame: Frame) -> None:
+        node_type = node.type
+        bindings = {name: value if isinstance(value, _Binding) else _Binding("texture", value.swizzle)
+                    for name, value in inputs.items()}
+        program, vao = _program(self.ctx, generate_source(node_type, stage, bindings))
         self._framebuffer(outputs).use()
         self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.BLEND | self.ctx.CULL_FACE)
-        _set_frame_uniforms(program, gbuffer.frame)
+        _set_frame_uniforms(program, frame)
         for param in node_type.params:
             name = f"p_{param.name}"
             if name in program:
                 value = node.params[param.name]
                 program[name].value = int(value) if param.kind in ("int", "bool") else value
-        for unit, (socket, texture) in enumerate(textures.items()):
-            program[f"tex_{socket}"].value = unit
-            texture.use(location=unit)
+        textures = [(name, value.texture) for name, value in inputs.items() if isinstance(value, TextureValue)]
+        for unit, (name, texture) in enumerate(textures):
+            if f"tex_{name}" in program:
+                program[f"tex_{name}"].value = unit
+                texture.use(location=unit)
         vao.render(vertices=3)
 
     def _framebuffer(self, textures: list):

@@ -1,7 +1,7 @@
 """The G-buffer geometry pass: one draw of the mesh into three RGBA32F targets.
 
 Targets (see shaders/gbuffer.frag): normal_depth, pref_coverage, uv_ndotl_id,
-plus a depth renderbuffer for visibility. Only the depth buffer is cleared; the
+plus a depth renderbuffer for visibility and the silhouette pass's R32F target. Only the depth buffer is cleared; the
 background texels are filled afterwards by one full-screen triangle that passes
 the depth test only where no surface was drawn (shaders/gbuffer_background.frag).
 """
@@ -19,6 +19,7 @@ from .gbuffer import BACKGROUND_DEPTH, GBuffer
 from .gl_context import bind_idle_framebuffer, get_context, max_framebuffer_size
 from .mesh import Mesh
 from .resources import shader_source
+from .silhouette_pass import DEFAULT_WIDTH, SilhouettePass, line_width_pixels
 
 TARGETS = ("normal_depth", "pref_coverage", "uv_ndotl_id")
 # Where each role lives on the GPU: target and components. The one table of the
@@ -48,9 +49,12 @@ class GpuMesh:
     buffers: tuple
     triangle_count: int
     uv_source: str
+    silhouette_vao: object = None  # made by the silhouette pass on first use
 
     def release(self) -> None:
         self.vao.release()
+        if self.silhouette_vao is not None:
+            self.silhouette_vao.release()
         for buffer in self.buffers:
             buffer.release()
 
@@ -64,9 +68,13 @@ class GBufferTargets:
     depth: object
     framebuffer: object
     depth_only: object  # framebuffer with just the depth buffer, for a depth-only clear
+    silhouette: object  # R32F line coverage of the silhouette pass
+    silhouette_framebuffer: object  # silhouette + the shared depth buffer
+    has_silhouette: bool = False  # whether the last draw ran the silhouette pass
 
     def release(self) -> None:
-        for obj in (self.framebuffer, self.depth_only, self.depth, *self.textures.values()):
+        for obj in (self.framebuffer, self.depth_only, self.silhouette_framebuffer, self.depth, self.silhouette,
+                    *self.textures.values()):
             obj.release()
 
 
@@ -101,6 +109,7 @@ class GBufferPass:
         self.background["background_depth"].value = BACKGROUND_DEPTH
         self.fullscreen = ctx.vertex_array(self.background, [])
         self._targets: GBufferTargets | None = None
+        self._silhouette: SilhouettePass | None = None  # compiled on first use
 
     def upload(self, mesh: Mesh) -> GpuMesh:
         """Copy a mesh to the GPU once; draw it from any camera afterwards."""
@@ -120,21 +129,29 @@ class GBufferPass:
         if self._targets is not None:
             bind_idle_framebuffer(self.ctx)
             self._targets.release()
-        textures = {}
-        for name in TARGETS:
-            texture = self.ctx.texture(size, 4, dtype="f4")
-            texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)  # float textures default to LINEAR
-            texture.repeat_x = texture.repeat_y = False  # clamp to edge, as the CPU twins' borders
-            textures[name] = texture
+        textures = {name: self._texture(size, 4) for name in TARGETS}
+        silhouette = self._texture(size, 1)
         depth = self.ctx.depth_renderbuffer(size)
         framebuffer = self.ctx.framebuffer(color_attachments=[textures[n] for n in TARGETS],
                                            depth_attachment=depth)
         depth_only = self.ctx.framebuffer(depth_attachment=depth)
-        self._targets = GBufferTargets(size, textures, depth, framebuffer, depth_only)
+        silhouette_framebuffer = self.ctx.framebuffer(color_attachments=[silhouette], depth_attachment=depth)
+        self._targets = GBufferTargets(size, textures, depth, framebuffer, depth_only, silhouette,
+                                       silhouette_framebuffer)
         return self._targets
 
-    def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT) -> GBufferTargets:
-        """Render the G-buffer into GPU textures (nothing is read back)."""
+    def _texture(self, size, components):
+        texture = self.ctx.texture(size, components, dtype="f4")
+        texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)  # float textures default to LINEAR
+        texture.repeat_x = texture.repeat_y = False  # clamp to edge, as the CPU twins' borders
+        return texture
+
+    def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
+             silhouette_width: float | None = None) -> GBufferTargets:
+        """Render the G-buffer into GPU textures (nothing is read back).
+
+        silhouette_width: line width in pixels for the silhouette pass; None skips it.
+        """
         ctx = self.ctx
         targets = self.targets((camera.width, camera.height))
         light = unit_light(light)
@@ -158,6 +175,11 @@ class GBufferPass:
         error = ctx.error
         if error != "GL_NO_ERROR":
             raise GLContextError(f"the G-buffer pass failed with {error}")
+        targets.has_silhouette = silhouette_width is not None
+        if targets.has_silhouette:
+            if self._silhouette is None:
+                self._silhouette = SilhouettePass(ctx)
+            self._silhouette.draw(gpu_mesh, camera, targets, silhouette_width)
         return targets
 
     def read(self, targets: GBufferTargets, camera: Camera, light=DEFAULT_LIGHT,
@@ -172,6 +194,9 @@ class GBufferPass:
             planes[name] = np.empty((height, width, 4), dtype=np.float32)
             texture.read_into(planes[name])
         roles = {role: _select(planes[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+        if targets.has_silhouette:
+            roles["silhouette"] = np.empty((height, width), dtype=np.float32)
+            targets.silhouette.read_into(roles["silhouette"])
         return GBuffer(
             **roles,
             world_to_camera=camera.world_to_camera.copy(),
@@ -221,12 +246,17 @@ def gbuffer_pass(ctx=None) -> GBufferPass:
     return _passes[id(ctx)]
 
 
-def render_gbuffer(mesh: Mesh, camera: Camera, light=DEFAULT_LIGHT, ctx=None) -> GBuffer:
-    """Render `mesh` seen by `camera` and return the G-buffer on the CPU."""
+def render_gbuffer(mesh: Mesh, camera: Camera, light=DEFAULT_LIGHT, ctx=None,
+                   silhouette_width=DEFAULT_WIDTH) -> GBuffer:
+    """Render `mesh` seen by `camera` and return the G-buffer on the CPU.
+
+    silhouette_width: '2' (2 × height / 480 px), '3px', or None for no silhouette pass.
+    """
     gpass = gbuffer_pass(ctx)
     gpu_mesh = gpass.upload(mesh)
+    width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height)
     try:
-        targets = gpass.draw(gpu_mesh, camera, light)
+        targets = gpass.draw(gpu_mesh, camera, light, width)
         return gpass.read(targets, camera, light, mesh.uv_source)
     finally:
         gpu_mesh.release()

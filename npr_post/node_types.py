@@ -32,6 +32,22 @@ class Socket:
     doc: str
     optional: bool = False  # unconnected, it reads `default` if set, else 0 in every component
     default: str | None = None  # a reference such as "gbuffer.coverage"
+    # A sampled input is read at neighbouring pixels: it is no function argument; the
+    # generated shader defines `<type> <name>_at(ivec2 offset)` for it instead.
+    sampled: bool = False
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One pass of a node that needs several (a neighbourhood op reading its own result).
+
+    `reads` names node inputs or earlier stages' outputs; the last stage writes the
+    node's outputs and is the function named after the node.
+    """
+
+    function: str
+    reads: tuple[str, ...]
+    outputs: tuple[Socket, ...]
 
 
 @dataclass(frozen=True)
@@ -89,6 +105,9 @@ class NodeType:
     params: tuple[Param, ...]
     cpu: Callable = field(compare=False)
     shader: str = ""  # GLSL file in shaders/, default "<name>.glsl"
+    # Passes before the last one, which reads `inputs` and these stages' outputs and
+    # writes `outputs`; empty for a single per-pixel pass.
+    stages: tuple[Stage, ...] = ()
 
     @property
     def shader_file(self) -> str:
@@ -102,6 +121,20 @@ class NodeType:
 
     def param(self, name: str) -> Param | None:
         return next((p for p in self.params if p.name == name), None)
+
+    def passes(self) -> list[Stage]:
+        """Every pass in order; the last writes the node's outputs."""
+        internal = {o.name for stage in self.stages for o in stage.outputs}
+        final_reads = tuple(s.name for s in self.inputs
+                            if not any(s.name in stage.reads for stage in self.stages)) + tuple(sorted(internal))
+        return [*self.stages, Stage(self.name, final_reads, self.outputs)]
+
+    def socket(self, name: str) -> Socket:
+        """A node input or a stage output, by name."""
+        found = self.input(name) or next((o for st in self.stages for o in st.outputs if o.name == name), None)
+        if found is None:
+            raise KeyError(name)
+        return found
 
     def defaults(self) -> dict:
         return {p.name: p.normalise(p.default) for p in self.params}
@@ -118,27 +151,31 @@ class NodeType:
         }
 
 
-def glsl_signature(node: NodeType) -> list[tuple[str, str, str]]:
-    """The (qualifier, GLSL type, name) list the node's GLSL function must have."""
-    args = [("in", GLSL_TYPES[s.format], s.name) for s in node.inputs]
+def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:
+    """The (qualifier, GLSL type, name) list a pass's GLSL function must have:
+    its per-pixel reads, every parameter, then its outputs."""
+    reads = [node.socket(name) for name in stage.reads]
+    args = [("in", GLSL_TYPES[s.format], s.name) for s in reads if not s.sampled]
     args += [("in", PARAM_KINDS[p.kind], p.name) for p in node.params]
-    args += [("out", GLSL_TYPES[s.format], s.name) for s in node.outputs]
+    args += [("out", GLSL_TYPES[s.format], s.name) for s in stage.outputs]
     return args
 
 
 def check_glsl_signature(node: NodeType, source: str) -> str | None:
-    """None if `source` defines `void <name>(…)` matching the declaration, else the difference."""
-    match = re.search(rf"\bvoid\s+{re.escape(node.name)}\s*\(([^)]*)\)", source)
-    if not match:
-        return f"{node.shader_file} defines no function 'void {node.name}(...)'"
-    found = []
-    for arg in match.group(1).split(","):
-        words = arg.split()
-        if len(words) == 2:
-            words = ["in", *words]
-        found.append(tuple(words))
-    expected = glsl_signature(node)
-    if found != expected:
-        return (f"{node.shader_file}: {node.name}({', '.join(' '.join(a) for a in found)}) does not match the "
-                f"declaration ({', '.join(' '.join(a) for a in expected)})")
+    """None if `source` defines every pass's function as declared, else the difference."""
+    for stage in node.passes():
+        match = re.search(rf"\bvoid\s+{re.escape(stage.function)}\s*\(([^)]*)\)", source)
+        if not match:
+            return f"{node.shader_file} defines no function 'void {stage.function}(...)'"
+        found = []
+        for arg in match.group(1).split(","):
+            words = arg.split()
+            if len(words) == 2:
+                words = ["in", *words]
+            if words:
+                found.append(tuple(words))
+        expected = glsl_signature(node, stage)
+        if found != expected:
+            return (f"{node.shader_file}: {stage.function}({', '.join(' '.join(a) for a in found)}) does not match "
+                    f"the declaration ({', '.join(' '.join(a) for a in expected)})")
     return None

@@ -24,6 +24,7 @@ from .gbuffer_pass import gbuffer_pass, unit_light
 from .gl_context import get_context
 from .mesh import Mesh
 from .pipeline import Pipeline
+from .silhouette_pass import line_width_pixels
 
 
 class Stylizer:
@@ -31,12 +32,16 @@ class Stylizer:
         self.ctx = ctx or get_context()
         self.executor = Executor(self.ctx)
 
-    def render(self, mesh: Mesh, camera: Camera, light=DEFAULT_LIGHT) -> GpuGBuffer:
-        """The mesh's G-buffer as GPU textures (valid until the next render of this size)."""
+    def render(self, mesh: Mesh, camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None) -> GpuGBuffer:
+        """The mesh's G-buffer as GPU textures (valid until the next render of this size).
+
+        silhouette_width: '2' (2 × height / 480 px) or '3px' runs the silhouette pass.
+        """
         gpass = gbuffer_pass(self.ctx)
         gpu_mesh = gpass.upload(mesh)
+        width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height)
         try:
-            targets = gpass.draw(gpu_mesh, camera, light)
+            targets = gpass.draw(gpu_mesh, camera, light, width)
         finally:
             gpu_mesh.release()  # GL keeps the buffers until the queued draw has used them
         frame = Frame.from_matrices(camera.width, camera.height, unit_light(light), camera.world_to_camera,

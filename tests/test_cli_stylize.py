@@ -96,7 +96,11 @@ def test_output_format_and_input_protection(cli, tmp_path):
 
 
 def test_a_role_the_input_lacks_is_named(cli, tmp_path):
-    assert cli("render", "spot", "-o", tmp_path / "g.exr", "--size", "16x16")[0] == 0
+    from npr_post import load_mesh, orbit_camera, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(16, 16)), silhouette_width=None)
+    write_gbuffer(g, tmp_path / "g.exr")  # a G-buffer without the silhouette channel
     pipeline = tmp_path / "sil.toml"
     pipeline.write_text('[pipeline]\noutputs = { color = "c.color" }\n[nodes.c]\ntype = "composite"\n'
                         'inputs = { base = "gbuffer.normal", lines = "gbuffer.silhouette" }\n')

@@ -160,7 +160,8 @@ def test_exr_round_trip_is_bit_exact_and_follows_spec(ctx, tmp_path):
     assert np.asarray(header["npr_post/light"]).dtype == np.float32
     assert np.asarray(header["worldToCamera"]).dtype == np.float32  # M44f
     names = {c.name for c in header["channels"]}
-    assert names == {"A", "Z", "N.X", "N.Y", "N.Z", "NdotL", "UV.U", "UV.V", "Pref.X", "Pref.Y", "Pref.Z", "id"}
+    assert names == {"A", "Z", "N.X", "N.Y", "N.Z", "NdotL", "UV.U", "UV.V", "Pref.X", "Pref.Y", "Pref.Z", "id",
+                     "silhouette"}
     for channel in exr.channels().values():
         assert channel.type() == OpenEXR.FLOAT
 
