@@ -7,6 +7,7 @@ compilation is excluded and reported apart):
   - each node type alone (a one-node pipeline fed from the G-buffer),
   - each bundled pipeline (G-buffer on the GPU → colour output on the GPU),
   - the same plus the read-back of the colour output,
+  - both sides of check-edges (the GPU edge node and its OpenCV twin),
   - end to end: read a G-buffer EXR, upload, run, read back, write the PNG.
 The baseline in the same process is a trivial full-screen pass that fetches one
 RGBA32F texture and writes one (the floor any node pays on this machine).
@@ -39,6 +40,8 @@ WIRING = {
     "gooch": 'normal = "gbuffer.normal", ndotl = "gbuffer.ndotl", view = "gbuffer.view"',
     "hatching": 'uv = "gbuffer.uv", ndotl = "gbuffer.ndotl", pref = "gbuffer.pref"',
     "composite": 'base = "gbuffer.normal", lines = "gbuffer.ndotl"',
+    "sobel_edges": 'depth = "gbuffer.depth", normal = "gbuffer.normal", id = "gbuffer.id", '
+                   'silhouette = "gbuffer.silhouette"',
 }
 
 TRIVIAL = """
@@ -68,7 +71,7 @@ def main() -> None:
     mesh = npr_post.load_mesh("spot")
     camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(width, height), azimuth=215)
     stylizer = Stylizer(ctx)
-    gpu = stylizer.render(mesh, camera)
+    gpu = stylizer.render(mesh, camera, silhouette_width="2")
     ctx.finish()
 
     from npr_post.resources import shader_source
@@ -113,6 +116,16 @@ def main() -> None:
         readback = timed(lambda: stylizer.run(pipeline, gpu, names={"color"}), args.runs)
         print(f"{'pipeline ' + name + ' (GPU only)':<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}")
         print(f"{'pipeline ' + name + ' + read-back':<44}{summary(readback)}")
+
+    from npr_post.check_edges import check_edges
+
+    samples_gpu, samples_cpu = [], []
+    for _ in range(max(3, args.runs // 3)):
+        report, _, _ = check_edges(stylizer, load_pipeline("comic"), gpu)
+        samples_gpu.append(report["gpu_ms"])
+        samples_cpu.append(report["cpu_ms"])
+    print(f"{'check-edges: GPU edge node + read-back':<44}{summary(samples_gpu)}")
+    print(f"{'check-edges: OpenCV twin (cv2.Sobel + widen)':<44}{summary(samples_cpu)}  f1 {report['f1']:.4f}")
 
     with tempfile.TemporaryDirectory() as folder:
         exr = Path(folder) / "spot.exr"

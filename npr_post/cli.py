@@ -130,6 +130,21 @@ def build_parser() -> argparse.ArgumentParser:
                          help="override a parameter; VALUE is TOML (e.g. 3, 0.5, [0.8,0.5,0.3])")
     stylize.set_defaults(run=_stylize)
 
+    check = commands.add_parser(
+        "check-edges", parents=[common, _camera_flags()], help="cross-check the GPU edge map against OpenCV",
+        description="Run a pipeline's edge node on the GPU and its OpenCV twin on the same buffers; report "
+                    "precision, recall and F1 at a pixel tolerance. Exit 1 when F1 is below the threshold.")
+    check.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
+    check.add_argument("-p", "--pipeline", default="comic", metavar="PIPELINE",
+                       help="pipeline whose edge node is checked (default comic)")
+    check.add_argument("--node", default="edges", help="the edge node's name in the pipeline (default edges)")
+    check.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                       help="override a parameter, as for stylize")
+    check.add_argument("--tolerance", type=int, default=1, metavar="PX", help="match tolerance in pixels (default 1)")
+    check.add_argument("--json", action="store_true", help="print the report as JSON")
+    check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png")
+    check.set_defaults(run=_check_edges)
+
     nodes = commands.add_parser("nodes", parents=[common], help="list node types: sockets, parameters, docs")
     nodes.add_argument("--json", action="store_true", help="print JSON")
     nodes.set_defaults(run=_nodes)
@@ -162,42 +177,76 @@ def _render(args) -> int:
 
 
 def _stylize(args) -> int:
-    from .errors import InputError
     from .files import check_not_input
-    from .gbuffer_file import read_gbuffer
     from .images import check_image_path, write_output
-    from .mesh import load_mesh, resolve_mesh_path
+    from .mesh import resolve_mesh_path
     from .pipeline import load_pipeline
-    from .stylize import Stylizer
 
     pipeline = load_pipeline(args.pipeline, args.overrides)
     for name in pipeline.culled:
         log.warning("warning: node '%s' reaches no output and is skipped", name)
     targets = _output_paths(args, pipeline)
-    is_exr = Path(args.input).suffix.lower() == ".exr"
-    source = Path(args.input) if is_exr else resolve_mesh_path(args.input)
-    if is_exr and not source.is_file():
-        raise InputError(f"G-buffer file '{source}' does not exist")
+    source = Path(args.input) if Path(args.input).suffix.lower() == ".exr" else resolve_mesh_path(args.input)
     for path in targets.values():
         check_image_path(path)
         check_not_input(path, [source])
-
-    if is_exr:
-        gbuffer = read_gbuffer(source)
-        stylizer = Stylizer(_context(args))
-        gpu = stylizer.upload(gbuffer, args.light)
-    else:
-        mesh = load_mesh(source)
-        stylizer = Stylizer(_context(args))
-        needs_silhouette = "silhouette" in pipeline.sources()
-        gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT,
-                              args.silhouette_width if needs_silhouette else None)
+    stylizer, gpu, source = _gpu_input(args, pipeline)
     images = stylizer.run(pipeline, gpu, names=set(targets))
     coverage = stylizer.coverage(gpu)
     for name, path in targets.items():
         write_output(path, images[name], pipeline.output_format(name), coverage, inputs=[source])
         print(f"wrote {path} ({name})")
     return 0
+
+
+def _check_edges(args) -> int:
+    import json
+
+    from .check_edges import MIN_F1, check_edges, save_maps
+    from .pipeline import load_pipeline
+
+    pipeline = load_pipeline(args.pipeline, args.overrides)
+    if args.tolerance < 0:
+        raise UsageError("--tolerance must be 0 or more pixels")
+    stylizer, gpu, source = _gpu_input(args, pipeline)
+    report, gpu_edges, cpu_edges = check_edges(stylizer, pipeline, gpu, args.node, args.tolerance)
+    if args.save:
+        report["saved"] = [str(p) for p in save_maps(Path(args.save), gpu_edges, cpu_edges, inputs=[source])]
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        d = report["difference"]
+        print(f"check-edges {source} ({report['size'][0]}x{report['size'][1]}, node '{args.node}' of "
+              f"{pipeline.name}): precision {report['precision']:.4f}  recall {report['recall']:.4f}  "
+              f"f1 {report['f1']:.4f} (tolerance {args.tolerance} px, pass at >= {MIN_F1})")
+        print(f"  differing pixels {d['share']:.3%} in {d['clusters']} clusters"
+              + (f"; largest {d['largest'][0]['pixels']} px at x={d['largest'][0]['x']} y={d['largest'][0]['y']}"
+                 if d["largest"] else ""))
+        print(f"  GPU {report['gpu_ms']:.1f} ms (edge node + read-back), OpenCV twin {report['cpu_ms']:.1f} ms")
+    return 0 if report["passed"] else 1
+
+
+def _gpu_input(args, pipeline):
+    """Load INPUT (mesh or G-buffer EXR) onto the GPU: (Stylizer, GPU G-buffer, source path)."""
+    from .errors import InputError
+    from .gbuffer_file import read_gbuffer
+    from .mesh import load_mesh, resolve_mesh_path
+    from .stylize import Stylizer
+
+    is_exr = Path(args.input).suffix.lower() == ".exr"
+    source = Path(args.input) if is_exr else resolve_mesh_path(args.input)
+    if is_exr and not source.is_file():
+        raise InputError(f"G-buffer file '{source}' does not exist")
+    if is_exr:
+        gbuffer = read_gbuffer(source)
+        stylizer = Stylizer(_context(args))
+        return stylizer, stylizer.upload(gbuffer, args.light), source
+    mesh = load_mesh(source)
+    stylizer = Stylizer(_context(args))
+    needs_silhouette = "silhouette" in pipeline.sources()
+    gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT,
+                          args.silhouette_width if needs_silhouette else None)
+    return stylizer, gpu, source
 
 
 def _output_paths(args, pipeline) -> dict[str, Path]:

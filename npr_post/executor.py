@@ -131,7 +131,8 @@ class _Binding:
     """How the generated shader gets one input: a texture, a derived value or a constant."""
 
     kind: str  # "texture", "derived" or "constant"
-    swizzle: str = ""
+    swizzle: str = ""  # components, for a texture; the DERIVED name, for a derived value
+    sampler: str = ""  # the sampler uniform; sockets reading one texture share it
 
 
 def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Binding]) -> str:
@@ -143,9 +144,12 @@ def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Bind
         glsl = GLSL_TYPES[socket.format]
         binding = bindings[name]
         if binding.kind == "texture":
-            head.append(f"uniform sampler2D tex_{name};")
-            fetch = f"texture(tex_{name}, uv).{binding.swizzle}"
-            sampled = f"texture(tex_{name}, uv + vec2(offset) / u_size).{binding.swizzle}"
+            # One sampler per texture: reads of the same texel by two sockets (depth and
+            # normal share a target) become one fetch the compiler can merge.
+            if f"uniform sampler2D {binding.sampler};" not in head:
+                head.append(f"uniform sampler2D {binding.sampler};")
+            fetch = f"texture({binding.sampler}, uv).{binding.swizzle}"
+            sampled = f"texture({binding.sampler}, uv + vec2(offset) / u_size).{binding.swizzle}"
         elif binding.kind == "derived":
             fetch = sampled = DERIVED[binding.swizzle]
         else:
@@ -154,6 +158,13 @@ def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Bind
             head.append(f"{glsl} {name}_at(ivec2 offset) {{ return {sampled}; }}")
         else:
             body.append(f"    {glsl} i_{name} = {fetch};")
+    # Every pass's function is in the node's one GLSL file: the sampled sockets other
+    # passes read get helpers here too, reading 0, so that the file compiles.
+    others = [*node_type.inputs, *(o for st in node_type.stages for o in st.outputs)]
+    for socket in others:
+        if socket.sampled and socket.name not in stage.reads:
+            glsl = GLSL_TYPES[socket.format]
+            head.append(f"{glsl} {socket.name}_at(ivec2 offset) {{ return {glsl}(0.0); }}")
     for param in node_type.params:
         head.append(f"uniform {PARAM_KINDS[param.kind]} p_{param.name};")
     head.append(f'#include "{node_type.shader_file}"')
@@ -259,8 +270,14 @@ class Executor:
 
     def _draw(self, node, stage: Stage, inputs: dict, outputs: list, frame: Frame) -> None:
         node_type = node.type
-        bindings = {name: value if isinstance(value, _Binding) else _Binding("texture", value.swizzle)
-                    for name, value in inputs.items()}
+        units: dict[int, tuple[int, object]] = {}  # texture id → (unit, texture)
+        bindings = {}
+        for name, value in inputs.items():
+            if isinstance(value, _Binding):
+                bindings[name] = value
+                continue
+            unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
+            bindings[name] = _Binding("texture", value.swizzle, f"tex_{unit}")
         program, vao = _program(self.ctx, generate_source(node_type, stage, bindings))
         self._framebuffer(outputs).use()
         self.ctx.disable(self.ctx.DEPTH_TEST | self.ctx.BLEND | self.ctx.CULL_FACE)
@@ -270,10 +287,9 @@ class Executor:
             if name in program:
                 value = node.params[param.name]
                 program[name].value = int(value) if param.kind in ("int", "bool") else value
-        textures = [(name, value.texture) for name, value in inputs.items() if isinstance(value, TextureValue)]
-        for unit, (name, texture) in enumerate(textures):
-            if f"tex_{name}" in program:
-                program[f"tex_{name}"].value = unit
+        for unit, texture in units.values():
+            if f"tex_{unit}" in program:
+                program[f"tex_{unit}"].value = unit
                 texture.use(location=unit)
         vao.render(vertices=3)
 

@@ -20,6 +20,7 @@ TOLERANCE = {
     "gooch": (2e-4, 0.0),
     "hatching": (2e-3, 0.01),
     "composite": (1e-6, 0.0),
+    "sobel_edges": (1e-3, 0.002),
 }
 
 
@@ -101,6 +102,8 @@ def run_cpu(gbuffer: GBuffer, type_name: str, params=None, inputs=None) -> dict[
     frame = Frame.of(gbuffer)
     roles = {**gbuffer.roles(), "view": view_vectors(frame)}
     arrays = {socket: roles[ref.split(".")[1]] for socket, ref in inputs.items()}
+    if gbuffer.silhouette is None:
+        arrays.pop("silhouette", None)
     return node.type.cpu(arrays, node.params, frame)
 
 

@@ -3,6 +3,7 @@
 from .composite import COMPOSITE
 from .gooch import GOOCH
 from .hatching import HATCHING
+from .sobel_edges import SOBEL_EDGES
 from .toon import TOON
 
-REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, COMPOSITE)}
+REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, COMPOSITE, SOBEL_EDGES)}

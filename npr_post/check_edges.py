@@ -1,0 +1,79 @@
+"""`npr-post check-edges`: the GPU edge node against its OpenCV twin on the same buffers.
+
+The edge node of a pipeline (default: the node named `edges`) runs on the GPU; its
+CPU twin (cv2.Sobel, BORDER_REPLICATE) runs on the very G-buffer the GPU read,
+read back once. Agreement is scored with precision, recall and F1 at a pixel
+tolerance; the run fails (exit 1) below MIN_F1.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .edge_metrics import difference_clusters, edge_scores
+from .errors import UsageError
+from .executor import read_value
+from .pipeline import SOURCE, GBUFFER_SOCKETS, Pipeline, Ref
+
+MIN_F1 = 0.99  # below this the GPU and OpenCV edge maps are said to disagree
+
+
+def edge_node_pipeline(pipeline: Pipeline, node_name: str) -> Pipeline:
+    """A pipeline holding just the edge node, with its inputs and parameters."""
+    node = pipeline.nodes.get(node_name)
+    if node is None:
+        raise UsageError(f"pipeline '{pipeline.name}' has no node '{node_name}' "
+                         f"(nodes: {', '.join(pipeline.nodes)}); choose one with --node")
+    outputs = {s.name: Ref(node_name, s.name) for s in node.type.outputs}
+    if "edges" not in outputs:
+        raise UsageError(f"node '{node_name}' is a {node.type.name}, which has no 'edges' output")
+    foreign = [str(ref) for ref in node.inputs.values() if ref.node != SOURCE]
+    if foreign:
+        raise UsageError(f"node '{node_name}' reads {', '.join(foreign)}; check-edges needs an edge node that "
+                         "reads the G-buffer directly")
+    return Pipeline(pipeline.name, pipeline.doc, pipeline.source, {node_name: node}, outputs, [node_name])
+
+
+def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges", tolerance: int = 1) -> dict:
+    single = edge_node_pipeline(pipeline, node_name)
+    node = single.nodes[node_name]
+    stylizer.run(single, gpu, names={"edges"})  # warm: compile once, outside the timing
+    start = time.perf_counter()
+    gpu_edges = stylizer.run(single, gpu, names={"edges"})["edges"]
+    gpu_ms = (time.perf_counter() - start) * 1e3
+
+    arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
+              for socket, ref in node.inputs.items()}
+    start = time.perf_counter()
+    cpu_edges = node.type.cpu(arrays, node.params, gpu.frame)["edges"]
+    cpu_ms = (time.perf_counter() - start) * 1e3
+
+    scores = edge_scores(gpu_edges, cpu_edges, tolerance)
+    report = {
+        **scores.as_dict(),
+        "tolerance_px": tolerance,
+        "min_f1": MIN_F1,
+        "passed": scores.f1 >= MIN_F1,
+        "difference": difference_clusters(gpu_edges, cpu_edges),
+        "gpu_ms": round(gpu_ms, 2),
+        "cpu_ms": round(cpu_ms, 2),
+        "size": list(gpu.size),
+        "node": node_name,
+        "params": {k: list(v) if isinstance(v, tuple) else v for k, v in node.params.items()},
+    }
+    return report, gpu_edges, cpu_edges
+
+
+def save_maps(folder: Path, gpu_edges: np.ndarray, cpu_edges: np.ndarray, inputs=()) -> list[Path]:
+    """gpu_edges.png, cpu_edges.png and difference.png (|gpu − cpu|, ×4 so small ones show)."""
+    from .images import write_output
+
+    folder.mkdir(parents=True, exist_ok=True)
+    difference = np.clip(np.abs(gpu_edges - cpu_edges) * 4, 0, 1).astype(np.float32)
+    written = []
+    for name, array in (("gpu_edges", gpu_edges), ("cpu_edges", cpu_edges), ("difference", difference)):
+        written.append(write_output(folder / f"{name}.png", array, "float", inputs=inputs))
+    return written

@@ -1,0 +1,59 @@
+"""Scoring one line map against another: precision, recall and F1 with a pixel tolerance.
+
+A predicted line pixel counts as correct when a reference line pixel lies within
+`tolerance` pixels (a disk), and a reference pixel counts as found when a predicted
+one does — the usual boundary-matching relaxation (as in BSDS-style edge benchmarks,
+without the one-to-one assignment). Maps are binarised at `threshold`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class EdgeScores:
+    precision: float
+    recall: float
+    f1: float
+    predicted: int  # line pixels in the prediction
+    reference: int  # line pixels in the reference
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _disk(radius: int) -> np.ndarray:
+    size = 2 * radius + 1
+    y, x = np.mgrid[-radius:radius + 1, -radius:radius + 1]
+    return (x * x + y * y <= radius * radius).astype(np.uint8).reshape(size, size)
+
+
+def edge_scores(predicted: np.ndarray, reference: np.ndarray, tolerance: int = 1,
+                threshold: float = 0.5) -> EdgeScores:
+    """Scores of `predicted` against `reference`, both (H, W) line coverages."""
+    pred = np.asarray(predicted) >= threshold
+    ref = np.asarray(reference) >= threshold
+    kernel = _disk(max(0, int(tolerance)))
+    near_ref = cv2.dilate(ref.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    near_pred = cv2.dilate(pred.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    n_pred, n_ref = int(pred.sum()), int(ref.sum())
+    # Empty against empty is perfect agreement; empty against lines finds nothing.
+    precision = float((pred & near_ref).sum() / n_pred) if n_pred else (1.0 if n_ref == 0 else 0.0)
+    recall = float((ref & near_pred).sum() / n_ref) if n_ref else (1.0 if n_pred == 0 else 0.0)
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+    return EdgeScores(precision, recall, f1, n_pred, n_ref)
+
+
+def difference_clusters(a: np.ndarray, b: np.ndarray, tolerance: float = 0.05, limit: int = 5) -> dict:
+    """Where two maps differ by more than `tolerance`: share, count and the largest clusters' boxes."""
+    differ = np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)) > tolerance
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(differ.astype(np.uint8), connectivity=8)
+    clusters = sorted(({"pixels": int(s[cv2.CC_STAT_AREA]), "x": int(s[cv2.CC_STAT_LEFT]), "y": int(s[cv2.CC_STAT_TOP]),
+                        "width": int(s[cv2.CC_STAT_WIDTH]), "height": int(s[cv2.CC_STAT_HEIGHT])}
+                       for s in stats[1:]), key=lambda c: -c["pixels"])
+    return {"share": float(differ.mean()), "pixels": int(differ.sum()), "clusters": count - 1,
+            "largest": clusters[:limit]}

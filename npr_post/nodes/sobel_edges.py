@@ -1,0 +1,135 @@
+"""sobel_edges: image-space lines from depth and normal discontinuities, plus object-id
+boundaries, widened to a resolution-independent width and merged with the silhouette.
+
+    ℓ     = ln(clamp(Z, 1e-30, 1e10))          Sobel relative to depth: far creases keep their
+                                               weight, the 1e10 background stays finite
+    g_d   = |Sobel(ℓ)| / 8                      a depth step Z → k·Z gives ln(k)/2 beside it
+    g_n   = |Sobel(N)| / 8,  θ = 2·asin(min(g_n, 1))     a crease of angle θ between normals
+    e     = soft threshold of g_d at depth_threshold and of θ at normal_threshold (degrees),
+            from threshold·(1 − softness) to threshold·(1 + softness): anti-aliased lines
+    core  = max(e_depth, e_normal, e_id),   e_id = 1 where the 3×3 neighbourhood's id changes
+            (one RGBA texture, (core, e_depth, e_normal, e_id), feeds the widening pass)
+    edges = max(silhouette, max over |o| ≤ R of core(x + o) · clamp(R + 1 − |o|, 0, 1))
+    R     = max(0, (line_width · H / 480 − 2) / 2)        Freestyle's width convention
+
+edge_type is (silhouette, depth, normal, id): each detector's own coverage, so each kind
+of line can get its own colour or width downstream. Defaults find a depth jump of a third
+of the depth (ln(4/3)/2 = 0.14 > 0.1) and a 60° crease (> 40°), and ignore gently sloped
+planes. CPU twin: cv2.Sobel with BORDER_REPLICATE (GL's clamp-to-edge); GPU:
+shaders/sobel_edges.glsl.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..node_types import NodeType, Param, Socket, Stage
+from ._math import F32, clamp, finite
+
+MAX_RADIUS = 16
+REFERENCE_HEIGHT = 480.0
+
+
+def log_depth(depth: np.ndarray) -> np.ndarray:
+    z = np.where(np.isnan(depth), F32(1e10), depth)
+    return np.log(clamp(z, 1e-30, 1e10)).astype(F32)
+
+
+def soft_threshold(x: np.ndarray, threshold: float, softness: float) -> np.ndarray:
+    lo, hi = F32(threshold * (1 - softness)), F32(threshold * (1 + softness))
+    if hi <= lo:
+        return (x >= F32(threshold)).astype(F32)
+    t = clamp((x - lo) / (hi - lo), 0.0, 1.0)
+    return (t * t * (F32(3) - F32(2) * t)).astype(F32)
+
+
+def _sobel(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    gy = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    return gx, gy
+
+
+def detect(inputs, params):
+    """The 3×3 core, (H, W, 4): (max of the three, e_depth, e_normal, e_id)."""
+    gx, gy = _sobel(log_depth(inputs["depth"]))
+    g_depth = np.sqrt(gx * gx + gy * gy) / F32(8)
+    normal = clamp(finite(inputs["normal"]), -1.0, 1.0)
+    g_normal_sq = np.zeros(normal.shape[:2], dtype=F32)
+    for c in range(3):
+        nx, ny = _sobel(np.ascontiguousarray(normal[..., c]))
+        g_normal_sq += nx * nx + ny * ny
+    angle = np.degrees(F32(2) * np.arcsin(np.minimum(np.sqrt(g_normal_sq) / F32(8), F32(1)))).astype(F32)
+    zero = np.zeros_like(g_depth)
+    e_depth = soft_threshold(g_depth, params["depth_threshold"], params["softness"]) if params["depth_edges"] else zero
+    e_normal = soft_threshold(angle, params["normal_threshold"], params["softness"]) if params["normal_edges"] else zero
+    e_id = zero
+    if params["id_edges"] and inputs.get("id") is not None:
+        ids = np.asarray(inputs["id"], dtype=F32)
+        kernel = np.ones((3, 3), np.uint8)
+        high = cv2.dilate(ids, kernel, borderType=cv2.BORDER_REPLICATE)
+        low = cv2.erode(ids, kernel, borderType=cv2.BORDER_REPLICATE)
+        e_id = ((high - ids > 0.5) | (ids - low > 0.5)).astype(F32)
+    core = np.maximum(np.maximum(e_depth, e_normal), e_id)
+    return np.stack([core, e_depth, e_normal, e_id], axis=-1)
+
+
+def widen_radius(params, height: int) -> float:
+    return max(0.0, (params["line_width"] * height / REFERENCE_HEIGHT - 2.0) * 0.5)
+
+
+def widen(image: np.ndarray, radius: float) -> np.ndarray:
+    """max over |o| ≤ R of image(x + o) · clamp(R + 1 − |o|, 0, 1), clamped borders."""
+    reach = min(int(np.ceil(radius)), MAX_RADIUS)
+    height, width = image.shape[:2]
+    pad = [(reach, reach), (reach, reach)] + [(0, 0)] * (image.ndim - 2)
+    padded = np.pad(image, pad, mode="edge")
+    out = np.zeros_like(image)
+    for j in range(-reach, reach + 1):
+        for i in range(-reach, reach + 1):
+            weight = np.float32(np.clip(radius + 1.0 - np.hypot(i, j), 0.0, 1.0))
+            if weight > 0:
+                shifted = padded[reach + j:reach + j + height, reach + i:reach + i + width]
+                out = np.maximum(out, shifted * weight)
+    return out
+
+
+def sobel_edges_cpu(inputs, params, frame):
+    widened = widen(detect(inputs, params), np.float32(widen_radius(params, frame.height)))
+    silhouette = inputs.get("silhouette")
+    silhouette = np.zeros(widened.shape[:2], F32) if silhouette is None else clamp(finite(silhouette), 0.0, 1.0)
+    edges = np.maximum(widened[..., 0], silhouette)
+    widened[..., 0] = silhouette
+    return {"edges": edges.astype(F32), "edge_type": widened.astype(F32)}
+
+
+SOBEL_EDGES = NodeType(
+    name="sobel_edges",
+    doc="Lines from Sobel on log depth and on normal angles (plus object-id boundaries), widened to "
+        "line_width x height / 480 pixels and merged with the silhouette channel.",
+    inputs=(
+        Socket("depth", "float", "planar depth (gbuffer.depth)", sampled=True),
+        Socket("normal", "vec3", "unit normals (gbuffer.normal)", sampled=True),
+        Socket("id", "float", "object ids (gbuffer.id); unconnected: no id lines", optional=True, sampled=True),
+        Socket("silhouette", "float", "silhouette lines to merge (gbuffer.silhouette)", optional=True),
+    ),
+    outputs=(
+        Socket("edges", "float", "line coverage in [0, 1]"),
+        Socket("edge_type", "vec4", "per detector coverage: silhouette, depth, normal, id"),
+    ),
+    params=(
+        Param("depth_edges", "bool", True, "draw lines at depth discontinuities"),
+        Param("depth_threshold", "float", 0.1, "Sobel of log depth (per pixel) above which a line is drawn",
+              0.0, 100.0),
+        Param("normal_edges", "bool", True, "draw lines at creases"),
+        Param("normal_threshold", "float", 40.0, "crease angle in degrees above which a line is drawn",
+              0.0, 180.0),
+        Param("id_edges", "bool", True, "draw lines where the object id changes"),
+        Param("softness", "float", 0.25, "width of the soft threshold, as a share of each threshold", 0.0, 1.0),
+        Param("line_width", "float", 2.0, "line width: line_width x height / 480 pixels (Freestyle's convention)",
+              0.0, 100.0),
+    ),
+    cpu=sobel_edges_cpu,
+    stages=(Stage("sobel_edges_detect", ("depth", "normal", "id"),
+                  (Socket("core", "vec4", "thresholded 3x3 response: max, depth, normal, id", sampled=True),)),),
+)

@@ -1,0 +1,162 @@
+"""sobel_edges: known depth steps, creases, id boundaries and slopes; GPU against the OpenCV twin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
+
+from npr_post.edge_metrics import edge_scores
+from npr_post.gbuffer import BACKGROUND_DEPTH
+
+W, H = 64, 48
+C = 31  # the step lies between columns C and C + 1
+INPUTS = {"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id"}
+THIN = {"line_width": 0.0}  # no widening: the bare 3x3 response
+
+
+def flat_scene(depth=3.0):
+    g = random_gbuffer(W, H, seed=0, background_share=0.0)
+    g.depth[:] = depth
+    g.normal[:] = (0.0, 0.0, 1.0)
+    g.id[:] = 1.0
+    return g
+
+
+def lines_of(ctx, g, params=None, inputs=INPUTS):
+    params = {**THIN, **(params or {})}
+    gpu = run_gpu(ctx, g, "sobel_edges", params, inputs)
+    cpu = run_cpu(g, "sobel_edges", params, inputs)
+    return gpu, cpu
+
+
+def columns_with_lines(edges):
+    return sorted(set(np.nonzero(edges > 0.5)[1]))
+
+
+def test_depth_step_of_a_third(ctx):
+    g = flat_scene()
+    g.depth[:, C + 1:] = 4.0  # 3 → 4: a jump of a third of the depth
+    for out in lines_of(ctx, g):
+        assert columns_with_lines(out["edges"]) == [C, C + 1]
+        assert (out["edges"][:, [C, C + 1]] > 0.5).all()  # along the whole step
+        assert out["edge_type"][..., 1].max() == 1 and out["edge_type"][..., 2].max() == 0  # depth, not normal
+
+
+def test_depth_step_against_the_background_stays_finite(ctx):
+    g = flat_scene()
+    g.depth[:, C + 1:] = BACKGROUND_DEPTH
+    g.normal[:, C + 1:] = 0
+    for out in lines_of(ctx, g):
+        assert np.isfinite(out["edges"]).all()
+        assert columns_with_lines(out["edges"]) == [C, C + 1]
+
+
+def test_sixty_degree_crease(ctx):
+    g = flat_scene()
+    half = np.radians(30.0)
+    g.normal[:, : C + 1] = (np.sin(half), 0.0, np.cos(half))
+    g.normal[:, C + 1:] = (-np.sin(half), 0.0, np.cos(half))
+    cols = np.arange(W, dtype=np.float32)
+    g.depth[:] = 3.0 + 0.004 * np.abs(cols - C - 0.5)  # a shallow roof: no depth line
+    for out in lines_of(ctx, g):
+        assert columns_with_lines(out["edges"]) == [C, C + 1]
+        assert out["edge_type"][..., 2].max() == 1 and out["edge_type"][..., 1].max() == 0
+
+
+def test_thirty_degree_crease_is_not_a_line(ctx):
+    g = flat_scene()
+    half = np.radians(15.0)
+    g.normal[:, : C + 1] = (np.sin(half), 0.0, np.cos(half))
+    g.normal[:, C + 1:] = (-np.sin(half), 0.0, np.cos(half))
+    for out in lines_of(ctx, g):
+        assert out["edges"].max() == 0
+
+
+def test_object_id_boundary(ctx):
+    g = flat_scene()
+    g.id[:, C + 1:] = 2.0
+    for out in lines_of(ctx, g):
+        assert columns_with_lines(out["edges"]) == [C, C + 1]
+        assert out["edge_type"][..., 3].max() == 1
+    for out in lines_of(ctx, g, inputs={"depth": "gbuffer.depth", "normal": "gbuffer.normal"}):
+        assert out["edges"].max() == 0  # id unconnected: no id lines
+    for out in lines_of(ctx, g, {"id_edges": False}):
+        assert out["edges"].max() == 0
+
+
+def test_gently_sloped_plane_has_no_lines(ctx):
+    g = flat_scene()
+    rows = np.arange(H, dtype=np.float32)[:, None]
+    g.depth[:] = 3.0 * (1 + 0.02 * rows)  # depth grows 2 % a row: a floor seen at a slant
+    tilt = np.radians(50.0)
+    g.normal[:] = (0.0, np.sin(tilt), np.cos(tilt))
+    for out in lines_of(ctx, g):
+        assert out["edges"].max() == 0
+
+
+def test_silhouette_is_merged_not_widened(ctx):
+    g = flat_scene()
+    g.silhouette = np.zeros((H, W), np.float32)
+    g.silhouette[10, :] = 0.7
+    inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
+    for out in lines_of(ctx, g, {"line_width": 6.0}, inputs):
+        np.testing.assert_allclose(out["edges"][10], 0.7, atol=1e-6)
+        assert out["edges"][[9, 11]].max() == 0
+        np.testing.assert_allclose(out["edge_type"][..., 0], g.silhouette, atol=1e-6)
+
+
+def test_widening_reaches_the_requested_width(ctx):
+    g = flat_scene()
+    g.depth[:, C + 1:] = 4.0
+    # line_width 6 at H = 48: 0.6 px requested, below the 2 px core: nothing to add.
+    # At 24 it is 2.4 px: R = 0.2; at 48 it is 4.8 px: R = 1.4.
+    for line_width, expected in ((6.0, 2.0), (24.0, 2.4), (48.0, 4.8)):
+        gpu, cpu = lines_of(ctx, g, {"line_width": line_width})
+        for out in (gpu, cpu):
+            width = out["edges"][H // 2].sum()
+            assert width == pytest.approx(expected, abs=0.35), (line_width, width)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gpu_matches_the_opencv_twin(ctx, seed):
+    g = random_gbuffer(97, 61, seed=seed)
+    # Structure worth finding: random depth steps and creases on top of the smooth field.
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        r0, c0 = rng.integers(0, 50), rng.integers(0, 80)
+        g.depth[r0:r0 + 12, c0:c0 + 15] *= rng.uniform(1.2, 2.0)
+        g.id[r0:r0 + 12, c0:c0 + 15] = rng.integers(1, 5)
+    g.silhouette = (rng.random(g.depth.shape) > 0.97).astype(np.float32)
+    inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
+    for params in ({}, {"line_width": 10.0, "softness": 0.5}, {"normal_threshold": 20.0, "depth_threshold": 0.03}):
+        gpu, cpu = lines_of(ctx, g, {**params} if params else {"line_width": 2.0}, inputs)
+        scores = edge_scores(gpu["edges"], cpu["edges"], tolerance=1)
+        assert scores.f1 >= 0.99, (params, scores)
+        assert_twins_agree(gpu["edges"], cpu["edges"], "sobel_edges")
+        assert_twins_agree(gpu["edge_type"], cpu["edge_type"], "sobel_edges")
+        assert np.isfinite(gpu["edges"]).all() and np.isfinite(gpu["edge_type"]).all()
+
+
+def test_nan_and_inf_never_produce_nan(ctx):
+    g = flat_scene()
+    g.depth[5, 5] = np.nan
+    g.depth[6, 6] = np.inf
+    g.depth[7, 7] = -np.inf
+    g.normal[8, 8] = (np.nan, np.inf, -np.inf)
+    g.id[9, 9] = np.nan
+    for out in lines_of(ctx, g, {"line_width": 12.0}):
+        assert np.isfinite(out["edges"]).all() and np.isfinite(out["edge_type"]).all()
+
+
+def test_soft_threshold_value_on_a_hand_made_step(ctx):
+    # Step 3 → 3.6: g = ln(1.2)/2 on the two columns beside it; with threshold 0.1 and softness
+    # 0.25 the line coverage is smoothstep(0.075, 0.125, g).
+    g = flat_scene()
+    g.depth[:, C + 1:] = 3.6
+    strength = np.log(1.2) / 2
+    t = (strength - 0.075) / 0.05
+    expected = t * t * (3 - 2 * t)
+    for out in lines_of(ctx, g):
+        np.testing.assert_allclose(out["edges"][:, [C, C + 1]], expected, atol=1e-4)
+        assert out["edges"][:, : C].max() == 0 and out["edges"][:, C + 2:].max() == 0
