@@ -8,6 +8,7 @@ Every failure ends as one line on stderr, `npr-post: error: …`, and an exit co
 from __future__ import annotations
 
 import argparse
+import math
 import logging
 import sys
 import traceback
@@ -145,6 +146,23 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png")
     check.set_defaults(run=_check_edges)
 
+    tune = commands.add_parser(
+        "tune", parents=[common, _camera_flags()], help="sweep edge thresholds offline and score every setting",
+        description="Run every setting of the sweeps' Cartesian product over one G-buffer and score the "
+                    "pipeline's 'edges' output against a reference. Writes results.csv, results.json, "
+                    "contact_sheet.png, score_plot.png and best.toml into DIR.")
+    tune.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
+    tune.add_argument("-p", "--pipeline", default="comic", metavar="PIPELINE", help="pipeline to tune (default comic)")
+    tune.add_argument("--sweep", action="append", default=[], metavar="NODE.PARAM=SPEC",
+                      help="LO:HI:N (linear), LO:HI:N:log, or a,b,c (repeatable: the product is swept)")
+    tune.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the results")
+    tune.add_argument("--reference", default=None, metavar="REF",
+                      help="'silhouette' (default when the input has one), 'opencv', or a PNG line drawing")
+    tune.add_argument("--tolerance", type=int, default=1, metavar="PX", help="match tolerance in pixels (default 1)")
+    tune.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                      help="override a parameter for every setting")
+    tune.set_defaults(run=_tune)
+
     nodes = commands.add_parser("nodes", parents=[common], help="list node types: sockets, parameters, docs")
     nodes.add_argument("--json", action="store_true", help="print JSON")
     nodes.set_defaults(run=_nodes)
@@ -224,6 +242,57 @@ def _check_edges(args) -> int:
                  if d["largest"] else ""))
         print(f"  GPU {report['gpu_ms']:.1f} ms (edge node + read-back), OpenCV twin {report['cpu_ms']:.1f} ms")
     return 0 if report["passed"] else 1
+
+
+def _tune(args) -> int:
+    from .errors import InputError
+    from .executor import read_value
+    from .pipeline import load_pipeline
+    from .tune import Progress, load_reference_mask, parse_sweeps, run_sweeps, write_results
+
+    pipeline = load_pipeline(args.pipeline, args.overrides)
+    sweeps = parse_sweeps(args.sweep, pipeline)
+    if "edges" not in pipeline.outputs:
+        raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")
+    if args.tolerance < 0:
+        raise UsageError("--tolerance must be 0 or more pixels")
+    folder = Path(args.output)
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"-o '{folder}' exists and is not a folder")
+    reference = args.reference or "silhouette"
+    if reference not in ("silhouette", "opencv") and not Path(reference).is_file():
+        raise InputError(f"reference '{reference}' does not exist (use silhouette, opencv or a PNG file)")
+    is_exr = Path(args.input).suffix.lower() == ".exr"
+    if reference == "silhouette" and not is_exr:
+        # The reference is the geometric silhouette drawn 1 px wide.
+        args.silhouette_width = "1px"
+    stylizer, gpu, source = _gpu_input(args, pipeline)
+    drop_silhouette = False
+    if reference == "silhouette":
+        if "silhouette" not in gpu.roles:
+            if args.reference:
+                raise InputError(f"'{source}' has no silhouette channel to use as the reference")
+            log.warning("warning: '%s' has no silhouette channel: scoring against the OpenCV twin instead", source)
+            reference = "opencv"
+        else:
+            target, drop_silhouette = read_value(gpu.roles["silhouette"], "float"), True
+    if reference == "opencv":
+        target = "opencv"
+    elif reference != "silhouette":
+        target = load_reference_mask(Path(reference), gpu.size)
+    progress = Progress(math.prod(len(s.values) for s in sweeps))
+    result = run_sweeps(stylizer, pipeline, gpu, sweeps, target, reference, args.tolerance, drop_silhouette, progress)
+    meta = {"input": str(source), "pipeline": pipeline.name, "reference": reference,
+            "tolerance_px": args.tolerance, "size": list(gpu.size)}
+    written = write_results(folder, result, pipeline, meta, inputs=[source])
+    best = result.rows[result.best]
+    values = " ".join(f"--set {s.name}={best[s.name]}" for s in result.sweeps)
+    print(f"tune: {len(result.rows)} settings in {result.seconds:.2f} s "
+          f"({len(result.rows) / max(result.seconds, 1e-9):.1f} settings/s), scored against {reference} "
+          f"within {args.tolerance} px")
+    print(f"best: {values}  f1 {best['f1']:.4f}  precision {best['precision']:.4f}  recall {best['recall']:.4f}")
+    print(f"wrote {', '.join(str(p) for p in written.values())}")
+    return 0
 
 
 def _gpu_input(args, pipeline):

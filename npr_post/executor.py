@@ -11,7 +11,9 @@ nodes.
 
 from __future__ import annotations
 
+import logging
 from collections import defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,6 +25,8 @@ from .gl_context import bind_idle_framebuffer
 from .node_types import FORMATS, GLSL_TYPES, PARAM_KINDS, NodeType, Stage
 from .pipeline import SOURCE, Plan, Ref
 from .resources import expand_includes, shader_source
+
+log = logging.getLogger("npr_post")
 
 # Texture components that hold each socket format (vec3 rides in RGBA).
 TEXTURE_COMPONENTS = {"float": 1, "vec2": 2, "vec3": 4, "vec4": 4}
@@ -160,7 +164,7 @@ def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Bind
             body.append(f"    {glsl} i_{name} = {fetch};")
     # Every pass's function is in the node's one GLSL file: the sampled sockets other
     # passes read get helpers here too, reading 0, so that the file compiles.
-    others = [*node_type.inputs, *(o for st in node_type.stages for o in st.outputs)]
+    others = [*node_type.inputs, *(o for st in node_type.stages[:-1] for o in st.outputs)]
     for socket in others:
         if socket.sampled and socket.name not in stage.reads:
             glsl = GLSL_TYPES[socket.format]
@@ -168,11 +172,12 @@ def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Bind
     for param in node_type.params:
         head.append(f"uniform {PARAM_KINDS[param.kind]} p_{param.name};")
     head.append(f'#include "{node_type.shader_file}"')
+    stage_params = stage.param_names(node_type)
     for location, socket in enumerate(stage.outputs):
         head.append(f"layout(location = {location}) out vec4 out_{socket.name};")
         body.append(f"    {GLSL_TYPES[socket.format]} o_{socket.name};")
     args = [f"i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
-    args += [f"p_{p.name}" for p in node_type.params] + [f"o_{s.name}" for s in stage.outputs]
+    args += [f"p_{name}" for name in stage_params] + [f"o_{s.name}" for s in stage.outputs]
     body.append(f"    {stage.function}({', '.join(args)});")
     for socket in stage.outputs:
         body.append(f"    out_{socket.name} = {_PAD[socket.format].format('o_' + socket.name)};")
@@ -204,17 +209,25 @@ class Executor:
         self.pool = TexturePool(ctx)
         self._framebuffers: dict[tuple, object] = {}
         self._checked_out: list[TextureValue] = []
+        self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
 
     def run(self, plan: Plan, gbuffer: GpuGBuffer) -> dict[str, TextureValue]:
         """Execute every step; returns the pipeline outputs (their textures stay checked out
         of the pool until `release_outputs`)."""
-        missing = sorted({ref.socket for step in plan.steps for ref in step.node.inputs.values()
-                          if ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED}
-                         | {ref.socket for ref in plan.outputs.values()
-                            if ref.node == SOURCE and ref.socket not in gbuffer.roles})
+        missing, absent_optional = set(), set()
+        for step in plan.steps:
+            for socket, ref in step.node.inputs.items():
+                if ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED:
+                    optional = step.node.type.input(socket).optional
+                    (absent_optional if optional else missing).add((ref.socket, f"{step.node.name}.{socket}"))
+        missing |= {(ref.socket, name) for name, ref in plan.outputs.items()
+                    if ref.node == SOURCE and ref.socket not in gbuffer.roles}
         if missing:
-            raise InputError(f"the input has no {', '.join(missing)} (the pipeline needs "
-                             f"{'them' if len(missing) > 1 else 'it'})")
+            roles = sorted({role for role, _ in missing})
+            raise InputError(f"the input has no {', '.join(roles)} (the pipeline needs "
+                             f"{'them' if len(roles) > 1 else 'it'})")
+        for role, where in sorted(absent_optional):
+            log.warning("warning: the input has no %s: %s reads 0", role, where)
         values: dict[Ref, TextureValue] = {}
         pooled: set[int] = set()
         for step in plan.steps:
@@ -244,8 +257,8 @@ class Executor:
         inputs: dict[str, TextureValue | _Binding] = {}
         for socket in node_type.inputs:
             ref = node.inputs.get(socket.name)
-            if ref is None:
-                inputs[socket.name] = _Binding("constant")
+            if ref is None or (ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED):
+                inputs[socket.name] = _Binding("constant")  # unconnected, or an optional role the input lacks
             elif ref.node == SOURCE and ref.socket in DERIVED:
                 inputs[socket.name] = _Binding("derived", ref.socket)
             else:
@@ -253,20 +266,47 @@ class Executor:
         passes = node_type.passes()
         internal = []
         for index, stage in enumerate(passes):
+            final = index == len(passes) - 1
+            key = None
+            if not final and stage.params == () and self._stage_cache is not None:
+                key = (node.name, stage.function, tuple(
+                    (n, id(v.texture), v.swizzle) if isinstance(v, TextureValue) else (n, v.kind, v.swizzle)
+                    for n, v in ((n, inputs[n]) for n in stage.reads)))
+                if key in self._stage_cache:
+                    for socket, value in zip(stage.outputs, self._stage_cache[key]):
+                        inputs[socket.name] = value
+                    continue
             outputs = []
             for socket in stage.outputs:
                 texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
                 value = TextureValue(texture, _SWIZZLE[socket.format])
-                if index == len(passes) - 1:
+                if final:
                     pooled.add(id(texture))
                     values[Ref(node.name, socket.name)] = value
                 else:
-                    internal.append(texture)
                     inputs[socket.name] = value
+                    if key is None:
+                        internal.append(texture)
                 outputs.append(texture)
             self._draw(node, stage, {name: inputs[name] for name in stage.reads}, outputs, gbuffer.frame)
+            if key is not None:
+                self._stage_cache[key] = [inputs[socket.name] for socket in stage.outputs]
         for texture in internal:
             self.pool.release(texture)
+
+    @contextmanager
+    def reusing_parameter_free_passes(self):
+        """Within the block, a pass that reads no parameter (sobel_edges' gradients) runs once
+        per set of input textures and is reused by later runs: for sweeps over one G-buffer.
+        The G-buffer must not change inside the block."""
+        self._stage_cache = {}
+        try:
+            yield
+        finally:
+            for values in self._stage_cache.values():
+                for value in values:
+                    self.pool.release(value.texture)
+            self._stage_cache = None
 
     def _draw(self, node, stage: Stage, inputs: dict, outputs: list, frame: Frame) -> None:
         node_type = node.type

@@ -41,13 +41,18 @@ class Socket:
 class Stage:
     """One pass of a node that needs several (a neighbourhood op reading its own result).
 
-    `reads` names node inputs or earlier stages' outputs; the last stage writes the
-    node's outputs and is the function named after the node.
+    `reads` names node inputs or earlier passes' outputs.
     """
 
     function: str
     reads: tuple[str, ...]
     outputs: tuple[Socket, ...]
+    # The parameters the pass reads (its GLSL arguments); None: all of them. A pass that
+    # reads none gives the same result for every setting, so a sweep can keep it.
+    params: tuple[str, ...] | None = None
+
+    def param_names(self, node: "NodeType") -> list[str]:
+        return [p.name for p in node.params] if self.params is None else list(self.params)
 
 
 @dataclass(frozen=True)
@@ -105,8 +110,8 @@ class NodeType:
     params: tuple[Param, ...]
     cpu: Callable = field(compare=False)
     shader: str = ""  # GLSL file in shaders/, default "<name>.glsl"
-    # Passes before the last one, which reads `inputs` and these stages' outputs and
-    # writes `outputs`; empty for a single per-pixel pass.
+    # The passes of a node that needs several, in order; the last is the function named
+    # after the node and writes `outputs`. Empty: one pass reading every input.
     stages: tuple[Stage, ...] = ()
 
     @property
@@ -124,10 +129,7 @@ class NodeType:
 
     def passes(self) -> list[Stage]:
         """Every pass in order; the last writes the node's outputs."""
-        internal = {o.name for stage in self.stages for o in stage.outputs}
-        final_reads = tuple(s.name for s in self.inputs
-                            if not any(s.name in stage.reads for stage in self.stages)) + tuple(sorted(internal))
-        return [*self.stages, Stage(self.name, final_reads, self.outputs)]
+        return list(self.stages) or [Stage(self.name, tuple(s.name for s in self.inputs), self.outputs)]
 
     def socket(self, name: str) -> Socket:
         """A node input or a stage output, by name."""
@@ -156,7 +158,7 @@ def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:
     its per-pixel reads, every parameter, then its outputs."""
     reads = [node.socket(name) for name in stage.reads]
     args = [("in", GLSL_TYPES[s.format], s.name) for s in reads if not s.sampled]
-    args += [("in", PARAM_KINDS[p.kind], p.name) for p in node.params]
+    args += [("in", PARAM_KINDS[node.param(name).kind], name) for name in stage.param_names(node)]
     args += [("out", GLSL_TYPES[s.format], s.name) for s in stage.outputs]
     return args
 

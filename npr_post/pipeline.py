@@ -92,7 +92,7 @@ class Plan:
         """Most intermediate textures alive at once, with a pool reusing freed ones."""
         live = peak = 0
         for step in self.steps:
-            internal = sum(len(stage.outputs) for stage in step.node.type.stages)  # freed when the node ends
+            internal = sum(len(stage.outputs) for stage in step.node.type.stages[:-1])  # freed when the node ends
             live += len(step.node.type.outputs)
             peak = max(peak, live + internal)
             live -= sum(1 for ref in step.release if ref.node != SOURCE)

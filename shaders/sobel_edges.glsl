@@ -5,8 +5,10 @@
 //   g_d = |Sobel(ℓ)| / 8                  a step of Δℓ gives Δℓ/2 on the two pixels beside it
 //   g_n = |Sobel(N)| / 8,  θ = 2 asin(min(g_n, 1))   the angle between the normals across a crease
 //   e = soft threshold of g_d at depth_threshold, of θ at normal_threshold (degrees)
-//   core = (max(e_depth, e_normal, e_id), e_depth, e_normal, e_id): one texture for the widening pass
-//   widened: max over |o| ≤ R of core(x + o)·clamp(R + 1 − |o|, 0, 1)
+//   pass 1 stores (g_d, θ, id change): no parameter touches it, so a threshold sweep keeps it
+//   core = (max(e_depth, e_normal, e_id), e_depth, e_normal, e_id)
+//   widened = max over |i|, |j| ≤ R of core(x + i, y + j)·w(i)·w(j), w(k) = clamp(R + 1 − |k|, 0, 1):
+//   pass 2 thresholds and widens along x, pass 3 along y
 //   R = max(0, (line_width·H/480 − 2)/2): the 3×3 core is about 2 pixels wide already.
 
 const int NPR_MAX_RADIUS = 16;
@@ -22,9 +24,8 @@ float npr_soft_threshold(float x, float threshold, float softness) {
     return smoothstep(lo, hi, x);
 }
 
-void sobel_edges_detect(in bool depth_edges, in float depth_threshold, in bool normal_edges,
-                        in float normal_threshold, in bool id_edges, in float softness, in float line_width,
-                        out vec4 core) {
+// Pass 1, independent of every parameter: gradient = (g_d, θ in degrees, id change, 0).
+void sobel_edges_gradient(out vec4 gradient) {
     // Sobel x = [−1 0 1; −2 0 2; −1 0 1], y its transpose; weights by offset.
     vec2 gl = vec2(0.0);
     vec3 gnx = vec3(0.0), gny = vec3(0.0);
@@ -37,29 +38,48 @@ void sobel_edges_detect(in bool depth_edges, in float depth_threshold, in bool n
             gl += w * l;
             gnx += w.x * n;
             gny += w.y * n;
-            id_change = max(id_change, abs(id_at(ivec2(i, j)) - id0) > 0.5 ? 1.0 : 0.0);
+            id_change = max(id_change, abs(npr_finite(id_at(ivec2(i, j))) - npr_finite(id0)) > 0.5 ? 1.0 : 0.0);
         }
     }
-    float g_depth = length(gl) / 8.0;
     float g_normal = sqrt(dot(gnx, gnx) + dot(gny, gny)) / 8.0;
-    float angle = degrees(2.0 * asin(min(g_normal, 1.0)));
-    float e_depth = depth_edges ? npr_soft_threshold(g_depth, depth_threshold, softness) : 0.0;
-    float e_normal = normal_edges ? npr_soft_threshold(angle, normal_threshold, softness) : 0.0;
-    float e_id = id_edges ? id_change : 0.0;
-    core = vec4(max(max(e_depth, e_normal), e_id), e_depth, e_normal, e_id);
+    gradient = vec4(length(gl) / 8.0, degrees(2.0 * asin(min(g_normal, 1.0))), id_change, 0.0);
 }
 
-void sobel_edges(in float silhouette, in bool depth_edges, in float depth_threshold, in bool normal_edges,
-                 in float normal_threshold, in bool id_edges, in float softness, in float line_width,
-                 out float edges, out vec4 edge_type) {
-    float radius = max(0.0, (line_width * u_size.y / 480.0 - 2.0) * 0.5);
+// (max, e_depth, e_normal, e_id) of one gradient texel.
+vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_edges, float normal_threshold,
+                   bool id_edges, float softness) {
+    float e_depth = depth_edges ? npr_soft_threshold(g.x, depth_threshold, softness) : 0.0;
+    float e_normal = normal_edges ? npr_soft_threshold(g.y, normal_threshold, softness) : 0.0;
+    float e_id = id_edges ? g.z : 0.0;
+    return vec4(max(max(e_depth, e_normal), e_id), e_depth, e_normal, e_id);
+}
+
+// The widening weight of an offset k along one axis: w(k) = clamp(R + 1 − |k|, 0, 1). The 2D
+// weight is w(i)·w(j), so the weighted maximum splits into a pass along x, then one along y.
+float npr_widen_weight(int k, float radius) { return clamp(radius + 1.0 - abs(float(k)), 0.0, 1.0); }
+float npr_widen_radius(float line_width) { return max(0.0, (line_width * u_size.y / 480.0 - 2.0) * 0.5); }
+
+// Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
+void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool normal_edges,
+                         in float normal_threshold, in bool id_edges, in float softness, in float line_width,
+                         out vec4 partial) {
+    float radius = npr_widen_radius(line_width);
+    int reach = min(int(ceil(radius)), NPR_MAX_RADIUS);
+    partial = vec4(0.0);
+    for (int i = -reach; i <= reach; ++i) {
+        vec4 core = npr_edge_core(gradient_at(ivec2(i, 0)), depth_edges, depth_threshold, normal_edges,
+                                  normal_threshold, id_edges, softness);
+        partial = max(partial, core * npr_widen_weight(i, radius));
+    }
+}
+
+// Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
+void sobel_edges(in float silhouette, in float line_width, out float edges, out vec4 edge_type) {
+    float radius = npr_widen_radius(line_width);
     int reach = min(int(ceil(radius)), NPR_MAX_RADIUS);
     vec4 widened = vec4(0.0);
     for (int j = -reach; j <= reach; ++j) {
-        for (int i = -reach; i <= reach; ++i) {
-            float weight = clamp(radius + 1.0 - length(vec2(i, j)), 0.0, 1.0);
-            if (weight > 0.0) widened = max(widened, core_at(ivec2(i, j)) * weight);
-        }
+        widened = max(widened, partial_at(ivec2(0, j)) * npr_widen_weight(j, radius));
     }
     float s = clamp(npr_finite(silhouette), 0.0, 1.0);
     edges = max(widened.x, s);

@@ -102,10 +102,14 @@ def test_a_role_the_input_lacks_is_named(cli, tmp_path):
     g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(16, 16)), silhouette_width=None)
     write_gbuffer(g, tmp_path / "g.exr")  # a G-buffer without the silhouette channel
     pipeline = tmp_path / "sil.toml"
-    pipeline.write_text('[pipeline]\noutputs = { color = "c.color" }\n[nodes.c]\ntype = "composite"\n'
-                        'inputs = { base = "gbuffer.normal", lines = "gbuffer.silhouette" }\n')
+    pipeline.write_text('[pipeline]\noutputs = { color = "c.color" }\n[nodes.t]\ntype = "toon"\n'
+                        'inputs = { ndotl = "gbuffer.silhouette" }\n[nodes.c]\ntype = "composite"\n'
+                        'inputs = { base = "t.color" }\n')
     code, _, err = cli("stylize", tmp_path / "g.exr", "-p", pipeline, "-o", tmp_path / "o.png")
     assert_one_line_error(code, err, 3, "silhouette")
+    # An optional input on a missing role reads 0, with a warning: comic works on such a file.
+    code, _, err = cli("stylize", tmp_path / "g.exr", "-p", "comic", "-o", tmp_path / "o.png")
+    assert code == 0 and "warning: the input has no silhouette: edges.silhouette reads 0" in err
 
 
 def test_light_relights_a_saved_gbuffer(cli, tmp_path):

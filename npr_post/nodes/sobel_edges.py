@@ -8,8 +8,10 @@ boundaries, widened to a resolution-independent width and merged with the silhou
     e     = soft threshold of g_d at depth_threshold and of θ at normal_threshold (degrees),
             from threshold·(1 − softness) to threshold·(1 + softness): anti-aliased lines
     core  = max(e_depth, e_normal, e_id),   e_id = 1 where the 3×3 neighbourhood's id changes
-            (one RGBA texture, (core, e_depth, e_normal, e_id), feeds the widening pass)
-    edges = max(silhouette, max over |o| ≤ R of core(x + o) · clamp(R + 1 − |o|, 0, 1))
+            Passes: the 3×3 responses (g_d, θ, id change), which read no parameter (a threshold
+            sweep keeps them); thresholds and widening along x; widening along y and the merge.
+    edges = max(silhouette, max over |i|, |j| ≤ R of core(x + i, y + j) · w(i) · w(j)),
+            w(k) = clamp(R + 1 − |k|, 0, 1): separable, so widened along x, then along y
     R     = max(0, (line_width · H / 480 − 2) / 2)        Freestyle's width convention
 
 edge_type is (silhouette, depth, normal, id): each detector's own coverage, so each kind
@@ -50,8 +52,8 @@ def _sobel(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return gx, gy
 
 
-def detect(inputs, params):
-    """The 3×3 core, (H, W, 4): (max of the three, e_depth, e_normal, e_id)."""
+def gradient(inputs) -> np.ndarray:
+    """Pass 1, (H, W, 4): (g_d, θ in degrees, id change, 0); no parameter touches it."""
     gx, gy = _sobel(log_depth(inputs["depth"]))
     g_depth = np.sqrt(gx * gx + gy * gy) / F32(8)
     normal = clamp(finite(inputs["normal"]), -1.0, 1.0)
@@ -60,18 +62,25 @@ def detect(inputs, params):
         nx, ny = _sobel(np.ascontiguousarray(normal[..., c]))
         g_normal_sq += nx * nx + ny * ny
     angle = np.degrees(F32(2) * np.arcsin(np.minimum(np.sqrt(g_normal_sq) / F32(8), F32(1)))).astype(F32)
-    zero = np.zeros_like(g_depth)
-    e_depth = soft_threshold(g_depth, params["depth_threshold"], params["softness"]) if params["depth_edges"] else zero
-    e_normal = soft_threshold(angle, params["normal_threshold"], params["softness"]) if params["normal_edges"] else zero
-    e_id = zero
-    if params["id_edges"] and inputs.get("id") is not None:
-        ids = np.asarray(inputs["id"], dtype=F32)
+    id_change = np.zeros_like(g_depth)
+    if inputs.get("id") is not None:
+        ids = finite(inputs["id"])
         kernel = np.ones((3, 3), np.uint8)
         high = cv2.dilate(ids, kernel, borderType=cv2.BORDER_REPLICATE)
         low = cv2.erode(ids, kernel, borderType=cv2.BORDER_REPLICATE)
-        e_id = ((high - ids > 0.5) | (ids - low > 0.5)).astype(F32)
-    core = np.maximum(np.maximum(e_depth, e_normal), e_id)
-    return np.stack([core, e_depth, e_normal, e_id], axis=-1)
+        id_change = ((high - ids > 0.5) | (ids - low > 0.5)).astype(F32)
+    return np.stack([g_depth, angle, id_change, np.zeros_like(g_depth)], axis=-1)
+
+
+def detect(inputs, params) -> np.ndarray:
+    """The thresholded 3×3 core, (H, W, 4): (max of the three, e_depth, e_normal, e_id)."""
+    g = gradient(inputs)
+    zero = np.zeros(g.shape[:2], F32)
+    soft = params["softness"]
+    e_depth = soft_threshold(g[..., 0], params["depth_threshold"], soft) if params["depth_edges"] else zero
+    e_normal = soft_threshold(g[..., 1], params["normal_threshold"], soft) if params["normal_edges"] else zero
+    e_id = g[..., 2] if params["id_edges"] else zero
+    return np.stack([np.maximum(np.maximum(e_depth, e_normal), e_id), e_depth, e_normal, e_id], axis=-1)
 
 
 def widen_radius(params, height: int) -> float:
@@ -79,18 +88,21 @@ def widen_radius(params, height: int) -> float:
 
 
 def widen(image: np.ndarray, radius: float) -> np.ndarray:
-    """max over |o| ≤ R of image(x + o) · clamp(R + 1 − |o|, 0, 1), clamped borders."""
+    """max over |i|, |j| ≤ R of image(x + i, y + j) · w(i) · w(j), w(k) = clamp(R + 1 − |k|, 0, 1):
+    one pass along x, one along y (the product weight makes the maximum separable); clamped borders."""
     reach = min(int(np.ceil(radius)), MAX_RADIUS)
-    height, width = image.shape[:2]
-    pad = [(reach, reach), (reach, reach)] + [(0, 0)] * (image.ndim - 2)
-    padded = np.pad(image, pad, mode="edge")
-    out = np.zeros_like(image)
-    for j in range(-reach, reach + 1):
-        for i in range(-reach, reach + 1):
-            weight = np.float32(np.clip(radius + 1.0 - np.hypot(i, j), 0.0, 1.0))
-            if weight > 0:
-                shifted = padded[reach + j:reach + j + height, reach + i:reach + i + width]
-                out = np.maximum(out, shifted * weight)
+    weights = [(k, np.float32(np.clip(radius + 1.0 - abs(k), 0.0, 1.0))) for k in range(-reach, reach + 1)]
+    out = image
+    for axis in (1, 0):
+        pad = [(0, 0)] * image.ndim
+        pad[axis] = (reach, reach)
+        padded = np.pad(out, pad, mode="edge")
+        length = image.shape[axis]
+        result = np.zeros_like(image)
+        for k, weight in weights:
+            shifted = np.take(padded, np.arange(reach + k, reach + k + length), axis=axis)
+            result = np.maximum(result, shifted * weight)
+        out = result
     return out
 
 
@@ -103,6 +115,11 @@ def sobel_edges_cpu(inputs, params, frame):
     return {"edges": edges.astype(F32), "edge_type": widened.astype(F32)}
 
 
+OUTPUTS = (
+    Socket("edges", "float", "line coverage in [0, 1]"),
+    Socket("edge_type", "vec4", "per detector coverage: silhouette, depth, normal, id"),
+)
+
 SOBEL_EDGES = NodeType(
     name="sobel_edges",
     doc="Lines from Sobel on log depth and on normal angles (plus object-id boundaries), widened to "
@@ -113,10 +130,7 @@ SOBEL_EDGES = NodeType(
         Socket("id", "float", "object ids (gbuffer.id); unconnected: no id lines", optional=True, sampled=True),
         Socket("silhouette", "float", "silhouette lines to merge (gbuffer.silhouette)", optional=True),
     ),
-    outputs=(
-        Socket("edges", "float", "line coverage in [0, 1]"),
-        Socket("edge_type", "vec4", "per detector coverage: silhouette, depth, normal, id"),
-    ),
+    outputs=OUTPUTS,
     params=(
         Param("depth_edges", "bool", True, "draw lines at depth discontinuities"),
         Param("depth_threshold", "float", 0.1, "Sobel of log depth (per pixel) above which a line is drawn",
@@ -130,6 +144,12 @@ SOBEL_EDGES = NodeType(
               0.0, 100.0),
     ),
     cpu=sobel_edges_cpu,
-    stages=(Stage("sobel_edges_detect", ("depth", "normal", "id"),
-                  (Socket("core", "vec4", "thresholded 3x3 response: max, depth, normal, id", sampled=True),)),),
+    stages=(
+        Stage("sobel_edges_gradient", ("depth", "normal", "id"),
+              (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change", sampled=True),),
+              params=()),
+        Stage("sobel_edges_widen_x", ("gradient",),
+              (Socket("partial", "vec4", "thresholded core, widened along x", sampled=True),)),
+        Stage("sobel_edges", ("silhouette", "partial"), OUTPUTS, params=("line_width",)),
+    ),
 )

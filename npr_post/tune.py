@@ -1,0 +1,417 @@
+"""`npr-post tune`: sweep edge parameters over one G-buffer and score every setting.
+
+Sweeps (`--sweep node.param=…`) are parsed and checked with the pipeline, before
+any GL work; every setting of their Cartesian product then runs the nodes that
+feed the pipeline's `edges` output — on one context, over a G-buffer uploaded
+once, with programs compiled once and parameter-free passes (the edge node's
+gradients) computed once — and is scored against a reference line map with
+precision, recall and F1 at a pixel tolerance.
+
+References: `silhouette` (the geometric silhouette pass, 1 px wide for a mesh
+input, the file's channel for an EXR; the default when there is one), a PNG line
+drawing (dark or bright lines, see `load_reference_mask`), or `opencv` (the edge
+node's own CPU twin with the same setting: agreement, not quality).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .edge_metrics import edge_scores
+from .errors import InputError, UsageError
+from .files import atomic_output
+from .pipeline import SOURCE, Issue, NodeSpec, Pipeline, PipelineError, _suggest
+
+SCORE_COLUMNS = ("precision", "recall", "f1", "predicted_pixels", "reference_pixels")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    node: str
+    param: str
+    values: tuple
+    scale: str  # "linear", "log" or "list"
+
+    @property
+    def name(self) -> str:
+        return f"{self.node}.{self.param}"
+
+
+def parse_sweeps(texts: list[str], pipeline: Pipeline) -> list[Sweep]:
+    """Parse `node.param=LO:HI:N`, `LO:HI:N:log` and `a,b,c`; raise PipelineError listing every problem."""
+    issues: list[Issue] = []
+    sweeps: list[Sweep] = []
+    seen: set[str] = set()
+    if not texts:
+        issues.append(Issue("bad-sweep", "no --sweep given (e.g. --sweep edges.depth_threshold=0.02:0.3:8)"))
+    for text in texts:
+        target, sep, spec = text.partition("=")
+        node_name, dot, param_name = target.strip().partition(".")
+        where = f"--sweep '{text}'"
+        if not sep or not dot or not param_name or not spec.strip():
+            issues.append(Issue("bad-sweep", f"{where}: expected node.param=LO:HI:N, LO:HI:N:log or a,b,c"))
+            continue
+        node = pipeline.nodes.get(node_name)
+        if node is None:
+            issues.append(Issue("unknown-node", f"{where}: no node '{node_name}'{_suggest(node_name, pipeline.nodes)}"
+                                f" (nodes: {', '.join(pipeline.nodes)})"))
+            continue
+        param = node.type.param(param_name)
+        if param is None:
+            names = [p.name for p in node.type.params]
+            issues.append(Issue("unknown-param", f"{where}: '{node.type.name}' has no parameter '{param_name}'"
+                                f"{_suggest(param_name, names)}", node_name, param_name))
+            continue
+        if target in seen:
+            issues.append(Issue("bad-sweep", f"{where}: {target} is swept twice", node_name, param_name))
+            continue
+        seen.add(target)
+        values, scale, problem = _values(spec.strip(), param.kind)
+        if problem:
+            issues.append(Issue("bad-sweep", f"{where}: {problem}", node_name, param_name))
+            continue
+        bad = [v for v in values if param.check(v)]
+        if bad:
+            issues.append(Issue("out-of-range", f"{where}: {', '.join(_show(v) for v in bad)} outside "
+                                f"{param.describe_range()} for {param_name}", node_name, param_name))
+            continue
+        sweeps.append(Sweep(node_name, param_name, tuple(param.normalise(v) for v in values), scale))
+    if issues:
+        raise PipelineError("tune", issues)
+    return sweeps
+
+
+def _values(spec: str, kind: str):
+    """(values, scale, problem) of one sweep specification."""
+    parts = spec.split(":")
+    if len(parts) in (3, 4):
+        if len(parts) == 4 and parts[3].strip().lower() != "log":
+            return (), "", f"the fourth field must be 'log', got '{parts[3]}'"
+        try:
+            low, high = float(parts[0]), float(parts[1])
+            count = int(parts[2])
+        except ValueError:
+            return (), "", "LO and HI must be numbers and N a whole number"
+        if count < 1:
+            return (), "", f"N must be at least 1, got {count}"
+        if not (math.isfinite(low) and math.isfinite(high)):
+            return (), "", "LO and HI must be finite"
+        if high < low:
+            return (), "", f"the range is reversed ({_show(low)} > {_show(high)})"
+        if count > 1 and high == low:
+            return (), "", f"the range {_show(low)}:{_show(high)} is empty but N = {count}"
+        log = len(parts) == 4
+        if log and low <= 0:
+            return (), "", "a log range needs LO > 0"
+        if count == 1:
+            values = [low]
+        elif log:
+            values = list(np.geomspace(low, high, count))
+        else:
+            values = list(np.linspace(low, high, count))
+        values = [float(round(v, 12)) for v in values]
+        if kind == "int":
+            if any(abs(v - round(v)) > 1e-9 for v in values):
+                return (), "", f"the range gives non-whole values for a whole-number parameter: {values}"
+            values = [int(round(v)) for v in values]
+        return tuple(values), "log" if log else "linear", None
+    try:
+        values = tomllib.loads(f"v = [{spec}]")["v"]
+    except tomllib.TOMLDecodeError:
+        return (), "", f"'{spec}' is neither LO:HI:N[:log] nor a list of values a,b,c"
+    if not values:
+        return (), "", "the list of values is empty"
+    return tuple(values), "list", None
+
+
+def _show(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def edges_pipeline(pipeline: Pipeline, drop_silhouette: bool) -> Pipeline:
+    """The nodes that feed the `edges` output, alone; optionally without the silhouette
+    (scored against the silhouette itself, it would match by construction)."""
+    if "edges" not in pipeline.outputs:
+        raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune "
+                         f"(it has: {', '.join(pipeline.outputs)})")
+    needed: list[str] = []
+
+    def visit(name: str) -> None:
+        if name == SOURCE or name in needed:
+            return
+        for ref in pipeline.nodes[name].inputs.values():
+            visit(ref.node)
+        needed.append(name)
+
+    visit(pipeline.outputs["edges"].node)
+    nodes = {}
+    for name in needed:
+        spec = pipeline.nodes[name]
+        inputs = dict(spec.inputs)
+        if drop_silhouette:
+            inputs = {k: r for k, r in inputs.items() if not (r.node == SOURCE and r.socket == "silhouette")}
+        nodes[name] = NodeSpec(name, spec.type, inputs, dict(spec.params))
+    return Pipeline(pipeline.name, pipeline.doc, pipeline.source, nodes, {"edges": pipeline.outputs["edges"]}, needed)
+
+
+def with_setting(pipeline: Pipeline, sweeps: list[Sweep], setting: tuple) -> Pipeline:
+    nodes = {name: replace(spec, params=dict(spec.params)) for name, spec in pipeline.nodes.items()}
+    for sweep, value in zip(sweeps, setting):
+        nodes[sweep.node].params[sweep.param] = value
+    return replace(pipeline, nodes=nodes)
+
+
+def load_reference_mask(path: Path, size: tuple[int, int]) -> np.ndarray:
+    """A line drawing as coverage in [0, 1]: its alpha if it has one, else its grey
+    level, inverted when the image is mostly bright (dark lines on paper)."""
+    import cv2
+
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise InputError(f"reference '{path}' is not a readable image")
+    if image.ndim == 3 and image.shape[2] == 4 and image[..., 3].min() < 255:
+        mask = image[..., 3].astype(np.float32) / 255
+    else:
+        grey = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2GRAY)
+        mask = grey.astype(np.float32) / (65535 if grey.dtype == np.uint16 else 255)
+        if mask.mean() > 0.5:
+            mask = 1 - mask
+    if (mask.shape[1], mask.shape[0]) != tuple(size):
+        raise InputError(f"reference '{path}' is {mask.shape[1]}x{mask.shape[0]}, the G-buffer is "
+                         f"{size[0]}x{size[1]}")
+    return mask
+
+
+class Progress:
+    """A bar on a terminal; plain lines otherwise."""
+
+    def __init__(self, total: int, stream=None):
+        self.total, self.stream = total, stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def update(self, done: int, label: str) -> None:
+        if self.tty:
+            filled = int(30 * done / self.total)
+            self.stream.write(f"\rtune [{'#' * filled}{'.' * (30 - filled)}] {done}/{self.total} {label[:40]:<40}")
+            if done == self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(f"npr-post: tune {done}/{self.total}: {label}\n")
+        self.stream.flush()
+
+
+@dataclass
+class TuneResult:
+    sweeps: list[Sweep]
+    rows: list[dict]  # one per setting, in sweep order
+    best: int  # index into rows
+    thumbnails: list[np.ndarray]
+    seconds: float
+    reference_name: str
+
+
+def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference: str | np.ndarray,
+               reference_name: str, tolerance: int = 1, drop_silhouette: bool = False,
+               progress: Progress | None = None, thumbnail_width: int = 240) -> TuneResult:
+    """Score every setting; `reference` is a coverage array, or 'opencv' for the CPU twin.
+
+    drop_silhouette: score the edges without the silhouette merged in (when the reference
+    is the silhouette, which would otherwise match by construction).
+    """
+    import cv2
+
+    scored = edges_pipeline(pipeline, drop_silhouette)
+    settings = list(itertools.product(*(s.values for s in sweeps)))
+    rows, thumbnails = [], []
+    scale = min(1.0, thumbnail_width / gpu.size[0])
+    thumb_size = (max(1, round(gpu.size[0] * scale)), max(1, round(gpu.size[1] * scale)))
+    start = time.perf_counter()
+    with stylizer.executor.reusing_parameter_free_passes():
+        for index, setting in enumerate(settings):
+            t0 = time.perf_counter()
+            candidate = with_setting(scored, sweeps, setting)
+            edges = stylizer.run(candidate, gpu, names={"edges"})["edges"]
+            gpu_ms = (time.perf_counter() - t0) * 1e3
+            target = reference if not isinstance(reference, str) else _twin_edges(candidate, gpu)
+            scores = edge_scores(edges, target, tolerance)
+            rows.append({"setting": index, **{s.name: v for s, v in zip(sweeps, setting)},
+                         "precision": scores.precision, "recall": scores.recall, "f1": scores.f1,
+                         "predicted_pixels": scores.predicted, "reference_pixels": scores.reference,
+                         "gpu_ms": round(gpu_ms, 3), "total_ms": round((time.perf_counter() - t0) * 1e3, 3)})
+            thumbnails.append(cv2.resize(edges, thumb_size, interpolation=cv2.INTER_AREA))
+            if progress:
+                progress.update(index + 1, " ".join(f"{s.param}={_show(v)}" for s, v in zip(sweeps, setting))
+                                + f" f1={scores.f1:.3f}")
+    seconds = time.perf_counter() - start
+    # Best: highest F1; ties go to the earliest setting, so the choice is reproducible.
+    best = max(range(len(rows)), key=lambda i: (round(rows[i]["f1"], 12), -i))
+    return TuneResult(sweeps, rows, best, thumbnails, seconds, reference_name)
+
+
+def _twin_edges(pipeline: Pipeline, gpu) -> np.ndarray:
+    from .executor import read_value
+    from .pipeline import GBUFFER_SOCKETS
+
+    node = pipeline.nodes[pipeline.outputs["edges"].node]
+    if any(ref.node != SOURCE for ref in node.inputs.values()):
+        raise UsageError("--reference opencv needs an edge node that reads the G-buffer directly")
+    arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
+              for socket, ref in node.inputs.items()}
+    return node.type.cpu(arrays, node.params, gpu.frame)["edges"]
+
+
+# --- writing the results --------------------------------------------------------------
+
+def results_csv(result: TuneResult) -> str:
+    """The table without timings: two runs on the same inputs give the same bytes."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["setting", *(s.name for s in result.sweeps), *SCORE_COLUMNS])
+    for row in result.rows:
+        writer.writerow([row["setting"], *(_csv_value(row[s.name]) for s in result.sweeps),
+                         f"{row['precision']:.6f}", f"{row['recall']:.6f}", f"{row['f1']:.6f}",
+                         row["predicted_pixels"], row["reference_pixels"]])
+    return out.getvalue()
+
+
+def _csv_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.10g}"
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_csv_value(v) for v in value) + "]"
+    return str(value)
+
+
+def pipeline_toml(pipeline: Pipeline, comment: str) -> str:
+    """A pipeline file that `npr-post stylize -p` accepts, every parameter written out."""
+    lines = [f"# {line}" for line in comment.splitlines()]
+    lines += ["[pipeline]", f"name = {_toml(pipeline.name)}", f"doc = {_toml(pipeline.doc)}",
+              "outputs = { " + ", ".join(f"{k} = {_toml(str(r))}" for k, r in pipeline.outputs.items()) + " }"]
+    for name in pipeline.order:
+        spec = pipeline.nodes[name]
+        lines += ["", f"[nodes.{name}]", f"type = {_toml(spec.type.name)}"]
+        inputs = [f"{k} = {_toml(str(r))}" for k, r in spec.inputs.items()
+                  if not (spec.type.input(k).default and str(r) == spec.type.input(k).default)]
+        if inputs:
+            lines.append("inputs = { " + ", ".join(inputs) + " }")
+        params = [f"{p.name} = {_toml(spec.params[p.name])}" for p in spec.type.params]
+        if params:
+            lines.append("params = { " + ", ".join(params) + " }")
+    return "\n".join(lines) + "\n"
+
+
+def _toml(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return json.dumps(str(value))
+
+
+def contact_sheet(result: TuneResult) -> np.ndarray:
+    """A grid of the edge maps (dark lines on white), each captioned with its values and F1.
+
+    Two sweeps: rows follow the first, columns the second; otherwise a near-square grid."""
+    import cv2
+
+    count = len(result.rows)
+    if len(result.sweeps) == 2:
+        rows, cols = len(result.sweeps[0].values), len(result.sweeps[1].values)
+    else:
+        cols = math.ceil(math.sqrt(count))
+        rows = math.ceil(count / cols)
+    th, tw = result.thumbnails[0].shape
+    caption = 16 * len(result.sweeps) + 20
+    sheet = np.full((rows * (th + caption + 6), cols * (tw + 6)), 255, np.uint8)
+    for index, (row, thumb) in enumerate(zip(result.rows, result.thumbnails)):
+        r, c = divmod(index, cols)
+        y, x = r * (th + caption + 6) + 3, c * (tw + 6) + 3
+        sheet[y:y + th, x:x + tw] = (255 * (1 - np.clip(thumb, 0, 1))).astype(np.uint8)
+        text = [f"{s.param}={_show(row[s.name])}" for s in result.sweeps] + [f"F1 {row['f1']:.3f}"]
+        for line, label in enumerate(text):
+            cv2.putText(sheet, label, (x + 2, y + th + 14 + 16 * line), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
+                        0, 1, cv2.LINE_AA)
+        if index == result.best:
+            cv2.rectangle(sheet, (x - 2, y - 2), (x + tw + 1, y + th + caption), 0, 2)
+    return sheet
+
+
+def score_plot(result: TuneResult) -> bytes:
+    """PNG bytes: precision, recall and F1 against each swept parameter (the best over the
+    other sweeps at each value)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, len(result.sweeps), figsize=(4.2 * len(result.sweeps), 3.4), squeeze=False)
+    for axis, sweep in zip(axes[0], result.sweeps):
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in sweep.values)
+        positions = list(sweep.values) if numeric else list(range(len(sweep.values)))
+        for metric in ("precision", "recall", "f1"):
+            best_rows = [max((r for r in result.rows if r[sweep.name] == value), key=lambda r: r["f1"])
+                         for value in sweep.values]
+            axis.plot(positions, [r[metric] for r in best_rows], marker="o", label=metric,
+                      linewidth=2.2 if metric == "f1" else 1.0)
+        if sweep.scale == "log":
+            axis.set_xscale("log")
+        if not numeric:
+            axis.set_xticks(positions, [_show(v) for v in sweep.values])
+        axis.set_xlabel(sweep.name)
+        axis.set_ylim(0, 1.02)
+        axis.grid(alpha=0.3)
+    axes[0][0].set_ylabel(f"score vs {result.reference_name}")
+    axes[0][0].legend(loc="lower left")
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def write_results(folder: Path, result: TuneResult, pipeline: Pipeline, meta: dict, inputs=()) -> dict[str, Path]:
+    """results.csv, results.json, contact_sheet.png, score_plot.png and best.toml in `folder`."""
+    import cv2
+
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"-o '{folder}' exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    best_row = result.rows[result.best]
+    best_setting = tuple(best_row[s.name] for s in result.sweeps)
+    best_pipeline = with_setting(pipeline, result.sweeps, best_setting)
+    settings = ", ".join(f"{s.name}={_toml(v)}" for s, v in zip(result.sweeps, best_setting))
+    comment = (f"Written by npr-post tune: the best of {len(result.rows)} settings by F1 against "
+               f"{result.reference_name}\n(f1 {best_row['f1']:.6f}, precision {best_row['precision']:.6f}, "
+               f"recall {best_row['recall']:.6f}): {settings}")
+    payload = {**meta, "sweeps": [{"name": s.name, "scale": s.scale, "values": list(s.values)} for s in result.sweeps],
+               "settings": result.rows, "best": best_row, "seconds": round(result.seconds, 3),
+               "settings_per_second": round(len(result.rows) / result.seconds, 3) if result.seconds else None}
+    ok, sheet = cv2.imencode(".png", contact_sheet(result))
+    files = {
+        "results.csv": results_csv(result).encode(),
+        "results.json": (json.dumps(payload, indent=2, default=list) + "\n").encode(),
+        "contact_sheet.png": sheet.tobytes(),
+        "score_plot.png": score_plot(result),
+        "best.toml": pipeline_toml(best_pipeline, comment).encode(),
+    }
+    written = {}
+    for name, data in files.items():
+        with atomic_output(folder / name, inputs) as temp:
+            temp.write_bytes(data)
+        written[name] = folder / name
+    return written

@@ -1,0 +1,135 @@
+"""`npr-post tune`: sweeps, scores, the files it writes, and bad sweeps."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import cv2
+import numpy as np
+import OpenEXR
+import pytest
+from conftest import run_subprocess
+from node_harness import random_gbuffer
+
+from npr_post.edge_metrics import edge_scores
+from npr_post.gbuffer_file import write_gbuffer
+
+SIZE = (96, 80)
+
+
+def synthetic_scene(tmp_path):
+    """A flat G-buffer with two raised blocks (depth jumps of 1.5x and 1.3x), a steep slope
+    that a low threshold mistakes for lines, and its true line map: the two pixels either
+    side of each block's border."""
+    width, height = SIZE
+    g = random_gbuffer(width, height, seed=0, background_share=0.0)
+    g.normal[:] = (0.0, 0.0, 1.0)
+    g.ndotl[:] = 0.5
+    g.id[:] = 1.0
+    depth = np.full((height, width), 3.0, np.float32)
+    cols = np.arange(width, dtype=np.float32)
+    depth[:, 60:] *= np.float32(1.05) ** (cols[60:] - 60)  # a steep slope, 5 % per pixel
+    blocks = np.zeros((height, width), np.uint8)
+    for (r0, r1, c0, c1), factor in (((10, 40, 8, 30), 1.5), ((45, 70, 20, 50), 1.3)):
+        depth[r0:r1, c0:c1] *= factor
+        blocks[r0:r1, c0:c1] = 1
+    g.depth[:] = depth
+    kernel = np.ones((3, 3), np.uint8)
+    truth = (cv2.dilate(blocks, kernel, borderType=cv2.BORDER_REPLICATE)
+             != cv2.erode(blocks, kernel, borderType=cv2.BORDER_REPLICATE))
+    write_gbuffer(g, tmp_path / "scene.exr")
+    cv2.imwrite(str(tmp_path / "truth.png"), np.where(truth, 0, 255).astype(np.uint8))  # dark lines on white
+    return truth.astype(np.float32)
+
+
+def _tune(cli, tmp_path, folder, *extra):
+    return cli("tune", tmp_path / "scene.exr", "-p", "comic", "--reference", tmp_path / "truth.png",
+               "--sweep", "edges.depth_threshold=0.01:0.4:9:log", "--sweep", "edges.normal_threshold=30,60",
+               "--set", "edges.line_width=0", "-o", tmp_path / folder, *extra)
+
+
+def test_best_setting_finds_the_known_edges_and_stylize_agrees(cli, tmp_path):
+    truth = synthetic_scene(tmp_path)
+    code, out, err = _tune(cli, tmp_path, "run")
+    assert code == 0, err
+    folder = tmp_path / "run"
+    assert sorted(p.name for p in folder.iterdir()) == ["best.toml", "contact_sheet.png", "results.csv",
+                                                        "results.json", "score_plot.png"]
+    report = json.loads((folder / "results.json").read_text())
+    best = report["best"]
+    assert best["f1"] >= 0.95
+    assert len(report["settings"]) == 18 and "gpu_ms" in report["settings"][0]
+    assert "best:" in out and "settings/s" in out
+    # A direct stylize with the written pipeline scores the same.
+    code, _, err = cli("stylize", tmp_path / "scene.exr", "-p", folder / "best.toml", "-o", tmp_path / "c.png",
+                       "--output", f"edges={tmp_path / 'edges.exr'}")
+    assert code == 0, err
+    edges = OpenEXR.File(str(tmp_path / "edges.exr"), separate_channels=True).channels()["Y"].pixels
+    direct = edge_scores(edges, truth, tolerance=1)
+    assert (direct.precision, direct.recall, direct.f1) == (best["precision"], best["recall"], best["f1"])
+    # Too low a threshold draws the slope; too high misses the 1.3x block.
+    rows = {round(r["edges.depth_threshold"], 4): r for r in report["settings"] if r["edges.normal_threshold"] == 30}
+    assert rows[0.01]["precision"] < 0.8 and rows[0.4]["recall"] < 0.8
+    sheet = cv2.imread(str(folder / "contact_sheet.png"))
+    assert sheet.shape[0] > 2 * SIZE[1] and sheet.shape[1] > 2 * SIZE[0]
+
+
+def test_the_same_inputs_give_the_same_table(cli, tmp_path):
+    synthetic_scene(tmp_path)
+    assert _tune(cli, tmp_path, "a")[0] == 0
+    assert _tune(cli, tmp_path, "b")[0] == 0
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+    assert (tmp_path / "a" / "best.toml").read_bytes() == (tmp_path / "b" / "best.toml").read_bytes()
+    rows = list(csv.reader((tmp_path / "a" / "results.csv").open()))
+    assert rows[0] == ["setting", "edges.depth_threshold", "edges.normal_threshold", "precision", "recall", "f1",
+                       "predicted_pixels", "reference_pixels"]
+
+
+def test_progress_lines_when_not_a_terminal(cli, tmp_path):
+    synthetic_scene(tmp_path)
+    code, _, err = _tune(cli, tmp_path, "p")
+    assert code == 0
+    assert "npr-post: tune 1/18:" in err and "npr-post: tune 18/18:" in err
+
+
+def test_mesh_input_scores_against_its_silhouette(cli, tmp_path):
+    code, out, err = cli("tune", "spot", "--size", "120x100", "--azimuth", "215",
+                         "--sweep", "edges.depth_threshold=0.05,0.1,0.2", "-o", tmp_path / "m")
+    assert code == 0, err
+    assert "scored against silhouette" in out
+    report = json.loads((tmp_path / "m" / "results.json").read_text())
+    assert report["reference"] == "silhouette" and report["best"]["f1"] > 0.7
+
+
+def test_log_and_list_sweeps_and_ints(cli, tmp_path):
+    from npr_post.pipeline import load_pipeline
+    from npr_post.tune import parse_sweeps
+
+    pipeline = load_pipeline("comic")
+    sweeps = parse_sweeps(["edges.depth_threshold=0.01:1:3:log", "toon.levels=2:6:3", "edges.id_edges=true,false"],
+                          pipeline)
+    assert sweeps[0].values == pytest.approx((0.01, 0.1, 1.0)) and sweeps[0].scale == "log"
+    assert sweeps[1].values == (2, 4, 6)
+    assert sweeps[2].values == (True, False)
+
+
+def test_bad_sweeps_exit_2_before_any_gl(tmp_path):
+    result = run_subprocess(
+        "tune", "spot", "-o", tmp_path / "x",
+        "--sweep", "edgez.depth_threshold=0.1:0.2:3",       # unknown node
+        "--sweep", "edges.depth_treshold=0.1:0.2:3",        # unknown parameter
+        "--sweep", "edges.softness=0.2:0.2:3",              # empty range
+        "--sweep", "edges.line_width=4:1:3",                # reversed
+        "--sweep", "edges.normal_threshold=100:300:3",      # outside [0, 180]
+        "--sweep", "toon.ambient=0.1:0.5:0",                # N < 1
+        "--sweep", "toon.levels=1:4:3",                     # 2.5 is not a whole number
+        env={"NPR_POST_LIBEGL": "libnoegl.so.9"})
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 7 and all(line.startswith("npr-post: error: tune: ") for line in lines)
+    text = result.stderr
+    for fragment in ("did you mean 'edges'", "did you mean 'depth_threshold'", "empty", "reversed",
+                     "outside [0, 180]", "at least 1", "non-whole"):
+        assert fragment in text, fragment
+    assert not (tmp_path / "x").exists()
