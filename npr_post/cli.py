@@ -89,6 +89,47 @@ def _camera_flags() -> argparse.ArgumentParser:
     return flags
 
 
+def _exr_flags() -> argparse.ArgumentParser:
+    from .exr_input import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
+
+    flags = argparse.ArgumentParser(add_help=False)
+    group = flags.add_argument_group("EXR inputs")
+    group.add_argument("--view", default=None, help="the view to read from a multi-view file (default: the first)")
+    group.add_argument("--map", dest="mapping", action="append", default=[], metavar="ROLE=CHANNEL[,…]",
+                       help="take a role from named channels, e.g. depth=depth.main:Z or normal=nx,ny,nz")
+    group.add_argument("--depth-convention", choices=DEPTH_CONVENTIONS, default=None,
+                       help="what the depth channel holds (default: planar, or the file's npr_post/depth)")
+    group.add_argument("--normal-space", choices=NORMAL_SPACES, default=None,
+                       help="the normals' space (default: from metadata, the layout, else a heuristic)")
+    group.add_argument("--max-megapixels", type=_positive, default=MAX_MEGAPIXELS, metavar="MP",
+                       help=f"refuse images larger than this (default {MAX_MEGAPIXELS:g})")
+    return flags
+
+
+def _mapping(args) -> dict[str, str]:
+    from .gbuffer import ROLES
+
+    mapping = {}
+    for text in args.mapping:
+        role, sep, channels = text.partition("=")
+        if not sep or role not in ROLES or not channels:
+            raise UsageError(f"--map '{text}': expected ROLE=CHANNEL with ROLE one of {', '.join(ROLES)}")
+        mapping[role] = channels
+    return mapping
+
+
+def _read_exr(args, source):
+    """A G-buffer EXR with the EXR flags applied; what was assumed is said on stderr."""
+    from .gbuffer_file import read_gbuffer
+
+    notes: list[str] = []
+    gbuffer = read_gbuffer(source, view=args.view, mapping=_mapping(args), depth_convention=args.depth_convention,
+                           normal_space=args.normal_space, max_megapixels=args.max_megapixels, assumptions=notes)
+    for note in notes:
+        log.warning("assumed: %s", note)
+    return gbuffer
+
+
 def _common_flags() -> argparse.ArgumentParser:
     flags = argparse.ArgumentParser(add_help=False)
     flags.add_argument("--debug", action="store_true", help="show tracebacks and the OpenGL driver in use")
@@ -117,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(run=_render)
 
     stylize = commands.add_parser(
-        "stylize", parents=[common, _camera_flags()], help="stylise a mesh or a G-buffer EXR through a pipeline",
+        "stylize", parents=[common, _camera_flags(), _exr_flags()], help="stylise a mesh or a G-buffer EXR through a pipeline",
         description="Run a pipeline on a mesh (rendered in the same process) or a G-buffer EXR and write its "
                     "outputs. PNG/JPEG are 8-bit sRGB with alpha from coverage; EXR is linear float.")
     stylize.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
@@ -132,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     stylize.set_defaults(run=_stylize)
 
     check = commands.add_parser(
-        "check-edges", parents=[common, _camera_flags()], help="cross-check the GPU edge map against OpenCV",
+        "check-edges", parents=[common, _camera_flags(), _exr_flags()], help="cross-check the GPU edge map against OpenCV",
         description="Run a pipeline's edge node on the GPU and its OpenCV twin on the same buffers; report "
                     "precision, recall and F1 at a pixel tolerance. Exit 1 when F1 is below the threshold.")
     check.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
@@ -147,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(run=_check_edges)
 
     tune = commands.add_parser(
-        "tune", parents=[common, _camera_flags()], help="sweep edge thresholds offline and score every setting",
+        "tune", parents=[common, _camera_flags(), _exr_flags()], help="sweep edge thresholds offline and score every setting",
         description="Run every setting of the sweeps' Cartesian product over one G-buffer and score the "
                     "pipeline's 'edges' output against a reference. Writes results.csv, results.json, "
                     "contact_sheet.png, score_plot.png and best.toml into DIR.")
@@ -162,6 +203,15 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
                       help="override a parameter for every setting")
     tune.set_defaults(run=_tune)
+
+    inspect = commands.add_parser("inspect", parents=[common, _exr_flags()],
+                                  help="list an EXR's parts, channels, windows and the roles found",
+                                  description="Describe an EXR file: parts, views, channels with types and "
+                                              "windows, the G-buffer roles found and what was assumed. Exit 3 "
+                                              "for a damaged file, after printing what could be read.")
+    inspect.add_argument("file", metavar="FILE.exr")
+    inspect.add_argument("--json", action="store_true", help="print JSON")
+    inspect.set_defaults(run=_inspect)
 
     nodes = commands.add_parser("nodes", parents=[common], help="list node types: sockets, parameters, docs")
     nodes.add_argument("--json", action="store_true", help="print JSON")
@@ -298,7 +348,6 @@ def _tune(args) -> int:
 def _gpu_input(args, pipeline):
     """Load INPUT (mesh or G-buffer EXR) onto the GPU: (Stylizer, GPU G-buffer, source path)."""
     from .errors import InputError
-    from .gbuffer_file import read_gbuffer
     from .mesh import load_mesh, resolve_mesh_path
     from .stylize import Stylizer
 
@@ -307,7 +356,7 @@ def _gpu_input(args, pipeline):
     if is_exr and not source.is_file():
         raise InputError(f"G-buffer file '{source}' does not exist")
     if is_exr:
-        gbuffer = read_gbuffer(source)
+        gbuffer = _read_exr(args, source)
         stylizer = Stylizer(_context(args))
         return stylizer, stylizer.upload(gbuffer, args.light), source
     mesh = load_mesh(source)
@@ -346,6 +395,54 @@ def _output_paths(args, pipeline) -> dict[str, Path]:
     if problems:
         raise UsageError("; ".join(problems))
     return targets
+
+
+def _inspect(args) -> int:
+    import json
+
+    from .errors import InputError
+    from .exr_input import load_gbuffer, read_layout, read_pixels
+
+    layout = read_layout(args.file, args.view, _mapping(args), args.max_megapixels)
+    report = layout.describe()
+    failure = None
+    try:
+        read_pixels(layout, every_channel=True)
+    except InputError as exc:
+        failure = exc
+    if failure is not None:
+        pass
+    elif layout.problems:
+        failure = InputError(f"'{args.file}': " + "; ".join(layout.problems))
+    elif "depth" in layout.roles or "normal" in layout.roles:
+        notes: list[str] = []
+        try:
+            load_gbuffer(args.file, args.view, _mapping(args), args.depth_convention, args.normal_space,
+                         args.max_megapixels, notes)
+        except InputError as exc:
+            failure = exc
+        report["assumptions"] = notes
+    else:
+        report["assumptions"].append("no depth or normals found: not a G-buffer npr_post can stylise")
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{report['file']}: {len(report['parts'])} part(s)" +
+              (f", views {', '.join(report['views'])} (reading '{report['view']}')" if report["views"] else ""))
+        for part in report["parts"]:
+            print(f"  part {part['index']} '{part['name']}' {part['type']}" + (f" view {part['view']}" if part["view"]
+                                                                            else "")
+                  + f"  data window {part['data_window']}  display window {part['display_window']}")
+            for channel in part["channels"]:
+                sampling = "" if channel["sampling"] == [1, 1] else f" sampled {channel['sampling']}"
+                print(f"    {channel['name']:<28} {channel['type']}{sampling}")
+        for role, channels in report["roles"].items():
+            print(f"  role {role:<10} <- {', '.join(channels)}")
+        for note in report["assumptions"]:
+            print(f"  assumed: {note}")
+    if failure is not None:
+        raise failure
+    return 0
 
 
 def _nodes(args) -> int:
@@ -421,6 +518,8 @@ def main(argv=None) -> int:
         return args.run(args)
     except KeyboardInterrupt:
         return _fail("interrupted", 130, debug)
+    except BrokenPipeError:  # the reader went away (npr-post … | head): nothing left to say
+        return 0
     except PipelineError as exc:
         for line in exc.lines()[:-1]:
             print(f"npr-post: error: {line}", file=sys.stderr)
