@@ -23,7 +23,20 @@ from npr_post.camera import orbit_camera
 from npr_post.gbuffer_pass import GBufferPass
 from npr_post.gl_context import describe, get_context
 from npr_post.mesh import mesh_from_arrays
-from npr_post.resources import shader_source
+
+# The prototype: the obvious vertex stage (camera-space position, normal, rest position,
+# UV and id all passed on) and four RGBA32F outputs.
+BASELINE_VERT = """
+#version 450 core
+uniform mat4 world_to_camera; uniform mat4 camera_to_clip;
+in vec3 in_position; in vec3 in_rest; in vec3 in_normal; in vec2 in_uv; in float in_id;
+out vec3 v_position; out vec3 v_normal; out vec3 v_rest; out vec2 v_uv; flat out float v_id;
+void main() {
+    vec4 p = world_to_camera * vec4(in_position, 1.0);
+    v_position = p.xyz; v_normal = mat3(world_to_camera) * in_normal; v_rest = in_rest; v_uv = in_uv; v_id = in_id;
+    gl_Position = camera_to_clip * p;
+}
+"""
 
 BASELINE_FRAG = """
 #version 450 core
@@ -108,7 +121,7 @@ def main() -> None:
     print(f"shader compilation    {link_ms:7.1f} ms link + {(time.perf_counter() - start) * 1e3:.1f} ms first draw "
           "(JIT, target allocation)")
 
-    baseline = ctx.program(vertex_shader=shader_source("gbuffer.vert"), fragment_shader=BASELINE_FRAG)
+    baseline = ctx.program(vertex_shader=BASELINE_VERT, fragment_shader=BASELINE_FRAG)
     baseline_targets = [ctx.texture((width, height), 4, dtype="f4") for _ in range(4)]
     baseline_fbo = ctx.framebuffer(color_attachments=baseline_targets,
                                    depth_attachment=ctx.depth_renderbuffer((width, height)))
