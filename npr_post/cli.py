@@ -60,6 +60,16 @@ def _positive(text: str) -> float:
     return value
 
 
+def _angle(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected degrees, got '{text}'") from None
+    if not 0 <= value <= 180:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 180 degrees, got '{text}'")
+    return value
+
+
 def _fov(text: str) -> float:
     value = _positive(text)
     if not value < 180:
@@ -69,7 +79,7 @@ def _fov(text: str) -> float:
 
 def _camera_flags() -> argparse.ArgumentParser:
     flags = argparse.ArgumentParser(add_help=False)
-    group = flags.add_argument_group("camera and light (for mesh inputs)")
+    group = flags.add_argument_group("mesh inputs: camera, light, normals")
     group.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
                        help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
     group.add_argument("--azimuth", type=float, default=DEFAULT_AZIMUTH, metavar="DEG",
@@ -80,6 +90,9 @@ def _camera_flags() -> argparse.ArgumentParser:
                        help="camera distance in bounding-sphere radii (default: frame the whole mesh)")
     group.add_argument("--fov", type=_fov, default=DEFAULT_FOV, metavar="DEG",
                        help=f"vertical field of view (default {DEFAULT_FOV:g})")
+    group.add_argument("--crease-angle", type=_angle, default=None, metavar="DEG",
+                       help="for meshes without normals: faces meeting at more than DEG degrees keep apart "
+                            "normals, so hard edges stay sharp (default: smooth everywhere)")
     group.add_argument("--silhouette-width", default=DEFAULT_WIDTH, metavar="W",
                        help=f"silhouette line width: W x height / 480 pixels (Freestyle's convention), or Npx "
                             f"(default {DEFAULT_WIDTH})")
@@ -233,7 +246,7 @@ def _render(args) -> int:
         raise UsageError(f"render writes an EXR file; '{output}' does not end in .exr")
     mesh_path = resolve_mesh_path(args.mesh)
     check_not_input(output, [mesh_path])
-    mesh = load_mesh(mesh_path)
+    mesh = load_mesh(mesh_path, args.crease_angle)
     ctx = _context(args)
     camera = _camera(args, mesh)
     gbuffer = render_gbuffer(mesh, camera, args.light or DEFAULT_LIGHT, ctx, args.silhouette_width)
@@ -359,7 +372,7 @@ def _gpu_input(args, pipeline):
         gbuffer = _read_exr(args, source)
         stylizer = Stylizer(_context(args))
         return stylizer, stylizer.upload(gbuffer, args.light), source
-    mesh = load_mesh(source)
+    mesh = load_mesh(source, args.crease_angle)
     stylizer = Stylizer(_context(args))
     needs_silhouette = "silhouette" in pipeline.sources()
     gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT,

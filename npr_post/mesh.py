@@ -84,9 +84,11 @@ def resolve_mesh_path(name: str | Path) -> Path:
     raise InputError(f"mesh file '{name}' does not exist")
 
 
-def load_mesh(path: str | Path) -> Mesh:
+def load_mesh(path: str | Path, crease_angle: float | None = None) -> Mesh:
     """Read a mesh file, validate it and return it as a `Mesh`.
 
+    crease_angle (degrees): when normals are generated, faces meeting at more than this
+    angle do not share them, so CAD edges stay sharp (None: smooth everywhere).
     Raises InputError with one line naming the file and the problem.
     """
     path = resolve_mesh_path(path)
@@ -113,7 +115,7 @@ def load_mesh(path: str | Path) -> Mesh:
     objects = _scene_objects(scene)
     if not objects:
         raise InputError(f"mesh '{path}' contains no triangles")
-    return _assemble(path, objects)
+    return _assemble(path, objects, crease_angle)
 
 
 
@@ -143,7 +145,8 @@ def _check_encoding(path: Path, suffix: str, data: bytes) -> None:
         raise InputError(f"mesh '{path}' is not UTF-8 text (invalid byte at offset {exc.start})") from None
 
 
-def mesh_from_arrays(vertices, faces, normals=None, uvs=None, name: str = "mesh") -> Mesh:
+def mesh_from_arrays(vertices, faces, normals=None, uvs=None, name: str = "mesh",
+                     crease_angle: float | None = None) -> Mesh:
     """A `Mesh` from arrays (one object), validated and repaired like a loaded file.
 
     vertices (V, 3), faces (F, 3) integer, optional normals (V, 3) and uvs (V, 2).
@@ -155,7 +158,7 @@ def mesh_from_arrays(vertices, faces, normals=None, uvs=None, name: str = "mesh"
     obj = _Object(name, vertices, vertices, faces,
                   None if normals is None else np.asarray(normals, dtype=np.float64).reshape(-1, 3),
                   None if uvs is None else np.asarray(uvs, dtype=np.float64).reshape(-1, 2))
-    return _assemble(Path(name), [obj])
+    return _assemble(Path(name), [obj], crease_angle)
 
 
 @dataclass
@@ -203,7 +206,7 @@ def _scene_objects(scene) -> list[_Object]:
     return objects
 
 
-def _assemble(path: Path, objects: list[_Object]) -> Mesh:
+def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = None) -> Mesh:
     dropped = 0
     kept: list[_Object] = []
     for obj in objects:
@@ -240,15 +243,24 @@ def _assemble(path: Path, objects: list[_Object]) -> Mesh:
     positions, rest, normals, uvs, ids, faces = [], [], [], [], [], []
     offset = 0
     for index, obj in enumerate(kept, start=1):
+        uv = obj.uvs if has_uvs else planar(obj.world)
         n = obj.normals
-        if n is None or not _usable_normals(n, obj.faces):
+        if n is not None and _usable_normals(n, obj.faces):
+            n = n / np.linalg.norm(n, axis=1, keepdims=True).clip(1e-30)
+        elif crease_angle is None:
             n = _smooth_normals(obj.world, obj.faces)
         else:
-            n = n / np.linalg.norm(n, axis=1, keepdims=True).clip(1e-30)
+            # Normals per face corner, then vertices split where their corners disagree.
+            corners = obj.faces.ravel()
+            rows = np.concatenate([obj.world[corners], obj.rest[corners],
+                                   _crease_normals(obj.world, obj.faces, crease_angle), uv[corners]], axis=1)
+            unique, inverse = np.unique(rows, axis=0, return_inverse=True)
+            obj.world, obj.rest, n, uv = unique[:, :3], unique[:, 3:6], unique[:, 6:9], unique[:, 9:11]
+            obj.faces = inverse.reshape(-1, 3)
         positions.append(obj.world)
         rest.append(obj.rest)
         normals.append(n)
-        uvs.append(obj.uvs if has_uvs else planar(obj.world))
+        uvs.append(uv)
         ids.append(np.full(len(obj.world), index, dtype=np.float64))
         faces.append(obj.faces + offset)
         offset += len(obj.world)
@@ -302,6 +314,40 @@ def _smooth_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     welded = trimesh.geometry.weighted_vertex_normals(
         vertex_count=len(unique), faces=welded_faces, face_normals=face_normals, face_angles=angles)
     return np.asarray(welded, dtype=np.float64)[inverse]
+
+
+def _crease_normals(vertices: np.ndarray, faces: np.ndarray, crease_angle: float) -> np.ndarray:
+    """(3F, 3) normals per face corner: at corner (f, v),
+    n = normalize(Σ angle_g(v) · n_g) over the faces g around v with n_f · n_g ≥ cos(crease_angle),
+    so smooth regions are smooth and creases sharper than the angle stay sharp.
+    Positions are welded first, as for smooth normals.
+    """
+    import trimesh
+
+    unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
+    welded = inverse.reshape(-1)[faces]
+    tri = unique[welded]
+    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True).clip(1e-300)
+    angles = trimesh.triangles.angles(tri).reshape(-1)  # per corner
+    corner_vertex = welded.reshape(-1)
+    corner_face = np.repeat(np.arange(len(faces)), 3)
+    # Every pair of corners around the same vertex: group the corners by vertex.
+    order = np.argsort(corner_vertex, kind="stable")
+    sorted_vertex = corner_vertex[order]
+    starts = np.flatnonzero(np.r_[True, sorted_vertex[1:] != sorted_vertex[:-1]])
+    counts = np.diff(np.r_[starts, len(order)])
+    group = np.repeat(np.arange(len(starts)), counts)  # of each sorted corner
+    pairs = counts[group]  # a corner pairs with every corner of its group
+    first = np.repeat(np.arange(len(order)), pairs)
+    within = np.arange(len(first)) - np.repeat(np.cumsum(pairs) - pairs, pairs)
+    second = starts[group[first]] + within
+    a, b = order[first], order[second]  # corner indices
+    close = np.einsum("ij,ij->i", face_normals[corner_face[a]], face_normals[corner_face[b]]) \
+        >= np.cos(np.radians(crease_angle)) - 1e-9
+    sums = np.zeros((len(corner_vertex), 3))
+    np.add.at(sums, a[close], face_normals[corner_face[b[close]]] * angles[b[close], None])
+    return sums / np.linalg.norm(sums, axis=1, keepdims=True).clip(1e-300)
 
 
 def _planar_mapping(lo: np.ndarray, hi: np.ndarray):

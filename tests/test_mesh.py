@@ -103,3 +103,19 @@ def test_multi_object_scene_gets_ids_and_object_space_pref(tmp_path):
         assert np.allclose(np.abs(mesh.positions[mine].mean(axis=0)[0]), 2, atol=0.05)
         assert np.allclose(mesh.rest[mine].mean(axis=0), 0, atol=0.05)
     assert len(mesh.object_names) == 2
+
+
+def test_crease_angle_keeps_hard_edges_sharp_and_smooth_parts_smooth():
+    box = trimesh.creation.box(extents=(1, 1, 1))
+    smooth = mesh_from_arrays(box.vertices, box.faces)
+    creased = mesh_from_arrays(box.vertices, box.faces, crease_angle=30.0)
+    assert len(smooth.positions) == 8 and np.allclose(np.abs(smooth.normals), 1 / np.sqrt(3), atol=1e-6)
+    assert len(creased.positions) == 24  # each corner once per face direction
+    assert np.allclose(np.sort(np.abs(creased.normals), axis=1), [0, 0, 1], atol=1e-6)
+    # Face normals of every triangle agree with its corners' normals.
+    tri = creased.positions[creased.faces]
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face /= np.linalg.norm(face, axis=1, keepdims=True)
+    assert np.allclose(np.einsum("fc,fvc->fv", face, creased.normals[creased.faces]), 1, atol=1e-6)
+    sphere = trimesh.creation.icosphere(3)
+    assert len(mesh_from_arrays(sphere.vertices, sphere.faces, crease_angle=30.0).positions) == len(sphere.vertices)
