@@ -104,3 +104,28 @@ def orbit_camera(centre, radius: float, size=DEFAULT_SIZE, azimuth=DEFAULT_AZIMU
     far = dist + radius * 1.01
     near = max(dist - radius * 1.01, far * 1e-5)
     return Camera(width, height, fov_y, look_at(eye, centre), near, far)
+
+
+# OpenEXR's own meaning of the header matrices (ImfStandardAttributes.h): its camera space is
+# RenderMan's, left-handed with +z the viewing direction; its NDC has (0, 0) at the display
+# window's upper-left corner and (1, 1) at the lower right, y down. These two matrices turn
+# OpenGL's camera space and clip space into those; the file stores the results.
+GL_TO_EXR_CAMERA = np.diag([1.0, 1.0, -1.0, 1.0])
+GL_TO_EXR_NDC = np.array([
+    [0.5, 0.0, 0.0, 0.5],   # x' = (x + 1) / 2 after the divide by w
+    [0.0, -0.5, 0.0, 0.5],  # y' = (1 − y) / 2
+    [0.0, 0.0, 1.0, 0.0],
+    [0.0, 0.0, 0.0, 1.0],
+])
+
+
+def to_exr_matrices(world_to_camera: np.ndarray, world_to_ndc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Our OpenGL-convention matrices → OpenEXR's worldToCamera and worldToNDC (column-vector)."""
+    return GL_TO_EXR_CAMERA @ world_to_camera, GL_TO_EXR_NDC @ world_to_ndc
+
+
+def from_exr_matrices(world_to_camera: np.ndarray | None, world_to_ndc: np.ndarray | None):
+    """OpenEXR's worldToCamera and worldToNDC (column-vector) → our OpenGL conventions."""
+    camera = None if world_to_camera is None else np.linalg.inv(GL_TO_EXR_CAMERA) @ world_to_camera
+    ndc = None if world_to_ndc is None else np.linalg.inv(GL_TO_EXR_NDC) @ world_to_ndc
+    return camera, ndc

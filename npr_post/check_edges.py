@@ -46,7 +46,7 @@ def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges", tol
     gpu_ms = (time.perf_counter() - start) * 1e3
 
     arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
-              for socket, ref in node.inputs.items()}
+              for socket, ref in node.inputs.items() if ref.socket in gpu.roles}
     start = time.perf_counter()
     cpu_edges = node.type.cpu(arrays, node.params, gpu.frame)["edges"]
     cpu_ms = (time.perf_counter() - start) * 1e3

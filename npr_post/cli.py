@@ -329,7 +329,7 @@ def _tune(args) -> int:
     if reference == "silhouette" and not is_exr:
         # The reference is the geometric silhouette drawn 1 px wide.
         args.silhouette_width = "1px"
-    stylizer, gpu, source = _gpu_input(args, pipeline)
+    stylizer, gpu, source = _gpu_input(args, pipeline, silhouette=reference == "silhouette")
     drop_silhouette = False
     if reference == "silhouette":
         if "silhouette" not in gpu.roles:
@@ -347,7 +347,8 @@ def _tune(args) -> int:
     result = run_sweeps(stylizer, pipeline, gpu, sweeps, target, reference, args.tolerance, drop_silhouette, progress)
     meta = {"input": str(source), "pipeline": pipeline.name, "reference": reference,
             "tolerance_px": args.tolerance, "size": list(gpu.size)}
-    written = write_results(folder, result, pipeline, meta, inputs=[source])
+    inputs = [source, Path(pipeline.source)] + ([Path(reference)] if reference not in ("silhouette", "opencv") else [])
+    written = write_results(folder, result, pipeline, meta, inputs=[p for p in inputs if p.exists()])
     best = result.rows[result.best]
     values = " ".join(f"--set {s.name}={best[s.name]}" for s in result.sweeps)
     print(f"tune: {len(result.rows)} settings in {result.seconds:.2f} s "
@@ -358,8 +359,10 @@ def _tune(args) -> int:
     return 0
 
 
-def _gpu_input(args, pipeline):
-    """Load INPUT (mesh or G-buffer EXR) onto the GPU: (Stylizer, GPU G-buffer, source path)."""
+def _gpu_input(args, pipeline, silhouette: bool = False):
+    """Load INPUT (mesh or G-buffer EXR) onto the GPU: (Stylizer, GPU G-buffer, source path).
+
+    A mesh gets the silhouette pass when the pipeline reads it or `silhouette` asks."""
     from .errors import InputError
     from .mesh import load_mesh, resolve_mesh_path
     from .stylize import Stylizer
@@ -374,7 +377,7 @@ def _gpu_input(args, pipeline):
         return stylizer, stylizer.upload(gbuffer, args.light), source
     mesh = load_mesh(source, args.crease_angle)
     stylizer = Stylizer(_context(args))
-    needs_silhouette = "silhouette" in pipeline.sources()
+    needs_silhouette = silhouette or "silhouette" in pipeline.sources()
     gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT,
                           args.silhouette_width if needs_silhouette else None)
     return stylizer, gpu, source

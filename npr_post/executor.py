@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import GLContextError, InputError
+from .errors import GLContextError, InputError, UsageError
 from .gbuffer import Frame, GBuffer
-from .gbuffer_pass import LAYOUT, GBufferTargets, pack_targets
+from .gbuffer_pass import LAYOUT, GBufferTargets, check_size, pack_targets
 from .gl_context import bind_idle_framebuffer
 from .node_types import FORMATS, GLSL_TYPES, PARAM_KINDS, NodeType, Stage
 from .pipeline import SOURCE, Plan, Ref
@@ -73,6 +73,10 @@ def from_targets(targets: GBufferTargets, frame: Frame) -> GpuGBuffer:
 def upload_gbuffer(ctx, gbuffer: GBuffer) -> GpuGBuffer:
     """Upload a CPU G-buffer once, in the same layout the pass renders."""
     width, height = gbuffer.size
+    try:
+        check_size(ctx, width, height)
+    except UsageError as exc:
+        raise InputError(f"the G-buffer cannot be uploaded: {exc}") from None
     owned = []
     textures = {}
     for name, plane in pack_targets(gbuffer).items():
@@ -268,7 +272,10 @@ class Executor:
         for index, stage in enumerate(passes):
             final = index == len(passes) - 1
             key = None
-            if not final and stage.params == () and self._stage_cache is not None:
+            # Cacheable: reads no parameter and only the G-buffer (a pooled texture may hold
+            # another setting's result next time under the same id).
+            from_gbuffer = all(node.inputs.get(n) is None or node.inputs[n].node == SOURCE for n in stage.reads)
+            if not final and stage.params == () and from_gbuffer and self._stage_cache is not None:
                 key = (node.name, stage.function, tuple(
                     (n, id(v.texture), v.swizzle) if isinstance(v, TextureValue) else (n, v.kind, v.swizzle)
                     for n, v in ((n, inputs[n]) for n in stage.reads)))

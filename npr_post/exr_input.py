@@ -31,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .camera import from_exr_matrices
 from .errors import InputError, UsageError, first_line
-from .gbuffer import BACKGROUND_DEPTH, GBuffer
+from .gbuffer import BACKGROUND_DEPTH, ROLES, GBuffer
 
 MAX_MEGAPIXELS = 268.0  # 16384²; per file, over all the parts that are read
 DEPTH_CONVENTIONS = ("planar", "euclidean", "ndc", "inverse")
@@ -73,6 +74,7 @@ class PartInfo:
     display_window: tuple[int, int, int, int]
     channels: list[ChannelInfo]
     header: dict
+    stored_channels: int = 0  # channels in the file, before choosing a view
 
 
 @dataclass
@@ -155,7 +157,8 @@ def raw_header(path: Path, limit: int = 1 << 22) -> RawHeader:
     `type` and `channels` attributes, and stops quietly on anything odd: it
     describes, the binding validates.
     """
-    data = path.read_bytes()[:limit]
+    with open(path, "rb") as handle:
+        data = handle.read(limit)
     raw = RawHeader(int.from_bytes(data[4:8], "little") if len(data) >= 8 else 0, [], [])
     multipart = bool(raw.flags & 0x1000)
     offset = 8
@@ -235,6 +238,7 @@ def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, st
                             _box(header["dataWindow"]), _box(header["displayWindow"]), channels, header)
         except Exception as exc:
             raise InputError(f"'{path}': part {index} has a damaged header: {first_line(exc)}") from None
+        info.stored_channels = len(channels)
         parts.append(info)
     if not parts:
         raise InputError(f"'{path}' has no parts")
@@ -305,6 +309,10 @@ def _find_roles(layout: Layout, mapping: dict[str, str]) -> None:
     for role, patterns in _PATTERNS.items():
         if role in mapping:
             names = [n.strip() for n in mapping[role].split(",")]
+            components = ROLES[role][0]
+            if len(names) != components:
+                raise UsageError(f"--map {role}={mapping[role]}: {role} takes {components} channel"
+                                 f"{'s' if components > 1 else ''}, got {len(names)}")
             found = []
             for name in names:
                 match = by_name.get(name)
@@ -338,9 +346,13 @@ def _where(layout: Layout, channel: ChannelInfo) -> str:
 
 
 def _check_limits(layout: Layout, max_megapixels: float) -> None:
+    # The binding decodes every part, whichever are used: all count toward the limit.
     used_parts = sorted({c.part for chans in layout.roles.values() for c in chans}
                         | {p.index for p in layout.parts if p.channels})
     pixels = 0
+    for part in layout.parts:
+        x0, y0, x1, y1 = part.data_window
+        pixels += max(0, x1 - x0 + 1) * max(0, y1 - y0 + 1) * part.stored_channels
     for index in used_parts:
         part = layout.parts[index]
         x0, y0, x1, y1 = part.data_window
@@ -350,13 +362,12 @@ def _check_limits(layout: Layout, max_megapixels: float) -> None:
         if "deep" in part.type.lower():
             raise InputError(f"'{layout.path}': part {index} holds deep data, which npr_post does not read "
                              "(flatten it first, e.g. with oiiotool --flatten)")
-        pixels += width * height * len(part.channels)
         dx0, dy0, dx1, dy1 = part.display_window
         if (dx1 - dx0 + 1) * (dy1 - dy0 + 1) > max_megapixels * 1e6:
             raise InputError(f"'{layout.path}': display window {dx1 - dx0 + 1}x{dy1 - dy0 + 1} is over the "
                              f"{max_megapixels:g}-megapixel limit (raise it with --max-megapixels)")
     if pixels > max_megapixels * 1e6 * 4:
-        raise InputError(f"'{layout.path}': the parts to read hold {pixels / 1e6:.0f} million samples, over "
+        raise InputError(f"'{layout.path}': its parts hold {pixels / 1e6:.0f} million samples, over "
                          f"4 x the {max_megapixels:g}-megapixel limit (raise it with --max-megapixels)")
     for role, chans in layout.roles.items():
         for channel in chans:
@@ -439,8 +450,7 @@ def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, s
         arrays = [planes[c.qualified] for c in chans]
         return arrays[0] if len(arrays) == 1 else np.stack(arrays, axis=-1)
 
-    world_to_camera = _matrix(header, "worldToCamera")
-    world_to_ndc = _matrix(header, "worldToNDC")
+    world_to_camera, world_to_ndc = _matrices(header, notes)
     attributes = {k: v for k, v in header.items() if str(k).startswith("npr_post/")}
     light = header.get("npr_post/light")
     light = np.asarray(light if light is not None else (1.0, 1.0, 1.0), dtype=np.float64).reshape(3)
@@ -513,14 +523,31 @@ def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, s
     )
 
 
-def _matrix(header: dict, name: str) -> np.ndarray | None:
-    value = header.get(name)
-    if value is None:
-        return None
-    array = np.asarray(value, dtype=np.float64)
-    if array.shape != (4, 4) or not np.isfinite(array).all():
-        return None
-    return array.T  # Imath row-vector → column-vector
+def _matrices(header: dict, notes: list[str]):
+    """The header's worldToCamera and worldToNDC in our OpenGL conventions, or None each.
+
+    Imath's row-vector M44f is transposed into column-vector form, then OpenEXR's meaning
+    (camera.from_exr_matrices) is turned into ours. A matrix that is not a finite, invertible
+    4x4 (worldToCamera: with a rotation part) is dropped, and that is said.
+    """
+    found = []
+    for name in ("worldToCamera", "worldToNDC"):
+        value = header.get(name)
+        array = None if value is None else np.asarray(value, dtype=np.float64)
+        if array is not None and (array.shape != (4, 4) or not np.isfinite(array).all()):
+            notes.append(f"ignored {name}: not a finite 4x4 matrix")
+            array = None
+        found.append(None if array is None else array.T)
+    world_to_camera, world_to_ndc = found
+    if world_to_camera is not None:
+        singular = abs(np.linalg.det(world_to_camera[:3, :3])) < 1e-12 or abs(np.linalg.det(world_to_camera)) < 1e-12
+        if singular:
+            notes.append("ignored worldToCamera: not invertible")
+            world_to_camera = world_to_ndc = None
+    if world_to_camera is None and world_to_ndc is not None:
+        notes.append("ignored worldToNDC: it is only usable with worldToCamera")
+        world_to_ndc = None
+    return from_exr_matrices(world_to_camera, world_to_ndc)
 
 
 def _depth(depth, covered, convention, world_to_camera, world_to_ndc, notes):

@@ -14,6 +14,8 @@ from .errors import UsageError
 def check_not_input(output: str | Path, inputs) -> None:
     """Refuse an output path that names (or hard-links to) any input file."""
     output = Path(output)
+    if output.is_dir():
+        raise UsageError(f"cannot write '{output}': it is a folder; give a file name")
     for item in inputs:
         item = Path(item)
         same = output.resolve() == item.resolve()
@@ -47,6 +49,9 @@ def atomic_output(path: str | Path, inputs=()):
         os.umask(umask)
         os.chmod(temp, 0o666 & ~umask)
         os.replace(temp, path)
+    except OSError as exc:
+        temp.unlink(missing_ok=True)
+        raise UsageError(f"cannot write '{path}': {exc.strerror or exc}") from exc
     except BaseException:
         temp.unlink(missing_ok=True)
         raise

@@ -108,14 +108,19 @@ class Frame:
 
     @classmethod
     def from_matrices(cls, width, height, light, world_to_camera, world_to_ndc) -> "Frame":
-        projection = np.asarray(world_to_ndc, dtype=np.float64) @ np.linalg.inv(world_to_camera)
-        p00, p11 = float(projection[0, 0]), float(projection[1, 1])
-        if not (np.isfinite([p00, p11]).all() and p00 != 0 and p11 != 0):
-            p00 = p11 = 1.0
+        """ndc_to_ray from the matrices; without a usable projection every ray is the camera
+        axis (0, 0, −1): an orthographic view."""
         light = np.asarray(light, dtype=np.float64)
         light = light / max(float(np.linalg.norm(light)), 1e-30)
-        return cls(int(width), int(height), tuple(float(c) for c in light),
-                   (1.0 / p00, 1.0 / p11, float(projection[0, 2]), float(projection[1, 2])))
+        ndc_to_ray = (0.0, 0.0, 0.0, 0.0)
+        try:
+            projection = np.asarray(world_to_ndc, dtype=np.float64) @ np.linalg.inv(world_to_camera)
+            p00, p11 = float(projection[0, 0]), float(projection[1, 1])
+            if np.isfinite(projection).all() and p00 != 0 and p11 != 0:
+                ndc_to_ray = (1.0 / p00, 1.0 / p11, float(projection[0, 2]), float(projection[1, 2]))
+        except (np.linalg.LinAlgError, ValueError, TypeError):
+            pass
+        return cls(int(width), int(height), tuple(float(c) for c in light), ndc_to_ray)
 
 
 def view_vectors(frame: Frame) -> np.ndarray:

@@ -1,8 +1,9 @@
 """The G-buffer EXR file that npr_post writes and reads back (SPEC §2).
 
 One scanline part, every channel FLOAT, lossless compression (ZIP by default).
-Matrices are stored as OpenEXR's M44f in Imath's row-vector convention,
-p' = p · M, so the file holds the transpose of our column-vector matrices.
+Matrices are stored with OpenEXR's meaning (camera.to_exr_matrices: RenderMan's
+left-handed +z-forward camera, NDC (0, 0) upper left to (1, 1) lower right) as M44f
+in Imath's row-vector convention, p' = p · M: the transposes of column-vector matrices.
 Reading (ours and other tools' files, safely) is npr_post/exr_input.py.
 """
 
@@ -14,6 +15,7 @@ import numpy as np
 
 from . import __version__
 from .errors import UsageError
+from .camera import to_exr_matrices
 from .files import atomic_output
 from .gbuffer import GBuffer
 
@@ -36,11 +38,12 @@ def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", 
     """Write `gbuffer` as SPEC §2's EXR, atomically; returns the path."""
     import OpenEXR
 
+    world_to_camera, world_to_ndc = to_exr_matrices(gbuffer.world_to_camera, gbuffer.world_to_ndc)
     header = {
         "compression": _compression(compression),
         "type": OpenEXR.scanlineimage,
-        "worldToCamera": _imath_matrix(gbuffer.world_to_camera),
-        "worldToNDC": _imath_matrix(gbuffer.world_to_ndc),
+        "worldToCamera": _imath_matrix(world_to_camera),
+        "worldToNDC": _imath_matrix(world_to_ndc),
         "npr_post/version": __version__,
         "npr_post/light": np.asarray(gbuffer.light, dtype=np.float32).reshape(3),
         "npr_post/depth": "planar",

@@ -186,6 +186,8 @@ def _scene_objects(scene) -> list[_Object]:
         if len(faces) == 0:
             continue
         transform = np.asarray(transform, dtype=np.float64)
+        if np.linalg.det(transform[:3, :3]) < 0:
+            faces = faces[:, ::-1]  # a mirroring node flips the winding: keep front faces in front
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/Inf vertices are judged later
             world = rest @ transform[:3, :3].T + transform[:3, 3]
         normals = None

@@ -180,11 +180,12 @@ def load_reference_mask(path: Path, size: tuple[int, int]) -> np.ndarray:
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise InputError(f"reference '{path}' is not a readable image")
-    if image.ndim == 3 and image.shape[2] == 4 and image[..., 3].min() < 255:
-        mask = image[..., 3].astype(np.float32) / 255
+    full = float(np.iinfo(image.dtype).max) if np.issubdtype(image.dtype, np.integer) else 1.0
+    if image.ndim == 3 and image.shape[2] == 4 and image[..., 3].min() < full:
+        mask = image[..., 3].astype(np.float32) / full
     else:
         grey = image if image.ndim == 2 else cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2GRAY)
-        mask = grey.astype(np.float32) / (65535 if grey.dtype == np.uint16 else 255)
+        mask = grey.astype(np.float32) / full
         if mask.mean() > 0.5:
             mask = 1 - mask
     if (mask.shape[1], mask.shape[0]) != tuple(size):
@@ -267,7 +268,7 @@ def _twin_edges(pipeline: Pipeline, gpu) -> np.ndarray:
     if any(ref.node != SOURCE for ref in node.inputs.values()):
         raise UsageError("--reference opencv needs an edge node that reads the G-buffer directly")
     arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
-              for socket, ref in node.inputs.items()}
+              for socket, ref in node.inputs.items() if ref.socket in gpu.roles}
     return node.type.cpu(arrays, node.params, gpu.frame)["edges"]
 
 

@@ -24,8 +24,9 @@ void hatching(in vec2 uv, in float ndotl, in vec3 pref, in float frequency, in f
     float s2 = frequency * (t.x * cos(a2) + t.y * sin(a2)) + wobble;
     float width1 = stroke_width * (1.0 - x);
     float width2 = cross_tone > 0.0 ? stroke_width * clamp((cross_tone - x) / cross_tone, 0.0, 1.0) : 0.0;
-    float ink1 = npr_stroke_coverage(s1, width1, max(fwidth(s1), 1e-4));
-    float ink2 = npr_stroke_coverage(s2, width2, max(fwidth(s2), 1e-4));
+    // Fine derivatives (GL 4.5): the CPU twin models per-pixel differences within each quad.
+    float ink1 = npr_stroke_coverage(s1, width1, max(fwidthFine(s1), 1e-4));
+    float ink2 = npr_stroke_coverage(s2, width2, max(fwidthFine(s2), 1e-4));
     float ink = 1.0 - (1.0 - ink1) * (1.0 - ink2);
     color = mix(paper_color, ink_color, ink);
 }

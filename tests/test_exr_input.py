@@ -49,6 +49,14 @@ def _imath(matrix):
     return np.ascontiguousarray(np.asarray(matrix).T, dtype=np.float32)
 
 
+def _exr_header(g):
+    """worldToCamera and worldToNDC with OpenEXR's meaning, as another tool would write them."""
+    from npr_post.camera import to_exr_matrices
+
+    camera, ndc = to_exr_matrices(g.world_to_camera, g.world_to_ndc)
+    return {"worldToCamera": _imath(camera), "worldToNDC": _imath(ndc)}
+
+
 def test_blender_layout_gives_the_same_gooch_image(cli, tmp_path, native):
     path, g = native
     world_normal = g.normal @ g.world_to_camera[:3, :3]  # camera → world: the rotation's transpose
@@ -64,8 +72,7 @@ def test_blender_layout_gives_the_same_gooch_image(cli, tmp_path, native):
         f"{layer}.UV.U": g.uv[..., 0], f"{layer}.UV.V": g.uv[..., 1],
         f"{layer}.IndexOB.X": g.id,
     }
-    write_exr(tmp_path / "blender.exr", channels,
-              {"worldToCamera": _imath(g.world_to_camera), "worldToNDC": _imath(g.world_to_ndc)})
+    write_exr(tmp_path / "blender.exr", channels, _exr_header(g))
     code, out, _ = cli("inspect", tmp_path / "blender.exr", "--json")
     roles = json.loads(out)["roles"]
     assert roles["depth"] == [f"{layer}.Depth.Z"] and roles["normal"][0] == f"{layer}.Normal.X"
@@ -120,8 +127,7 @@ def test_packed_and_world_normals_and_euclidean_depth(tmp_path, native):
     rx, ry = (cols * 2 - 1) / projection[0, 0], (1 - rows * 2) / projection[1, 1]
     distance = np.where(covered, g.depth * np.sqrt(rx * rx + ry * ry + 1), 1e10).astype(np.float32)
     write_exr(tmp_path / "conv.exr", {"A": g.coverage, "Z": distance, "N.X": packed[..., 0], "N.Y": packed[..., 1],
-                                      "N.Z": packed[..., 2]},
-              {"worldToCamera": _imath(g.world_to_camera), "worldToNDC": _imath(g.world_to_ndc)})
+                                      "N.Z": packed[..., 2]}, _exr_header(g))
     notes = []
     back = read_gbuffer(tmp_path / "conv.exr", depth_convention="euclidean", assumptions=notes)
     assert np.abs(back.depth[covered] / g.depth[covered] - 1).max() < 1e-4

@@ -111,7 +111,10 @@ def test_back_faces_of_open_meshes_face_the_camera(cli, tmp_path):
     assert np.all(np.einsum("nc,nc->n", g.normal[covered], toward_camera[covered]) > 0)
 
 
-def test_file_matrices_use_openexr_row_vector_convention(ctx, tmp_path):
+def test_file_matrices_have_openexrs_meaning(ctx, tmp_path):
+    """OpenEXR (ImfStandardAttributes.h): Imath row vectors, p' = p · M; camera space is
+    left-handed with +z the viewing direction; NDC (0, 0) is the display window's upper
+    left and (1, 1) its lower right."""
     import OpenEXR
 
     from npr_post import load_mesh, orbit_camera, render_gbuffer, write_gbuffer
@@ -124,15 +127,15 @@ def test_file_matrices_use_openexr_row_vector_convention(ctx, tmp_path):
     world_to_camera = np.asarray(header["worldToCamera"], dtype=np.float64)
     world_to_ndc = np.asarray(header["worldToNDC"], dtype=np.float64)
     covered = g.coverage == 1
-    # Imath: p' = p · M. For spot (one object, no transform) Pref is the world point.
+    # For spot (one object, no transform) Pref is the world point.
     homogeneous = np.concatenate([g.pref[covered], np.ones((covered.sum(), 1))], axis=1)
     camera_points = homogeneous @ world_to_camera
-    assert np.abs(-camera_points[:, 2] / g.depth[covered] - 1).max() < 1e-4
+    assert np.abs(camera_points[:, 2] / g.depth[covered] - 1).max() < 1e-4  # +z forward: z = depth
     clip = homogeneous @ world_to_ndc
     ndc = clip[:, :2] / clip[:, 3:]
     rows, cols = np.nonzero(covered)
-    assert np.abs((ndc[:, 0] + 1) / 2 * 96 - (cols + 0.5)).max() < 0.01 * 96
-    assert np.abs((1 - ndc[:, 1]) / 2 * 80 - (rows + 0.5)).max() < 0.01 * 80
+    assert np.abs(ndc[:, 0] * 96 - (cols + 0.5)).max() < 0.01 * 96
+    assert np.abs(ndc[:, 1] * 80 - (rows + 0.5)).max() < 0.01 * 80  # y down from the top
 
 
 def test_exr_round_trip_is_bit_exact_and_follows_spec(ctx, tmp_path):
@@ -146,8 +149,8 @@ def test_exr_round_trip_is_bit_exact_and_follows_spec(ctx, tmp_path):
     back = read_gbuffer(path)
     for name, array in g.channels().items():
         np.testing.assert_array_equal(back.channels()[name], array, err_msg=name)
-    np.testing.assert_array_equal(back.world_to_camera, g.world_to_camera.astype(np.float32))
-    np.testing.assert_array_equal(back.world_to_ndc, g.world_to_ndc.astype(np.float32))
+    np.testing.assert_allclose(back.world_to_camera, g.world_to_camera, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(back.world_to_ndc, g.world_to_ndc, rtol=1e-6, atol=1e-6)
 
     exr = OpenEXR.File(str(path), separate_channels=True)
     assert len(exr.parts) == 1
