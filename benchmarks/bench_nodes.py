@@ -137,7 +137,7 @@ def main() -> None:
                 gbuffer = read_gbuffer(exr)
                 uploaded = stylizer.upload(gbuffer)
                 images = stylizer.run(pipeline, uploaded, names={"color"})
-                write_output(Path(folder) / "out.png", images["color"], pipeline.output_format("color"))
+                write_output(Path(folder) / "out.png", images["color"], pipeline.output_format("color"), color=True)
                 uploaded.release()
 
             samples = timed(end_to_end, max(3, args.runs // 3), warmup=1)

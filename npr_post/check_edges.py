@@ -16,13 +16,14 @@ import numpy as np
 from .edge_metrics import difference_clusters, edge_scores
 from .errors import UsageError
 from .executor import read_value
-from .pipeline import SOURCE, GBUFFER_SOCKETS, Pipeline, Ref
+from .pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
 
 MIN_F1 = 0.99  # below this the GPU and OpenCV edge maps are said to disagree
 
 
 def edge_node_pipeline(pipeline: Pipeline, node_name: str) -> Pipeline:
-    """A pipeline holding just the edge node, with its inputs and parameters."""
+    """A pipeline holding just the edge node, with its inputs and parameters, without the
+    silhouette: both sides would merge the same channel, which only inflates agreement."""
     node = pipeline.nodes.get(node_name)
     if node is None:
         raise UsageError(f"pipeline '{pipeline.name}' has no node '{node_name}' "
@@ -34,6 +35,8 @@ def edge_node_pipeline(pipeline: Pipeline, node_name: str) -> Pipeline:
     if foreign:
         raise UsageError(f"node '{node_name}' reads {', '.join(foreign)}; check-edges needs an edge node that "
                          "reads the G-buffer directly")
+    inputs = {k: r for k, r in node.inputs.items() if not (r.node == SOURCE and r.socket == "silhouette")}
+    node = NodeSpec(node.name, node.type, inputs, dict(node.params))
     return Pipeline(pipeline.name, pipeline.doc, pipeline.source, {node_name: node}, outputs, [node_name])
 
 

@@ -275,7 +275,8 @@ def _stylize(args) -> int:
     images = stylizer.run(pipeline, gpu, names=set(targets))
     coverage = stylizer.coverage(gpu)
     for name, path in targets.items():
-        write_output(path, images[name], pipeline.output_format(name), coverage, inputs=[source])
+        write_output(path, images[name], pipeline.output_format(name), coverage, inputs=[source, Path(pipeline.source)],
+                     color=pipeline.output_is_color(name))
         print(f"wrote {path} ({name})")
     return 0
 
@@ -426,11 +427,9 @@ def _inspect(args) -> int:
         read_pixels(layout, every_channel=True)
     except InputError as exc:
         failure = exc
-    if failure is not None:
-        pass
-    elif layout.problems:
+    if failure is None and layout.problems:
         failure = InputError(f"'{args.file}': " + "; ".join(layout.problems))
-    elif "depth" in layout.roles or "normal" in layout.roles:
+    elif failure is None and ("depth" in layout.roles or "normal" in layout.roles):
         notes: list[str] = []
         try:
             load_gbuffer(args.file, args.view, _mapping(args), args.depth_convention, args.normal_space,
@@ -438,7 +437,7 @@ def _inspect(args) -> int:
         except InputError as exc:
             failure = exc
         report["assumptions"] = notes
-    else:
+    elif failure is None:
         report["assumptions"].append("no depth or normals found: not a G-buffer npr_post can stylise")
     if args.json:
         print(json.dumps(report, indent=2))

@@ -22,7 +22,7 @@ from .errors import GLContextError, InputError, UsageError
 from .gbuffer import Frame, GBuffer
 from .gbuffer_pass import LAYOUT, GBufferTargets, check_size, pack_targets
 from .gl_context import bind_idle_framebuffer
-from .node_types import FORMATS, GLSL_TYPES, PARAM_KINDS, NodeType, Stage
+from .node_types import FORMATS, PARAM_KINDS, NodeType, Stage
 from .pipeline import SOURCE, Plan, Ref
 from .resources import expand_includes, shader_source
 
@@ -124,9 +124,6 @@ class TexturePool:
         self.live -= 1
         self._free[(texture.size, texture.components)].append(texture)
 
-    def reset_peak(self) -> None:
-        self.peak = self.live
-
     def clear(self) -> None:
         for textures in self._free.values():
             for texture in textures:
@@ -149,7 +146,7 @@ def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Bind
     body = []
     for name in stage.reads:
         socket = node_type.socket(name)
-        glsl = GLSL_TYPES[socket.format]
+        glsl = socket.format
         binding = bindings[name]
         if binding.kind == "texture":
             # One sampler per texture: reads of the same texel by two sockets (depth and
@@ -171,15 +168,17 @@ def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Bind
     others = [*node_type.inputs, *(o for st in node_type.stages[:-1] for o in st.outputs)]
     for socket in others:
         if socket.sampled and socket.name not in stage.reads:
-            glsl = GLSL_TYPES[socket.format]
+            glsl = socket.format
             head.append(f"{glsl} {socket.name}_at(ivec2 offset) {{ return {glsl}(0.0); }}")
     for param in node_type.params:
         head.append(f"uniform {PARAM_KINDS[param.kind]} p_{param.name};")
+    for name, value in node_type.defines.items():
+        head.append(f"#define {name} {value}")
     head.append(f'#include "{node_type.shader_file}"')
     stage_params = stage.param_names(node_type)
     for location, socket in enumerate(stage.outputs):
         head.append(f"layout(location = {location}) out vec4 out_{socket.name};")
-        body.append(f"    {GLSL_TYPES[socket.format]} o_{socket.name};")
+        body.append(f"    {socket.format} o_{socket.name};")
     args = [f"i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
     args += [f"p_{name}" for name in stage_params] + [f"o_{s.name}" for s in stage.outputs]
     body.append(f"    {stage.function}({', '.join(args)});")

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import UsageError
+from .errors import UsageError, first_line
 from .camera import to_exr_matrices
 from .files import atomic_output
 from .gbuffer import GBuffer
@@ -52,7 +52,10 @@ def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", 
     }
     path = Path(path)
     with atomic_output(path, inputs) as temp:
-        OpenEXR.File(header, gbuffer.channels()).write(str(temp))
+        try:
+            OpenEXR.File(header, gbuffer.channels()).write(str(temp))
+        except (RuntimeError, ValueError) as exc:  # the binding reports write failures so
+            raise UsageError(f"cannot write '{path}': {first_line(exc)}") from exc
     return path
 
 

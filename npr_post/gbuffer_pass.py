@@ -35,8 +35,9 @@ LAYOUT = {
     "id": ("uv_ndotl_id", "w"),
 }
 _COMPONENT = {"x": 0, "y": 1, "z": 2, "w": 3}
-# Bytes per pixel the pass allocates: three RGBA32F targets and a 32-bit depth buffer.
-BYTES_PER_PIXEL = len(TARGETS) * 16 + 4
+# Bytes per pixel the pass allocates: three RGBA32F targets, the silhouette's R32F and
+# a depth buffer (24-bit, stored in 32).
+BYTES_PER_PIXEL = len(TARGETS) * 16 + 4 + 4
 _VERTEX_FORMAT = "3f 3f 3f 2f 1f"
 _VERTEX_ATTRIBUTES = ("in_position", "in_rest", "in_normal", "in_uv", "in_id")
 
@@ -226,7 +227,8 @@ def unit_light(light) -> np.ndarray:
     vector = np.asarray(light, dtype=np.float64).reshape(3)
     length = float(np.linalg.norm(vector))
     if not np.isfinite(vector).all() or length == 0.0:
-        raise UsageError(f"the light direction must be a finite non-zero vector, got {tuple(vector)}")
+        raise UsageError(f"the light direction must be a finite non-zero vector, got "
+                         f"{','.join(f'{c:g}' for c in vector)}")
     return vector / length
 
 

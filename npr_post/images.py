@@ -1,10 +1,12 @@
 """Writing pipeline outputs: PNG/JPEG as 8-bit sRGB, EXR as linear float (SPEC §1, §4).
 
-Colour outputs (vec3/vec4) are linear RGB: PNG and JPEG encode them with the sRGB
-transfer function, alpha stays linear (vec4's own alpha, else coverage); EXR keeps
-them linear float R, G, B, A. Data outputs (float, vec2) are not colours: PNG
-stores them as 8-bit clamp(x, 0, 1)·255 without a transfer function, EXR as float
-channels Y (float) or R, G (vec2). Every write is atomic.
+Colour outputs (sockets declared `color`, linear RGB with straight alpha) are encoded
+with the sRGB transfer function for PNG and JPEG, alpha linear (a vec3 colour takes the
+coverage as alpha); EXR keeps them linear float R, G, B, A, premultiplied as EXR
+expects. Data outputs (edge maps, the edge-type map, G-buffer roles) are written as
+they are: PNG as 8-bit clamp(x, 0, 1)·255 with no transfer function (float → grey,
+vec2 → R, G, vec3 → RGB, vec4 → RGBA), EXR as float Y, (R, G), (R, G, B) or (R, G, B, A).
+Every write is atomic.
 """
 
 from __future__ import annotations
@@ -35,34 +37,35 @@ def check_image_path(path: Path) -> None:
 
 
 def write_output(path: str | Path, array: np.ndarray, fmt: str, coverage: np.ndarray | None = None,
-                 inputs=()) -> Path:
+                 inputs=(), color: bool = False) -> Path:
     """Write one pipeline output; `coverage` is the alpha of vec3 colours."""
     path = Path(path)
     check_image_path(path)
     array = np.asarray(array, dtype=np.float32)
-    if fmt == "vec3":
+    if color and fmt == "vec3":
         alpha = coverage if coverage is not None else np.ones(array.shape[:2], dtype=np.float32)
         array = np.concatenate([array, np.asarray(alpha, dtype=np.float32)[..., None]], axis=-1)
         fmt = "vec4"
     if path.suffix.lower() == ".exr":
+        if color:  # EXR colour is premultiplied (associated) alpha
+            array = np.concatenate([array[..., :3] * array[..., 3:4], array[..., 3:4]], axis=-1)
         _write_exr(path, array, fmt, inputs)
     else:
-        _write_8bit(path, array, fmt, inputs)
+        _write_8bit(path, array, fmt, color, inputs)
     return path
 
 
-def _write_8bit(path: Path, array: np.ndarray, fmt: str, inputs) -> None:
+def _write_8bit(path: Path, array: np.ndarray, fmt: str, color: bool, inputs) -> None:
     import cv2
 
     jpeg = path.suffix.lower() in (".jpg", ".jpeg")
-    if fmt == "vec4":
-        rgb = to_8bit(srgb_encode(array[..., :3]))
-        pixels = rgb[..., ::-1] if jpeg else np.concatenate([rgb[..., ::-1], to_8bit(array[..., 3:4])], axis=-1)
-    elif fmt == "vec2":
-        pixels = np.concatenate([np.zeros_like(array[..., :1]), array[..., 1:2], array[..., 0:1]], axis=-1)
-        pixels = to_8bit(pixels)
-    else:
+    if fmt == "float":
         pixels = to_8bit(array)
+    else:
+        channels = array if fmt != "vec2" else np.concatenate([array, np.zeros_like(array[..., :1])], axis=-1)
+        rgb = to_8bit(srgb_encode(channels[..., :3]) if color else channels[..., :3])[..., ::-1]  # BGR
+        has_alpha = fmt == "vec4" and not jpeg
+        pixels = np.concatenate([rgb, to_8bit(array[..., 3:4])], axis=-1) if has_alpha else rgb
     ok, encoded = cv2.imencode(".jpg" if jpeg else ".png", np.ascontiguousarray(pixels))
     if not ok:
         raise UsageError(f"could not encode '{path}'")
@@ -73,7 +76,7 @@ def _write_8bit(path: Path, array: np.ndarray, fmt: str, inputs) -> None:
 def _write_exr(path: Path, array: np.ndarray, fmt: str, inputs) -> None:
     import OpenEXR
 
-    names = {"float": ["Y"], "vec2": ["R", "G"], "vec4": ["R", "G", "B", "A"]}[fmt]
+    names = {"float": ["Y"], "vec2": ["R", "G"], "vec3": ["R", "G", "B"], "vec4": ["R", "G", "B", "A"]}[fmt]
     planes = [array] if fmt == "float" else [array[..., i] for i in range(len(names))]
     channels = {name: np.ascontiguousarray(plane, dtype=np.float32) for name, plane in zip(names, planes)}
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}

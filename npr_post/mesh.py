@@ -28,7 +28,8 @@ from .resources import bundled_mesh
 log = logging.getLogger("npr_post")
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
-_TEXT_SUFFIXES = (".obj", ".off", ".gltf")
+# --crease-angle's corner pairs (Σ valence² over vertices): 30M is about 1 GB of work arrays.
+MAX_CREASE_PAIRS = 30_000_000
 _AXES = "xyz"
 
 
@@ -341,6 +342,10 @@ def _crease_normals(vertices: np.ndarray, faces: np.ndarray, crease_angle: float
     counts = np.diff(np.r_[starts, len(order)])
     group = np.repeat(np.arange(len(starts)), counts)  # of each sorted corner
     pairs = counts[group]  # a corner pairs with every corner of its group
+    if int(pairs.sum()) > MAX_CREASE_PAIRS:
+        raise InputError(f"--crease-angle compares every pair of faces around a vertex; this mesh has a vertex "
+                         f"shared by {int(counts.max())} faces ({int(pairs.sum()):,} pairs, over "
+                         f"{MAX_CREASE_PAIRS:,}): leave --crease-angle out or supply normals in the file")
     first = np.repeat(np.arange(len(order)), pairs)
     within = np.arange(len(first)) - np.repeat(np.cumsum(pairs) - pairs, pairs)
     second = starts[group[first]] + within

@@ -16,12 +16,11 @@ import re
 from dataclasses import dataclass, field
 from typing import Callable
 
-# Socket formats → components. vec3 travels in an RGBA texture (RGB32F is not
-# guaranteed renderable in GL 4.5).
+# Socket formats (their names are the GLSL types) → components. vec3 travels in an
+# RGBA texture (RGB32F is not guaranteed renderable in GL 4.5).
 FORMATS = {"float": 1, "vec2": 2, "vec3": 3, "vec4": 4}
-GLSL_TYPES = {"float": "float", "vec2": "vec2", "vec3": "vec3", "vec4": "vec4"}
 
-# Parameter kinds → (GLSL type, Python check).
+# Parameter kinds → their GLSL uniform types.
 PARAM_KINDS = {"float": "float", "int": "int", "color": "vec3", "bool": "bool"}
 
 
@@ -35,6 +34,9 @@ class Socket:
     # A sampled input is read at neighbouring pixels: it is no function argument; the
     # generated shader defines `<type> <name>_at(ivec2 offset)` for it instead.
     sampled: bool = False
+    # An output holding linear RGB(A) colour (written with sRGB to PNG, premultiplied to EXR);
+    # other outputs are data and are written as they are.
+    color: bool = False
 
 
 @dataclass(frozen=True)
@@ -113,6 +115,9 @@ class NodeType:
     # The passes of a node that needs several, in order; the last is the function named
     # after the node and writes `outputs`. Empty: one pass reading every input.
     stages: tuple[Stage, ...] = ()
+    # Constants the shader shares with the CPU twin, emitted as `#define NAME value`
+    # before the node's GLSL: one source for both.
+    defines: dict = field(default_factory=dict, compare=False)
 
     @property
     def shader_file(self) -> str:
@@ -157,9 +162,9 @@ def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:
     """The (qualifier, GLSL type, name) list a pass's GLSL function must have:
     its per-pixel reads, every parameter, then its outputs."""
     reads = [node.socket(name) for name in stage.reads]
-    args = [("in", GLSL_TYPES[s.format], s.name) for s in reads if not s.sampled]
+    args = [("in", s.format, s.name) for s in reads if not s.sampled]
     args += [("in", PARAM_KINDS[node.param(name).kind], name) for name in stage.param_names(node)]
-    args += [("out", GLSL_TYPES[s.format], s.name) for s in stage.outputs]
+    args += [("out", s.format, s.name) for s in stage.outputs]
     return args
 
 

@@ -112,6 +112,10 @@ class Pipeline:
     def output_format(self, name: str) -> str:
         return format_of(self.nodes, self.outputs[name])
 
+    def output_is_color(self, name: str) -> bool:
+        ref = self.outputs[name]
+        return ref.node != SOURCE and self.nodes[ref.node].type.output(ref.socket).color
+
     def plan(self) -> Plan:
         last_use: dict[Ref, int] = {}
         for index, name in enumerate(self.order):
@@ -201,6 +205,9 @@ class _Validator:
         for key in header:
             if key not in _PIPELINE_KEYS:
                 self.add("unknown-key", f"unknown key '{key}' in [pipeline]{_suggest(key, _PIPELINE_KEYS)}")
+        for key in ("name", "doc"):
+            if key in header and not isinstance(header[key], str):
+                self.add("bad-value", f"[pipeline] {key} must be a string, got {header[key]!r}")
         raw_nodes = self._table(data.get("nodes"), "[nodes]")
         if not raw_nodes:
             self.add("no-nodes", "the pipeline has no [nodes.*] tables")
@@ -359,7 +366,10 @@ class _Validator:
         outputs = {}
         for name, text in raw.items():
             ref = self._reference(text, nodes, raw_nodes)
-            if ref is not None:
+            if ref is not None and ref.node == SOURCE and ref.socket == "view":
+                self.add("bad-reference", f"output '{name}': gbuffer.view is computed inside nodes, not stored; "
+                         "it cannot be an output")
+            elif ref is not None:
                 outputs[name] = ref
         counts = Counter(outputs.values())
         for ref, count in counts.items():

@@ -33,7 +33,8 @@ class Stylizer:
         self.executor = Executor(self.ctx)
 
     def render(self, mesh: Mesh, camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None) -> GpuGBuffer:
-        """The mesh's G-buffer as GPU textures (valid until the next render of this size).
+        """The mesh's G-buffer as GPU textures: the G-buffer pass's own targets, so valid
+        until this context's next render.
 
         silhouette_width: '2' (2 × height / 480 px) or '3px' runs the silhouette pass.
         """

@@ -11,7 +11,7 @@
 //   pass 2 thresholds and widens along x, pass 3 along y
 //   R = max(0, (line_width·H/480 − 2)/2): the 3×3 core is about 2 pixels wide already.
 
-const int NPR_MAX_RADIUS = 16;
+// NPR_MAX_RADIUS and NPR_REFERENCE_HEIGHT come from npr_post/nodes/sobel_edges.py (defines).
 
 float npr_log_depth(float z) {
     return log(isnan(z) ? 1e10 : clamp(z, 1e-30, 1e10));
@@ -57,7 +57,9 @@ vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_
 // The widening weight of an offset k along one axis: w(k) = clamp(R + 1 − |k|, 0, 1). The 2D
 // weight is w(i)·w(j), so the weighted maximum splits into a pass along x, then one along y.
 float npr_widen_weight(int k, float radius) { return clamp(radius + 1.0 - abs(float(k)), 0.0, 1.0); }
-float npr_widen_radius(float line_width) { return max(0.0, (line_width * u_size.y / 480.0 - 2.0) * 0.5); }
+float npr_widen_radius(float line_width) {
+    return max(0.0, (line_width * u_size.y / NPR_REFERENCE_HEIGHT - 2.0) * 0.5);
+}
 
 // Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
 void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool normal_edges,

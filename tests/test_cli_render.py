@@ -100,7 +100,7 @@ def test_failed_write_leaves_no_file_and_keeps_the_old_one(cli, tmp_path, monkey
 
     monkeypatch.setattr(OpenEXR.File, "write", crash)
     code, _, err = cli("render", "spot", "-o", out, "--size", "16x16")
-    assert code != 0 and "disk full" in err
+    assert_one_line_error(code, err, 2, "disk full")
     assert out.read_bytes() == b"previous"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.exr"]
 

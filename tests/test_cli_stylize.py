@@ -41,11 +41,14 @@ def test_exr_output_is_linear_and_the_png_is_its_srgb_encoding(cli, tmp_path):
     channels = exr.channels()
     assert sorted(channels) == ["A", "B", "G", "R"]
     assert all(c.pixels.dtype == np.float32 for c in channels.values())
-    rgb = np.stack([channels[n].pixels for n in "RGB"], axis=-1)
+    alpha = channels["A"].pixels
+    premultiplied = np.stack([channels[n].pixels for n in "RGB"], axis=-1)
     png = _png(tmp_path / "c.png")
-    expected = np.round(srgb_encode(rgb) * 255)
-    assert np.abs(png[..., :3].astype(int) - expected).max() <= 1
-    np.testing.assert_array_equal(png[..., 3], np.round(np.clip(channels["A"].pixels, 0, 1) * 255))
+    np.testing.assert_array_equal(png[..., 3], np.round(np.clip(alpha, 0, 1) * 255))
+    assert np.all(premultiplied[alpha == 0] == 0)  # EXR colour is premultiplied
+    on = alpha > 0
+    straight = premultiplied[on] / alpha[on][:, None]
+    assert np.abs(png[on][:, :3].astype(int) - np.round(srgb_encode(straight) * 255)).max() <= 1
 
 
 def test_set_overrides_a_parameter_of_a_bundled_pipeline(cli, tmp_path):

@@ -220,3 +220,33 @@ def test_seeded_byte_mutations_never_crash(tmp_path, native):
         errors = [line for line in result.stderr.splitlines() if line.startswith("npr-post: error")]
         assert len(errors) == (1 if result.returncode == 3 else 0)
     assert 3 in outcomes  # the mutations did damage something
+
+
+def test_map_checks_its_channel_count(cli, tmp_path, native):
+    path, _ = native
+    code, _, err = cli("inspect", path, "--map", "normal=N.X")
+    assert_one_line_error(code, err, 2, "normal takes 3 channels, got 1")
+    code, _, err = cli("inspect", path, "--map", "depth=Z,A")
+    assert_one_line_error(code, err, 2, "depth takes 1 channel, got 2")
+
+
+def test_inputs_without_a_silhouette_still_check_and_tune(cli, tmp_path, native):
+    path, g = native
+    bare = tmp_path / "bare.exr"
+    write_exr(bare, {"A": g.coverage, "Z": g.depth, "N.X": g.normal[..., 0], "N.Y": g.normal[..., 1],
+                     "N.Z": g.normal[..., 2]}, _exr_header(g))
+    code, out, err = cli("check-edges", bare, "--json")
+    assert code == 0, err
+    assert json.loads(out)["f1"] >= 0.99
+    code, out, err = cli("tune", bare, "--sweep", "edges.depth_threshold=0.05,0.2", "-o", tmp_path / "t")
+    assert code == 0, err
+    assert "against the OpenCV twin instead" in err and "scored against opencv" in out
+
+
+def test_singular_matrices_are_ignored_with_a_note(tmp_path):
+    z = np.full((6, 6), 2.0, np.float32)
+    write_exr(tmp_path / "singular.exr", {"Z": z}, {"worldToCamera": np.zeros((4, 4), np.float32),
+                                                   "worldToNDC": np.eye(4, dtype=np.float32)})
+    notes = []
+    g = read_gbuffer(tmp_path / "singular.exr", assumptions=notes)
+    assert any("worldToCamera" in n for n in notes) and np.all(g.depth == 2.0)

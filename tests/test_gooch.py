@@ -33,6 +33,14 @@ def test_highlight_peaks_at_the_mirror_direction(ctx):
     highlight = (with_spec - without).sum(axis=-1)
     assert (highlight >= 0).all() and highlight.max() > 0.1
     assert np.all(highlight[g.ndotl <= 0] == 0)  # no highlight on the unlit side
+    # Phong peaks where R = V, i.e. where N is the half-vector of L and V.
+    from npr_post.gbuffer import Frame, view_vectors
+
+    view = view_vectors(Frame.of(g))
+    row, col = np.unravel_index(np.argmax(highlight), highlight.shape)
+    half = g.light / np.linalg.norm(g.light) + view[row, col]
+    half /= np.linalg.norm(half)
+    assert np.degrees(np.arccos(np.clip(g.normal[row, col] @ half, -1, 1))) < 8
 
 
 def test_nan_and_inf_never_produce_nan(ctx):

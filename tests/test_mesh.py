@@ -119,3 +119,14 @@ def test_crease_angle_keeps_hard_edges_sharp_and_smooth_parts_smooth():
     assert np.allclose(np.einsum("fc,fvc->fv", face, creased.normals[creased.faces]), 1, atol=1e-6)
     sphere = trimesh.creation.icosphere(3)
     assert len(mesh_from_arrays(sphere.vertices, sphere.faces, crease_angle=30.0).positions) == len(sphere.vertices)
+
+
+def test_mirroring_nodes_keep_front_faces_in_front(tmp_path):
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.creation.icosphere(2), node_name="mirrored",
+                       transform=np.diag([-1.0, 1.0, 1.0, 1.0]))
+    scene.export(tmp_path / "mirror.glb")
+    mesh = load_mesh(tmp_path / "mirror.glb")
+    tri = mesh.positions[mesh.faces].astype(np.float64)
+    outward = np.einsum("fc,fc->f", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), tri.mean(axis=1))
+    assert (outward > 0).all()  # counter-clockwise seen from outside, as unmirrored

@@ -129,7 +129,8 @@ def test_gpu_matches_the_opencv_twin(ctx, seed):
         g.id[r0:r0 + 12, c0:c0 + 15] = rng.integers(1, 5)
     g.silhouette = (rng.random(g.depth.shape) > 0.97).astype(np.float32)
     inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
-    for params in ({}, {"line_width": 10.0, "softness": 0.5}, {"normal_threshold": 20.0, "depth_threshold": 0.03}):
+    # line_width 40 at H = 61: R = (40·61/480 − 2)/2 = 1.5, so the widening passes are compared too.
+    for params in ({}, {"line_width": 40.0, "softness": 0.5}, {"normal_threshold": 20.0, "depth_threshold": 0.03}):
         gpu, cpu = lines_of(ctx, g, {**params} if params else {"line_width": 2.0}, inputs)
         scores = edge_scores(gpu["edges"], cpu["edges"], tolerance=1)
         assert scores.f1 >= 0.99, (params, scores)
@@ -145,7 +146,7 @@ def test_nan_and_inf_never_produce_nan(ctx):
     g.depth[7, 7] = -np.inf
     g.normal[8, 8] = (np.nan, np.inf, -np.inf)
     g.id[9, 9] = np.nan
-    for out in lines_of(ctx, g, {"line_width": 12.0}):
+    for out in lines_of(ctx, g, {"line_width": 40.0}):  # R = 1 at H = 48: widening runs
         assert np.isfinite(out["edges"]).all() and np.isfinite(out["edge_type"]).all()
 
 

@@ -38,7 +38,7 @@ COMPOSITE = NodeType(
         Socket("coverage", "float", "surface coverage (unconnected: gbuffer.coverage)", optional=True,
                default="gbuffer.coverage"),
     ),
-    outputs=(Socket("color", "vec4", "linear RGB and alpha"),),
+    outputs=(Socket("color", "vec4", "linear RGB and (straight) alpha", color=True),),
     params=(
         Param("line_color", "color", [0.0, 0.0, 0.0], "colour of the lines"),
         Param("background", "color", [1.0, 1.0, 1.0], "colour where there is no surface"),

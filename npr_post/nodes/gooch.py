@@ -45,7 +45,7 @@ GOOCH = NodeType(
         Socket("ndotl", "float", "signed N·L"),
         Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)"),
     ),
-    outputs=(Socket("color", "vec3", "linear RGB (a highlight may exceed 1)"),),
+    outputs=(Socket("color", "vec3", "linear RGB (a highlight may exceed 1)", color=True),),
     params=(
         Param("b", "float", 0.55, "blue of the cool colour", 0.0, 1.0),
         Param("y", "float", 0.3, "yellow of the warm colour", 0.0, 1.0),

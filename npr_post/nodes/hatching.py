@@ -70,7 +70,7 @@ HATCHING = NodeType(
         Socket("ndotl", "float", "signed N·L: the tone"),
         Socket("pref", "vec3", "rest position: where the noise sticks"),
     ),
-    outputs=(Socket("color", "vec3", "linear RGB"),),
+    outputs=(Socket("color", "vec3", "linear RGB", color=True),),
     params=(
         Param("frequency", "float", 150.0, "strokes per UV unit", 0.0, 10000.0),
         Param("angle", "float", 45.0, "stroke direction in UV space, degrees", -360.0, 360.0),

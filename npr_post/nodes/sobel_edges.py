@@ -27,10 +27,10 @@ import cv2
 import numpy as np
 
 from ..node_types import NodeType, Param, Socket, Stage
+from ..silhouette_pass import REFERENCE_HEIGHT
 from ._math import F32, clamp, finite
 
-MAX_RADIUS = 16
-REFERENCE_HEIGHT = 480.0
+MAX_RADIUS = 32  # widening reach cap, pixels: lines up to 2 + 2·32 = 66 px wide
 
 
 def log_depth(depth: np.ndarray) -> np.ndarray:
@@ -140,10 +140,11 @@ SOBEL_EDGES = NodeType(
               0.0, 180.0),
         Param("id_edges", "bool", True, "draw lines where the object id changes"),
         Param("softness", "float", 0.25, "width of the soft threshold, as a share of each threshold", 0.0, 1.0),
-        Param("line_width", "float", 2.0, "line width: line_width x height / 480 pixels (Freestyle's convention)",
-              0.0, 100.0),
+        Param("line_width", "float", 2.0, "line width: line_width x height / 480 pixels (Freestyle's convention; "
+              f"at most {2 + 2 * MAX_RADIUS} px)", 0.0, 100.0),
     ),
     cpu=sobel_edges_cpu,
+    defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
     stages=(
         Stage("sobel_edges_gradient", ("depth", "normal", "id"),
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change", sampled=True),),

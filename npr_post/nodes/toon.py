@@ -42,7 +42,7 @@ TOON = NodeType(
     name="toon",
     doc="Cel shading: N·L quantised into flat bands over an ambient floor.",
     inputs=(Socket("ndotl", "float", "signed N·L"),),
-    outputs=(Socket("color", "vec3", "linear RGB"),),
+    outputs=(Socket("color", "vec3", "linear RGB", color=True),),
     params=(
         Param("levels", "int", 5, "number of bands (the slides use 5)", 1, 64),
         Param("base_color", "color", [0.9, 0.5, 0.3], "colour of the fully lit band"),
