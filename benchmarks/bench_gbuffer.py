@@ -15,14 +15,20 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from npr_post.camera import orbit_camera
-from npr_post.gbuffer_pass import GBufferPass
-from npr_post.gl_context import describe, get_context
-from npr_post.mesh import mesh_from_arrays
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import summary, timed, timed_pair  # noqa: E402
+
+from npr_post.camera import orbit_camera  # noqa: E402
+from npr_post.gbuffer_pass import GBufferPass  # noqa: E402
+from npr_post.gl_context import describe, get_context  # noqa: E402
+from npr_post.mesh import mesh_from_arrays  # noqa: E402
 
 # The prototype: the obvious vertex stage (camera-space position, normal, rest position,
 # UV and id all passed on) and four RGBA32F outputs.
@@ -66,36 +72,6 @@ def torus(triangles: int):
     # Quad by quad, row by row: the locality of a typical exporter's output.
     faces = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], axis=2).reshape(-1, 3)
     return mesh_from_arrays(vertices, faces, uvs=np.stack([u, v], -1).reshape(-1, 2) / (2 * np.pi), name="torus")
-
-
-def timed(function, runs: int, warmup: int = 3) -> list[float]:
-    for _ in range(warmup):
-        function()
-    samples = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        function()
-        samples.append((time.perf_counter() - start) * 1e3)
-    return samples
-
-
-def timed_pair(first, second, runs: int, warmup: int = 3) -> tuple[list[float], list[float]]:
-    """Alternate two functions run by run, so that drift on a shared machine hits both alike."""
-    for _ in range(warmup):
-        first()
-        second()
-    a, b = [], []
-    for _ in range(runs):
-        for function, samples in ((first, a), (second, b)):
-            start = time.perf_counter()
-            function()
-            samples.append((time.perf_counter() - start) * 1e3)
-    return a, b
-
-
-def summary(samples: list[float]) -> str:
-    q1, _, q3 = statistics.quantiles(samples, n=4)
-    return f"{statistics.median(samples):7.1f} ms (IQR {q1:.1f}-{q3:.1f})"
 
 
 def main() -> None:

@@ -24,16 +24,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_gbuffer import summary, timed  # noqa: E402
+from common import parse_size, spot_on_gpu, summary, timed  # noqa: E402
 
-import npr_post  # noqa: E402
 from npr_post.gbuffer_file import read_gbuffer, write_gbuffer  # noqa: E402
 from npr_post.gbuffer_pass import render_gbuffer  # noqa: E402
-from npr_post.gl_context import describe, get_context  # noqa: E402
 from npr_post.images import write_output  # noqa: E402
 from npr_post.nodes import REGISTRY  # noqa: E402
 from npr_post.pipeline import bundled_pipelines, load_pipeline, parse_pipeline  # noqa: E402
-from npr_post.stylize import Stylizer  # noqa: E402
 
 WIRING = {
     "toon": 'ndotl = "gbuffer.ndotl"',
@@ -64,15 +61,8 @@ def main() -> None:
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--runs", type=int, default=15)
     args = parser.parse_args()
-    width, height = (int(v) for v in args.size.split("x"))
-
-    ctx = get_context()
-    print(describe(ctx))
-    mesh = npr_post.load_mesh("spot")
-    camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(width, height), azimuth=215)
-    stylizer = Stylizer(ctx)
-    gpu = stylizer.render(mesh, camera, silhouette_width="2")
-    ctx.finish()
+    width, height = parse_size(args.size)
+    ctx, stylizer, gpu, mesh, camera = spot_on_gpu((width, height), "2")
 
     from npr_post.resources import shader_source
 

@@ -19,13 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_gbuffer import summary, timed  # noqa: E402
+from common import parse_size, spot_on_gpu, summary, timed  # noqa: E402
 
-import npr_post  # noqa: E402
 from npr_post.executor import read_value  # noqa: E402
-from npr_post.gl_context import describe, get_context  # noqa: E402
 from npr_post.pipeline import load_pipeline  # noqa: E402
-from npr_post.stylize import Stylizer  # noqa: E402
 from npr_post.tune import parse_sweeps, run_sweeps  # noqa: E402
 
 
@@ -34,13 +31,8 @@ def main() -> None:
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--settings", type=int, default=40)
     args = parser.parse_args()
-    width, height = (int(v) for v in args.size.split("x"))
-    ctx = get_context()
-    print(describe(ctx))
-    mesh = npr_post.load_mesh("spot")
-    camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(width, height), azimuth=215)
-    stylizer = Stylizer(ctx)
-    gpu = stylizer.render(mesh, camera, silhouette_width="1px")
+    width, height = parse_size(args.size)
+    ctx, stylizer, gpu, _, _ = spot_on_gpu((width, height), "1px")
     reference = read_value(gpu.roles["silhouette"], "float")
     pipeline = load_pipeline("comic")
 

@@ -150,6 +150,16 @@ def _common_flags() -> argparse.ArgumentParser:
     return flags
 
 
+def _input_and_pipeline(parser, default_pipeline: str | None) -> None:
+    """INPUT, -p and --set: shared by the commands that run a pipeline."""
+    parser.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
+    parser.add_argument("-p", "--pipeline", required=default_pipeline is None, default=default_pipeline,
+                        metavar="PIPELINE", help="a pipeline .toml file or a bundled pipeline name"
+                        + (f" (default {default_pipeline})" if default_pipeline else ""))
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                        help="override a parameter; VALUE is TOML (e.g. 3, 0.5, [0.8,0.5,0.3])")
+
+
 def build_parser() -> argparse.ArgumentParser:
     common = _common_flags()
     parser = _Parser(prog="npr-post", parents=[common],
@@ -170,51 +180,41 @@ def build_parser() -> argparse.ArgumentParser:
                         help="lossless EXR compression (default zip)")
     render.set_defaults(run=_render)
 
+    inputs = [common, _camera_flags(), _exr_flags()]
     stylize = commands.add_parser(
-        "stylize", parents=[common, _camera_flags(), _exr_flags()], help="stylise a mesh or a G-buffer EXR through a pipeline",
+        "stylize", parents=inputs, help="stylise a mesh or a G-buffer EXR through a pipeline",
         description="Run a pipeline on a mesh (rendered in the same process) or a G-buffer EXR and write its "
                     "outputs. PNG/JPEG are 8-bit sRGB with alpha from coverage; EXR is linear float.")
-    stylize.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
-    stylize.add_argument("-p", "--pipeline", required=True, metavar="PIPELINE",
-                         help="a pipeline .toml file or a bundled pipeline name (see 'npr-post pipelines')")
+    _input_and_pipeline(stylize, None)
     stylize.add_argument("-o", dest="output", required=True, metavar="OUT",
                          help="where the pipeline's 'color' output goes (.png, .jpg or .exr)")
     stylize.add_argument("--output", dest="extra_outputs", action="append", default=[], metavar="NAME=PATH",
                          help="also write the pipeline output NAME to PATH (repeatable)")
-    stylize.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
-                         help="override a parameter; VALUE is TOML (e.g. 3, 0.5, [0.8,0.5,0.3])")
     stylize.set_defaults(run=_stylize)
 
     check = commands.add_parser(
-        "check-edges", parents=[common, _camera_flags(), _exr_flags()], help="cross-check the GPU edge map against OpenCV",
+        "check-edges", parents=inputs, help="cross-check the GPU edge map against OpenCV",
         description="Run a pipeline's edge node on the GPU and its OpenCV twin on the same buffers; report "
                     "precision, recall and F1 at a pixel tolerance. Exit 1 when F1 is below the threshold.")
-    check.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
-    check.add_argument("-p", "--pipeline", default="comic", metavar="PIPELINE",
-                       help="pipeline whose edge node is checked (default comic)")
+    _input_and_pipeline(check, "comic")
     check.add_argument("--node", default="edges", help="the edge node's name in the pipeline (default edges)")
-    check.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
-                       help="override a parameter, as for stylize")
     check.add_argument("--tolerance", type=int, default=1, metavar="PX", help="match tolerance in pixels (default 1)")
     check.add_argument("--json", action="store_true", help="print the report as JSON")
     check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png")
     check.set_defaults(run=_check_edges)
 
     tune = commands.add_parser(
-        "tune", parents=[common, _camera_flags(), _exr_flags()], help="sweep edge thresholds offline and score every setting",
+        "tune", parents=inputs, help="sweep edge thresholds offline and score every setting",
         description="Run every setting of the sweeps' Cartesian product over one G-buffer and score the "
                     "pipeline's 'edges' output against a reference. Writes results.csv, results.json, "
                     "contact_sheet.png, score_plot.png and best.toml into DIR.")
-    tune.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
-    tune.add_argument("-p", "--pipeline", default="comic", metavar="PIPELINE", help="pipeline to tune (default comic)")
+    _input_and_pipeline(tune, "comic")
     tune.add_argument("--sweep", action="append", default=[], metavar="NODE.PARAM=SPEC",
                       help="LO:HI:N (linear), LO:HI:N:log, or a,b,c (repeatable: the product is swept)")
     tune.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the results")
     tune.add_argument("--reference", default=None, metavar="REF",
                       help="'silhouette' (default when the input has one), 'opencv', or a PNG line drawing")
     tune.add_argument("--tolerance", type=int, default=1, metavar="PX", help="match tolerance in pixels (default 1)")
-    tune.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
-                      help="override a parameter for every setting")
     tune.set_defaults(run=_tune)
 
     inspect = commands.add_parser("inspect", parents=[common, _exr_flags()],

@@ -1,0 +1,57 @@
+"""What the benchmark scripts share: timing with medians and spreads, and spot on the GPU."""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+
+def timed(function, runs: int, warmup: int = 3) -> list[float]:
+    for _ in range(warmup):
+        function()
+    samples = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        function()
+        samples.append((time.perf_counter() - start) * 1e3)
+    return samples
+
+
+def timed_pair(first, second, runs: int, warmup: int = 3) -> tuple[list[float], list[float]]:
+    """Alternate two functions run by run, so that drift on a shared machine hits both alike."""
+    for _ in range(warmup):
+        first()
+        second()
+    a, b = [], []
+    for _ in range(runs):
+        for function, samples in ((first, a), (second, b)):
+            start = time.perf_counter()
+            function()
+            samples.append((time.perf_counter() - start) * 1e3)
+    return a, b
+
+
+def summary(samples: list[float]) -> str:
+    q1, _, q3 = statistics.quantiles(samples, n=4)
+    return f"{statistics.median(samples):7.1f} ms (IQR {q1:.1f}-{q3:.1f})"
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    width, height = (int(v) for v in text.lower().split("x"))
+    return width, height
+
+
+def spot_on_gpu(size: tuple[int, int], silhouette_width: str | None):
+    """(context, Stylizer, GPU G-buffer) of the bundled mesh seen from its front."""
+    import npr_post
+    from npr_post.gl_context import describe, get_context
+    from npr_post.stylize import Stylizer
+
+    ctx = get_context()
+    print(describe(ctx))
+    mesh = npr_post.load_mesh("spot")
+    camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=size, azimuth=215)
+    stylizer = Stylizer(ctx)
+    gpu = stylizer.render(mesh, camera, silhouette_width=silhouette_width)
+    ctx.finish()
+    return ctx, stylizer, gpu, mesh, camera
