@@ -10,7 +10,8 @@ from npr_post.nodes.toon import TOON
 
 
 @pytest.mark.parametrize("seed,size", [(0, (67, 43)), (1, (31, 90))])
-@pytest.mark.parametrize("params", [{}, {"levels": 3, "feather": 0.3, "shadow_color": (0.1, 0.1, 0.4)}])
+@pytest.mark.parametrize("params", [{}, {"levels": 3, "feather": 0.3, "shadow_color": (0.1, 0.1, 0.4)},
+                                    {"antialias": True}])
 def test_gpu_matches_cpu_twin(ctx, seed, size, params):
     g = random_gbuffer(*size, seed=seed)
     assert_twins_agree(run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"], "toon")
@@ -46,3 +47,16 @@ def test_nan_and_inf_never_produce_nan(ctx):
     for color in (run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
         assert np.isfinite(color).all()
         np.testing.assert_allclose(color[0, :, 0], [0.2, 1.0, 0.2, 0.2 + 0.8 * 0.4], atol=1e-6)
+
+
+def test_antialias_softens_band_edges_over_about_a_pixel(ctx):
+    # A horizontal ramp of N·L: with antialias the step between bands spans about one pixel.
+    g = random_gbuffer(128, 4, seed=1, background_share=0.0)
+    g.ndotl[:] = np.linspace(0.05, 0.95, 128, dtype=np.float32)
+    params = {"levels": 4, "ambient": 0.0, "base_color": (1.0, 1.0, 1.0)}
+    hard = run_gpu(ctx, g, "toon", params)["color"][1, :, 0]
+    soft = run_gpu(ctx, g, "toon", {**params, "antialias": True})["color"][1, :, 0]
+    assert len(np.unique(hard)) == 4  # the exact formula: four flat bands
+    between = (soft > 0.001) & (np.abs(soft[:, None] - np.unique(hard)[None]).min(axis=1) > 1e-3)
+    assert 3 <= between.sum() <= 12  # a pixel or so at each of the three edges
+    assert np.all(np.diff(soft) >= -1e-6)  # still monotonic

@@ -2,11 +2,12 @@
 
     x    = clamp(N·L, 0, 1),  s = x · levels
     q    = (floor(s) + ramp(fract(s))) / levels
-    ramp = smoothstep over the last `feather` of each band (0 when feather = 0)
+    ramp = smoothstep over the last `feather` of each band (0 when feather = 0); with
+           `antialias`, over at least one pixel's worth of s (fwidth), so band edges are smooth
     lit  = ambient + (1 − ambient) · q
     color = lit · base_color + (1 − lit) · shadow_color
 
-With feather = 0 and shadow_color = black this is the slides' formula,
+With feather = 0, antialias off and shadow_color = black this is the slides' formula,
 base_color · (ambient + (1 − ambient) · floor(max(N·L, 0) · levels) / levels).
 GPU: shaders/toon.glsl.
 """
@@ -16,21 +17,24 @@ from __future__ import annotations
 import numpy as np
 
 from ..node_types import NodeType, Param, Socket
-from ._math import F32, clamp, finite, fract
+from ._math import F32, clamp, finite, fract, fwidth
 
 
-def ramp(f: np.ndarray, feather: float) -> np.ndarray:
-    if feather <= 0:
-        return np.zeros_like(f)
-    t = clamp((f - F32(1 - feather)) / F32(feather), 0.0, 1.0)
-    return t * t * (F32(3) - F32(2) * t)
+def ramp(f: np.ndarray, width: np.ndarray) -> np.ndarray:
+    width = np.asarray(width, dtype=F32)
+    safe = np.where(width > 0, width, F32(1))
+    t = clamp((f - (F32(1) - safe)) / safe, 0.0, 1.0)
+    return np.where(width > 0, t * t * (F32(3) - F32(2) * t), F32(0)).astype(F32)
 
 
 def toon_cpu(inputs, params, frame):
     x = clamp(finite(inputs["ndotl"]), 0.0, 1.0)
     levels = F32(params["levels"])
     s = (x * levels).astype(F32)
-    q = (np.floor(s) + ramp(fract(s), params["feather"])) / levels
+    width = np.full_like(s, F32(params["feather"]))
+    if params["antialias"]:
+        width = np.maximum(width, np.minimum(fwidth(s), F32(1)))
+    q = (np.floor(s) + ramp(fract(s), width)) / levels
     ambient = F32(params["ambient"])
     lit = (ambient + (F32(1) - ambient) * q)[..., None]
     base = np.asarray(params["base_color"], dtype=F32)
@@ -50,6 +54,7 @@ TOON = NodeType(
         Param("feather", "float", 0.0, "share of each band over which it blends into the next (soft edges)",
               0.0, 1.0),
         Param("shadow_color", "color", [0.0, 0.0, 0.0], "colour the dark bands lean toward"),
+        Param("antialias", "bool", False, "smooth each band edge over at least a pixel (off: the exact formula)"),
     ),
     cpu=toon_cpu,
 )
