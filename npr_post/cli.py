@@ -237,15 +237,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _render(args) -> int:
     from .gbuffer_file import write_gbuffer
+    from .files import check_output
     from .gbuffer_pass import render_gbuffer
-    from .files import check_not_input
     from .mesh import load_mesh, resolve_mesh_path
 
     output = Path(args.output)
     if output.suffix.lower() != ".exr":
         raise UsageError(f"render writes an EXR file; '{output}' does not end in .exr")
     mesh_path = resolve_mesh_path(args.mesh)
-    check_not_input(output, [mesh_path])
+    check_output(output, [mesh_path])
     mesh = load_mesh(mesh_path, args.crease_angle)
     ctx = _context(args)
     camera = _camera(args, mesh)
@@ -258,7 +258,7 @@ def _render(args) -> int:
 
 
 def _stylize(args) -> int:
-    from .files import check_not_input
+    from .files import check_output
     from .images import check_image_path, write_output
     from .mesh import resolve_mesh_path
     from .pipeline import load_pipeline
@@ -270,7 +270,7 @@ def _stylize(args) -> int:
     source = Path(args.input) if Path(args.input).suffix.lower() == ".exr" else resolve_mesh_path(args.input)
     for path in targets.values():
         check_image_path(path)
-        check_not_input(path, [source])
+        check_output(path, [source, Path(pipeline.source)])
     stylizer, gpu, source = _gpu_input(args, pipeline)
     images = stylizer.run(pipeline, gpu, names=set(targets))
     coverage = stylizer.coverage(gpu)

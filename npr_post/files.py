@@ -25,6 +25,16 @@ def check_not_input(output: str | Path, inputs) -> None:
             raise UsageError(f"refusing to write '{output}' over the input '{item}'; choose another output path")
 
 
+def check_output(output: str | Path, inputs) -> None:
+    """Everything knowable about an output path before any work: not an input, not a
+    folder, and in a folder that exists."""
+    output = Path(output)
+    check_not_input(output, inputs)
+    folder = output.parent if str(output.parent) else Path(".")
+    if not folder.is_dir():
+        raise UsageError(f"cannot write '{output}': folder '{folder}' does not exist")
+
+
 @contextmanager
 def atomic_output(path: str | Path, inputs=()):
     """Yield a temporary path next to `path`; rename it to `path` if the block succeeds.
