@@ -260,6 +260,7 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
             unique, inverse = np.unique(rows, axis=0, return_inverse=True)
             obj.world, obj.rest, n, uv = unique[:, :3], unique[:, 3:6], unique[:, 6:9], unique[:, 9:11]
             obj.faces = inverse.reshape(-1, 3)
+        n = _unit_everywhere(n, obj.world, obj.faces)
         positions.append(obj.world)
         rest.append(obj.rest)
         normals.append(n)
@@ -291,6 +292,23 @@ def _non_degenerate(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     # |(b−a)×(c−a)| = 2·area; relative to the longest edge² it is 2·sin of the smallest angle-ish.
     longest = np.maximum.reduce([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1), ((a - c) ** 2).sum(1)])
     return distinct & (cross > 1e-12 * longest) & (longest > 0)
+
+
+def _unit_everywhere(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Vertex normals that cancelled out (opposite faces around a vertex) take the normal of
+    one face they belong to, so the shader never interpolates from a zero normal."""
+    length = np.linalg.norm(normals, axis=1)
+    zero = ~(length > 1e-8)
+    if not zero.any():
+        return normals
+    normals = normals.copy()
+    tri = vertices[faces]
+    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True).clip(1e-300)
+    owner = np.zeros(len(vertices), dtype=np.int64)
+    owner[faces.ravel()] = np.repeat(np.arange(len(faces)), 3)
+    normals[zero] = face_normals[owner[zero]]
+    return normals
 
 
 def _usable_normals(normals: np.ndarray, faces: np.ndarray) -> bool:

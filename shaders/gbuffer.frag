@@ -22,16 +22,11 @@ layout(location = 2) out vec4 uv_ndotl_id;
 
 void main() {
     vec3 view = normalize(-v_position);
-    // Derivatives only in uniform control flow: the geometric normal, for the fallback below.
-    vec3 geometric = cross(dFdx(v_position), dFdy(v_position));
     vec3 n = v_normal;
     float len = length(n);
     if (!(len > 1e-20)) {
-        // Degenerate interpolated normal: fall back on the geometric one.
-        n = geometric;
-        len = length(n);
-        n = len > 0.0 ? n / len : view;
-        if (dot(n, view) < 0.0) n = -n;
+        // Vertex normals are unit (npr_post/mesh.py), so only opposing ones cancel here.
+        n = view;
     } else {
         n /= len;
         if (!gl_FrontFacing) n = -n;

@@ -130,3 +130,11 @@ def test_mirroring_nodes_keep_front_faces_in_front(tmp_path):
     tri = mesh.positions[mesh.faces].astype(np.float64)
     outward = np.einsum("fc,fc->f", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), tri.mean(axis=1))
     assert (outward > 0).all()  # counter-clockwise seen from outside, as unmirrored
+
+
+def test_vertex_normals_that_cancel_take_a_face_normal():
+    # Two coincident triangles wound opposite ways: their normals cancel at every vertex.
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    mesh = mesh_from_arrays(vertices, [[0, 1, 2], [0, 2, 1]])
+    assert np.allclose(np.linalg.norm(mesh.normals, axis=1), 1)
+    assert np.allclose(np.abs(mesh.normals[:, 2]), 1)
