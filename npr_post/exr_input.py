@@ -234,7 +234,8 @@ def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, st
             kinds = types[index] if index < len(types) else {}
             channels = [ChannelInfo(index, c.name, c.name, kinds.get(c.name, "UNKNOWN"),
                                     (int(c.xSampling), int(c.ySampling))) for c in header["channels"]]
-            info = PartInfo(index, name or "", header.get("view"), str(header.get("type", "scanlineimage")).split(".")[-1],
+            kind = str(header.get("type", "scanlineimage")).split(".")[-1]
+            info = PartInfo(index, name or "", header.get("view"), kind,
                             _box(header["dataWindow"]), _box(header["displayWindow"]), channels, header)
         except Exception as exc:
             raise InputError(f"'{path}': part {index} has a damaged header: {first_line(exc)}") from None

@@ -71,7 +71,9 @@ class Param:
             return "each component in [0, 1]"
         if self.low is None and self.high is None:
             return "any"
-        return f"[{'-inf' if self.low is None else f'{self.low:g}'}, {'inf' if self.high is None else f'{self.high:g}'}]"
+        low = "-inf" if self.low is None else f"{self.low:g}"
+        high = "inf" if self.high is None else f"{self.high:g}"
+        return f"[{low}, {high}]"
 
     def check(self, value) -> str | None:
         """None if `value` is valid for this parameter, else what is wrong."""
@@ -89,7 +91,9 @@ class Param:
             return f"expected {'a whole number' if self.kind == 'int' else 'a number'}, got {value!r}"
         if self.kind == "int" and not (isinstance(value, int) or float(value).is_integer()):
             return f"expected a whole number, got {value!r}"
-        if value != value or (self.low is not None and value < self.low) or (self.high is not None and value > self.high):
+        below = self.low is not None and value < self.low
+        above = self.high is not None and value > self.high
+        if value != value or below or above:
             return f"{value!r} is out of range {self.describe_range()}"
         return None
 

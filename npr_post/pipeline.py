@@ -200,7 +200,8 @@ class _Validator:
         data = self.data
         for key in data:
             if key not in _TOP_KEYS:
-                self.add("unknown-table", f"unknown table [{key}]{_suggest(key, _TOP_KEYS)}; expected [pipeline] and [nodes.*]")
+                self.add("unknown-table", f"unknown table [{key}]{_suggest(key, _TOP_KEYS)}; "
+                         "expected [pipeline] and [nodes.*]")
         header = self._table(data.get("pipeline"), "[pipeline]")
         for key in header:
             if key not in _PIPELINE_KEYS:

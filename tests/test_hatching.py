@@ -87,7 +87,10 @@ def test_strokes_stay_on_the_surface_when_the_camera_moves(ctx):
         color = run_gpu(ctx, g, "hatching", {"frequency": 40.0})["color"]
         views.append((g, 1.0 - color[..., 0]))
     (ga, ink_a), (gb, ink_b) = views
-    interior = lambda g: (g.coverage == 1) & np.roll(g.coverage == 1, 2, 0) & np.roll(g.coverage == 1, -2, 1)  # noqa: E731
+    def interior(g):
+        covered = g.coverage == 1
+        return covered & np.roll(covered, 2, 0) & np.roll(covered, -2, 1)
+
     pa, pb = ga.pref[interior(ga)], gb.pref[interior(gb)]
     ia, ib = ink_a[interior(ga)], ink_b[interior(gb)]
     # Nearest surface point of view B for a sample of view A's pixels.
