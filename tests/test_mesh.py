@@ -138,3 +138,13 @@ def test_vertex_normals_that_cancel_take_a_face_normal():
     mesh = mesh_from_arrays(vertices, [[0, 1, 2], [0, 2, 1]])
     assert np.allclose(np.linalg.norm(mesh.normals, axis=1), 1)
     assert np.allclose(np.abs(mesh.normals[:, 2]), 1)
+
+
+def test_crease_angle_refuses_meshes_that_would_exhaust_memory(monkeypatch):
+    from npr_post import mesh as mesh_module
+    from npr_post.errors import InputError
+
+    monkeypatch.setattr(mesh_module, "MAX_CREASE_PAIRS", 100)
+    sphere = trimesh.creation.icosphere(2)
+    with pytest.raises(InputError, match="leave --crease-angle out"):
+        mesh_from_arrays(sphere.vertices, sphere.faces, crease_angle=30.0)
