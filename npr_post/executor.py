@@ -20,8 +20,8 @@ import numpy as np
 
 from .errors import GLContextError, InputError, UsageError
 from .gbuffer import Frame, GBuffer
-from .gbuffer_pass import LAYOUT, GBufferTargets, check_size, pack_targets
-from .gl_context import bind_idle_framebuffer
+from .gbuffer_pass import LAYOUT, GBufferTargets, check_size, pack_targets, select_components
+from .gl_context import bind_idle_framebuffer, float_texture
 from .node_types import FORMATS, PARAM_KINDS, NodeType, Stage
 from .pipeline import SOURCE, Plan, Ref
 from .resources import expand_includes, shader_source
@@ -80,23 +80,14 @@ def upload_gbuffer(ctx, gbuffer: GBuffer) -> GpuGBuffer:
     owned = []
     textures = {}
     for name, plane in pack_targets(gbuffer).items():
-        textures[name] = _texture(ctx, (width, height), 4, plane)
+        textures[name] = float_texture(ctx, (width, height), 4, plane)
         owned.append(textures[name])
     roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
     if gbuffer.silhouette is not None:
-        texture = _texture(ctx, (width, height), 1, gbuffer.silhouette)
+        texture = float_texture(ctx, (width, height), 1, gbuffer.silhouette)
         owned.append(texture)
         roles["silhouette"] = TextureValue(texture, "x")
     return GpuGBuffer(Frame.of(gbuffer), roles, owned)
-
-
-def _texture(ctx, size, components, data=None):
-    """Float32 texture with NEAREST filtering and clamp-to-edge (GL's defaults are LINEAR and repeat)."""
-    texture = ctx.texture(size, components, None if data is None else np.ascontiguousarray(data, dtype=np.float32),
-                          dtype="f4")
-    texture.filter = (ctx.NEAREST, ctx.NEAREST)
-    texture.repeat_x = texture.repeat_y = False
-    return texture
 
 
 class TexturePool:
@@ -114,7 +105,7 @@ class TexturePool:
         if free:
             texture = free.pop()
         else:
-            texture = _texture(self.ctx, size, components)
+            texture = float_texture(self.ctx, size, components)
             self.created += 1
         self.live += 1
         self.peak = max(self.peak, self.live)
@@ -220,7 +211,7 @@ class Executor:
         missing, absent_optional = set(), set()
         for step in plan.steps:
             for socket, ref in step.node.inputs.items():
-                if ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED:
+                if _absent(ref, gbuffer):
                     optional = step.node.type.input(socket).optional
                     (absent_optional if optional else missing).add((ref.socket, f"{step.node.name}.{socket}"))
         missing |= {(ref.socket, name) for name, ref in plan.outputs.items()
@@ -260,7 +251,7 @@ class Executor:
         inputs: dict[str, TextureValue | _Binding] = {}
         for socket in node_type.inputs:
             ref = node.inputs.get(socket.name)
-            if ref is None or (ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED):
+            if ref is None or _absent(ref, gbuffer):
                 inputs[socket.name] = _Binding("constant")  # unconnected, or an optional role the input lacks
             elif ref.node == SOURCE and ref.socket in DERIVED:
                 inputs[socket.name] = _Binding("derived", ref.socket)
@@ -356,6 +347,11 @@ class Executor:
         self.pool.clear()
 
 
+def _absent(ref: Ref, gbuffer: GpuGBuffer) -> bool:
+    """A G-buffer role the input does not have (derived ones are always there)."""
+    return ref.node == SOURCE and ref.socket not in gbuffer.roles and ref.socket not in DERIVED
+
+
 def _set_frame_uniforms(program, frame: Frame) -> None:
     for name, value in (("u_light", frame.light), ("u_ndc_to_ray", frame.ndc_to_ray),
                         ("u_size", (float(frame.width), float(frame.height)))):
@@ -369,8 +365,6 @@ def read_value(value: TextureValue, fmt: str) -> np.ndarray:
     width, height = texture.size
     buffer = np.empty((height, width, texture.components), dtype=np.float32)
     texture.read_into(buffer)
-    first = "xyzw".index(value.swizzle[0])
-    count = FORMATS[fmt]
-    return buffer[..., first] if count == 1 else buffer[..., first:first + count]
+    return select_components(buffer, value.swizzle[:FORMATS[fmt]])
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from .camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera
 from .errors import GLContextError, UsageError
 from .gbuffer import BACKGROUND_DEPTH, GBuffer
-from .gl_context import bind_idle_framebuffer, get_context, max_framebuffer_size
+from .gl_context import bind_idle_framebuffer, float_texture, get_context, max_framebuffer_size
 from .mesh import Mesh
 from .resources import shader_source
 from .silhouette_pass import DEFAULT_WIDTH, SilhouettePass, line_width_pixels
@@ -130,8 +130,8 @@ class GBufferPass:
         if self._targets is not None:
             bind_idle_framebuffer(self.ctx)
             self._targets.release()
-        textures = {name: self._texture(size, 4) for name in TARGETS}
-        silhouette = self._texture(size, 1)
+        textures = {name: float_texture(self.ctx, size, 4) for name in TARGETS}
+        silhouette = float_texture(self.ctx, size, 1)
         depth = self.ctx.depth_renderbuffer(size)
         framebuffer = self.ctx.framebuffer(color_attachments=[textures[n] for n in TARGETS],
                                            depth_attachment=depth)
@@ -140,12 +140,6 @@ class GBufferPass:
         self._targets = GBufferTargets(size, textures, depth, framebuffer, depth_only, silhouette,
                                        silhouette_framebuffer)
         return self._targets
-
-    def _texture(self, size, components):
-        texture = self.ctx.texture(size, components, dtype="f4")
-        texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)  # float textures default to LINEAR
-        texture.repeat_x = texture.repeat_y = False  # clamp to edge, as the CPU twins' borders
-        return texture
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None) -> GBufferTargets:
@@ -194,7 +188,7 @@ class GBufferPass:
         for name, texture in targets.textures.items():
             planes[name] = np.empty((height, width, 4), dtype=np.float32)
             texture.read_into(planes[name])
-        roles = {role: _select(planes[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+        roles = {role: select_components(planes[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
         if targets.has_silhouette:
             roles["silhouette"] = np.empty((height, width), dtype=np.float32)
             targets.silhouette.read_into(roles["silhouette"])
@@ -207,7 +201,7 @@ class GBufferPass:
         )
 
 
-def _select(plane: np.ndarray, swizzle: str) -> np.ndarray:
+def select_components(plane: np.ndarray, swizzle: str) -> np.ndarray:
     """The components `swizzle` of an (H, W, 4) plane, as a view; one component drops the axis."""
     first, count = _COMPONENT[swizzle[0]], len(swizzle)
     return plane[..., first] if count == 1 else plane[..., first:first + count]

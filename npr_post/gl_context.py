@@ -75,6 +75,20 @@ def max_framebuffer_size(ctx) -> tuple[int, int]:
     return min(tex, rbo, vp_w), min(tex, rbo, vp_h)
 
 
+def float_texture(ctx, size, components: int, data=None):
+    """A float32 texture with NEAREST filtering and clamp-to-edge: data, not images.
+
+    GL's defaults are LINEAR and repeat; the CPU twins' borders are clamp-to-edge.
+    """
+    import numpy as np
+
+    pixels = None if data is None else np.ascontiguousarray(data, dtype=np.float32)
+    texture = ctx.texture(size, components, pixels, dtype="f4")
+    texture.filter = (ctx.NEAREST, ctx.NEAREST)
+    texture.repeat_x = texture.repeat_y = False
+    return texture
+
+
 _idle: dict[int, object] = {}
 
 

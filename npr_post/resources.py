@@ -6,6 +6,7 @@ checkout they are the repository's top-level `shaders/`, `pipelines/` and `data/
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent
@@ -17,14 +18,19 @@ def resource_dir(name: str) -> Path:
     return installed if installed.is_dir() else _PACKAGE.parent / name
 
 
+@lru_cache(maxsize=None)
+def _shader_file(filename: str) -> str:
+    """A shader file's text, read once per process (node shaders are generated every run)."""
+    return (resource_dir("shaders") / filename).read_text()
+
+
 def shader_source(filename: str) -> str:
     """Text of a GLSL file in shaders/, with its `#include "x.glsl"` lines expanded."""
-    return expand_includes((resource_dir("shaders") / filename).read_text())
+    return expand_includes(_shader_file(filename))
 
 
 def expand_includes(text: str) -> str:
     """Replace `#include "x.glsl"` lines by shaders/x.glsl, each file once."""
-    folder = resource_dir("shaders")
     seen: set[str] = set()
 
     def expand(source: str) -> str:
@@ -35,7 +41,7 @@ def expand_includes(text: str) -> str:
                 include = stripped.split('"')[1]
                 if include not in seen:
                     seen.add(include)
-                    lines.append(expand((folder / include).read_text()))
+                    lines.append(expand(_shader_file(include)))
                 continue
             lines.append(line)
         return "\n".join(lines)
