@@ -35,12 +35,28 @@ def edge_node_pipeline(pipeline: Pipeline, node_name: str) -> Pipeline:
     if foreign:
         raise UsageError(f"node '{node_name}' reads {', '.join(foreign)}; check-edges needs an edge node that "
                          "reads the G-buffer directly")
+    return Pipeline(pipeline.name, pipeline.doc, pipeline.source, {node_name: without_silhouette(node)}, outputs,
+                    [node_name])
+
+
+def without_silhouette(node: NodeSpec) -> NodeSpec:
+    """The node with its gbuffer.silhouette input disconnected (it then reads 0)."""
     inputs = {k: r for k, r in node.inputs.items() if not (r.node == SOURCE and r.socket == "silhouette")}
-    node = NodeSpec(node.name, node.type, inputs, dict(node.params))
-    return Pipeline(pipeline.name, pipeline.doc, pipeline.source, {node_name: node}, outputs, [node_name])
+    return NodeSpec(node.name, node.type, inputs, dict(node.params))
 
 
-def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges", tolerance: int = 1) -> dict:
+def twin_outputs(node: NodeSpec, gpu) -> dict:
+    """The node's CPU twin on the G-buffer the GPU reads, read back (roles it lacks are left out)."""
+    if any(ref.node != SOURCE for ref in node.inputs.values()):
+        raise UsageError(f"node '{node.name}' reads other nodes; its CPU twin needs an edge node that reads "
+                         "the G-buffer directly")
+    arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
+              for socket, ref in node.inputs.items() if ref.socket in gpu.roles}
+    return node.type.cpu(arrays, node.params, gpu.frame)
+
+
+def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges",
+                tolerance: int = 1) -> tuple[dict, np.ndarray, np.ndarray]:
     single = edge_node_pipeline(pipeline, node_name)
     node = single.nodes[node_name]
     stylizer.run(single, gpu, names={"edges"})  # warm: compile once, outside the timing
@@ -48,11 +64,9 @@ def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges", tol
     gpu_edges = stylizer.run(single, gpu, names={"edges"})["edges"]
     gpu_ms = (time.perf_counter() - start) * 1e3
 
-    arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
-              for socket, ref in node.inputs.items() if ref.socket in gpu.roles}
     start = time.perf_counter()
-    cpu_edges = node.type.cpu(arrays, node.params, gpu.frame)["edges"]
-    cpu_ms = (time.perf_counter() - start) * 1e3
+    cpu_edges = twin_outputs(node, gpu)["edges"]
+    cpu_ms = (time.perf_counter() - start) * 1e3  # includes reading the G-buffer back
 
     scores = edge_scores(gpu_edges, cpu_edges, tolerance)
     report = {

@@ -386,7 +386,7 @@ def _gpu_input(args, pipeline, silhouette: bool = False):
 
 def _output_paths(args, pipeline) -> dict[str, Path]:
     """{output name: path}: -o for 'color', then each --output NAME=PATH."""
-    from .pipeline import _suggest
+    from .pipeline import suggest
 
     problems = []
     targets: dict[str, Path] = {}
@@ -401,7 +401,7 @@ def _output_paths(args, pipeline) -> dict[str, Path]:
             problems.append(f"--output '{text}': expected NAME=PATH (use -o for the color output)")
         elif name not in pipeline.outputs:
             problems.append(f"--output '{text}': pipeline '{pipeline.name}' has no output '{name}'"
-                            f"{_suggest(name, pipeline.outputs)} (it has: {', '.join(pipeline.outputs)})")
+                            f"{suggest(name, pipeline.outputs)} (it has: {', '.join(pipeline.outputs)})")
         elif name in targets:
             problems.append(f"--output '{text}': output '{name}' is already written to '{targets[name]}'")
         else:

@@ -132,6 +132,21 @@ class Pipeline:
             steps.append(Step(node, sorted(release, key=str)))
         return Plan(steps, dict(self.outputs))
 
+    def only(self, outputs: list[str]) -> "Pipeline":
+        """The same pipeline cut down to `outputs` and the nodes that feed them."""
+        needed: set[str] = set()
+
+        def visit(name: str) -> None:
+            if name != SOURCE and name not in needed:
+                needed.add(name)
+                for ref in self.nodes[name].inputs.values():
+                    visit(ref.node)
+
+        for name in outputs:
+            visit(self.outputs[name].node)
+        return Pipeline(self.name, self.doc, self.source, {n: s for n, s in self.nodes.items() if n in needed},
+                        {name: self.outputs[name] for name in outputs}, [n for n in self.order if n in needed])
+
     def sources(self) -> set[str]:
         """The G-buffer roles the plan reads."""
         return {ref.socket for name in self.order for ref in self.nodes[name].inputs.values() if ref.node == SOURCE} | {
@@ -144,7 +159,8 @@ def format_of(nodes: dict[str, NodeSpec], ref: Ref) -> str:
     return nodes[ref.node].type.output(ref.socket).format
 
 
-def _suggest(word: str, choices) -> str:
+def suggest(word: str, choices) -> str:
+    """' (did you mean …?)' for the closest of `choices`, or ''."""
     close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
@@ -162,7 +178,7 @@ def resolve_pipeline(name: str) -> Path:
     if name in bundled:
         return bundled[name]
     raise UsageError(f"no pipeline file '{name}' and no bundled pipeline of that name"
-                     f"{_suggest(name, bundled)}; bundled: {', '.join(bundled)}")
+                     f"{suggest(name, bundled)}; bundled: {', '.join(bundled)}")
 
 
 def load_pipeline(name: str, overrides: list[str] = (), registry=None) -> Pipeline:
@@ -200,12 +216,12 @@ class _Validator:
         data = self.data
         for key in data:
             if key not in _TOP_KEYS:
-                self.add("unknown-table", f"unknown table [{key}]{_suggest(key, _TOP_KEYS)}; "
+                self.add("unknown-table", f"unknown table [{key}]{suggest(key, _TOP_KEYS)}; "
                          "expected [pipeline] and [nodes.*]")
         header = self._table(data.get("pipeline"), "[pipeline]")
         for key in header:
             if key not in _PIPELINE_KEYS:
-                self.add("unknown-key", f"unknown key '{key}' in [pipeline]{_suggest(key, _PIPELINE_KEYS)}")
+                self.add("unknown-key", f"unknown key '{key}' in [pipeline]{suggest(key, _PIPELINE_KEYS)}")
         for key in ("name", "doc"):
             if key in header and not isinstance(header[key], str):
                 self.add("bad-value", f"[pipeline] {key} must be a string, got {header[key]!r}")
@@ -251,14 +267,14 @@ class _Validator:
             return None
         for key in table:
             if key not in _NODE_KEYS:
-                self.add("unknown-key", f"unknown key '{key}'{_suggest(key, _NODE_KEYS)}", name)
+                self.add("unknown-key", f"unknown key '{key}'{suggest(key, _NODE_KEYS)}", name)
         type_name = table.get("type")
         if not isinstance(type_name, str):
             self.add("missing", "no 'type' (one of: " + ", ".join(self.registry) + ")", name)
             return None
         node_type = self.registry.get(type_name)
         if node_type is None:
-            self.add("unknown-type", f"unknown node type '{type_name}'{_suggest(type_name, self.registry)}", name)
+            self.add("unknown-type", f"unknown node type '{type_name}'{suggest(type_name, self.registry)}", name)
             return None
         params = node_type.defaults()
         raw_params = table.get("params", {})
@@ -278,7 +294,7 @@ class _Validator:
         param = node_type.param(key)
         if param is None:
             names = [p.name for p in node_type.params]
-            self.add("unknown-param", f"'{node_type.name}' has no parameter '{key}'{_suggest(key, names)}"
+            self.add("unknown-param", f"'{node_type.name}' has no parameter '{key}'{suggest(key, names)}"
                      f" (parameters: {', '.join(names) or 'none'})", node, key)
             return
         problem = param.check(value)
@@ -297,7 +313,7 @@ class _Validator:
                 continue
             if node not in nodes:
                 if node not in raw_nodes:
-                    self.add("unknown-node", f"--set '{text}': no node '{node}'{_suggest(node, raw_nodes)}")
+                    self.add("unknown-node", f"--set '{text}': no node '{node}'{suggest(node, raw_nodes)}")
                 continue
             try:
                 value = tomllib.loads(f"value = {raw}")["value"]
@@ -312,19 +328,19 @@ class _Validator:
         target, _, out = text.partition(".")
         if target == SOURCE:
             if out not in GBUFFER_SOCKETS:
-                self.add("unknown-socket", f"'{text}': the G-buffer has no '{out}'{_suggest(out, GBUFFER_SOCKETS)}"
+                self.add("unknown-socket", f"'{text}': the G-buffer has no '{out}'{suggest(out, GBUFFER_SOCKETS)}"
                          f" (it has: {', '.join(GBUFFER_SOCKETS)})", node, socket)
                 return None
             return Ref(SOURCE, out)
         if target not in nodes:
             if target not in raw_nodes:  # a node that failed to parse was reported already
-                self.add("unknown-node", f"'{text}': no node '{target}'{_suggest(target, list(raw_nodes) + [SOURCE])}",
+                self.add("unknown-node", f"'{text}': no node '{target}'{suggest(target, list(raw_nodes) + [SOURCE])}",
                          node, socket)
             return None
         node_type = nodes[target].type
         if node_type.output(out) is None:
             names = [s.name for s in node_type.outputs]
-            self.add("unknown-socket", f"'{text}': '{node_type.name}' has no output '{out}'{_suggest(out, names)}"
+            self.add("unknown-socket", f"'{text}': '{node_type.name}' has no output '{out}'{suggest(out, names)}"
                      f" (outputs: {', '.join(names)})", node, socket)
             return None
         return Ref(target, out)
@@ -335,7 +351,7 @@ class _Validator:
             socket = node_type.input(key)
             if socket is None:
                 names = [s.name for s in node_type.inputs]
-                self.add("unknown-socket", f"'{node_type.name}' has no input '{key}'{_suggest(key, names)}"
+                self.add("unknown-socket", f"'{node_type.name}' has no input '{key}'{suggest(key, names)}"
                          f" (inputs: {', '.join(names)})", spec.name, key)
                 continue
             ref = self._reference(text, nodes, raw_nodes, spec.name, key)

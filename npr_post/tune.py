@@ -31,7 +31,8 @@ import numpy as np
 from .edge_metrics import edge_scores
 from .errors import InputError, UsageError
 from .files import atomic_output
-from .pipeline import SOURCE, Issue, NodeSpec, Pipeline, PipelineError, _suggest
+from .check_edges import twin_outputs, without_silhouette
+from .pipeline import Issue, Pipeline, PipelineError, suggest
 
 SCORE_COLUMNS = ("precision", "recall", "f1", "predicted_pixels", "reference_pixels")
 
@@ -64,14 +65,14 @@ def parse_sweeps(texts: list[str], pipeline: Pipeline) -> list[Sweep]:
             continue
         node = pipeline.nodes.get(node_name)
         if node is None:
-            issues.append(Issue("unknown-node", f"{where}: no node '{node_name}'{_suggest(node_name, pipeline.nodes)}"
+            issues.append(Issue("unknown-node", f"{where}: no node '{node_name}'{suggest(node_name, pipeline.nodes)}"
                                 f" (nodes: {', '.join(pipeline.nodes)})"))
             continue
         param = node.type.param(param_name)
         if param is None:
             names = [p.name for p in node.type.params]
             issues.append(Issue("unknown-param", f"{where}: '{node.type.name}' has no parameter '{param_name}'"
-                                f"{_suggest(param_name, names)}", node_name, param_name))
+                                f"{suggest(param_name, names)}", node_name, param_name))
             continue
         if target in seen:
             issues.append(Issue("bad-sweep", f"{where}: {target} is swept twice", node_name, param_name))
@@ -145,24 +146,10 @@ def edges_pipeline(pipeline: Pipeline, drop_silhouette: bool) -> Pipeline:
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune "
                          f"(it has: {', '.join(pipeline.outputs)})")
-    needed: list[str] = []
-
-    def visit(name: str) -> None:
-        if name == SOURCE or name in needed:
-            return
-        for ref in pipeline.nodes[name].inputs.values():
-            visit(ref.node)
-        needed.append(name)
-
-    visit(pipeline.outputs["edges"].node)
-    nodes = {}
-    for name in needed:
-        spec = pipeline.nodes[name]
-        inputs = dict(spec.inputs)
-        if drop_silhouette:
-            inputs = {k: r for k, r in inputs.items() if not (r.node == SOURCE and r.socket == "silhouette")}
-        nodes[name] = NodeSpec(name, spec.type, inputs, dict(spec.params))
-    return Pipeline(pipeline.name, pipeline.doc, pipeline.source, nodes, {"edges": pipeline.outputs["edges"]}, needed)
+    scored = pipeline.only(["edges"])
+    if drop_silhouette:
+        scored = replace(scored, nodes={n: without_silhouette(s) for n, s in scored.nodes.items()})
+    return scored
 
 
 def with_setting(pipeline: Pipeline, sweeps: list[Sweep], setting: tuple) -> Pipeline:
@@ -261,15 +248,7 @@ def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference
 
 
 def _twin_edges(pipeline: Pipeline, gpu) -> np.ndarray:
-    from .executor import read_value
-    from .pipeline import GBUFFER_SOCKETS
-
-    node = pipeline.nodes[pipeline.outputs["edges"].node]
-    if any(ref.node != SOURCE for ref in node.inputs.values()):
-        raise UsageError("--reference opencv needs an edge node that reads the G-buffer directly")
-    arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
-              for socket, ref in node.inputs.items() if ref.socket in gpu.roles}
-    return node.type.cpu(arrays, node.params, gpu.frame)["edges"]
+    return twin_outputs(pipeline.nodes[pipeline.outputs["edges"].node], gpu)["edges"]
 
 
 # --- writing the results --------------------------------------------------------------
