@@ -302,9 +302,7 @@ def _unit_everywhere(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarra
     if not zero.any():
         return normals
     normals = normals.copy()
-    tri = vertices[faces]
-    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True).clip(1e-300)
+    face_normals = _unit_face_normals(vertices[faces])
     owner = np.zeros(len(vertices), dtype=np.int64)
     owner[faces.ravel()] = np.repeat(np.arange(len(faces)), 3)
     normals[zero] = face_normals[owner[zero]]
@@ -317,23 +315,32 @@ def _usable_normals(normals: np.ndarray, faces: np.ndarray) -> bool:
     return bool(np.isfinite(used).all() and (length > 1e-8).all())
 
 
-def _smooth_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Angle-weighted vertex normals: n_v = normalize(Σ_f angle_f(v) · n_f).
+def _unit_face_normals(tri: np.ndarray) -> np.ndarray:
+    """(F, 3) unit normals of triangles (F, 3, 3), from their winding."""
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-300)
 
-    Vertices at the same position (split by UV seams) are welded first so that
-    seams do not show as creases.
-    """
+
+def _welded(vertices: np.ndarray, faces: np.ndarray):
+    """Positions welded (UV seams split vertices that should share a normal), with the
+    welded faces' unit normals and corner angles: (inverse, welded_faces, face_normals, angles)."""
     import trimesh
 
     unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     welded_faces = inverse[faces]
     tri = unique[welded_faces]
-    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True).clip(1e-300)
-    angles = trimesh.triangles.angles(tri)
+    return inverse, welded_faces, _unit_face_normals(tri), trimesh.triangles.angles(tri)
+
+
+def _smooth_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Angle-weighted vertex normals: n_v = normalize(Σ_f angle_f(v) · n_f), over welded
+    positions so that UV seams do not show as creases."""
+    import trimesh
+
+    inverse, welded_faces, face_normals, angles = _welded(vertices, faces)
     welded = trimesh.geometry.weighted_vertex_normals(
-        vertex_count=len(unique), faces=welded_faces, face_normals=face_normals, face_angles=angles)
+        vertex_count=int(inverse.max()) + 1, faces=welded_faces, face_normals=face_normals, face_angles=angles)
     return np.asarray(welded, dtype=np.float64)[inverse]
 
 
@@ -343,14 +350,8 @@ def _crease_normals(vertices: np.ndarray, faces: np.ndarray, crease_angle: float
     so smooth regions are smooth and creases sharper than the angle stay sharp.
     Positions are welded first, as for smooth normals.
     """
-    import trimesh
-
-    unique, inverse = np.unique(vertices, axis=0, return_inverse=True)
-    welded = inverse.reshape(-1)[faces]
-    tri = unique[welded]
-    face_normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True).clip(1e-300)
-    angles = trimesh.triangles.angles(tri).reshape(-1)  # per corner
+    _, welded, face_normals, angles = _welded(vertices, faces)
+    angles = angles.reshape(-1)  # per corner
     corner_vertex = welded.reshape(-1)
     corner_face = np.repeat(np.arange(len(faces)), 3)
     # Every pair of corners around the same vertex: group the corners by vertex.
