@@ -33,26 +33,34 @@ import numpy as np
 
 from .camera import from_exr_matrices
 from .errors import InputError, UsageError, first_line
-from .gbuffer import BACKGROUND_DEPTH, ROLES, GBuffer
+from .gbuffer import BACKGROUND_DEPTH, CHANNELS, ROLES, GBuffer
 
 MAX_MEGAPIXELS = 268.0  # 16384²; per file, over all the parts that are read
 DEPTH_CONVENTIONS = ("planar", "euclidean", "ndc", "inverse")
 NORMAL_SPACES = ("camera", "world")
 
-# Role → candidates, most specific layout first: a regular expression for the first
-# channel's layer-qualified name, and the other components' names with {0} for its layer.
-_PATTERNS: dict[str, list[tuple[str, tuple[str, ...]]]] = {
-    "coverage": [(r"A", ()), (r"(.+)\.Combined\.A", ()), (r"(.+)\.Alpha\.A", ())],
-    "depth": [(r"Z", ()), (r"(.+)\.Depth\.Z", ()), (r"(?i)(.*depth)\.Z", ()), (r"(?i)(.*depth)\.R", ())],
-    "normal": [(r"N\.X", ("N.Y", "N.Z")), (r"N\.R", ("N.G", "N.B")),
-               (r"(.+)\.Normal\.X", ("{0}.Normal.Y", "{0}.Normal.Z")),
+# Other tools' names by role, most specific first (see _PATTERNS).
+_OTHER_LAYOUTS: dict[str, list[tuple[str, tuple[str, ...]]]] = {
+    "coverage": [(r"(.+)\.Combined\.A", ()), (r"(.+)\.Alpha\.A", ())],
+    "depth": [(r"(.+)\.Depth\.Z", ()), (r"(?i)(.*depth)\.Z", ()), (r"(?i)(.*depth)\.R", ())],
+    "normal": [(r"N\.R", ("N.G", "N.B")), (r"(.+)\.Normal\.X", ("{0}.Normal.Y", "{0}.Normal.Z")),
                (r"(?i)(normals?)\.X", ("{0}.Y", "{0}.Z")), (r"(?i)(normals?)\.R", ("{0}.G", "{0}.B"))],
-    "ndotl": [(r"NdotL", ())],
-    "uv": [(r"UV\.U", ("UV.V",)), (r"(.+)\.UV\.U", ("{0}.UV.V",)), (r"(.+)\.UV\.X", ("{0}.UV.Y",))],
-    "pref": [(r"Pref\.X", ("Pref.Y", "Pref.Z")), (r"P\.X", ("P.Y", "P.Z")), (r"P\.R", ("P.G", "P.B"))],
-    "silhouette": [(r"silhouette", ())],
-    "id": [(r"id", ()), (r"(.+)\.IndexOB\.X", ()), (r"(.+)\.IndexOB\.R", ())],
+    "uv": [(r"(.+)\.UV\.U", ("{0}.UV.V",)), (r"(.+)\.UV\.X", ("{0}.UV.Y",))],
+    "pref": [(r"P\.X", ("P.Y", "P.Z")), (r"P\.R", ("P.G", "P.B"))],
+    "id": [(r"(.+)\.IndexOB\.X", ()), (r"(.+)\.IndexOB\.R", ())],
 }
+
+
+def _spec_names(role: str) -> tuple[str, tuple[str, ...]]:
+    """SPEC §2's own channel names for a role (gbuffer.CHANNELS), as a candidate."""
+    names = [name for name, (r, _) in sorted(CHANNELS.items(), key=lambda item: item[1][1] or 0)
+             if r == role]
+    return re.escape(names[0]), tuple(names[1:])
+
+
+# Role → candidates, SPEC names first: a regular expression for the first channel's
+# layer-qualified name, and the other components' names with {0} for its layer.
+_PATTERNS = {role: [_spec_names(role), *_OTHER_LAYOUTS.get(role, [])] for role in ROLES}
 
 
 @dataclass
