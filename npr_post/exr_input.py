@@ -295,11 +295,15 @@ def _qualify(layout: Layout) -> None:
             if layer.endswith(suffix):
                 layer = layer[: -len(suffix)]
         layer = re.sub(r"[_.](main|left|right)$", "", layer)
+        multi = part.header.get("multiView")
+        multi = [str(v) for v in multi] if isinstance(multi, (list, tuple)) else []
         kept = []
         for channel in part.channels:
             pieces = channel.name.split(".")
             if any(piece in others for piece in pieces[:-1]):
                 continue  # another view's channel in a multi-view part
+            if multi and layout.view != multi[0] and not any(piece == layout.view for piece in pieces[:-1]):
+                continue  # an unprefixed channel belongs to the default (first) view
             pieces = [p for p in pieces if p != layout.view or len(pieces) == 1]
             name = ".".join(pieces)
             if layer and layer.lower() not in ("rgba", "") and "." not in name and len(layout.parts) > 1:

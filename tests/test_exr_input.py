@@ -250,3 +250,14 @@ def test_singular_matrices_are_ignored_with_a_note(tmp_path):
     notes = []
     g = read_gbuffer(tmp_path / "singular.exr", assumptions=notes)
     assert any("worldToCamera" in n for n in notes) and np.all(g.depth == 2.0)
+
+
+def test_multi_view_files_read_the_chosen_view(cli, tmp_path):
+    z = np.full((4, 5), 2.0, np.float32)
+    write_exr(tmp_path / "views.exr", {"Z": z, "left.Z": z * 3}, {"multiView": ["right", "left"]})
+    assert read_gbuffer(tmp_path / "views.exr").depth.max() == 2.0  # the default (first) view
+    assert read_gbuffer(tmp_path / "views.exr", view="left").depth.max() == 6.0
+    code, out, _ = cli("inspect", tmp_path / "views.exr", "--view", "left", "--json")
+    assert code == 0 and json.loads(out)["roles"]["depth"] == ["left.Z"]
+    code, _, err = cli("inspect", tmp_path / "views.exr", "--view", "centre")
+    assert_one_line_error(code, err, 2, "no view 'centre'")
