@@ -42,19 +42,43 @@ def test_programs_compile_once_per_process(ctx):
 
 
 def test_nothing_is_read_back_between_nodes(ctx, monkeypatch):
+    import moderngl
+
     reads = []
+    for name in ("read", "read_into"):
+        original = getattr(moderngl.Texture, name)
+
+        def counting(self, *args, _original=original, **kwargs):
+            reads.append(self.components)
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(moderngl.Texture, name, counting)
     stylizer = Stylizer(ctx)
     gpu = stylizer.upload(random_gbuffer(16, 12, seed=3))
-    original = executor_module.read_value
-
-    def counting(value, fmt):
-        reads.append(fmt)
-        return original(value, fmt)
-
-    monkeypatch.setattr("npr_post.stylize.read_value", counting)
     try:
         images = stylizer.run(parse_pipeline(gooch_chain(3)), gpu)
-        assert reads == ["vec4"] and images["color"].shape == (12, 16, 4)
+        assert reads == [4] and images["color"].shape == (12, 16, 4)  # the one output, once
+    finally:
+        gpu.release()
+        stylizer.close()
+
+
+def test_a_sweep_compiles_nothing_and_allocates_nothing_after_its_first_setting(ctx):
+    from npr_post.tune import parse_sweeps, run_sweeps
+
+    stylizer = Stylizer(ctx)
+    gpu = stylizer.upload(random_gbuffer(40, 30, seed=5))
+    pipeline = load_pipeline("comic")
+    reference = np.zeros((30, 40), np.float32)
+    try:
+        one = parse_sweeps(["edges.depth_threshold=0.1"], pipeline)
+        run_sweeps(stylizer, pipeline, gpu, one, reference, "mask")
+        programs, created = len(executor_module._programs), stylizer.executor.pool.created
+        many = parse_sweeps(["edges.depth_threshold=0.01:1:5:log", "edges.normal_threshold=20,60"], pipeline)
+        result = run_sweeps(stylizer, pipeline, gpu, many, reference, "mask")
+        assert len(result.rows) == 10
+        assert len(executor_module._programs) == programs
+        assert stylizer.executor.pool.created == created
     finally:
         gpu.release()
         stylizer.close()
