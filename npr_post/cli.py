@@ -273,7 +273,9 @@ def _stylize(args) -> int:
         check_output(path, [source, Path(pipeline.source)])
     stylizer, gpu, source = _gpu_input(args, pipeline)
     images = stylizer.run(pipeline, gpu, names=set(targets))
-    coverage = stylizer.coverage(gpu)
+    # The alpha of a vec3 colour is the coverage: read it back only when one is written.
+    vec3_colour = any(pipeline.output_is_color(n) and pipeline.output_format(n) == "vec3" for n in targets)
+    coverage = stylizer.coverage(gpu) if vec3_colour else None
     for name, path in targets.items():
         write_output(path, images[name], pipeline.output_format(name), coverage, inputs=[source, Path(pipeline.source)],
                      color=pipeline.output_is_color(name))
@@ -418,13 +420,13 @@ def _inspect(args) -> int:
     import json
 
     from .errors import InputError
-    from .exr_input import load_gbuffer, read_layout, read_pixels
+    from .exr_input import check_usable, gbuffer_from, read_layout, read_pixels
 
     layout = read_layout(args.file, args.view, _mapping(args), args.max_megapixels)
     report = layout.describe()
     failure = None
     try:
-        read_pixels(layout, every_channel=True)
+        planes = read_pixels(layout, every_channel=True)  # decodes everything once: finds damage
     except InputError as exc:
         failure = exc
     if failure is None and layout.problems:
@@ -432,8 +434,8 @@ def _inspect(args) -> int:
     elif failure is None and ("depth" in layout.roles or "normal" in layout.roles):
         notes: list[str] = []
         try:
-            load_gbuffer(args.file, args.view, _mapping(args), args.depth_convention, args.normal_space,
-                         args.max_megapixels, notes)
+            check_usable(layout)
+            gbuffer_from(layout, planes, args.depth_convention, args.normal_space, notes)
         except InputError as exc:
             failure = exc
         report["assumptions"] = notes

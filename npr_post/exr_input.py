@@ -446,13 +446,23 @@ def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, s
                  max_megapixels: float = MAX_MEGAPIXELS, assumptions: list[str] | None = None) -> GBuffer:
     """Any EXR G-buffer → GBuffer in npr_post's conventions; what was assumed goes to `assumptions`."""
     layout = read_layout(path, view, mapping, max_megapixels)
+    check_usable(layout)
+    return gbuffer_from(layout, read_pixels(layout), depth_convention, normal_space, assumptions)
+
+
+def check_usable(layout: Layout) -> None:
+    """Refuse a layout with ambiguous roles, or without depth or normals to stylise."""
     if layout.problems:
         raise InputError(f"'{layout.path}': " + "; ".join(layout.problems))
     if "depth" not in layout.roles and "normal" not in layout.roles:
         raise InputError(f"'{layout.path}' has neither depth nor normals that npr_post recognises (channels: "
                          f"{', '.join(c.qualified for p in layout.parts for c in p.channels)[:200]}); "
                          "name them with --map depth=NAME or --map normal=X,Y,Z")
-    planes = read_pixels(layout)
+
+
+def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention: str | None = None,
+                 normal_space: str | None = None, assumptions: list[str] | None = None) -> GBuffer:
+    """The GBuffer of a checked layout from its decoded channels (read_pixels)."""
     header = layout.parts[min(c.part for chans in layout.roles.values() for c in chans)].header
     notes = layout.assumptions
 
