@@ -328,11 +328,8 @@ def _tune(args) -> int:
     reference = args.reference or "silhouette"
     if reference not in ("silhouette", "opencv") and not Path(reference).is_file():
         raise InputError(f"reference '{reference}' does not exist (use silhouette, opencv or a PNG file)")
-    is_exr = Path(args.input).suffix.lower() == ".exr"
-    if reference == "silhouette" and not is_exr:
-        # The reference is the geometric silhouette drawn 1 px wide.
-        args.silhouette_width = "1px"
-    stylizer, gpu, source = _gpu_input(args, pipeline, silhouette=reference == "silhouette")
+    # The silhouette reference is the geometric silhouette drawn 1 px wide.
+    stylizer, gpu, source = _gpu_input(args, pipeline, silhouette_width="1px" if reference == "silhouette" else None)
     drop_silhouette = False
     if reference == "silhouette":
         if "silhouette" not in gpu.roles:
@@ -362,10 +359,11 @@ def _tune(args) -> int:
     return 0
 
 
-def _gpu_input(args, pipeline, silhouette: bool = False):
+def _gpu_input(args, pipeline, silhouette_width: str | None = None):
     """Load INPUT (mesh or G-buffer EXR) onto the GPU: (Stylizer, GPU G-buffer, source path).
 
-    A mesh gets the silhouette pass when the pipeline reads it or `silhouette` asks."""
+    A mesh gets the silhouette pass at --silhouette-width when the pipeline reads it, or at
+    `silhouette_width` when that is given."""
     from .errors import InputError
     from .mesh import load_mesh, resolve_mesh_path
     from .stylize import Stylizer
@@ -380,9 +378,9 @@ def _gpu_input(args, pipeline, silhouette: bool = False):
         return stylizer, stylizer.upload(gbuffer, args.light), source
     mesh = load_mesh(source, args.crease_angle)
     stylizer = Stylizer(_context(args))
-    needs_silhouette = silhouette or "silhouette" in pipeline.sources()
-    gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT,
-                          args.silhouette_width if needs_silhouette else None)
+    if silhouette_width is None and "silhouette" in pipeline.sources():
+        silhouette_width = args.silhouette_width
+    gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT, silhouette_width)
     return stylizer, gpu, source
 
 
