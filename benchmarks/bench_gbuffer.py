@@ -25,10 +25,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import summary, timed, timed_pair  # noqa: E402
 
-from npr_post.camera import orbit_camera  # noqa: E402
-from npr_post.gbuffer_pass import GBufferPass  # noqa: E402
-from npr_post.gl_context import describe, get_context  # noqa: E402
-from npr_post.mesh import mesh_from_arrays  # noqa: E402
+from npr_post.core.camera import orbit_camera  # noqa: E402
+from npr_post.gpu.device import GpuDevice  # noqa: E402
+from npr_post.gpu.textures import read_gbuffer_back  # noqa: E402
+from npr_post.gpu.context import describe, get_context  # noqa: E402
+from npr_post.io.mesh import mesh_from_arrays  # noqa: E402
 
 # The prototype: the obvious vertex stage (camera-space position, normal, rest position,
 # UV and id all passed on) and four RGBA32F outputs.
@@ -87,12 +88,13 @@ def main() -> None:
 
     meshes = [torus(100_000), torus(1_000_000)]
     start = time.perf_counter()
-    gpass = GBufferPass(ctx)
+    device = GpuDevice(ctx)
+    gpass = device.gbuffer_pass
     link_ms = (time.perf_counter() - start) * 1e3
     gpu_meshes = [gpass.upload(mesh) for mesh in meshes]
     camera = orbit_camera(*meshes[0].bounding_sphere(), size=(width, height), elevation=35.0)
     start = time.perf_counter()
-    gpass.draw(gpu_meshes[0], camera)
+    gpass.draw(gpu_meshes[0], camera).release()
     ctx.finish()
     print(f"shader compilation    {link_ms:7.1f} ms link + {(time.perf_counter() - start) * 1e3:.1f} ms first draw "
           "(JIT, target allocation)")
@@ -101,10 +103,11 @@ def main() -> None:
     baseline_targets = [ctx.texture((width, height), 4, dtype="f4") for _ in range(4)]
     baseline_fbo = ctx.framebuffer(color_attachments=baseline_targets,
                                    depth_attachment=ctx.depth_renderbuffer((width, height)))
-    from npr_post.gbuffer_pass import _gl_matrix, GL_FLIP_Y  # the same matrices as the real pass
+    from npr_post.core.camera import GL_FLIP_Y  # the same matrices as the real pass
+    from npr_post.gpu.gbuffer_pass import gl_matrix
 
-    baseline["world_to_camera"].write(_gl_matrix(camera.world_to_camera))
-    baseline["camera_to_clip"].write(_gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+    baseline["world_to_camera"].write(gl_matrix(camera.world_to_camera))
+    baseline["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
     baseline["light"].value = (0.577, 0.577, 0.577)
 
     print(f"\nG-buffer pass at {width}x{height}, {args.runs} runs after 3 warm-ups (median, IQR)")
@@ -121,12 +124,13 @@ def main() -> None:
             ctx.finish()
 
         def run_pass():
-            gpass.draw(gpu_mesh, camera)
+            gpass.draw(gpu_mesh, camera).release()  # released targets are reused by the next draw
             ctx.finish()
 
         base, ours = timed_pair(run_baseline, run_pass, args.runs)
-        targets = gpass.targets((width, height))
-        readback = timed(lambda: gpass.read(targets, camera), max(5, args.runs // 4), warmup=1)
+        drawn = gpass.draw(gpu_mesh, camera)
+        readback = timed(lambda: read_gbuffer_back(drawn), max(5, args.runs // 4), warmup=1)
+        drawn.release()
         ratio = statistics.median(b / o for b, o in zip(base, ours))
         print(f"{mesh.triangle_count:>9,} triangles  baseline {summary(base)}  npr_post {summary(ours)}  "
               f"speed-up x{ratio:.2f} (median of paired ratios)  read back {summary(readback)}")

@@ -26,11 +26,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import parse_size, spot_on_gpu, summary, timed  # noqa: E402
 
-from npr_post.gbuffer_file import read_gbuffer, write_gbuffer  # noqa: E402
-from npr_post.gbuffer_pass import render_gbuffer  # noqa: E402
-from npr_post.images import write_output  # noqa: E402
+from npr_post.io.gbuffer_file import read_gbuffer, write_gbuffer  # noqa: E402
+from npr_post.gpu.stylizer import render_gbuffer  # noqa: E402
+from npr_post.io.images import write_output  # noqa: E402
 from npr_post.nodes import REGISTRY  # noqa: E402
-from npr_post.pipeline import bundled_pipelines, load_pipeline, parse_pipeline  # noqa: E402
+from npr_post.graph.pipeline import bundled_pipelines  # noqa: E402
+from npr_post.nodes import load_pipeline, parse_pipeline  # noqa: E402
 
 WIRING = {
     "toon": 'ndotl = "gbuffer.ndotl"',
@@ -64,7 +65,7 @@ def main() -> None:
     width, height = parse_size(args.size)
     ctx, stylizer, gpu, mesh, camera = spot_on_gpu((width, height), "2")
 
-    from npr_post.resources import shader_source
+    from npr_post.core.resources import shader_source
 
     trivial = ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=TRIVIAL)
     trivial["clip_depth"].value = 0.0
@@ -86,9 +87,8 @@ def main() -> None:
 
     def gpu_only(pipeline):
         def run():
-            stylizer.executor.run(pipeline.plan(), gpu)
-            ctx.finish()
-            stylizer.executor.release_outputs()
+            with stylizer.executor.run(pipeline.plan(), gpu):
+                ctx.finish()
         return run
 
     for type_name in REGISTRY:
@@ -107,7 +107,7 @@ def main() -> None:
         print(f"{'pipeline ' + name + ' (GPU only)':<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}")
         print(f"{'pipeline ' + name + ' + read-back':<44}{summary(readback)}")
 
-    from npr_post.check_edges import check_edges
+    from npr_post.tools.check_edges import check_edges
 
     samples_gpu, samples_cpu = [], []
     for _ in range(max(3, args.runs // 3)):
@@ -119,7 +119,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as folder:
         exr = Path(folder) / "spot.exr"
-        write_gbuffer(render_gbuffer(mesh, camera, ctx=ctx), exr)
+        write_gbuffer(render_gbuffer(mesh, camera, device=stylizer.device), exr)
         for name in bundled_pipelines():
             pipeline = load_pipeline(name)
 

@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import parse_size, spot_on_gpu, summary, timed  # noqa: E402
 
-from npr_post.executor import read_value  # noqa: E402
-from npr_post.pipeline import load_pipeline  # noqa: E402
-from npr_post.tune import parse_sweeps, run_sweeps  # noqa: E402
+from npr_post.gpu.textures import read_value  # noqa: E402
+from npr_post.nodes import load_pipeline  # noqa: E402
+from npr_post.tools.tune import parse_sweeps, run_sweeps  # noqa: E402
 
 
 def main() -> None:

@@ -44,14 +44,14 @@ def parse_size(text: str) -> tuple[int, int]:
 def spot_on_gpu(size: tuple[int, int], silhouette_width: str | None):
     """(context, Stylizer, GPU G-buffer) of the bundled mesh seen from its front."""
     import npr_post
-    from npr_post.gl_context import describe, get_context
-    from npr_post.stylize import Stylizer
+    from npr_post.gpu.context import describe
+    from npr_post.gpu.stylizer import Stylizer
 
-    ctx = get_context()
+    stylizer = Stylizer()
+    ctx = stylizer.ctx
     print(describe(ctx))
     mesh = npr_post.load_mesh("spot")
     camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=size, azimuth=215)
-    stylizer = Stylizer(ctx)
     gpu = stylizer.render(mesh, camera, silhouette_width=silhouette_width)
     ctx.finish()
     return ctx, stylizer, gpu, mesh, camera

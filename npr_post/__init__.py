@@ -9,18 +9,48 @@ and load it back:
     >>> gbuffer = npr_post.render_gbuffer(mesh, camera)
     >>> npr_post.write_gbuffer(gbuffer, "spot.exr")
     >>> same = npr_post.read_gbuffer("spot.exr")
+
+The names below are loaded on first use, so `import npr_post` (or any one
+layer, e.g. `npr_post.graph`) costs no OpenGL, OpenCV or OpenEXR import.
+Layers, bottom up: core → graph → nodes → gpu | io → tools → cli.
 """
 
-__version__ = "0.1.0"
+from __future__ import annotations
 
-from .camera import Camera, orbit_camera  # noqa: E402
-from .errors import GLContextError, InputError, NprError, UsageError  # noqa: E402
-from .gbuffer import GBuffer  # noqa: E402
-from .gbuffer_file import read_gbuffer, write_gbuffer  # noqa: E402
-from .gbuffer_pass import render_gbuffer  # noqa: E402
-from .mesh import Mesh, load_mesh  # noqa: E402
+from importlib import import_module
 
-__all__ = [
-    "Camera", "GBuffer", "GLContextError", "InputError", "Mesh", "NprError", "UsageError",
-    "load_mesh", "orbit_camera", "read_gbuffer", "render_gbuffer", "write_gbuffer",
-]
+from npr_post.core.version import __version__
+
+# Public name → the module that defines it.
+_EXPORTS = {
+    "Camera": "npr_post.core.camera",
+    "orbit_camera": "npr_post.core.camera",
+    "GBuffer": "npr_post.core.gbuffer",
+    "NprError": "npr_post.core.errors",
+    "UsageError": "npr_post.core.errors",
+    "InputError": "npr_post.core.errors",
+    "GLContextError": "npr_post.core.errors",
+    "Mesh": "npr_post.io.mesh",
+    "load_mesh": "npr_post.io.mesh",
+    "read_gbuffer": "npr_post.io.gbuffer_file",
+    "write_gbuffer": "npr_post.io.gbuffer_file",
+    "load_pipeline": "npr_post.graph.pipeline",
+    "GpuDevice": "npr_post.gpu.device",
+    "Stylizer": "npr_post.gpu.stylizer",
+    "render_gbuffer": "npr_post.gpu.stylizer",
+}
+
+__all__ = ["__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'npr_post' has no attribute '{name}'")
+    value = getattr(import_module(module), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__():
+    return __all__

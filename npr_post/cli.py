@@ -8,17 +8,29 @@ Every failure ends as one line on stderr, `npr-post: error: …`, and an exit co
 from __future__ import annotations
 
 import argparse
-import math
+import json
 import logging
 import sys
 import traceback
 from pathlib import Path
 
-from . import __version__
-from .camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE, orbit_camera
-from .silhouette_pass import DEFAULT_WIDTH
-from .errors import GLContextError, NprError, UsageError, first_line
-from .pipeline import PipelineError
+import moderngl
+
+from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE
+from npr_post.core.errors import GLContextError, NprError, UsageError, first_line
+from npr_post.core.units import DEFAULT_LINE_WIDTH
+from npr_post.core.version import __version__
+from npr_post.graph.pipeline import PipelineError, bundled_pipelines
+from npr_post.gpu.context import describe, get_context
+from npr_post.io.exr import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
+from npr_post.io.gbuffer_file import COMPRESSIONS
+from npr_post.nodes import REGISTRY, load_pipeline
+from npr_post.tools import check_edges as check_edges_tool
+from npr_post.tools import tune as tune_tool
+from npr_post.tools.inputs import CameraOptions, ExrOptions, parse_mapping
+from npr_post.tools.inspect import inspect_file, report_lines
+from npr_post.tools.render import render
+from npr_post.tools.stylize import output_targets, stylize
 
 log = logging.getLogger("npr_post")
 
@@ -93,9 +105,9 @@ def _camera_flags() -> argparse.ArgumentParser:
     group.add_argument("--crease-angle", type=_angle, default=None, metavar="DEG",
                        help="for meshes without normals: faces meeting at more than DEG degrees keep apart "
                             "normals, so hard edges stay sharp (default: smooth everywhere)")
-    group.add_argument("--silhouette-width", default=DEFAULT_WIDTH, metavar="W",
+    group.add_argument("--silhouette-width", default=DEFAULT_LINE_WIDTH, metavar="W",
                        help=f"silhouette line width: W x height / 480 pixels (Freestyle's convention), or Npx "
-                            f"(default {DEFAULT_WIDTH})")
+                            f"(default {DEFAULT_LINE_WIDTH})")
     group.add_argument("--light", type=_vector3, default=None, metavar="X,Y,Z",
                        help="camera-space direction toward the light (default 1,1,1: up, right, front); "
                             "on an EXR input it re-lights: N·L is recomputed from the normals")
@@ -103,8 +115,6 @@ def _camera_flags() -> argparse.ArgumentParser:
 
 
 def _exr_flags() -> argparse.ArgumentParser:
-    from .exr_input import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
-
     flags = argparse.ArgumentParser(add_help=False)
     group = flags.add_argument_group("EXR inputs")
     group.add_argument("--view", default=None, help="the view to read from a multi-view file (default: the first)")
@@ -119,28 +129,15 @@ def _exr_flags() -> argparse.ArgumentParser:
     return flags
 
 
-def _mapping(args) -> dict[str, str]:
-    from .gbuffer import ROLES
-
-    mapping = {}
-    for text in args.mapping:
-        role, sep, channels = text.partition("=")
-        if not sep or role not in ROLES or not channels:
-            raise UsageError(f"--map '{text}': expected ROLE=CHANNEL with ROLE one of {', '.join(ROLES)}")
-        mapping[role] = channels
-    return mapping
+def _camera_options(args) -> CameraOptions:
+    return CameraOptions(size=args.size, azimuth=args.azimuth, elevation=args.elevation, distance=args.distance,
+                         fov=args.fov, light=args.light, crease_angle=args.crease_angle,
+                         silhouette_width=args.silhouette_width)
 
 
-def _read_exr(args, source):
-    """A G-buffer EXR with the EXR flags applied; what was assumed is said on stderr."""
-    from .gbuffer_file import read_gbuffer
-
-    notes: list[str] = []
-    gbuffer = read_gbuffer(source, view=args.view, mapping=_mapping(args), depth_convention=args.depth_convention,
-                           normal_space=args.normal_space, max_megapixels=args.max_megapixels, assumptions=notes)
-    for note in notes:
-        log.warning("assumed: %s", note)
-    return gbuffer
+def _exr_options(args) -> ExrOptions:
+    return ExrOptions(view=args.view, mapping=parse_mapping(args.mapping), depth_convention=args.depth_convention,
+                      normal_space=args.normal_space, max_megapixels=args.max_megapixels)
 
 
 def _common_flags() -> argparse.ArgumentParser:
@@ -167,8 +164,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"npr-post {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
-
-    from .gbuffer_file import COMPRESSIONS
 
     render = commands.add_parser("render", parents=[common, _camera_flags()],
                                  help="render a mesh's G-buffer to an EXR file",
@@ -236,88 +231,41 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _render(args) -> int:
-    from .gbuffer_file import write_gbuffer
-    from .files import check_output
-    from .gbuffer_pass import render_gbuffer
-    from .mesh import load_mesh, resolve_mesh_path
-
-    output = Path(args.output)
-    if output.suffix.lower() != ".exr":
-        raise UsageError(f"render writes an EXR file; '{output}' does not end in .exr")
-    mesh_path = resolve_mesh_path(args.mesh)
-    check_output(output, [mesh_path])
-    mesh = load_mesh(mesh_path, args.crease_angle)
-    ctx = _context(args)
-    camera = _camera(args, mesh)
-    gbuffer = render_gbuffer(mesh, camera, args.light or DEFAULT_LIGHT, ctx, args.silhouette_width)
-    write_gbuffer(gbuffer, output, args.compression, inputs=[mesh_path])
-    coverage = float(gbuffer.coverage.mean())
-    print(f"wrote {output} ({camera.width}x{camera.height}, {mesh.triangle_count} triangles, "
-          f"{coverage:.0%} covered)")
+    _log_driver(args)
+    report = render(args.mesh, args.output, _camera_options(args), args.compression)
+    print(f"wrote {report.path} ({report.width}x{report.height}, {report.triangles} triangles, "
+          f"{report.coverage:.0%} covered)")
     return 0
 
 
 def _stylize(args) -> int:
-    from .files import check_output
-    from .images import check_image_path, write_output
-    from .mesh import resolve_mesh_path
-    from .pipeline import load_pipeline
-
     pipeline = load_pipeline(args.pipeline, args.overrides)
     for name in pipeline.culled:
         log.warning("warning: node '%s' reaches no output and is skipped", name)
-    targets = _output_paths(args, pipeline)
-    source = Path(args.input) if Path(args.input).suffix.lower() == ".exr" else resolve_mesh_path(args.input)
-    for path in targets.values():
-        check_image_path(path)
-        check_output(path, [source, Path(pipeline.source)])
-    stylizer, gpu, source = _gpu_input(args, pipeline)
-    images = stylizer.run(pipeline, gpu, names=set(targets))
-    # The alpha of a vec3 colour is the coverage: read it back only when one is written.
-    vec3_colour = any(pipeline.output_is_color(n) and pipeline.output_format(n) == "vec3" for n in targets)
-    coverage = stylizer.coverage(gpu) if vec3_colour else None
-    for name, path in targets.items():
-        write_output(path, images[name], pipeline.output_format(name), coverage, inputs=[source, Path(pipeline.source)],
-                     color=pipeline.output_is_color(name))
+    targets = output_targets(pipeline, args.output, args.extra_outputs)
+    _log_driver(args)
+    for name, path in stylize(args.input, pipeline, targets, _camera_options(args), _exr_options(args)).items():
         print(f"wrote {path} ({name})")
     return 0
 
 
 def _check_edges(args) -> int:
-    import json
-
-    from .check_edges import MIN_F1, check_edges, save_maps
-    from .pipeline import load_pipeline
-
     pipeline = load_pipeline(args.pipeline, args.overrides)
     if args.tolerance < 0:
         raise UsageError("--tolerance must be 0 or more pixels")
-    stylizer, gpu, source = _gpu_input(args, pipeline)
-    report, gpu_edges, cpu_edges = check_edges(stylizer, pipeline, gpu, args.node, args.tolerance)
-    if args.save:
-        report["saved"] = [str(p) for p in save_maps(Path(args.save), gpu_edges, cpu_edges, inputs=[source])]
+    _log_driver(args)
+    report = check_edges_tool.check_input(args.input, pipeline, _camera_options(args), _exr_options(args),
+                                          args.node, args.tolerance, Path(args.save) if args.save else None)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        d = report["difference"]
-        print(f"check-edges {source} ({report['size'][0]}x{report['size'][1]}, node '{args.node}' of "
-              f"{pipeline.name}): precision {report['precision']:.4f}  recall {report['recall']:.4f}  "
-              f"f1 {report['f1']:.4f} (tolerance {args.tolerance} px, pass at >= {MIN_F1})")
-        print(f"  differing pixels {d['share']:.3%} in {d['clusters']} clusters"
-              + (f"; largest {d['largest'][0]['pixels']} px at x={d['largest'][0]['x']} y={d['largest'][0]['y']}"
-                 if d["largest"] else ""))
-        print(f"  GPU {report['gpu_ms']:.1f} ms (edge node + read-back), OpenCV twin {report['cpu_ms']:.1f} ms")
+        print("\n".join(check_edges_tool.report_lines(report)))
     return 0 if report["passed"] else 1
 
 
 def _tune(args) -> int:
-    from .errors import InputError
-    from .executor import read_value
-    from .pipeline import load_pipeline
-    from .tune import Progress, load_reference_mask, parse_sweeps, run_sweeps, write_results
-
     pipeline = load_pipeline(args.pipeline, args.overrides)
-    sweeps = parse_sweeps(args.sweep, pipeline)
+    sweeps = tune_tool.parse_sweeps(args.sweep, pipeline)
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")
     if args.tolerance < 0:
@@ -325,146 +273,30 @@ def _tune(args) -> int:
     folder = Path(args.output)
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"-o '{folder}' exists and is not a folder")
-    reference = args.reference or "silhouette"
-    if reference not in ("silhouette", "opencv") and not Path(reference).is_file():
-        raise InputError(f"reference '{reference}' does not exist (use silhouette, opencv or a PNG file)")
-    # The silhouette reference is the geometric silhouette drawn 1 px wide.
-    stylizer, gpu, source = _gpu_input(args, pipeline, silhouette_width="1px" if reference == "silhouette" else None)
-    drop_silhouette = False
-    if reference == "silhouette":
-        if "silhouette" not in gpu.roles:
-            if args.reference:
-                raise InputError(f"'{source}' has no silhouette channel to use as the reference")
-            log.warning("warning: '%s' has no silhouette channel: scoring against the OpenCV twin instead", source)
-            reference = "opencv"
-        else:
-            target, drop_silhouette = read_value(gpu.roles["silhouette"], "float"), True
-    if reference == "opencv":
-        target = "opencv"
-    elif reference != "silhouette":
-        target = load_reference_mask(Path(reference), gpu.size)
-    progress = Progress(math.prod(len(s.values) for s in sweeps))
-    result = run_sweeps(stylizer, pipeline, gpu, sweeps, target, reference, args.tolerance, drop_silhouette, progress)
-    meta = {"input": str(source), "pipeline": pipeline.name, "reference": reference,
-            "tolerance_px": args.tolerance, "size": list(gpu.size)}
-    inputs = [source, Path(pipeline.source)] + ([Path(reference)] if reference not in ("silhouette", "opencv") else [])
-    written = write_results(folder, result, pipeline, meta, inputs=[p for p in inputs if p.exists()])
+    tune_tool.check_reference(args.reference)
+    _log_driver(args)
+    outcome = tune_tool.tune_input(args.input, pipeline, sweeps, folder, _camera_options(args), _exr_options(args),
+                                   args.reference, args.tolerance)
+    result = outcome.result
     best = result.rows[result.best]
     values = " ".join(f"--set {s.name}={best[s.name]}" for s in result.sweeps)
     print(f"tune: {len(result.rows)} settings in {result.seconds:.2f} s "
-          f"({len(result.rows) / max(result.seconds, 1e-9):.1f} settings/s), scored against {reference} "
-          f"within {args.tolerance} px")
+          f"({len(result.rows) / max(result.seconds, 1e-9):.1f} settings/s), scored against "
+          f"{result.reference_name} within {args.tolerance} px")
     print(f"best: {values}  f1 {best['f1']:.4f}  precision {best['precision']:.4f}  recall {best['recall']:.4f}")
-    print(f"wrote {', '.join(str(p) for p in written.values())}")
+    print(f"wrote {', '.join(str(p) for p in outcome.written.values())}")
     return 0
 
 
-def _gpu_input(args, pipeline, silhouette_width: str | None = None):
-    """Load INPUT (mesh or G-buffer EXR) onto the GPU: (Stylizer, GPU G-buffer, source path).
-
-    A mesh gets the silhouette pass at --silhouette-width when the pipeline reads it, or at
-    `silhouette_width` when that is given."""
-    from .errors import InputError
-    from .mesh import load_mesh, resolve_mesh_path
-    from .stylize import Stylizer
-
-    is_exr = Path(args.input).suffix.lower() == ".exr"
-    source = Path(args.input) if is_exr else resolve_mesh_path(args.input)
-    if is_exr and not source.is_file():
-        raise InputError(f"G-buffer file '{source}' does not exist")
-    if is_exr:
-        gbuffer = _read_exr(args, source)
-        stylizer = Stylizer(_context(args))
-        return stylizer, stylizer.upload(gbuffer, args.light), source
-    mesh = load_mesh(source, args.crease_angle)
-    stylizer = Stylizer(_context(args))
-    if silhouette_width is None and "silhouette" in pipeline.sources():
-        silhouette_width = args.silhouette_width
-    gpu = stylizer.render(mesh, _camera(args, mesh), args.light or DEFAULT_LIGHT, silhouette_width)
-    return stylizer, gpu, source
-
-
-def _output_paths(args, pipeline) -> dict[str, Path]:
-    """{output name: path}: -o for 'color', then each --output NAME=PATH."""
-    from .pipeline import suggest
-
-    problems = []
-    targets: dict[str, Path] = {}
-    if "color" not in pipeline.outputs:
-        problems.append(f"pipeline '{pipeline.name}' has no 'color' output for -o (it has: "
-                        f"{', '.join(pipeline.outputs)})")
-    else:
-        targets["color"] = Path(args.output)
-    for text in args.extra_outputs:
-        name, sep, path = text.partition("=")
-        if not sep or not name or not path:
-            problems.append(f"--output '{text}': expected NAME=PATH (use -o for the color output)")
-        elif name not in pipeline.outputs:
-            problems.append(f"--output '{text}': pipeline '{pipeline.name}' has no output '{name}'"
-                            f"{suggest(name, pipeline.outputs)} (it has: {', '.join(pipeline.outputs)})")
-        elif name in targets:
-            problems.append(f"--output '{text}': output '{name}' is already written to '{targets[name]}'")
-        else:
-            targets[name] = Path(path)
-    paths = [p.resolve() for p in targets.values()]
-    if len(set(paths)) < len(paths):
-        problems.append("two outputs would be written to the same file")
-    if problems:
-        raise UsageError("; ".join(problems))
-    return targets
-
-
 def _inspect(args) -> int:
-    import json
-
-    from .errors import InputError
-    from .exr_input import check_usable, gbuffer_from, read_layout, read_pixels
-
-    layout = read_layout(args.file, args.view, _mapping(args), args.max_megapixels)
-    report = layout.describe()
-    failure = None
-    try:
-        planes = read_pixels(layout, every_channel=True)  # decodes everything once: finds damage
-    except InputError as exc:
-        failure = exc
-    if failure is None and layout.problems:
-        failure = InputError(f"'{args.file}': " + "; ".join(layout.problems))
-    elif failure is None and ("depth" in layout.roles or "normal" in layout.roles):
-        notes: list[str] = []
-        try:
-            check_usable(layout)
-            gbuffer_from(layout, planes, args.depth_convention, args.normal_space, notes)
-        except InputError as exc:
-            failure = exc
-        report["assumptions"] = notes
-    elif failure is None:
-        report["assumptions"].append("no depth or normals found: not a G-buffer npr_post can stylise")
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(f"{report['file']}: {len(report['parts'])} part(s)" +
-              (f", views {', '.join(report['views'])} (reading '{report['view']}')" if report["views"] else ""))
-        for part in report["parts"]:
-            print(f"  part {part['index']} '{part['name']}' {part['type']}" + (f" view {part['view']}" if part["view"]
-                                                                            else "")
-                  + f"  data window {part['data_window']}  display window {part['display_window']}")
-            for channel in part["channels"]:
-                sampling = "" if channel["sampling"] == [1, 1] else f" sampled {channel['sampling']}"
-                print(f"    {channel['name']:<28} {channel['type']}{sampling}")
-        for role, channels in report["roles"].items():
-            print(f"  role {role:<10} <- {', '.join(channels)}")
-        for note in report["assumptions"]:
-            print(f"  assumed: {note}")
+    report, failure = inspect_file(args.file, _exr_options(args))
+    print(json.dumps(report, indent=2) if args.json else "\n".join(report_lines(report)))
     if failure is not None:
         raise failure
     return 0
 
 
 def _nodes(args) -> int:
-    import json
-
-    from .nodes import REGISTRY
-
     described = [node.describe() for node in REGISTRY.values()]
     if args.json:
         print(json.dumps(described, indent=2))
@@ -483,10 +315,6 @@ def _nodes(args) -> int:
 
 
 def _pipelines(args) -> int:
-    import json
-
-    from .pipeline import bundled_pipelines, load_pipeline
-
     listed = []
     for name, path in bundled_pipelines().items():
         pipeline = load_pipeline(str(path))
@@ -499,19 +327,10 @@ def _pipelines(args) -> int:
     return 0
 
 
-def _context(args):
-    from .gl_context import describe, get_context
-
-    ctx = get_context()
+def _log_driver(args) -> None:
+    """With --debug, name the GL driver before any GPU work."""
     if args.debug:
-        log.debug("%s", describe(ctx))
-    return ctx
-
-
-def _camera(args, mesh):
-    centre, radius = mesh.bounding_sphere()
-    return orbit_camera(centre, radius, size=args.size, azimuth=args.azimuth, elevation=args.elevation,
-                        distance=args.distance, fov_y=args.fov)
+        log.debug("%s", describe(get_context()))
 
 
 def _configure_logging(args) -> None:
@@ -544,7 +363,7 @@ def main(argv=None) -> int:
     except MemoryError:
         return _fail("out of memory; try a smaller --size", 3, debug)
     except Exception as exc:
-        if type(exc).__module__.startswith("moderngl"):
+        if isinstance(exc, moderngl.Error):
             return _fail(f"the GPU failed: {first_line(exc)}", GLContextError.exit_code, debug)
         # A bug in npr_post: still one line, with the way to see more.
         return _fail(f"internal error: {type(exc).__name__}: {first_line(exc)} (rerun with --debug for a "

@@ -16,7 +16,7 @@ SHARED_DATA = Path(os.environ.get("NPR_POST_SHARED_DATA", REPO.parent / "shared"
 
 @pytest.fixture(scope="session")
 def _session_context():
-    from npr_post.gl_context import get_context
+    from npr_post.gpu.context import get_context
 
     return get_context()
 
@@ -27,6 +27,24 @@ def ctx(_session_context):
     assert _session_context.error == "GL_NO_ERROR", "a previous test left a GL error"
     yield _session_context
     assert _session_context.error == "GL_NO_ERROR"
+
+
+@pytest.fixture(scope="session")
+def _session_device(_session_context):
+    from npr_post.gpu.device import GpuDevice
+
+    device = GpuDevice(_session_context)
+    yield device
+    device.close()
+
+
+@pytest.fixture
+def device(ctx, _session_device):
+    """The session's GpuDevice (programs compiled once for the whole suite); the test fails
+    if it leaves a GL error or a texture checked out of the pool."""
+    live = _session_device.pool.live
+    yield _session_device
+    assert _session_device.pool.live == live, "a test left textures checked out of the pool"
 
 
 @pytest.fixture

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.gbuffer import BACKGROUND_DEPTH, Frame, GBuffer, view_vectors
+from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame, GBuffer, view_vectors
 from npr_post.nodes import REGISTRY
-from npr_post.pipeline import SOURCE, parse_pipeline
+from npr_post.graph.pipeline import SOURCE
+from npr_post.nodes import parse_pipeline
 
 # Node → (largest error per component, share of pixels allowed above it).
 # Thresholded outputs (toon's bands, hatching's strokes) get a small mismatch budget
@@ -54,7 +55,7 @@ def random_gbuffer(width=67, height=43, seed=0, background_share=0.2) -> GBuffer
     for array in (normal, uv, pref):
         array[off] = 0
     ndotl[off] = 0
-    from npr_post.camera import orbit_camera
+    from npr_post.core.camera import orbit_camera
 
     camera = orbit_camera([0, 0, 0], 1.0, size=(width, height))
     return GBuffer(coverage=coverage, depth=depth, normal=normal, ndotl=ndotl, uv=uv.astype(np.float32),
@@ -83,11 +84,11 @@ def one_node_pipeline(type_name: str, params: dict | None = None, inputs: dict |
     return pipeline, inputs
 
 
-def run_gpu(ctx, gbuffer: GBuffer, type_name: str, params=None, inputs=None) -> dict[str, np.ndarray]:
-    from npr_post.stylize import Stylizer
+def run_gpu(device, gbuffer: GBuffer, type_name: str, params=None, inputs=None) -> dict[str, np.ndarray]:
+    from npr_post.gpu.stylizer import Stylizer
 
     pipeline, _ = one_node_pipeline(type_name, params, inputs)
-    stylizer = Stylizer(ctx)
+    stylizer = Stylizer(device)
     gpu = stylizer.upload(gbuffer)
     try:
         return stylizer.run(pipeline, gpu)

@@ -123,7 +123,7 @@ def test_render_writes_the_file_with_normal_permissions(cli, tmp_path):
 @pytest.mark.parametrize("scale,offset", [(1e-4, 0.0), (1e5, 0.0), (1.0, 1e4), (1e-3, -50.0)])
 def test_tiny_huge_and_off_centre_models_are_framed(ctx, scale, offset):
     from npr_post import orbit_camera, render_gbuffer
-    from npr_post.mesh import mesh_from_arrays
+    from npr_post.io.mesh import mesh_from_arrays
 
     vertices, faces = sphere_mesh([0, 0, 0], 1.0, subdivisions=3)
     mesh = mesh_from_arrays(vertices * scale + offset, faces)

@@ -10,7 +10,7 @@ import OpenEXR
 import pytest
 from conftest import assert_one_line_error, run_subprocess
 
-from npr_post.images import srgb_encode
+from npr_post.io.images import srgb_encode
 
 VIEW = ["--size", "96x80", "--azimuth", "215"]
 

@@ -14,7 +14,7 @@ import pytest
 from conftest import assert_one_line_error
 
 from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
-from npr_post.exr_input import read_layout
+from npr_post.io.exr import read_layout
 
 LIMIT_BYTES = 3 * 2**30  # address space for a child reading a hostile file
 LIMIT_SECONDS = 90
@@ -51,7 +51,7 @@ def _imath(matrix):
 
 def _exr_header(g):
     """worldToCamera and worldToNDC with OpenEXR's meaning, as another tool would write them."""
-    from npr_post.camera import to_exr_matrices
+    from npr_post.core.camera import to_exr_matrices
 
     camera, ndc = to_exr_matrices(g.world_to_camera, g.world_to_ndc)
     return {"worldToCamera": _imath(camera), "worldToNDC": _imath(ndc)}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from helpers import grow, pixel_rays, sphere_mesh, write_obj
 
-from npr_post.gbuffer import BACKGROUND_DEPTH
-from npr_post.gbuffer_file import read_gbuffer
+from npr_post.core.gbuffer import BACKGROUND_DEPTH
+from npr_post.io.gbuffer_file import read_gbuffer
 
 WIDTH, HEIGHT = 161, 121  # odd and not square: catches transposed or off-by-one axes
 
@@ -180,18 +180,25 @@ def test_other_lossless_compressions_round_trip(ctx, tmp_path, compression):
         np.testing.assert_array_equal(back.channels()[name], array, err_msg=name)
 
 
-def test_targets_are_reused_and_resized(ctx):
+def test_a_second_render_leaves_the_first_gbuffer_alone(device):
+    """A rendered G-buffer belongs to its caller until released: rendering another view
+    must not overwrite it, and released targets are handed out again."""
     from npr_post import load_mesh, orbit_camera
-    from npr_post.gbuffer_pass import gbuffer_pass
+    from npr_post.gpu.stylizer import Stylizer
 
     mesh = load_mesh("spot")
-    gpass = gbuffer_pass(ctx)
-    gpu_mesh = gpass.upload(mesh)
-    try:
-        small = gpass.draw(gpu_mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32)))
-        again = gpass.draw(gpu_mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32), azimuth=90))
-        assert again is small
-        bigger = gpass.draw(gpu_mesh, orbit_camera(*mesh.bounding_sphere(), size=(48, 40)))
+    stylizer = Stylizer(device)
+    first = stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32)))
+    before = stylizer.read(first)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32), azimuth=90)) as second:
+        other = stylizer.read(second)
+        assert not np.array_equal(before.normal, other.normal)  # a different view really was drawn
+        after = stylizer.read(first)
+        for role in ("coverage", "depth", "normal", "ndotl", "uv", "pref", "id"):
+            np.testing.assert_array_equal(getattr(after, role), getattr(before, role), err_msg=role)
+    first.release()
+    created = device.pool.created
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(32, 32), azimuth=45)):
+        assert device.pool.created == created  # the released targets came back
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(48, 40))) as bigger:
         assert bigger.size == (48, 40)
-    finally:
-        gpu_mesh.release()

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
-from npr_post.pipeline import bundled_pipelines
+from npr_post.graph.pipeline import bundled_pipelines
 
 GOLDEN = Path(__file__).parent / "golden"
 MAX_ERROR = 0.016

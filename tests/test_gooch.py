@@ -9,15 +9,15 @@ from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
 
 @pytest.mark.parametrize("seed,size", [(0, (67, 43)), (2, (51, 77))])
 @pytest.mark.parametrize("params", [{}, {"specular": 0.0}, {"shininess": 5.0, "diffuse_color": (0.8, 0.2, 0.1)}])
-def test_gpu_matches_cpu_twin(ctx, seed, size, params):
+def test_gpu_matches_cpu_twin(device, seed, size, params):
     g = random_gbuffer(*size, seed=seed)
-    assert_twins_agree(run_gpu(ctx, g, "gooch", params)["color"], run_cpu(g, "gooch", params)["color"], "gooch")
+    assert_twins_agree(run_gpu(device, g, "gooch", params)["color"], run_cpu(g, "gooch", params)["color"], "gooch")
 
 
-def test_lit_side_is_warm_and_dark_side_cool(ctx):
+def test_lit_side_is_warm_and_dark_side_cool(device):
     g = random_gbuffer(2, 1, seed=1, background_share=0.0)
     g.ndotl[0] = [1.0, -1.0]
-    color = run_gpu(ctx, g, "gooch", {"specular": 0.0})["color"][0]
+    color = run_gpu(device, g, "gooch", {"specular": 0.0})["color"][0]
     lit, dark = color
     assert lit[0] > lit[2] and lit[1] > lit[2]  # yellow: red and green over blue
     assert dark[2] > dark[0] and dark[2] > dark[1]  # blue
@@ -26,15 +26,15 @@ def test_lit_side_is_warm_and_dark_side_cool(ctx):
     np.testing.assert_allclose(dark, [0.25 * 0.55, 0.25 * 0.55, 0.55 + 0.25 * 0.55], atol=1e-6)
 
 
-def test_highlight_peaks_at_the_mirror_direction(ctx):
+def test_highlight_peaks_at_the_mirror_direction(device):
     g = random_gbuffer(64, 64, seed=4, background_share=0.0)
-    with_spec = run_gpu(ctx, g, "gooch")["color"]
-    without = run_gpu(ctx, g, "gooch", {"specular": 0.0})["color"]
+    with_spec = run_gpu(device, g, "gooch")["color"]
+    without = run_gpu(device, g, "gooch", {"specular": 0.0})["color"]
     highlight = (with_spec - without).sum(axis=-1)
     assert (highlight >= 0).all() and highlight.max() > 0.1
     assert np.all(highlight[g.ndotl <= 0] == 0)  # no highlight on the unlit side
     # Phong peaks where R = V, i.e. where N is the half-vector of L and V.
-    from npr_post.gbuffer import Frame, view_vectors
+    from npr_post.core.gbuffer import Frame, view_vectors
 
     view = view_vectors(Frame.of(g))
     row, col = np.unravel_index(np.argmax(highlight), highlight.shape)
@@ -43,10 +43,10 @@ def test_highlight_peaks_at_the_mirror_direction(ctx):
     assert np.degrees(np.arccos(np.clip(g.normal[row, col] @ half, -1, 1))) < 8
 
 
-def test_nan_and_inf_never_produce_nan(ctx):
+def test_nan_and_inf_never_produce_nan(device):
     g = random_gbuffer(4, 1, seed=2, background_share=0.0)
     g.ndotl[0] = [np.nan, np.inf, 0.5, 0.5]
     g.normal[0, 2] = [np.nan, 0, np.inf]
     g.normal[0, 3] = [np.inf, -np.inf, np.inf]
-    for color in (run_gpu(ctx, g, "gooch")["color"], run_cpu(g, "gooch")["color"]):
+    for color in (run_gpu(device, g, "gooch")["color"], run_cpu(g, "gooch")["color"]):
         assert np.isfinite(color).all()

@@ -12,9 +12,9 @@ from npr_post.nodes.noise import gradient_noise
 
 @pytest.mark.parametrize("seed,size", [(0, (67, 43)), (1, (45, 81))])
 @pytest.mark.parametrize("params", [{}, {"frequency": 20.0, "noise_amount": 1.5, "seed": 9, "angle": -30.0}])
-def test_gpu_matches_cpu_twin(ctx, seed, size, params):
+def test_gpu_matches_cpu_twin(device, seed, size, params):
     g = random_gbuffer(*size, seed=seed)
-    assert_twins_agree(run_gpu(ctx, g, "hatching", params)["color"], run_cpu(g, "hatching", params)["color"],
+    assert_twins_agree(run_gpu(device, g, "hatching", params)["color"], run_cpu(g, "hatching", params)["color"],
                        "hatching")
 
 
@@ -25,29 +25,29 @@ def _flat(ndotl, size=64):
     return g
 
 
-def _ink(ctx, g, **params):
+def _ink(device, g, **params):
     params = {"noise_amount": 0.0, "frequency": 12.0, "ink_color": (0.0, 0.0, 0.0), **params}
-    return 1.0 - run_gpu(ctx, g, "hatching", params)["color"][..., 0]  # white paper, black ink
+    return 1.0 - run_gpu(device, g, "hatching", params)["color"][..., 0]  # white paper, black ink
 
 
-def test_ink_falls_as_the_surface_brightens(ctx):
-    inks = [_ink(ctx, _flat(x)).mean() for x in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)]
+def test_ink_falls_as_the_surface_brightens(device):
+    inks = [_ink(device, _flat(x)).mean() for x in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)]
     assert all(a > b for a, b in zip(inks, inks[1:])), inks
     assert inks[-1] < 1e-6  # fully lit: no strokes
 
 
-def test_crossing_strokes_only_in_the_darkest_tones(ctx):
-    dark = _ink(ctx, _flat(0.1), cross_tone=0.35).mean()
-    no_cross = _ink(ctx, _flat(0.1), cross_tone=0.0).mean()
+def test_crossing_strokes_only_in_the_darkest_tones(device):
+    dark = _ink(device, _flat(0.1), cross_tone=0.35).mean()
+    no_cross = _ink(device, _flat(0.1), cross_tone=0.0).mean()
     assert dark > no_cross + 0.1
-    mid = _ink(ctx, _flat(0.5), cross_tone=0.35).mean()
-    assert mid == pytest.approx(_ink(ctx, _flat(0.5), cross_tone=0.0).mean(), abs=1e-6)
+    mid = _ink(device, _flat(0.5), cross_tone=0.35).mean()
+    assert mid == pytest.approx(_ink(device, _flat(0.5), cross_tone=0.0).mean(), abs=1e-6)
 
 
-def test_strokes_below_a_pixel_fade_to_their_mean_instead_of_aliasing(ctx):
+def test_strokes_below_a_pixel_fade_to_their_mean_instead_of_aliasing(device):
     # 900 strokes across 64 pixels: far above Nyquist. Box-filtered, every pixel shows the
     # mean ink (the stroke width); point-sampled, pixels would flicker between 0 and 1.
-    ink = _ink(ctx, _flat(0.0), frequency=900.0, cross_tone=0.0, stroke_width=0.5)
+    ink = _ink(device, _flat(0.0), frequency=900.0, cross_tone=0.0, stroke_width=0.5)
     assert np.abs(ink[2:-2, 2:-2] - 0.5).max() < 0.05
 
 
@@ -71,7 +71,7 @@ def test_noise_is_seeded_and_smooth():
     assert np.abs(step).max() < 0.01  # continuous
 
 
-def test_strokes_stay_on_the_surface_when_the_camera_moves(ctx):
+def test_strokes_stay_on_the_surface_when_the_camera_moves(device):
     """Two views of spot with the same world-space light: surface points seen in both
     (matched by Pref) carry the same strokes; a screen-space pattern would not."""
     from npr_post import load_mesh, orbit_camera, render_gbuffer
@@ -84,7 +84,7 @@ def test_strokes_stay_on_the_surface_when_the_camera_moves(ctx):
         camera = orbit_camera(centre, radius, size=(256, 256), azimuth=azimuth)
         light = camera.world_to_camera[:3, :3] @ world_light
         g = render_gbuffer(mesh, camera, light)
-        color = run_gpu(ctx, g, "hatching", {"frequency": 40.0})["color"]
+        color = run_gpu(device, g, "hatching", {"frequency": 40.0})["color"]
         views.append((g, 1.0 - color[..., 0]))
     (ga, ink_a), (gb, ink_b) = views
     def interior(g):
@@ -103,11 +103,11 @@ def test_strokes_stay_on_the_surface_when_the_camera_moves(ctx):
     assert agree > 0.85, agree
 
 
-def test_nan_and_inf_never_produce_nan(ctx):
+def test_nan_and_inf_never_produce_nan(device):
     g = random_gbuffer(6, 2, seed=4, background_share=0.0)
     g.ndotl[0] = [np.nan, np.inf, -np.inf, 0.3, 0.3, 0.3]
     g.uv[0, 3] = [np.nan, np.inf]
     g.pref[0, 4] = [np.inf, np.nan, -np.inf]
     g.uv[0, 5] = [1e30, -1e30]
-    for color in (run_gpu(ctx, g, "hatching")["color"], run_cpu(g, "hatching")["color"]):
+    for color in (run_gpu(device, g, "hatching")["color"], run_cpu(g, "hatching")["color"]):
         assert np.isfinite(color).all()

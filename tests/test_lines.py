@@ -10,9 +10,9 @@ from conftest import assert_one_line_error
 from helpers import sphere_mesh
 
 from npr_post import orbit_camera
-from npr_post.mesh import load_mesh, mesh_from_arrays
-from npr_post.pipeline import load_pipeline, parse_pipeline
-from npr_post.stylize import Stylizer
+from npr_post.io.mesh import load_mesh, mesh_from_arrays
+from npr_post.nodes import load_pipeline, parse_pipeline
+from npr_post.gpu.stylizer import Stylizer
 
 SOBEL_ONLY = """
 [pipeline]
@@ -23,23 +23,20 @@ inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal" }
 """
 
 
-def _line_share(ctx, size, pipeline, silhouette_width):
+def _line_share(device, size, pipeline, silhouette_width):
     vertices, faces = sphere_mesh([0, 0, 0], 1.0, subdivisions=5)
     mesh = mesh_from_arrays(vertices, faces)
-    stylizer = Stylizer(ctx)
-    try:
-        gpu = stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(size, size), distance=3.0),
-                              silhouette_width=silhouette_width)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(size, size), distance=3.0),
+                         silhouette_width=silhouette_width) as gpu:
         edges = stylizer.run(pipeline, gpu)["edges"]
         coverage = stylizer.coverage(gpu)
-    finally:
-        stylizer.close()
     circumference = 2 * np.sqrt(np.pi * coverage.sum())
     return edges.sum() / circumference / size  # line width as a share of the image
 
 
 @pytest.mark.parametrize("case", ["sobel", "silhouette"])
-def test_line_width_scales_with_the_image(ctx, case):
+def test_line_width_scales_with_the_image(device, case):
     if case == "sobel":
         pipeline, silhouette = parse_pipeline(SOBEL_ONLY), None
     else:
@@ -48,8 +45,8 @@ def test_line_width_scales_with_the_image(ctx, case):
                                   'normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }\n'
                                   'params = { depth_edges = false, normal_edges = false }\n')
         silhouette = "2"
-    small = _line_share(ctx, 512, pipeline, silhouette)
-    large = _line_share(ctx, 2048, pipeline, silhouette)
+    small = _line_share(device, 512, pipeline, silhouette)
+    large = _line_share(device, 2048, pipeline, silhouette)
     assert large / small == pytest.approx(1.0, rel=0.15), (small * 512, large * 2048)
 
 
@@ -81,18 +78,16 @@ def test_stylize_writes_edges_and_the_edge_type_map(cli, tmp_path):
 
 @pytest.mark.shared_data
 @pytest.mark.parametrize("name", ["comic", "technical", "sketch"])
-def test_every_shared_mesh_through_the_line_pipelines(ctx, shared_data, name):
-    stylizer = Stylizer(ctx)
+def test_every_shared_mesh_through_the_line_pipelines(device, shared_data, name):
+    stylizer = Stylizer(device)
     pipeline = load_pipeline(name)
-    try:
-        for path in sorted((shared_data / "meshes").glob("*.obj")):
-            mesh = load_mesh(path)
-            gpu = stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(128, 128)), silhouette_width="2")
+    for path in sorted((shared_data / "meshes").glob("*.obj")):
+        mesh = load_mesh(path)
+        with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(128, 128)),
+                             silhouette_width="2") as gpu:
             images = stylizer.run(pipeline, gpu)
-            assert np.isfinite(images["color"]).all(), path.name
-            assert 0.002 < (images["edges"] > 0.5).mean() < 0.3, path.name
-    finally:
-        stylizer.close()
+        assert np.isfinite(images["color"]).all(), path.name
+        assert 0.002 < (images["edges"] > 0.5).mean() < 0.3, path.name
 
 
 def test_check_edges_reports_agreement(cli, tmp_path):

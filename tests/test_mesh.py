@@ -7,7 +7,7 @@ import pytest
 import trimesh
 from helpers import write_obj
 
-from npr_post.mesh import load_mesh, mesh_from_arrays
+from npr_post.io.mesh import load_mesh, mesh_from_arrays
 
 def test_quads_are_triangulated(tmp_path):
     (tmp_path / "quad.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
@@ -141,8 +141,8 @@ def test_vertex_normals_that_cancel_take_a_face_normal():
 
 
 def test_crease_angle_refuses_meshes_that_would_exhaust_memory(monkeypatch):
-    from npr_post import mesh as mesh_module
-    from npr_post.errors import InputError
+    import npr_post.io.mesh as mesh_module
+    from npr_post.core.errors import InputError
 
     monkeypatch.setattr(mesh_module, "MAX_CREASE_PAIRS", 100)
     sphere = trimesh.creation.icosphere(2)

@@ -7,7 +7,9 @@ import sys
 
 import pytest
 
-from npr_post.pipeline import PipelineError, bundled_pipelines, load_pipeline, parse_pipeline
+from npr_post.graph.pipeline import PipelineError, bundled_pipelines
+
+from npr_post.nodes import load_pipeline, parse_pipeline
 
 CHAIN = """
 [pipeline]
@@ -168,16 +170,17 @@ def test_bundled_pipelines_are_valid_and_named_after_their_shading_node():
 
 
 def test_every_node_shader_matches_its_declaration():
-    from npr_post.node_types import check_glsl_signature
+    from npr_post.graph.node_types import check_glsl_signature
     from npr_post.nodes import REGISTRY
-    from npr_post.resources import shader_source
+    from npr_post.core.resources import shader_source
 
     for node in REGISTRY.values():
         assert check_glsl_signature(node, shader_source(node.shader_file)) is None
 
 
-def test_graph_code_never_imports_moderngl():
-    code = ("import sys, npr_post.pipeline, npr_post.nodes, npr_post.node_types; "
-            "npr_post.pipeline.load_pipeline('toon'); print('moderngl' in sys.modules)")
+def test_loading_a_pipeline_imports_no_gl_opencv_or_exr():
+    """The import contracts see every import statement; this sees what really loads."""
+    code = ("import sys, npr_post, npr_post.nodes; npr_post.nodes.load_pipeline('comic'); "
+            "print(sorted(m for m in ('moderngl', 'cv2', 'OpenEXR', 'trimesh') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert result.stdout.strip() == "False"
+    assert result.stdout.strip() == "[]"

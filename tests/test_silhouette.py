@@ -8,8 +8,8 @@ import trimesh
 from helpers import grow, sphere_mesh
 
 from npr_post import orbit_camera, render_gbuffer
-from npr_post.mesh import load_mesh, mesh_from_arrays
-from npr_post.silhouette_pass import line_width_pixels
+from npr_post.io.mesh import load_mesh, mesh_from_arrays
+from npr_post.core.units import line_width_pixels
 
 
 def _sphere_gbuffer(size, width):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
 
-from npr_post.edge_metrics import edge_scores
-from npr_post.gbuffer import BACKGROUND_DEPTH
+from npr_post.tools.edge_metrics import edge_scores
+from npr_post.core.gbuffer import BACKGROUND_DEPTH
 
 W, H = 64, 48
 C = 31  # the step lies between columns C and C + 1
@@ -23,9 +23,9 @@ def flat_scene(depth=3.0):
     return g
 
 
-def lines_of(ctx, g, params=None, inputs=INPUTS):
+def lines_of(device, g, params=None, inputs=INPUTS):
     params = {**THIN, **(params or {})}
-    gpu = run_gpu(ctx, g, "sobel_edges", params, inputs)
+    gpu = run_gpu(device, g, "sobel_edges", params, inputs)
     cpu = run_cpu(g, "sobel_edges", params, inputs)
     return gpu, cpu
 
@@ -34,92 +34,92 @@ def columns_with_lines(edges):
     return sorted(set(np.nonzero(edges > 0.5)[1]))
 
 
-def test_depth_step_of_a_third(ctx):
+def test_depth_step_of_a_third(device):
     g = flat_scene()
     g.depth[:, C + 1:] = 4.0  # 3 → 4: a jump of a third of the depth
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         assert columns_with_lines(out["edges"]) == [C, C + 1]
         assert (out["edges"][:, [C, C + 1]] > 0.5).all()  # along the whole step
         assert out["edge_type"][..., 1].max() == 1 and out["edge_type"][..., 2].max() == 0  # depth, not normal
 
 
-def test_depth_step_against_the_background_stays_finite(ctx):
+def test_depth_step_against_the_background_stays_finite(device):
     g = flat_scene()
     g.depth[:, C + 1:] = BACKGROUND_DEPTH
     g.normal[:, C + 1:] = 0
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         assert np.isfinite(out["edges"]).all()
         assert columns_with_lines(out["edges"]) == [C, C + 1]
 
 
-def test_sixty_degree_crease(ctx):
+def test_sixty_degree_crease(device):
     g = flat_scene()
     half = np.radians(30.0)
     g.normal[:, : C + 1] = (np.sin(half), 0.0, np.cos(half))
     g.normal[:, C + 1:] = (-np.sin(half), 0.0, np.cos(half))
     cols = np.arange(W, dtype=np.float32)
     g.depth[:] = 3.0 + 0.004 * np.abs(cols - C - 0.5)  # a shallow roof: no depth line
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         assert columns_with_lines(out["edges"]) == [C, C + 1]
         assert out["edge_type"][..., 2].max() == 1 and out["edge_type"][..., 1].max() == 0
 
 
-def test_thirty_degree_crease_is_not_a_line(ctx):
+def test_thirty_degree_crease_is_not_a_line(device):
     g = flat_scene()
     half = np.radians(15.0)
     g.normal[:, : C + 1] = (np.sin(half), 0.0, np.cos(half))
     g.normal[:, C + 1:] = (-np.sin(half), 0.0, np.cos(half))
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         assert out["edges"].max() == 0
 
 
-def test_object_id_boundary(ctx):
+def test_object_id_boundary(device):
     g = flat_scene()
     g.id[:, C + 1:] = 2.0
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         assert columns_with_lines(out["edges"]) == [C, C + 1]
         assert out["edge_type"][..., 3].max() == 1
-    for out in lines_of(ctx, g, inputs={"depth": "gbuffer.depth", "normal": "gbuffer.normal"}):
+    for out in lines_of(device, g, inputs={"depth": "gbuffer.depth", "normal": "gbuffer.normal"}):
         assert out["edges"].max() == 0  # id unconnected: no id lines
-    for out in lines_of(ctx, g, {"id_edges": False}):
+    for out in lines_of(device, g, {"id_edges": False}):
         assert out["edges"].max() == 0
 
 
-def test_gently_sloped_plane_has_no_lines(ctx):
+def test_gently_sloped_plane_has_no_lines(device):
     g = flat_scene()
     rows = np.arange(H, dtype=np.float32)[:, None]
     g.depth[:] = 3.0 * (1 + 0.02 * rows)  # depth grows 2 % a row: a floor seen at a slant
     tilt = np.radians(50.0)
     g.normal[:] = (0.0, np.sin(tilt), np.cos(tilt))
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         assert out["edges"].max() == 0
 
 
-def test_silhouette_is_merged_not_widened(ctx):
+def test_silhouette_is_merged_not_widened(device):
     g = flat_scene()
     g.silhouette = np.zeros((H, W), np.float32)
     g.silhouette[10, :] = 0.7
     inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
-    for out in lines_of(ctx, g, {"line_width": 6.0}, inputs):
+    for out in lines_of(device, g, {"line_width": 6.0}, inputs):
         np.testing.assert_allclose(out["edges"][10], 0.7, atol=1e-6)
         assert out["edges"][[9, 11]].max() == 0
         np.testing.assert_allclose(out["edge_type"][..., 0], g.silhouette, atol=1e-6)
 
 
-def test_widening_reaches_the_requested_width(ctx):
+def test_widening_reaches_the_requested_width(device):
     g = flat_scene()
     g.depth[:, C + 1:] = 4.0
     # line_width 6 at H = 48: 0.6 px requested, below the 2 px core: nothing to add.
     # At 24 it is 2.4 px: R = 0.2; at 48 it is 4.8 px: R = 1.4.
     for line_width, expected in ((6.0, 2.0), (24.0, 2.4), (48.0, 4.8)):
-        gpu, cpu = lines_of(ctx, g, {"line_width": line_width})
+        gpu, cpu = lines_of(device, g, {"line_width": line_width})
         for out in (gpu, cpu):
             width = out["edges"][H // 2].sum()
             assert width == pytest.approx(expected, abs=0.35), (line_width, width)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_gpu_matches_the_opencv_twin(ctx, seed):
+def test_gpu_matches_the_opencv_twin(device, seed):
     g = random_gbuffer(97, 61, seed=seed)
     # Structure worth finding: random depth steps and creases on top of the smooth field.
     rng = np.random.default_rng(seed)
@@ -131,7 +131,7 @@ def test_gpu_matches_the_opencv_twin(ctx, seed):
     inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
     # line_width 40 at H = 61: R = (40·61/480 − 2)/2 = 1.5, so the widening passes are compared too.
     for params in ({}, {"line_width": 40.0, "softness": 0.5}, {"normal_threshold": 20.0, "depth_threshold": 0.03}):
-        gpu, cpu = lines_of(ctx, g, {**params} if params else {"line_width": 2.0}, inputs)
+        gpu, cpu = lines_of(device, g, {**params} if params else {"line_width": 2.0}, inputs)
         scores = edge_scores(gpu["edges"], cpu["edges"], tolerance=1)
         assert scores.f1 >= 0.99, (params, scores)
         assert_twins_agree(gpu["edges"], cpu["edges"], "sobel_edges")
@@ -139,18 +139,18 @@ def test_gpu_matches_the_opencv_twin(ctx, seed):
         assert np.isfinite(gpu["edges"]).all() and np.isfinite(gpu["edge_type"]).all()
 
 
-def test_nan_and_inf_never_produce_nan(ctx):
+def test_nan_and_inf_never_produce_nan(device):
     g = flat_scene()
     g.depth[5, 5] = np.nan
     g.depth[6, 6] = np.inf
     g.depth[7, 7] = -np.inf
     g.normal[8, 8] = (np.nan, np.inf, -np.inf)
     g.id[9, 9] = np.nan
-    for out in lines_of(ctx, g, {"line_width": 40.0}):  # R = 1 at H = 48: widening runs
+    for out in lines_of(device, g, {"line_width": 40.0}):  # R = 1 at H = 48: widening runs
         assert np.isfinite(out["edges"]).all() and np.isfinite(out["edge_type"]).all()
 
 
-def test_soft_threshold_value_on_a_hand_made_step(ctx):
+def test_soft_threshold_value_on_a_hand_made_step(device):
     # Step 3 → 3.6: g = ln(1.2)/2 on the two columns beside it; with threshold 0.1 and softness
     # 0.25 the line coverage is smoothstep(0.075, 0.125, g).
     g = flat_scene()
@@ -158,6 +158,6 @@ def test_soft_threshold_value_on_a_hand_made_step(ctx):
     strength = np.log(1.2) / 2
     t = (strength - 0.075) / 0.05
     expected = t * t * (3 - 2 * t)
-    for out in lines_of(ctx, g):
+    for out in lines_of(device, g):
         np.testing.assert_allclose(out["edges"][:, [C, C + 1]], expected, atol=1e-4)
         assert out["edges"][:, : C].max() == 0 and out["edges"][:, C + 2:].max() == 0

@@ -12,9 +12,9 @@ from npr_post.nodes.toon import TOON
 @pytest.mark.parametrize("seed,size", [(0, (67, 43)), (1, (31, 90))])
 @pytest.mark.parametrize("params", [{}, {"levels": 3, "feather": 0.3, "shadow_color": (0.1, 0.1, 0.4)},
                                     {"antialias": True}])
-def test_gpu_matches_cpu_twin(ctx, seed, size, params):
+def test_gpu_matches_cpu_twin(device, seed, size, params):
     g = random_gbuffer(*size, seed=seed)
-    assert_twins_agree(run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"], "toon")
+    assert_twins_agree(run_gpu(device, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"], "toon")
 
 
 def _single_row(values):
@@ -23,39 +23,39 @@ def _single_row(values):
     return g
 
 
-def test_band_boundaries_are_exact(ctx):
+def test_band_boundaries_are_exact(device):
     values = [0.0, 0.25, 0.5, 0.75, 1.0, -0.5, 0.2499, 0.7501]
     g = _single_row(values)
     params = {"levels": 4, "ambient": 0.0, "base_color": (1.0, 1.0, 1.0)}
     expected = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 0.0, 0.0, 0.75], dtype=np.float32)
-    for color in (run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
+    for color in (run_gpu(device, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
         np.testing.assert_array_equal(color[0, :, 0], expected)
 
 
-def test_slides_formula_with_defaults(ctx):
+def test_slides_formula_with_defaults(device):
     g = random_gbuffer(40, 30, seed=5)
     params = TOON.defaults()
     x = np.maximum(g.ndotl, 0)
     expected = np.asarray(params["base_color"]) * (params["ambient"] + (1 - params["ambient"])
                                                    * (np.floor(x * params["levels"]) / params["levels"]))[..., None]
-    assert_twins_agree(run_gpu(ctx, g, "toon")["color"], expected.astype(np.float32), "toon")
+    assert_twins_agree(run_gpu(device, g, "toon")["color"], expected.astype(np.float32), "toon")
 
 
-def test_nan_and_inf_never_produce_nan(ctx):
+def test_nan_and_inf_never_produce_nan(device):
     g = _single_row([np.nan, np.inf, -np.inf, 0.5])
     params = {"ambient": 0.2, "base_color": (1.0, 1.0, 1.0), "levels": 5}
-    for color in (run_gpu(ctx, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
+    for color in (run_gpu(device, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
         assert np.isfinite(color).all()
         np.testing.assert_allclose(color[0, :, 0], [0.2, 1.0, 0.2, 0.2 + 0.8 * 0.4], atol=1e-6)
 
 
-def test_antialias_softens_band_edges_over_about_a_pixel(ctx):
+def test_antialias_softens_band_edges_over_about_a_pixel(device):
     # A horizontal ramp of N·L: with antialias the step between bands spans about one pixel.
     g = random_gbuffer(128, 4, seed=1, background_share=0.0)
     g.ndotl[:] = np.linspace(0.05, 0.95, 128, dtype=np.float32)
     params = {"levels": 4, "ambient": 0.0, "base_color": (1.0, 1.0, 1.0)}
-    hard = run_gpu(ctx, g, "toon", params)["color"][1, :, 0]
-    soft = run_gpu(ctx, g, "toon", {**params, "antialias": True})["color"][1, :, 0]
+    hard = run_gpu(device, g, "toon", params)["color"][1, :, 0]
+    soft = run_gpu(device, g, "toon", {**params, "antialias": True})["color"][1, :, 0]
     assert len(np.unique(hard)) == 4  # the exact formula: four flat bands
     between = (soft > 0.001) & (np.abs(soft[:, None] - np.unique(hard)[None]).min(axis=1) > 1e-3)
     assert 3 <= between.sum() <= 12  # a pixel or so at each of the three edges

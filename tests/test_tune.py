@@ -12,8 +12,8 @@ import pytest
 from conftest import run_subprocess
 from node_harness import random_gbuffer
 
-from npr_post.edge_metrics import edge_scores
-from npr_post.gbuffer_file import write_gbuffer
+from npr_post.tools.edge_metrics import edge_scores
+from npr_post.io.gbuffer_file import write_gbuffer
 
 SIZE = (96, 80)
 
@@ -103,8 +103,8 @@ def test_mesh_input_scores_against_its_silhouette(cli, tmp_path):
 
 
 def test_log_and_list_sweeps_and_ints(cli, tmp_path):
-    from npr_post.pipeline import load_pipeline
-    from npr_post.tune import parse_sweeps
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.tune import parse_sweeps
 
     pipeline = load_pipeline("comic")
     sweeps = parse_sweeps(["edges.depth_threshold=0.01:1:3:log", "toon.levels=2:6:3", "edges.id_edges=true,false"],

@@ -1,9 +1,27 @@
-"""The node types, one module each (declaration + CPU twin); shaders/<type>.glsl is the GPU side."""
+"""The bundled node types, one module each (declaration + CPU twin; shaders/<type>.glsl is the
+GPU side), and the pipelines built from them.
 
-from .composite import COMPOSITE
-from .gooch import GOOCH
-from .hatching import HATCHING
-from .sobel_edges import SOBEL_EDGES
-from .toon import TOON
+`REGISTRY` is the one table of node types; `load_pipeline` and `parse_pipeline` are the
+graph's functions bound to it.
+"""
+
+from __future__ import annotations
+
+from npr_post.graph import pipeline as _graph
+from npr_post.nodes.composite import COMPOSITE
+from npr_post.nodes.gooch import GOOCH
+from npr_post.nodes.hatching import HATCHING
+from npr_post.nodes.sobel_edges import SOBEL_EDGES
+from npr_post.nodes.toon import TOON
 
 REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, COMPOSITE, SOBEL_EDGES)}
+
+
+def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:
+    """A pipeline file by path or bundled name, validated against the bundled node types."""
+    return _graph.load_pipeline(name, REGISTRY, overrides)
+
+
+def parse_pipeline(text: str, source: str = "<pipeline>", overrides: list[str] = ()) -> _graph.Pipeline:
+    """Pipeline TOML text, validated against the bundled node types."""
+    return _graph.parse_pipeline(text, REGISTRY, source, overrides)

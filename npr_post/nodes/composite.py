@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..node_types import NodeType, Param, Socket
-from ._math import F32, clamp, finite
+from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.nodes._math import F32, clamp, finite
 
 
 def composite_cpu(inputs, params, frame):

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..node_types import NodeType, Param, Socket
-from ._math import F32, clamp, finite, fwidth
-from .noise import gradient_noise
+from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.nodes._math import F32, clamp, finite, fwidth
+from npr_post.nodes.noise import gradient_noise
 
 MIN_FILTER_WIDTH = 1e-4
 

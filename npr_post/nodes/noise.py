@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._math import F32
+from npr_post.nodes._math import F32
 
 GRADIENTS = np.array([
     [1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0],

@@ -23,12 +23,11 @@ shaders/sobel_edges.glsl.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from ..node_types import NodeType, Param, Socket, Stage
-from ..silhouette_pass import REFERENCE_HEIGHT
-from ._math import F32, clamp, finite
+from npr_post.graph.node_types import NodeType, Param, Socket, Stage
+from npr_post.core.units import REFERENCE_HEIGHT
+from npr_post.nodes._math import F32, clamp, finite
 
 MAX_RADIUS = 32  # widening reach cap, pixels: lines up to 2 + 2·32 = 66 px wide
 
@@ -46,7 +45,16 @@ def soft_threshold(x: np.ndarray, threshold: float, softness: float) -> np.ndarr
     return (t * t * (F32(3) - F32(2) * t)).astype(F32)
 
 
+def _opencv():
+    """OpenCV, imported when the twin first runs: loading the node registry (to validate a
+    pipeline before any image work) must not pay for it."""
+    import cv2
+
+    return cv2
+
+
 def _sobel(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    cv2 = _opencv()
     gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
     return gx, gy
@@ -64,6 +72,7 @@ def gradient(inputs) -> np.ndarray:
     angle = np.degrees(F32(2) * np.arcsin(np.minimum(np.sqrt(g_normal_sq) / F32(8), F32(1)))).astype(F32)
     id_change = np.zeros_like(g_depth)
     if inputs.get("id") is not None:
+        cv2 = _opencv()
         ids = finite(inputs["id"])
         kernel = np.ones((3, 3), np.uint8)
         high = cv2.dilate(ids, kernel, borderType=cv2.BORDER_REPLICATE)

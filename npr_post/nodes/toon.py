@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..node_types import NodeType, Param, Socket
-from ._math import F32, clamp, finite, fract, fwidth
+from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.nodes._math import F32, clamp, finite, fract, fwidth
 
 
 def ramp(f: np.ndarray, width: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import UsageError
+from npr_post.core.errors import UsageError
 
 
 def check_not_input(output: str | Path, inputs) -> None:

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UsageError
-from .files import atomic_output
+from npr_post.core.errors import UsageError
+from npr_post.io.atomic import atomic_output
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".exr")
 

@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .edge_metrics import difference_clusters, edge_scores
-from .errors import UsageError
-from .executor import read_value
-from .pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
+from npr_post.tools.edge_metrics import difference_clusters, edge_scores
+from npr_post.core.errors import UsageError
+from npr_post.gpu.textures import read_value
+from npr_post.graph.pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
+from npr_post.io.images import write_output
+from npr_post.tools.inputs import CameraOptions, ExrOptions, load_input
 
 MIN_F1 = 0.99  # below this the GPU and OpenCV edge maps are said to disagree
 
@@ -86,11 +88,36 @@ def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges",
 
 def save_maps(folder: Path, gpu_edges: np.ndarray, cpu_edges: np.ndarray, inputs=()) -> list[Path]:
     """gpu_edges.png, cpu_edges.png and difference.png (|gpu − cpu|, ×4 so small ones show)."""
-    from .images import write_output
-
     folder.mkdir(parents=True, exist_ok=True)
     difference = np.clip(np.abs(gpu_edges - cpu_edges) * 4, 0, 1).astype(np.float32)
     written = []
     for name, array in (("gpu_edges", gpu_edges), ("cpu_edges", cpu_edges), ("difference", difference)):
         written.append(write_output(folder / f"{name}.png", array, "float", inputs=inputs))
     return written
+
+
+def check_input(input_text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
+                exr: ExrOptions = ExrOptions(), node_name: str = "edges", tolerance: int = 1,
+                save: Path | None = None) -> dict:
+    """check_edges on INPUT (a mesh or a G-buffer EXR); `save` writes the three maps there."""
+    loaded = load_input(input_text, pipeline, camera, exr)
+    with loaded.gpu:
+        report, gpu_edges, cpu_edges = check_edges(loaded.stylizer, pipeline, loaded.gpu, node_name, tolerance)
+    report["input"], report["pipeline"] = str(loaded.source), pipeline.name
+    if save is not None:
+        report["saved"] = [str(p) for p in save_maps(save, gpu_edges, cpu_edges, inputs=[loaded.source])]
+    return report
+
+
+def report_lines(report: dict) -> list[str]:
+    """The report as the lines `npr-post check-edges` prints."""
+    d = report["difference"]
+    largest = d["largest"][0] if d["largest"] else None
+    return [
+        f"check-edges {report['input']} ({report['size'][0]}x{report['size'][1]}, node '{report['node']}' of "
+        f"{report['pipeline']}): precision {report['precision']:.4f}  recall {report['recall']:.4f}  "
+        f"f1 {report['f1']:.4f} (tolerance {report['tolerance_px']} px, pass at >= {MIN_F1})",
+        f"  differing pixels {d['share']:.3%} in {d['clusters']} clusters"
+        + (f"; largest {largest['pixels']} px at x={largest['x']} y={largest['y']}" if largest else ""),
+        f"  GPU {report['gpu_ms']:.1f} ms (edge node + read-back), OpenCV twin {report['cpu_ms']:.1f} ms",
+    ]

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from npr_post.core.errors import UsageError
+
 DEFAULT_SIZE = (1024, 1024)
 DEFAULT_FOV = 40.0  # vertical, degrees
 DEFAULT_AZIMUTH = 30.0  # degrees around +Y; 0 looks at the model's +Z side
@@ -129,3 +131,13 @@ def from_exr_matrices(world_to_camera: np.ndarray | None, world_to_ndc: np.ndarr
     camera = None if world_to_camera is None else np.linalg.inv(GL_TO_EXR_CAMERA) @ world_to_camera
     ndc = None if world_to_ndc is None else np.linalg.inv(GL_TO_EXR_NDC) @ world_to_ndc
     return camera, ndc
+
+
+def unit_light(light) -> np.ndarray:
+    """A finite non-zero direction, normalised (float64)."""
+    vector = np.asarray(light, dtype=np.float64).reshape(3)
+    length = float(np.linalg.norm(vector))
+    if not np.isfinite(vector).all() or length == 0.0:
+        raise UsageError(f"the light direction must be a finite non-zero vector, got "
+                         f"{','.join(f'{c:g}' for c in vector)}")
+    return vector / length

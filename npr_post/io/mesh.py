@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, first_line
-from .resources import bundled_mesh
+from npr_post.core.errors import InputError, first_line
+from npr_post.core.resources import bundled_mesh
 
 log = logging.getLogger("npr_post")
 

@@ -14,10 +14,10 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import UsageError
-from .gbuffer import ROLES
-from .node_types import NodeType
-from .resources import resource_dir
+from npr_post.core.errors import UsageError
+from npr_post.core.gbuffer import ROLES
+from npr_post.graph.node_types import NodeType
+from npr_post.core.resources import resource_dir
 
 SOURCE = "gbuffer"
 _FORMAT_OF_COMPONENTS = {1: "float", 2: "vec2", 3: "vec3", 4: "vec4"}
@@ -181,19 +181,19 @@ def resolve_pipeline(name: str) -> Path:
                      f"{suggest(name, bundled)}; bundled: {', '.join(bundled)}")
 
 
-def load_pipeline(name: str, overrides: list[str] = (), registry=None) -> Pipeline:
-    """Read, validate and order a pipeline file; raise PipelineError listing every problem."""
+def load_pipeline(name: str, registry: dict[str, NodeType], overrides: list[str] = ()) -> Pipeline:
+    """Read, validate and order a pipeline file against `registry` (type name → NodeType);
+    raise PipelineError listing every problem."""
     path = resolve_pipeline(name)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(f"cannot read pipeline '{path}': {exc}") from None
-    return parse_pipeline(text, str(path), overrides, registry)
+    return parse_pipeline(text, registry, str(path), overrides)
 
 
-def parse_pipeline(text: str, source: str = "<pipeline>", overrides: list[str] = (), registry=None) -> Pipeline:
-    if registry is None:
-        from .nodes import REGISTRY as registry
+def parse_pipeline(text: str, registry: dict[str, NodeType], source: str = "<pipeline>",
+                   overrides: list[str] = ()) -> Pipeline:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -23,16 +23,22 @@ import math
 import sys
 import time
 import tomllib
+import logging
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 
-from .edge_metrics import edge_scores
-from .errors import InputError, UsageError
-from .files import atomic_output
-from .check_edges import twin_outputs, without_silhouette
-from .pipeline import Issue, Pipeline, PipelineError, suggest
+from npr_post.tools.edge_metrics import edge_scores
+from npr_post.core.errors import InputError, UsageError
+from npr_post.io.atomic import atomic_output
+from npr_post.gpu.textures import read_value
+from npr_post.tools.inputs import CameraOptions, ExrOptions, load_input
+from npr_post.tools.check_edges import twin_outputs, without_silhouette
+from npr_post.graph.pipeline import Issue, Pipeline, PipelineError, suggest
+
+log = logging.getLogger("npr_post")
 
 SCORE_COLUMNS = ("precision", "recall", "f1", "predicted_pixels", "reference_pixels")
 
@@ -181,6 +187,40 @@ def load_reference_mask(path: Path, size: tuple[int, int]) -> np.ndarray:
     return mask
 
 
+REFERENCES = ("silhouette", "opencv")  # or the path of a PNG line drawing
+
+
+def check_reference(requested: str | None) -> None:
+    """Before any work: a named reference must be one of REFERENCES or an existing file."""
+    if requested not in (None, *REFERENCES) and not Path(requested).is_file():
+        raise InputError(f"reference '{requested}' does not exist (use silhouette, opencv or a PNG file)")
+
+
+def reference_silhouette_width(requested: str | None) -> str | None:
+    """The silhouette reference is the geometric silhouette drawn 1 px wide (a mesh input
+    renders it so); other references leave the width to the pipeline."""
+    return "1px" if (requested or "silhouette") == "silhouette" else None
+
+
+def choose_reference(requested: str | None, gpu, source: Path) -> tuple[str | np.ndarray, str, bool]:
+    """(target, name, drop_silhouette) for run_sweeps.
+
+    Default: the input's silhouette channel; without one, the OpenCV twin with a warning
+    (an explicit `silhouette` is then an error). The silhouette is left out of the scored
+    edges when it is the reference, which they would otherwise match by construction."""
+    reference = requested or "silhouette"
+    if reference == "silhouette":
+        if "silhouette" in gpu.roles:
+            return read_value(gpu.roles["silhouette"], "float"), "silhouette", True
+        if requested:
+            raise InputError(f"'{source}' has no silhouette channel to use as the reference")
+        log.warning("warning: '%s' has no silhouette channel: scoring against the OpenCV twin instead", source)
+        reference = "opencv"
+    if reference == "opencv":
+        return "opencv", "opencv", False
+    return load_reference_mask(Path(reference), gpu.size), reference, False
+
+
 class Progress:
     """A bar on a terminal; plain lines otherwise."""
 
@@ -277,30 +317,26 @@ def _csv_value(value) -> str:
 
 def pipeline_toml(pipeline: Pipeline, comment: str) -> str:
     """A pipeline file that `npr-post stylize -p` accepts, every parameter written out."""
-    lines = [f"# {line}" for line in comment.splitlines()]
-    lines += ["[pipeline]", f"name = {_toml(pipeline.name)}", f"doc = {_toml(pipeline.doc)}",
-              "outputs = { " + ", ".join(f"{k} = {_toml(str(r))}" for k, r in pipeline.outputs.items()) + " }"]
+    nodes = {}
     for name in pipeline.order:
         spec = pipeline.nodes[name]
-        lines += ["", f"[nodes.{name}]", f"type = {_toml(spec.type.name)}"]
-        inputs = [f"{k} = {_toml(str(r))}" for k, r in spec.inputs.items()
-                  if not (spec.type.input(k).default and str(r) == spec.type.input(k).default)]
+        node: dict = {"type": spec.type.name}
+        inputs = {k: str(r) for k, r in spec.inputs.items()
+                  if not (spec.type.input(k).default and str(r) == spec.type.input(k).default)}
         if inputs:
-            lines.append("inputs = { " + ", ".join(inputs) + " }")
-        params = [f"{p.name} = {_toml(spec.params[p.name])}" for p in spec.type.params]
+            node["inputs"] = inputs
+        params = {p.name: list(v) if isinstance(v := spec.params[p.name], tuple) else v for p in spec.type.params}
         if params:
-            lines.append("params = { " + ", ".join(params) + " }")
-    return "\n".join(lines) + "\n"
+            node["params"] = params
+        nodes[name] = node
+    document = {"pipeline": {"name": pipeline.name, "doc": pipeline.doc,
+                             "outputs": {k: str(r) for k, r in pipeline.outputs.items()}}, "nodes": nodes}
+    return "".join(f"# {line}\n" for line in comment.splitlines()) + tomli_w.dumps(document)
 
 
 def _toml(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, (tuple, list)):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    return json.dumps(str(value))
+    """One value as TOML, for the comment line of best.toml."""
+    return tomli_w.dumps({"v": list(value) if isinstance(value, tuple) else value})[4:].strip()
 
 
 def contact_sheet(result: TuneResult) -> np.ndarray:
@@ -395,3 +431,29 @@ def write_results(folder: Path, result: TuneResult, pipeline: Pipeline, meta: di
             temp.write_bytes(data)
         written[name] = folder / name
     return written
+
+
+@dataclass
+class TuneOutcome:
+    result: TuneResult
+    written: dict[str, Path]
+    source: Path
+
+
+def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder: Path,
+               camera: CameraOptions = CameraOptions(), exr: ExrOptions = ExrOptions(),
+               reference: str | None = None, tolerance: int = 1) -> TuneOutcome:
+    """Load INPUT, choose the reference, sweep, and write the results folder."""
+    check_reference(reference)
+    loaded = load_input(input_text, pipeline, camera, exr, silhouette_width=reference_silhouette_width(reference))
+    with loaded.gpu:
+        target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source)
+        progress = Progress(math.prod(len(s.values) for s in sweeps))
+        result = run_sweeps(loaded.stylizer, pipeline, loaded.gpu, sweeps, target, name, tolerance,
+                            drop_silhouette, progress)
+        size = list(loaded.gpu.size)
+    meta = {"input": str(loaded.source), "pipeline": pipeline.name, "reference": name,
+            "tolerance_px": tolerance, "size": size}
+    inputs = [loaded.source, Path(pipeline.source)] + ([Path(name)] if name not in REFERENCES else [])
+    written = write_results(folder, result, pipeline, meta, inputs=[p for p in inputs if p.exists()])
+    return TuneOutcome(result, written, loaded.source)

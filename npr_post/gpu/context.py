@@ -1,7 +1,8 @@
-"""The one place that creates an OpenGL context.
+"""The one place that creates an OpenGL context, and the few GL helpers every pass shares.
 
 Headless EGL, OpenGL 4.5 core. Works on Mesa's llvmpipe and on a GPU vendor's EGL.
-One context per process: every pass, test and command shares it.
+One context per process; what lives on it (programs, textures) is owned by a
+`npr_post.gpu.device.GpuDevice`.
 
 Environment overrides, for machines with an unusual EGL install:
   NPR_POST_LIBEGL      EGL library to load (default: glcontext's choice, libEGL.so.1)
@@ -12,7 +13,10 @@ from __future__ import annotations
 
 import os
 
-from .errors import GLContextError
+import moderngl
+import numpy as np
+
+from npr_post.core.errors import GLContextError
 
 REQUIRED_GL_VERSION = 450
 
@@ -28,11 +32,6 @@ def get_context():
 
 
 def _create_context():
-    try:
-        import moderngl
-    except ImportError as exc:  # pragma: no cover - moderngl is a dependency
-        raise GLContextError(f"moderngl is not importable ({exc}); reinstall npr_post") from exc
-
     kwargs = {"backend": "egl", "require": REQUIRED_GL_VERSION}
     libegl = os.environ.get("NPR_POST_LIBEGL")
     if libegl:
@@ -80,8 +79,6 @@ def float_texture(ctx, size, components: int, data=None):
 
     GL's defaults are LINEAR and repeat; the CPU twins' borders are clamp-to-edge.
     """
-    import numpy as np
-
     pixels = None if data is None else np.ascontiguousarray(data, dtype=np.float32)
     texture = ctx.texture(size, components, pixels, dtype="f4")
     texture.filter = (ctx.NEAREST, ctx.NEAREST)
@@ -89,16 +86,11 @@ def float_texture(ctx, size, components: int, data=None):
     return texture
 
 
-_idle: dict[int, object] = {}
-
-
-def bind_idle_framebuffer(ctx) -> None:
-    """Bind a 1x1 framebuffer that is never released.
-
-    Call before releasing the bound framebuffer: moderngl rebinds the previously
-    bound framebuffer after creating a new one, and a released one there is
-    GL_INVALID_OPERATION. A standalone context has no default framebuffer.
-    """
-    if id(ctx) not in _idle:
-        _idle[id(ctx)] = ctx.framebuffer(color_attachments=[ctx.renderbuffer((1, 1))])
-    _idle[id(ctx)].use()
+def restore_state(ctx) -> None:
+    """Put back the GL state every pass starts from: nothing enabled, counter-clockwise
+    front faces, depth test `<`, additive blending. Passes call it in `finally`, so an
+    exception never leaves culling, blending or a flipped winding behind."""
+    ctx.enable_only(0)
+    ctx.front_face = "ccw"
+    ctx.depth_func = "<"
+    ctx.blend_equation = ctx.FUNC_ADD

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import UsageError, first_line
-from .camera import to_exr_matrices
-from .files import atomic_output
-from .gbuffer import GBuffer
+from npr_post.core.version import __version__
+from npr_post.core.errors import UsageError, first_line
+from npr_post.core.camera import to_exr_matrices
+from npr_post.io.atomic import atomic_output
+from npr_post.core.gbuffer import GBuffer
 
 # Lossless codecs only: data passes must survive bit for bit.
 COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
@@ -67,9 +67,9 @@ def _imath_matrix(matrix: np.ndarray) -> np.ndarray:
 def read_gbuffer(path: str | Path, **options) -> GBuffer:
     """Read an EXR G-buffer: npr_post's own bit for bit, other tools' by channel name.
 
-    Options (see npr_post.exr_input.load_gbuffer): view, mapping, depth_convention,
+    Options (see npr_post.io.exr.load_gbuffer): view, mapping, depth_convention,
     normal_space, max_megapixels, assumptions (a list that receives what was assumed).
     """
-    from .exr_input import load_gbuffer
+    from npr_post.io.exr import load_gbuffer
 
     return load_gbuffer(path, **options)

@@ -1,0 +1,175 @@
+"""GpuDevice: the one owner of everything that lives on an OpenGL context.
+
+It holds the compiled programs (each compiled once), the texture pool, the
+framebuffers made over pooled textures, the idle framebuffer and the two geometry
+passes. Nothing GPU-side is cached at module level: a second device on the same
+context compiles its own programs, and `close()` releases all of it.
+
+    >>> device = GpuDevice()              # the process's context
+    >>> texture = device.pool.acquire((64, 64), 4)
+    >>> device.pool.release(texture)      # back to the pool, handed out again later
+    >>> device.close()
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Callable
+
+from npr_post.core.errors import GLContextError
+from npr_post.gpu.context import float_texture, get_context
+from npr_post.gpu.gbuffer_pass import GBufferPass
+from npr_post.gpu.silhouette_pass import SilhouettePass
+
+DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
+
+
+class TexturePool:
+    """Float textures (and depth renderbuffers) keyed by (size, components); released ones
+    are handed out again. `live` counts what is checked out, `created` what was allocated."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self._free: dict[tuple, list] = defaultdict(list)
+        self._key: dict[int, tuple] = {}  # id(texture) → its (size, components) key
+        self._all: list = []
+        self.live = 0
+        self.peak = 0
+        self.created = 0
+
+    def acquire(self, size: tuple[int, int], components: int | str):
+        key = (tuple(size), components)
+        free = self._free[key]
+        if free:
+            texture = free.pop()
+        else:
+            if components == DEPTH:
+                texture = self.ctx.depth_renderbuffer(key[0])
+            else:
+                texture = float_texture(self.ctx, key[0], components)
+            self._key[id(texture)] = key
+            self._all.append(texture)
+            self.created += 1
+        self.live += 1
+        self.peak = max(self.peak, self.live)
+        return texture
+
+    def release(self, texture) -> None:
+        self.live -= 1
+        self._free[self._key[id(texture)]].append(texture)
+
+    def clear(self) -> None:
+        """Release every texture the pool made (checked out or not) on the GPU."""
+        for texture in self._all:
+            texture.release()
+        self._all.clear()
+        self._key.clear()
+        self._free.clear()
+        self.live = 0
+
+
+class GpuDevice:
+    """Programs, pool, framebuffers and geometry passes of one context."""
+
+    def __init__(self, ctx=None):
+        self.ctx = ctx or get_context()
+        self.pool = TexturePool(self.ctx)
+        self._programs: dict[str, tuple] = {}
+        self._framebuffers: dict[tuple, object] = {}
+        self._idle = None
+        self._gbuffer_pass = None
+        self._silhouette_pass = None
+        self.closed = False
+
+    # --- programs -----------------------------------------------------------------
+
+    def program(self, key: str, build: Callable[[], object]):
+        """(program, attribute-less vertex array) for `key`, compiled on first use.
+
+        `build()` makes the program; a compile failure is a GPU failure (exit 4)."""
+        if key not in self._programs:
+            try:
+                program = build()
+            except Exception as exc:  # moderngl raises its own Error with the driver's log
+                raise GLContextError(f"a shader failed to compile: {str(exc).strip().splitlines()[-1]}") from exc
+            self._programs[key] = (program, self.ctx.vertex_array(program, []))
+        return self._programs[key]
+
+    @property
+    def program_count(self) -> int:
+        return len(self._programs)
+
+    # --- framebuffers ---------------------------------------------------------------
+
+    def framebuffer(self, color: list, depth=None):
+        """A framebuffer over pooled attachments, made once per set of attachments.
+
+        Pooled textures live as long as the device, so the framebuffers can too."""
+        key = tuple(t.glo for t in color) + (("depth", depth.glo) if depth is not None else ())
+        if key not in self._framebuffers:
+            self._framebuffers[key] = self.ctx.framebuffer(color_attachments=color, depth_attachment=depth)
+        return self._framebuffers[key]
+
+    def bind_idle_framebuffer(self) -> None:
+        """Bind a 1x1 framebuffer owned by the device.
+
+        Call before releasing the bound framebuffer: moderngl rebinds the previously
+        bound framebuffer after creating a new one, and a released one there is
+        GL_INVALID_OPERATION. A standalone context has no default framebuffer.
+        """
+        if self._idle is None:
+            self._idle = (self.ctx.renderbuffer((1, 1)),)
+            self._idle += (self.ctx.framebuffer(color_attachments=[self._idle[0]]),)
+        self._idle[1].use()
+
+    # --- geometry passes ------------------------------------------------------------
+
+    @property
+    def gbuffer_pass(self):
+        if self._gbuffer_pass is None:
+            self._gbuffer_pass = GBufferPass(self)
+        return self._gbuffer_pass
+
+    @property
+    def silhouette_pass(self):
+        if self._silhouette_pass is None:
+            self._silhouette_pass = SilhouettePass(self)
+        return self._silhouette_pass
+
+    def check_error(self, what: str) -> None:
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GLContextError(f"{what} failed with {error}")
+
+    def close(self) -> None:
+        """Release every GL object the device made. The context itself stays."""
+        if self.closed:
+            return
+        self.bind_idle_framebuffer()
+        for framebuffer in self._framebuffers.values():
+            framebuffer.release()
+        self._framebuffers.clear()
+        self.pool.clear()
+        for program, vao in self._programs.values():
+            vao.release()
+            program.release()
+        self._programs.clear()
+        for gpass in (self._gbuffer_pass, self._silhouette_pass):
+            if gpass is not None:
+                gpass.release()
+        self._gbuffer_pass = self._silhouette_pass = None
+        self._idle[1].release()
+        self._idle[0].release()
+        self._idle = None
+        self.closed = True
+
+
+_default: GpuDevice | None = None
+
+
+def default_device() -> GpuDevice:
+    """The process-wide device on the process-wide context, made on first use."""
+    global _default
+    if _default is None or _default.closed:
+        _default = GpuDevice()
+    return _default

@@ -1,0 +1,94 @@
+"""Stylise a G-buffer through a pipeline: the library side of `npr-post stylize`.
+
+    >>> import npr_post
+    >>> from npr_post.gpu.stylizer import Stylizer
+    >>> from npr_post.graph.pipeline import load_pipeline
+    >>> stylizer = Stylizer()
+    >>> mesh = npr_post.load_mesh("spot")
+    >>> with stylizer.render(mesh, npr_post.orbit_camera(*mesh.bounding_sphere(), size=(512, 512))) as gpu:
+    ...     images = stylizer.run(load_pipeline("toon"), gpu)     # {"color": (512, 512, 4) float32}
+
+A mesh is rendered straight into GPU textures (no EXR round trip); a G-buffer
+from a file is uploaded once. The same GPU G-buffer can run any number of
+pipelines or parameter settings; programs compile once per device. A GPU
+G-buffer belongs to its caller until released (or its `with` block ends).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from npr_post.core.camera import DEFAULT_LIGHT, Camera, unit_light
+from npr_post.core.gbuffer import GBuffer
+from npr_post.core.units import DEFAULT_LINE_WIDTH, line_width_pixels
+from npr_post.graph.pipeline import Pipeline
+from npr_post.gpu.device import GpuDevice, default_device
+from npr_post.gpu.executor import Executor
+from npr_post.gpu.textures import GpuGBuffer, read_gbuffer_back, read_value, upload_gbuffer
+
+if TYPE_CHECKING:
+    from npr_post.io.mesh import Mesh
+
+
+class Stylizer:
+    """Renders or uploads G-buffers and runs pipelines on one `GpuDevice`."""
+
+    def __init__(self, device: GpuDevice | None = None):
+        self.device = device or default_device()
+        self.ctx = self.device.ctx
+        self.executor = Executor(self.device)
+
+    def render(self, mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None) -> GpuGBuffer:
+        """The mesh's G-buffer as GPU textures, owned by the caller until released.
+
+        silhouette_width: '2' (2 × height / 480 px) or '3px' runs the silhouette pass.
+        """
+        gpass = self.device.gbuffer_pass
+        width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height)
+        with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
+            return gpass.draw(gpu_mesh, camera, light, width)
+
+    def upload(self, gbuffer: GBuffer, light=None) -> GpuGBuffer:
+        """Upload a CPU G-buffer; `light` re-lights it: N·L is recomputed from its normals."""
+        if light is not None:
+            gbuffer = relight(gbuffer, light)
+        return upload_gbuffer(self.device, gbuffer)
+
+    def run(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names=None) -> dict[str, np.ndarray]:
+        """Execute the pipeline and read back the named outputs (all by default)."""
+        with self.executor.run(pipeline.plan(), gbuffer) as outputs:
+            return {name: read_value(value, pipeline.output_format(name))
+                    for name, value in outputs.items() if names is None or name in names}
+
+    def read(self, gbuffer: GpuGBuffer) -> GBuffer:
+        """The GPU G-buffer back on the CPU."""
+        return read_gbuffer_back(gbuffer)
+
+    def coverage(self, gbuffer: GpuGBuffer) -> np.ndarray:
+        return read_value(gbuffer.roles["coverage"], "float")
+
+    def close(self) -> None:
+        """Nothing to release of its own: the device owns the GPU objects (GpuDevice.close)."""
+
+
+def relight(gbuffer: GBuffer, light) -> GBuffer:
+    """A copy with N·L = dot(N, L) for a new camera-space light (0 off the surface)."""
+    direction = unit_light(light)
+    ndotl = (gbuffer.normal.astype(np.float64) @ direction).astype(np.float32)
+    ndotl = np.where(gbuffer.coverage > 0, ndotl, np.float32(0))
+    return replace(gbuffer, ndotl=ndotl, light=direction)
+
+
+def render_gbuffer(mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, device: GpuDevice | None = None,
+                   silhouette_width=DEFAULT_LINE_WIDTH) -> GBuffer:
+    """Render `mesh` seen by `camera` and return the G-buffer on the CPU.
+
+    silhouette_width: '2' (2 × height / 480 px), '3px', or None for no silhouette pass.
+    """
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, light, silhouette_width) as gpu:
+        gbuffer = stylizer.read(gpu)
+    return gbuffer

@@ -1,0 +1,170 @@
+"""The G-buffer on the GPU: role textures, their packing, upload and read-back.
+
+A `GpuGBuffer` owns its textures (taken from the device's pool) until its
+`release()` — or the end of its `with` block — hands them back, so a second
+render never overwrites a G-buffer somebody still holds.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from npr_post.core.errors import InputError, UsageError
+from npr_post.core.gbuffer import Frame, GBuffer
+from npr_post.graph.node_types import FORMATS
+from npr_post.gpu.context import max_framebuffer_size
+
+TARGETS = ("normal_depth", "pref_coverage", "uv_ndotl_id")
+# Where each role lives on the GPU: target and components. The one table of the
+# packing: the pass writes it (shaders/gbuffer.frag), read-back, upload and the
+# node executor read it.
+LAYOUT = {
+    "normal": ("normal_depth", "xyz"),
+    "depth": ("normal_depth", "w"),
+    "pref": ("pref_coverage", "xyz"),
+    "coverage": ("pref_coverage", "w"),
+    "uv": ("uv_ndotl_id", "xy"),
+    "ndotl": ("uv_ndotl_id", "z"),
+    "id": ("uv_ndotl_id", "w"),
+}
+_COMPONENT = {"x": 0, "y": 1, "z": 2, "w": 3}
+# Bytes per pixel a rendered G-buffer allocates: three RGBA32F targets, the silhouette's
+# R32F and a depth buffer (24-bit, stored in 32).
+BYTES_PER_PIXEL = len(TARGETS) * 16 + 4 + 4
+
+
+@dataclass
+class TextureValue:
+    """A socket's value on the GPU: a texture and the components that hold it."""
+
+    texture: object
+    swizzle: str
+
+
+@dataclass
+class GpuGBuffer:
+    """The G-buffer as textures, by role, with its camera; owns its textures until released."""
+
+    frame: Frame
+    roles: dict[str, TextureValue]
+    world_to_camera: np.ndarray
+    world_to_ndc: np.ndarray
+    light: np.ndarray
+    uv_source: str = "mesh"
+    pool: object = None  # the TexturePool the owned textures go back to
+    owned: list = field(default_factory=list)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.frame.width, self.frame.height
+
+    def release(self) -> None:
+        """Hand the textures back to the pool; the roles are unusable afterwards."""
+        for texture in self.owned:
+            self.pool.release(texture)
+        self.owned.clear()
+        self.roles = {}
+
+    def __enter__(self) -> "GpuGBuffer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def check_size(ctx, width: int, height: int) -> None:
+    """Refuse render sizes the context or the machine cannot hold, before allocating."""
+    if width < 1 or height < 1:
+        raise UsageError(f"image size must be at least 1x1, got {width}x{height}")
+    max_w, max_h = max_framebuffer_size(ctx)
+    if width > max_w or height > max_h:
+        raise UsageError(f"image size {width}x{height} exceeds this OpenGL context's limit of "
+                         f"{max_w}x{max_h}; choose a smaller --size")
+    needed = width * height * BYTES_PER_PIXEL
+    try:
+        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return
+    if needed > memory // 2:
+        raise UsageError(f"image size {width}x{height} needs {needed / 2**30:.1f} GiB of render targets, "
+                         f"more than half of this machine's {memory / 2**30:.1f} GiB; choose a smaller --size")
+
+
+def select_components(plane: np.ndarray, swizzle: str) -> np.ndarray:
+    """The components `swizzle` of an (H, W, 4) plane, as a view; one component drops the axis."""
+    first, count = _COMPONENT[swizzle[0]], len(swizzle)
+    return plane[..., first] if count == 1 else plane[..., first:first + count]
+
+
+def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
+    """The G-buffer's roles packed into the pass's (H, W, 4) target layout, for upload."""
+    width, height = gbuffer.size
+    planes = {name: np.zeros((height, width, 4), dtype=np.float32) for name in TARGETS}
+    for role, (target, swizzle) in LAYOUT.items():
+        first, count = _COMPONENT[swizzle[0]], len(swizzle)
+        planes[target][..., first:first + count] = np.asarray(getattr(gbuffer, role)).reshape(height, width, count)
+    return planes
+
+
+def role_values(textures: dict, silhouette=None) -> dict[str, TextureValue]:
+    """Each role as (target texture, swizzle), per LAYOUT; the silhouette if there is one."""
+    roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+    if silhouette is not None:
+        roles["silhouette"] = TextureValue(silhouette, "x")
+    return roles
+
+
+def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
+    """Upload a CPU G-buffer into pooled textures, in the layout the pass renders."""
+    width, height = gbuffer.size
+    try:
+        check_size(device.ctx, width, height)
+    except UsageError as exc:
+        raise InputError(f"the G-buffer cannot be uploaded: {exc}") from None
+    owned, textures = [], {}
+    try:
+        for name, plane in pack_targets(gbuffer).items():
+            textures[name] = device.pool.acquire((width, height), 4)
+            owned.append(textures[name])
+            textures[name].write(plane)
+        silhouette = None
+        if gbuffer.silhouette is not None:
+            silhouette = device.pool.acquire((width, height), 1)
+            owned.append(silhouette)
+            silhouette.write(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
+    except BaseException:
+        for texture in owned:
+            device.pool.release(texture)
+        raise
+    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette), gbuffer.world_to_camera,
+                      gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
+                      device.pool, owned)
+
+
+def read_value(value: TextureValue, fmt: str) -> np.ndarray:
+    """Read one socket's texture back: (H, W) for float, (H, W, C) otherwise; top row first."""
+    texture = value.texture
+    width, height = texture.size
+    buffer = np.empty((height, width, texture.components), dtype=np.float32)
+    texture.read_into(buffer)
+    return select_components(buffer, value.swizzle[:FORMATS[fmt]])
+
+
+def read_gbuffer_back(gpu: GpuGBuffer) -> GBuffer:
+    """Read a GPU G-buffer into a CPU `GBuffer`; the role arrays are views into the
+    three read planes (no copies)."""
+    width, height = gpu.size
+    planes = {}
+    for role, (target, _) in LAYOUT.items():
+        texture = gpu.roles[role].texture
+        if target not in planes:
+            planes[target] = np.empty((height, width, 4), dtype=np.float32)
+            texture.read_into(planes[target])
+    roles = {role: select_components(planes[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
+    if "silhouette" in gpu.roles:
+        roles["silhouette"] = read_value(gpu.roles["silhouette"], "float")
+    return GBuffer(**roles, world_to_camera=np.array(gpu.world_to_camera), world_to_ndc=np.array(gpu.world_to_ndc),
+                   light=np.array(gpu.light), uv_source=gpu.uv_source)

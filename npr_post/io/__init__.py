@@ -1,0 +1,2 @@
+"""Files: meshes in, G-buffer EXRs in and out (ours and other tools'), output images, atomic
+writes."""

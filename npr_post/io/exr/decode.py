@@ -1,0 +1,309 @@
+"""Safe decoding of untrusted EXR files: headers first, limits before pixels, the
+binding's own warnings captured, every promised channel checked on arrival.
+
+The header is read first (the binding's header-only mode) and checked against the
+raw header bytes; image size against a megapixel limit; deep and sub-sampled data
+refused, before any pixel is decoded. `read_pixels` then decodes and places each
+channel in the display window.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import OpenEXR
+
+from npr_post.core.errors import InputError, first_line
+
+MAX_MEGAPIXELS = 268.0  # 16384²; per file, over all the parts that are read
+
+
+@dataclass
+class ChannelInfo:
+    part: int
+    name: str  # as stored
+    qualified: str  # with the part's layer and without the view, what roles match
+    type: str
+    sampling: tuple[int, int]
+
+
+@dataclass
+class PartInfo:
+    index: int
+    name: str
+    view: str | None
+    type: str
+    data_window: tuple[int, int, int, int]  # x0, y0, x1, y1 (inclusive)
+    display_window: tuple[int, int, int, int]
+    channels: list[ChannelInfo]
+    header: dict
+    stored_channels: int = 0  # channels in the file, before choosing a view
+
+
+@dataclass
+class Layout:
+    """What a file holds and how npr_post reads it."""
+
+    path: Path
+    parts: list[PartInfo]
+    views: list[str]
+    view: str | None
+    roles: dict[str, list[ChannelInfo]] = field(default_factory=dict)
+    assumptions: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)  # roles with two candidates, …
+
+    def describe(self) -> dict:
+        return {
+            "file": str(self.path),
+            "parts": [{"index": p.index, "name": p.name, "view": p.view, "type": p.type,
+                       "data_window": list(p.data_window), "display_window": list(p.display_window),
+                       "channels": [{"name": c.name, "type": c.type, "sampling": list(c.sampling)}
+                                    for c in p.channels]} for p in self.parts],
+            "views": self.views, "view": self.view,
+            "roles": {role: [f"{self.parts[c.part].name or c.part}:{c.name}" if len(self.parts) > 1 else c.name
+                             for c in chans] for role, chans in self.roles.items()},
+            "assumptions": self.assumptions, "problems": self.problems,
+        }
+
+
+@contextlib.contextmanager
+def captured_output():
+    """Collect what the binding prints (its warnings go to stdout and stderr, from C++ and
+    Python alike) into a list of lines instead of the terminal."""
+    lines: list[str] = []
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()) as python_out, \
+                    contextlib.redirect_stderr(io.StringIO()) as python_err:
+                yield lines
+        finally:
+            for stream in (sys.stdout, sys.stderr):
+                stream.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            text = sink.read(64 * 1024).decode("utf-8", "replace") + python_out.getvalue() + python_err.getvalue()
+            lines.extend(text.splitlines())
+
+
+def _box(value) -> tuple[int, int, int, int]:
+    (x0, y0), (x1, y1) = (np.asarray(v).reshape(2) for v in value)
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+_PIXEL_TYPES = {0: "UINT", 1: "HALF", 2: "FLOAT"}
+
+
+@dataclass
+class RawHeader:
+    """What the raw header bytes say, next to what the binding reports."""
+
+    flags: int
+    part_types: list[str | None]  # each part's `type` attribute, if any
+    channel_types: list[dict[str, str]]  # each part's {channel: UINT/HALF/FLOAT}
+
+
+def raw_header(path: Path, limit: int = 1 << 22) -> RawHeader:
+    """Parse the attribute lists of the headers (bounded by `limit` bytes).
+
+    The binding's header-only channels carry no pixel type, and it accepts some
+    headers that contradict themselves. This reads only names, types and the
+    `type` and `channels` attributes, and stops quietly on anything odd: it
+    describes, the binding validates.
+    """
+    with open(path, "rb") as handle:
+        data = handle.read(limit)
+    raw = RawHeader(int.from_bytes(data[4:8], "little") if len(data) >= 8 else 0, [], [])
+    multipart = bool(raw.flags & 0x1000)
+    offset = 8
+    try:
+        while offset < len(data) and data[offset] != 0:  # an empty header ends a multi-part list
+            types: dict[str, str] = {}
+            part_type = None
+            while data[offset] != 0:
+                name_end = data.index(b"\0", offset)
+                kind_end = data.index(b"\0", name_end + 1)
+                size = int.from_bytes(data[kind_end + 1:kind_end + 5], "little", signed=True)
+                start = kind_end + 5
+                name, offset = data[offset:name_end], start + size
+                if size < 0 or offset > len(data):
+                    return raw
+                if name == b"type":
+                    part_type = data[start:offset].rstrip(b"\0").decode("latin-1")
+                if data[name_end + 1:kind_end] == b"chlist":
+                    position = start
+                    while position < offset and data[position] != 0:
+                        end = data.index(b"\0", position)
+                        code = int.from_bytes(data[end + 1:end + 5], "little")
+                        types[data[position:end].decode("utf-8", "replace")] = _PIXEL_TYPES.get(code, "UNKNOWN")
+                        position = end + 17
+            raw.part_types.append(part_type)
+            raw.channel_types.append(types)
+            offset += 1
+            if not multipart:
+                break
+    except (ValueError, IndexError):
+        pass
+    return raw
+
+
+def _check_consistent(path: Path, raw: RawHeader) -> None:
+    """Refuse single-part headers whose `type` contradicts the version flags."""
+    if raw.flags & 0x1000 or not raw.part_types or raw.part_types[0] is None:
+        return
+    declared = raw.part_types[0]
+    tiled, deep = bool(raw.flags & 0x200), bool(raw.flags & 0x800)
+    expected = ("deeptile" if tiled else "deepscanline") if deep else ("tiledimage" if tiled else "scanlineimage")
+    if declared != expected:
+        raise InputError(f"'{path}' has a contradictory header: its type attribute says {declared} but its "
+                         f"version flags say {expected}")
+
+
+EXR_MAGIC = b"\x76\x2f\x31\x01"
+
+
+def is_exr_file(path: Path) -> bool:
+    """Whether the file starts with the EXR magic number (whatever its name)."""
+    try:
+        with open(path, "rb") as handle:
+            return handle.read(4) == EXR_MAGIC
+    except OSError:
+        return False
+
+
+def read_header(path: str | Path) -> list[PartInfo]:
+    """Every part's header, checked against the raw bytes. No pixels are decoded."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"EXR file '{path}' does not exist")
+    if not is_exr_file(path):
+        raise InputError(f"'{path}' is not an EXR file (no EXR magic number)")
+    try:
+        with captured_output() as said:
+            exr = OpenEXR.File(str(path), separate_channels=True, header_only=True)
+            raw_parts = list(exr.parts)
+    except Exception as exc:  # RuntimeError, UnicodeDecodeError, MemoryError, …
+        raise InputError(f"'{path}' has a damaged header: {_reason(exc, said)}") from None
+    raw = raw_header(path)
+    _check_consistent(path, raw)
+    types = raw.channel_types
+    parts = []
+    for index, part in enumerate(raw_parts):
+        try:
+            header = part.header
+            header = header() if callable(header) else header
+            name = part.name() if callable(getattr(part, "name", None)) else str(getattr(part, "name", ""))
+            kinds = types[index] if index < len(types) else {}
+            channels = [ChannelInfo(index, c.name, c.name, kinds.get(c.name, "UNKNOWN"),
+                                    (int(c.xSampling), int(c.ySampling))) for c in header["channels"]]
+            kind = str(header.get("type", "scanlineimage")).split(".")[-1]
+            info = PartInfo(index, name or "", header.get("view"), kind,
+                            _box(header["dataWindow"]), _box(header["displayWindow"]), channels, header)
+        except Exception as exc:
+            raise InputError(f"'{path}': part {index} has a damaged header: {first_line(exc)}") from None
+        info.stored_channels = len(channels)
+        parts.append(info)
+    if not parts:
+        raise InputError(f"'{path}' has no parts")
+
+    return parts
+
+
+def _reason(exc: BaseException, said: list[str]) -> str:
+    detail = next((line.split(") ", 1)[-1] for line in said if "EXR_ERR" in line), None)
+    return f"{first_line(exc)}" + (f" ({detail})" if detail else "")
+
+
+def check_limits(layout: Layout, max_megapixels: float) -> None:
+    # The binding decodes every part, whichever are used: all count toward the limit.
+    used_parts = sorted({c.part for chans in layout.roles.values() for c in chans}
+                        | {p.index for p in layout.parts if p.channels})
+    pixels = 0
+    for part in layout.parts:
+        x0, y0, x1, y1 = part.data_window
+        pixels += max(0, x1 - x0 + 1) * max(0, y1 - y0 + 1) * part.stored_channels
+    for index in used_parts:
+        part = layout.parts[index]
+        x0, y0, x1, y1 = part.data_window
+        width, height = x1 - x0 + 1, y1 - y0 + 1
+        if width < 1 or height < 1:
+            raise InputError(f"'{layout.path}': part {index} has an empty data window {width}x{height}")
+        if "deep" in part.type.lower():
+            raise InputError(f"'{layout.path}': part {index} holds deep data, which npr_post does not read "
+                             "(flatten it first, e.g. with oiiotool --flatten)")
+        dx0, dy0, dx1, dy1 = part.display_window
+        if (dx1 - dx0 + 1) * (dy1 - dy0 + 1) > max_megapixels * 1e6:
+            raise InputError(f"'{layout.path}': display window {dx1 - dx0 + 1}x{dy1 - dy0 + 1} is over the "
+                             f"{max_megapixels:g}-megapixel limit (raise it with --max-megapixels)")
+    if pixels > max_megapixels * 1e6 * 4:
+        raise InputError(f"'{layout.path}': its parts hold {pixels / 1e6:.0f} million samples, over "
+                         f"4 x the {max_megapixels:g}-megapixel limit (raise it with --max-megapixels)")
+    for role, chans in layout.roles.items():
+        for channel in chans:
+            if channel.sampling != (1, 1):
+                raise InputError(f"'{layout.path}': channel '{channel.name}' ({role}) is sub-sampled "
+                                 f"{channel.sampling[0]}x{channel.sampling[1]}; npr_post reads full-resolution "
+                                 "data channels only")
+
+
+def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.ndarray]:
+    """Decode the file and return {qualified name: float32 (H, W) in the display window}.
+
+    The role channels are kept (every channel of the view with `every_channel`, which
+    `inspect` uses to find damage); each must have arrived whole.
+    """
+    chosen = [c for p in layout.parts for c in p.channels] if every_channel else \
+        [c for chans in layout.roles.values() for c in chans]
+    wanted = {(c.part, c.name): c for c in chosen if "deep" not in layout.parts[c.part].type.lower()}
+    try:
+        with captured_output() as said:
+            exr = OpenEXR.File(str(layout.path), separate_channels=True)
+            arrived = {}
+            for index, part in enumerate(exr.parts):
+                channels = part.channels
+                for name, channel in (channels.items() if isinstance(channels, dict) else []):
+                    if (index, name) in wanted:
+                        arrived[(index, name)] = channel.pixels
+    except Exception as exc:
+        raise InputError(f"'{layout.path}' is damaged: {_reason(exc, said)}") from None
+    display = layout.parts[0].display_window
+    out = {}
+    for key, channel in wanted.items():
+        pixels = arrived.get(key)
+        part = layout.parts[channel.part]
+        x0, y0, x1, y1 = part.data_window
+        shape = (y1 - y0 + 1, x1 - x0 + 1)
+        if pixels is None or not isinstance(pixels, np.ndarray) or pixels.shape != shape or pixels.dtype == object:
+            detail = next((line for line in said if "Exception" in line or "EXR_ERR" in line), "")
+            raise InputError(f"'{layout.path}' is damaged: channel '{channel.name}' of part {channel.part} did not "
+                             f"arrive in full" + (f" ({detail.strip()[:160]})" if detail else ""))
+        out[channel.qualified] = _to_display(pixels.astype(np.float32, copy=False), part.data_window, display)
+    return out
+
+
+def _to_display(pixels: np.ndarray, data, display) -> np.ndarray:
+    """Place data-window pixels in the display window; uncovered pixels are NaN (background)."""
+    if tuple(data) == tuple(display):
+        return pixels
+    dx0, dy0, dx1, dy1 = display
+    out = np.full((dy1 - dy0 + 1, dx1 - dx0 + 1), np.nan, dtype=np.float32)
+    x0, y0, x1, y1 = data
+    sx0, sy0 = max(x0, dx0), max(y0, dy0)
+    sx1, sy1 = min(x1, dx1), min(y1, dy1)
+    if sx0 <= sx1 and sy0 <= sy1:
+        out[sy0 - dy0:sy1 - dy0 + 1, sx0 - dx0:sx1 - dx0 + 1] = pixels[sy0 - y0:sy1 - y0 + 1, sx0 - x0:sx1 - x0 + 1]
+    return out

@@ -1,0 +1,126 @@
+"""What every command that runs a pipeline does first: turn INPUT (a mesh or a G-buffer
+EXR) into a G-buffer on the GPU, with the camera, light and EXR options applied.
+
+    >>> loaded = load_input("spot", pipeline, CameraOptions(size=(512, 512)))
+    >>> with loaded.gpu:
+    ...     images = loaded.stylizer.run(pipeline, loaded.gpu)
+
+Decisions made here, once for every command: an INPUT is an EXR when its bytes say so
+(or its name ends in .exr), else a mesh or a bundled mesh name; a mesh gets the
+silhouette pass only when the pipeline reads `gbuffer.silhouette` (or a caller asks
+for a width, as tune's 1-px reference does); what the EXR reader assumed is logged.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from npr_post.core.camera import (DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE,
+                                  Camera, orbit_camera)
+from npr_post.core.errors import InputError, UsageError
+from npr_post.core.gbuffer import ROLES, GBuffer
+from npr_post.core.units import DEFAULT_LINE_WIDTH
+from npr_post.graph.pipeline import Pipeline
+from npr_post.gpu.device import GpuDevice
+from npr_post.gpu.stylizer import Stylizer
+from npr_post.gpu.textures import GpuGBuffer
+from npr_post.io.exr import MAX_MEGAPIXELS, is_exr_file
+from npr_post.io.gbuffer_file import read_gbuffer
+from npr_post.io.mesh import Mesh, load_mesh, resolve_mesh_path
+
+log = logging.getLogger("npr_post")
+
+
+@dataclass(frozen=True)
+class CameraOptions:
+    """How a mesh input is seen and lit (SPEC §4's camera and light flags)."""
+
+    size: tuple[int, int] = DEFAULT_SIZE
+    azimuth: float = DEFAULT_AZIMUTH
+    elevation: float = DEFAULT_ELEVATION
+    distance: float | None = None  # bounding-sphere radii; None frames the whole mesh
+    fov: float = DEFAULT_FOV
+    light: tuple[float, float, float] | None = None  # None: DEFAULT_LIGHT for meshes, the file's for EXRs
+    crease_angle: float | None = None
+    silhouette_width: str = DEFAULT_LINE_WIDTH
+
+    def camera(self, mesh: Mesh) -> Camera:
+        centre, radius = mesh.bounding_sphere()
+        return orbit_camera(centre, radius, size=self.size, azimuth=self.azimuth, elevation=self.elevation,
+                            distance=self.distance, fov_y=self.fov)
+
+
+@dataclass(frozen=True)
+class ExrOptions:
+    """How a G-buffer EXR is read (the EXR flags)."""
+
+    view: str | None = None
+    mapping: dict[str, str] = field(default_factory=dict)  # role → channel names
+    depth_convention: str | None = None
+    normal_space: str | None = None
+    max_megapixels: float = MAX_MEGAPIXELS
+
+
+def parse_mapping(texts: list[str]) -> dict[str, str]:
+    """`--map ROLE=CHANNEL[,…]` texts → {role: channels}."""
+    mapping = {}
+    for text in texts:
+        role, sep, channels = text.partition("=")
+        if not sep or role not in ROLES or not channels:
+            raise UsageError(f"--map '{text}': expected ROLE=CHANNEL with ROLE one of {', '.join(ROLES)}")
+        mapping[role] = channels
+    return mapping
+
+
+def input_path(text: str) -> tuple[Path, bool]:
+    """(path, is_exr): an EXR by its bytes or its name, else a mesh file or bundled mesh."""
+    path = Path(text)
+    if path.suffix.lower() == ".exr" or (path.is_file() and is_exr_file(path)):
+        return path, True
+    return resolve_mesh_path(text), False
+
+
+def read_exr(path: Path, options: ExrOptions) -> GBuffer:
+    """A G-buffer EXR with the options applied; what was assumed is logged as a warning."""
+    if not path.is_file():
+        raise InputError(f"G-buffer file '{path}' does not exist")
+    notes: list[str] = []
+    gbuffer = read_gbuffer(path, view=options.view, mapping=options.mapping,
+                           depth_convention=options.depth_convention, normal_space=options.normal_space,
+                           max_megapixels=options.max_megapixels, assumptions=notes)
+    for note in notes:
+        log.warning("assumed: %s", note)
+    return gbuffer
+
+
+@dataclass
+class LoadedInput:
+    """INPUT on the GPU: the stylizer that holds it, the G-buffer (release it when done)
+    and the file it came from."""
+
+    stylizer: Stylizer
+    gpu: GpuGBuffer
+    source: Path
+    is_exr: bool
+
+
+def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
+               exr: ExrOptions = ExrOptions(), device: GpuDevice | None = None,
+               silhouette_width: str | None = None) -> LoadedInput:
+    """Load INPUT onto the GPU for `pipeline`.
+
+    A mesh gets the silhouette pass at `camera.silhouette_width` when the pipeline reads
+    it, or at `silhouette_width` when that is given."""
+    source, is_exr = input_path(text)
+    if is_exr:
+        gbuffer = read_exr(source, exr)
+        stylizer = Stylizer(device)
+        return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
+    mesh = load_mesh(source, camera.crease_angle)
+    stylizer = Stylizer(device)
+    if silhouette_width is None and "silhouette" in pipeline.sources():
+        silhouette_width = camera.silhouette_width
+    gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width)
+    return LoadedInput(stylizer, gpu, source, False)

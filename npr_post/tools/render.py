@@ -1,0 +1,38 @@
+"""`npr-post render`: a mesh's G-buffer (SPEC §2) into an EXR file."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from npr_post.core.camera import DEFAULT_LIGHT
+from npr_post.core.errors import UsageError
+from npr_post.gpu.stylizer import render_gbuffer
+from npr_post.io.atomic import check_output
+from npr_post.io.gbuffer_file import write_gbuffer
+from npr_post.io.mesh import load_mesh, resolve_mesh_path
+from npr_post.tools.inputs import CameraOptions
+
+
+@dataclass(frozen=True)
+class RenderReport:
+    path: Path
+    width: int
+    height: int
+    triangles: int
+    coverage: float  # share of pixels on the surface
+
+
+def render(mesh_name: str, output: str | Path, camera: CameraOptions = CameraOptions(),
+           compression: str = "zip", device=None) -> RenderReport:
+    """Render the mesh (a path or a bundled name) and write its G-buffer, silhouette included."""
+    output = Path(output)
+    if output.suffix.lower() != ".exr":
+        raise UsageError(f"render writes an EXR file; '{output}' does not end in .exr")
+    mesh_path = resolve_mesh_path(mesh_name)
+    check_output(output, [mesh_path])
+    mesh = load_mesh(mesh_path, camera.crease_angle)
+    view = camera.camera(mesh)
+    gbuffer = render_gbuffer(mesh, view, camera.light or DEFAULT_LIGHT, device, camera.silhouette_width)
+    write_gbuffer(gbuffer, output, compression, inputs=[mesh_path])
+    return RenderReport(output, view.width, view.height, mesh.triangle_count, float(gbuffer.coverage.mean()))
