@@ -33,15 +33,6 @@ from npr_post.nodes import REGISTRY  # noqa: E402
 from npr_post.graph.pipeline import bundled_pipelines  # noqa: E402
 from npr_post.nodes import load_pipeline, parse_pipeline  # noqa: E402
 
-WIRING = {
-    "toon": 'ndotl = "gbuffer.ndotl"',
-    "gooch": 'normal = "gbuffer.normal", ndotl = "gbuffer.ndotl", view = "gbuffer.view"',
-    "hatching": 'uv = "gbuffer.uv", ndotl = "gbuffer.ndotl", pref = "gbuffer.pref"',
-    "composite": 'base = "gbuffer.normal", lines = "gbuffer.ndotl"',
-    "sobel_edges": 'depth = "gbuffer.depth", normal = "gbuffer.normal", id = "gbuffer.id", '
-                   'silhouette = "gbuffer.silhouette"',
-}
-
 TRIVIAL = """
 #version 450 core
 in vec2 uv;
@@ -52,9 +43,8 @@ void main() { color = texture(source, uv) * 0.5; }
 
 
 def single_node(type_name: str):
-    output = REGISTRY[type_name].outputs[0].name
-    return parse_pipeline(f'[pipeline]\noutputs = {{ {output} = "n.{output}" }}\n[nodes.n]\ntype = "{type_name}"\n'
-                          f"inputs = {{ {WIRING[type_name]} }}\n")
+    """The node alone on its declared example wiring (NodeType.example)."""
+    return parse_pipeline(REGISTRY[type_name].example_toml())
 
 
 def main() -> None:

@@ -13,18 +13,6 @@ from npr_post.nodes import REGISTRY
 from npr_post.graph.pipeline import SOURCE
 from npr_post.nodes import parse_pipeline
 
-# Node → (largest error per component, share of pixels allowed above it).
-# Thresholded outputs (toon's bands, hatching's strokes) get a small mismatch budget
-# for pixels that sit on a boundary, where float rounding picks either side.
-TOLERANCE = {
-    "toon": (1e-5, 0.002),
-    "gooch": (2e-4, 0.0),
-    "hatching": (2e-3, 0.01),
-    "composite": (1e-6, 0.0),
-    "sobel_edges": (1e-3, 0.002),
-}
-
-
 def smooth_field(rng, height, width, channels, scale=1.0, waves=3):
     """A seeded smooth random field (H, W, C): sums of low-frequency sines."""
     rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
@@ -37,11 +25,15 @@ def smooth_field(rng, height, width, channels, scale=1.0, waves=3):
 
 
 def random_gbuffer(width=67, height=43, seed=0, background_share=0.2) -> GBuffer:
-    """A seeded random G-buffer with a camera, a background region and smooth UVs."""
+    """A seeded random G-buffer with a camera: smooth surfaces (normals, depth, UVs and rest
+    positions are sums of low-frequency sines) over a smooth-edged background region, so
+    decision boundaries (band and stroke edges, the silhouette) are lines, not noise."""
     rng = np.random.default_rng(seed)
-    coverage = (rng.random((height, width)) > background_share).astype(np.float32)
-    normal = rng.normal(size=(height, width, 3)).astype(np.float32)
-    normal[..., 2] = np.abs(normal[..., 2])
+    blob = smooth_field(rng, height, width, 1)[..., 0]
+    cut = np.quantile(blob, background_share) if background_share > 0 else -np.inf
+    coverage = (blob > cut).astype(np.float32)
+    normal = smooth_field(rng, height, width, 3, scale=1.5)
+    normal[..., 2] = np.abs(normal[..., 2]) + 0.3
     normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
     light = np.array([0.3, 0.8, 0.52])
     light /= np.linalg.norm(light)
@@ -58,17 +50,14 @@ def random_gbuffer(width=67, height=43, seed=0, background_share=0.2) -> GBuffer
     from npr_post.core.camera import orbit_camera
 
     camera = orbit_camera([0, 0, 0], 1.0, size=(width, height))
-    return GBuffer(coverage=coverage, depth=depth, normal=normal, ndotl=ndotl, uv=uv.astype(np.float32),
-                   pref=pref, id=coverage.copy(), world_to_camera=camera.world_to_camera,
+    return GBuffer(coverage=coverage, depth=depth, normal=normal.astype(np.float32), ndotl=ndotl,
+                   uv=uv.astype(np.float32), pref=pref, id=coverage.copy(), world_to_camera=camera.world_to_camera,
                    world_to_ndc=camera.world_to_ndc, light=light)
 
 
 def wiring(node_type) -> dict[str, str]:
-    """Connect each input to a G-buffer role of the same format."""
-    by_format = {"float": "ndotl", "vec2": "uv", "vec3": "normal"}
-    preferred = {"ndotl": "ndotl", "normal": "normal", "view": "view", "uv": "uv", "pref": "pref",
-                 "coverage": "coverage", "base": "pref", "lines": "ndotl"}
-    return {s.name: f"{SOURCE}.{preferred.get(s.name, by_format[s.format])}" for s in node_type.inputs}
+    """The node's declared example wiring (NodeType.example): every input to a G-buffer role."""
+    return dict(node_type.example)
 
 
 def one_node_pipeline(type_name: str, params: dict | None = None, inputs: dict | None = None):
@@ -102,18 +91,41 @@ def run_cpu(gbuffer: GBuffer, type_name: str, params=None, inputs=None) -> dict[
     node = pipeline.nodes["n"]
     frame = Frame.of(gbuffer)
     roles = {**gbuffer.roles(), "view": view_vectors(frame)}
-    arrays = {socket: roles[ref.split(".")[1]] for socket, ref in inputs.items()}
-    if gbuffer.silhouette is None:
-        arrays.pop("silhouette", None)
+    # A role the G-buffer lacks is left out, as the GPU reads it as 0 (an optional input).
+    arrays = {socket: roles[ref.split(".")[1]] for socket, ref in inputs.items() if ref.split(".")[1] in roles}
     return node.type.cpu(arrays, node.params, frame)
 
 
-def assert_twins_agree(gpu: np.ndarray, cpu: np.ndarray, type_name: str) -> None:
-    tolerance, budget = TOLERANCE[type_name]
+def boundary_pixels(cpu: np.ndarray, jump: float) -> np.ndarray:
+    """Pixels beside a decision boundary: where the twin's output changes by more than `jump`
+    (any component) between the pixel and one of its 8 neighbours (clamped borders)."""
+    values = cpu.reshape(cpu.shape[0], cpu.shape[1], -1).astype(np.float64)
+    padded = np.pad(values, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    height, width = cpu.shape[:2]
+    near = np.zeros((height, width), bool)
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            shifted = padded[dy:dy + height, dx:dx + width]
+            near |= (np.abs(shifted - values) > jump).any(axis=-1)
+    return near
+
+
+def assert_twins_agree(gpu: np.ndarray, cpu: np.ndarray, type_name: str, output: str | None = None) -> None:
+    """GPU against twin with the declaration's Tolerance for `output` (default: the first)."""
+    node_type = REGISTRY[type_name]
+    output = output or node_type.outputs[0].name
+    tol = node_type.tolerance[output]
     assert gpu.shape == cpu.shape, (gpu.shape, cpu.shape)
     assert np.isfinite(gpu).all() and np.isfinite(cpu).all()
-    error = np.abs(gpu.astype(np.float64) - cpu)
-    per_pixel = error.reshape(error.shape[0], error.shape[1], -1).max(axis=-1)
-    share = float((per_pixel > tolerance).mean())
-    assert share <= budget, (f"{type_name}: {share:.2%} of pixels differ by more than {tolerance} "
-                             f"(budget {budget:.2%}); largest {per_pixel.max():.3g}")
+    cpu64 = cpu.astype(np.float64)
+    over = np.abs(gpu.astype(np.float64) - cpu64) > tol.atol + tol.rtol * np.abs(cpu64)
+    over = over.reshape(over.shape[0], over.shape[1], -1).any(axis=-1)
+    # A boundary pixel flips by a whole step; 0.05 is far above any rounding error.
+    near = boundary_pixels(cpu, 0.05)
+    outside = over & ~near
+    assert not outside.any(), (f"{type_name}.{output}: {int(outside.sum())} pixels away from any boundary differ "
+                               f"by more than {tol.atol} + {tol.rtol}·|cpu|; first at (row, col) "
+                               f"{tuple(int(v) for v in np.argwhere(outside)[0])}")
+    share = float(over.mean())
+    assert share <= tol.boundary_share, (f"{type_name}.{output}: {share:.2%} of pixels differ beside boundaries "
+                                         f"(budget {tol.boundary_share:.2%})")

@@ -22,6 +22,8 @@ def _flat(ndotl, size=64):
     """A flat, fully covered patch with UVs across it and one tone."""
     g = random_gbuffer(size, size, seed=2, background_share=0.0)
     g.ndotl[:] = ndotl
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
+    g.uv[:] = np.stack([cols / size, rows / size], axis=-1)  # planar: the same stroke pitch everywhere
     return g
 
 

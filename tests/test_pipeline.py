@@ -9,7 +9,7 @@ import pytest
 
 from npr_post.graph.pipeline import PipelineError, bundled_pipelines
 
-from npr_post.nodes import load_pipeline, parse_pipeline
+from npr_post.nodes import REGISTRY, load_pipeline, parse_pipeline
 
 CHAIN = """
 [pipeline]
@@ -184,3 +184,17 @@ def test_loading_a_pipeline_imports_no_gl_opencv_or_exr():
             "print(sorted(m for m in ('moderngl', 'cv2', 'OpenEXR', 'trimesh') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("type_name", sorted(REGISTRY))
+def test_every_node_declares_its_tolerance_and_an_example(type_name):
+    """A new node touches its declaration, shader and tests only: the harness and the
+    benchmarks read the tolerance and the example wiring from the declaration."""
+    node_type = REGISTRY[type_name]
+    assert set(node_type.tolerance) == {s.name for s in node_type.outputs}
+    for tolerance in node_type.tolerance.values():
+        assert tolerance.atol > 0 and tolerance.source
+    required = {s.name for s in node_type.inputs if not s.optional and not s.default}
+    assert required <= set(node_type.example)
+    pipeline = parse_pipeline(node_type.example_toml())
+    assert set(pipeline.outputs) == {s.name for s in node_type.outputs}

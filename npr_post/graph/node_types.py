@@ -108,6 +108,22 @@ class Param:
 
 
 @dataclass(frozen=True)
+class Tolerance:
+    """How far the GPU may be from the CPU twin on one output (the test oracle's table).
+
+    Every component must satisfy |gpu − cpu| ≤ atol + rtol·|cpu|, except on at most
+    `boundary_share` of the pixels, and only pixels beside a decision boundary (where the
+    twin's output jumps between neighbours: a band or stroke edge, where one rounding
+    step picks either side) may use that budget. `source` says where the numbers come from.
+    """
+
+    atol: float
+    rtol: float = 0.0
+    boundary_share: float = 0.0
+    source: str = ""
+
+
+@dataclass(frozen=True)
 class NodeType:
     name: str
     doc: str
@@ -122,6 +138,11 @@ class NodeType:
     # Constants the shader shares with the CPU twin, emitted as `#define NAME value`
     # before the node's GLSL: one source for both.
     defines: dict = field(default_factory=dict, compare=False)
+    # GPU against twin, by output name: what the tests allow (see Tolerance).
+    tolerance: dict = field(default_factory=dict, compare=False)
+    # A wiring of every input to G-buffer roles (`{"ndotl": "gbuffer.ndotl"}`): what the
+    # tests, the benchmarks and `npr-post nodes` use to run the node on its own.
+    example: dict = field(default_factory=dict, compare=False)
 
     @property
     def shader_file(self) -> str:
@@ -159,7 +180,15 @@ class NodeType:
             "outputs": [{"name": s.name, "format": s.format, "doc": s.doc} for s in self.outputs],
             "params": [{"name": p.name, "kind": p.kind, "default": p.default, "range": p.describe_range(),
                         "doc": p.doc} for p in self.params],
+            "example": dict(self.example),
         }
+
+    def example_toml(self, node_name: str = "n") -> str:
+        """A one-node pipeline file running this node on `example`'s wiring, every output exposed."""
+        outputs = ", ".join(f'{s.name} = "{node_name}.{s.name}"' for s in self.outputs)
+        inputs = ", ".join(f'{k} = "{v}"' for k, v in self.example.items())
+        return (f'[pipeline]\nname = "{self.name}"\noutputs = {{ {outputs} }}\n\n'
+                f'[nodes.{node_name}]\ntype = "{self.name}"\ninputs = {{ {inputs} }}\n')
 
 
 def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:

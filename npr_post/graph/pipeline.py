@@ -9,6 +9,7 @@ output, in execution order, with the step after which each texture is free.
 from __future__ import annotations
 
 import difflib
+import graphlib
 import tomllib
 from collections import Counter
 from dataclasses import dataclass, field
@@ -396,33 +397,30 @@ class _Validator:
         return outputs
 
     def _order(self, nodes: dict[str, NodeSpec], outputs: dict[str, Ref]) -> tuple[list[str], list[str]]:
-        """Depth-first topological order of the nodes that reach an output; cycles are issues."""
+        """Topological order (graphlib) of the nodes that reach an output, ties broken by name
+        so that a file's order never matters; nodes that reach none are culled. A cycle, among
+        reached or culled nodes, is an issue that prints its path."""
+        reached: set[str] = set()
+        stack = sorted({ref.node for ref in outputs.values() if ref.node != SOURCE})
+        while stack:
+            name = stack.pop()
+            if name not in reached:
+                reached.add(name)
+                stack.extend(ref.node for ref in nodes[name].inputs.values() if ref.node != SOURCE)
+        culled = sorted(set(nodes) - reached)
         order: list[str] = []
-        state: dict[str, str] = {}
-        reported: set[frozenset] = set()
-
-        def visit(name: str, path: list[str]) -> None:
-            if state.get(name) == "done":
-                return
-            if state.get(name) == "active":
-                cycle = path[path.index(name):] + [name]
-                key = frozenset(cycle)
-                if key not in reported:
-                    reported.add(key)
-                    self.add("cycle", "cycle: " + " -> ".join(cycle), name)
-                return
-            state[name] = "active"
-            for socket in sorted(nodes[name].inputs):
-                ref = nodes[name].inputs[socket]
-                if ref.node != SOURCE:
-                    visit(ref.node, path + [name])
-            state[name] = "done"
-            order.append(name)
-
-        for name in sorted({ref.node for ref in outputs.values() if ref.node != SOURCE}):
-            visit(name, [])
-        reached = list(order)
-        culled = sorted(n for n in nodes if n not in set(reached))
-        for name in culled:  # cycles among culled nodes are problems too
-            visit(name, [])
-        return reached, culled
+        for group in (sorted(reached), culled):
+            graph = {name: {ref.node for ref in nodes[name].inputs.values() if ref.node != SOURCE} & set(group)
+                     for name in group}
+            sorter = graphlib.TopologicalSorter(graph)
+            try:
+                sorter.prepare()
+            except graphlib.CycleError as exc:
+                cycle = list(reversed(exc.args[1]))  # graphlib lists it from the end back to the start
+                self.add("cycle", "cycle: " + " -> ".join(cycle), cycle[0])
+                continue
+            while group is not culled and sorter.is_active():
+                ready = sorted(sorter.get_ready())
+                order.extend(ready)
+                sorter.done(*ready)
+        return order, culled

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite
 
 
@@ -46,4 +46,6 @@ COMPOSITE = NodeType(
               0.0, 1.0),
     ),
     cpu=composite_cpu,
+    tolerance={"color": Tolerance(1e-6, 0.0, 0.0, "llvmpipe, seeds 0-3: at most 2.4e-7 (mix and max only)")},
+    example={"base": "gbuffer.pref", "lines": "gbuffer.ndotl", "coverage": "gbuffer.coverage"},
 )

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite
 
 
@@ -56,4 +56,7 @@ GOOCH = NodeType(
         Param("shininess", "float", 32.0, "Phong exponent: higher is a smaller highlight", 1.0, 1024.0),
     ),
     cpu=gooch_cpu,
+    tolerance={"color": Tolerance(2e-5, 1e-5, 0.0, "llvmpipe, seeds 0-3: at most 5.5e-6; GLSL's pow() in the "
+                                              "highlight may be several ULPs off (GLSL 4.50 §4.7.1)")},
+    example={"normal": "gbuffer.normal", "ndotl": "gbuffer.ndotl", "view": "gbuffer.view"},
 )

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, fwidth
 from npr_post.nodes.noise import gradient_noise
 
@@ -84,4 +84,7 @@ HATCHING = NodeType(
         Param("paper_color", "color", [1.0, 1.0, 1.0], "paper colour"),
     ),
     cpu=hatching_cpu,
+    tolerance={"color": Tolerance(1e-4, 0.0, 0.01, "llvmpipe, seeds 0-3: 2.7e-5 away from stroke edges, 2.2e-4 on "
+                                               "them (the noise's exp2/fract and the box filter's slope)")},
+    example={"uv": "gbuffer.uv", "ndotl": "gbuffer.ndotl", "pref": "gbuffer.pref"},
 )

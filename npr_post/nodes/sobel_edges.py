@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.graph.node_types import NodeType, Param, Socket, Stage
+from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.nodes._math import F32, clamp, finite
 
@@ -153,6 +153,11 @@ SOBEL_EDGES = NodeType(
               f"at most {2 + 2 * MAX_RADIUS} px)", 0.0, 100.0),
     ),
     cpu=sobel_edges_cpu,
+    tolerance={name: Tolerance(1e-3, 0.0, 0.002, "llvmpipe, seeds 0-3: 6e-4 away from line edges, 1e-3 at most: "
+                                                "log/asin/sqrt ULPs magnified by the soft threshold's slope")
+               for name in ("edges", "edge_type")},
+    example={"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id",
+             "silhouette": "gbuffer.silhouette"},
     defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
     stages=(
         Stage("sobel_edges_gradient", ("depth", "normal", "id"),

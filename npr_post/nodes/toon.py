@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.graph.node_types import NodeType, Param, Socket
+from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, fract, fwidth
 
 
@@ -57,4 +57,7 @@ TOON = NodeType(
         Param("antialias", "bool", False, "smooth each band edge over at least a pixel (off: the exact formula)"),
     ),
     cpu=toon_cpu,
+    tolerance={"color": Tolerance(1e-5, 0.0, 0.002, "llvmpipe, seeds 0-3: 0 everywhere; floor(N·L·levels) may round "
+                                                "either way exactly on a band edge, hence the budget")},
+    example={"ndotl": "gbuffer.ndotl"},
 )
