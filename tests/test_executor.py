@@ -91,3 +91,106 @@ def test_mesh_input_renders_straight_into_the_graph(device):
         coverage = stylizer.coverage(gpu)
     np.testing.assert_array_equal(color[..., 3], coverage)
     assert 0.1 < coverage.mean() < 0.8
+
+
+class _GlObjects:
+    """Counts GL objects made and released through moderngl itself (not our bookkeeping)."""
+
+    MAKERS = ("texture", "renderbuffer", "depth_renderbuffer", "framebuffer", "buffer", "vertex_array", "program")
+
+    def __init__(self, monkeypatch):
+        import moderngl
+
+        self.live: set[int] = set()
+        for name in self.MAKERS:
+            original = getattr(moderngl.Context, name)
+
+            def make(ctx, *args, _original=original, **kwargs):
+                obj = _original(ctx, *args, **kwargs)
+                self.live.add(id(obj))
+                return obj
+
+            monkeypatch.setattr(moderngl.Context, name, make)
+        for cls in (moderngl.Texture, moderngl.Renderbuffer, moderngl.Framebuffer, moderngl.Buffer,
+                    moderngl.VertexArray, moderngl.Program):
+            original = cls.release
+
+            def release(obj, _original=original):
+                self.live.discard(id(obj))
+                return _original(obj)
+
+            monkeypatch.setattr(cls, "release", release)
+
+
+def _spot_frame(stylizer, pipeline):
+    from npr_post import load_mesh, orbit_camera
+
+    mesh = load_mesh("spot")
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(40, 32), azimuth=215),
+                         silhouette_width="2") as gpu:
+        return stylizer.run(pipeline, gpu)
+
+
+def test_a_device_leaves_no_gl_object_behind_after_normal_and_failing_runs(ctx, monkeypatch):
+    from npr_post.gpu.device import GpuDevice
+    from npr_post.gpu.executor import Executor
+
+    objects = _GlObjects(monkeypatch)
+    device = GpuDevice(ctx)
+    stylizer = Stylizer(device)
+    pipeline = load_pipeline("comic")
+    _spot_frame(stylizer, pipeline)
+    assert device.pool.live == 0
+    original, calls = Executor._draw, []
+
+    def failing_draw(self, *args):
+        calls.append(1)
+        if len(calls) == 3:  # mid-pipeline: earlier nodes' outputs are checked out
+            raise RuntimeError("injected GPU failure")
+        return original(self, *args)
+
+    monkeypatch.setattr(Executor, "_draw", failing_draw)
+    try:
+        _spot_frame(stylizer, pipeline)
+    except RuntimeError as exc:
+        assert "injected" in str(exc)
+    else:
+        raise AssertionError("the injected failure did not surface")
+    assert device.pool.live == 0  # nothing stays checked out after the failure
+    assert ctx.front_face == "ccw"  # GL state restored (moderngl reads back no other state)
+    device.close()
+    assert not objects.live, f"{len(objects.live)} GL objects outlived their device"
+
+
+def test_two_runs_without_a_release_keep_both_outputs_and_leak_nothing(device):
+    pipeline = parse_pipeline(gooch_chain(2))
+    stylizer = Stylizer(device)
+    with stylizer.upload(random_gbuffer(20, 10, seed=7)) as gpu:
+        held = device.pool.live
+        first = stylizer.executor.run(pipeline.plan(), gpu)
+        second = stylizer.executor.run(pipeline.plan(), gpu)
+        assert first["color"].texture is not second["color"].texture  # the first was not overwritten
+        first.release()
+        second.release()
+        assert device.pool.live == held
+
+
+def test_a_failing_gbuffer_pass_returns_its_targets_and_restores_state(device, monkeypatch):
+    from npr_post import load_mesh, orbit_camera
+    from npr_post.gpu.silhouette_pass import SilhouettePass
+
+    def failing(self, *args):
+        self.ctx.front_face = "cw"  # as if it died halfway through its own state changes
+        raise RuntimeError("injected silhouette failure")
+
+    monkeypatch.setattr(SilhouettePass, "draw", failing)
+    mesh = load_mesh("spot")
+    held = device.pool.live
+    try:
+        Stylizer(device).render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(24, 24)), silhouette_width="2")
+    except RuntimeError:
+        pass
+    else:
+        raise AssertionError("the injected failure did not surface")
+    assert device.pool.live == held
+    assert device.ctx.front_face == "ccw"

@@ -1,7 +1,7 @@
 """GpuDevice: the one owner of everything that lives on an OpenGL context.
 
 It holds the compiled programs (each compiled once), the texture pool, the
-framebuffers made over pooled textures, the idle framebuffer and the two geometry
+framebuffers made over pooled textures, and the two geometry
 passes. Nothing GPU-side is cached at module level: a second device on the same
 context compiles its own programs, and `close()` releases all of it.
 
@@ -111,16 +111,16 @@ class GpuDevice:
         return self._framebuffers[key]
 
     def bind_idle_framebuffer(self) -> None:
-        """Bind a 1x1 framebuffer owned by the device.
+        """Bind GL's framebuffer 0, which nothing ever releases.
 
         Call before releasing the bound framebuffer: moderngl rebinds the previously
         bound framebuffer after creating a new one, and a released one there is
-        GL_INVALID_OPERATION. A standalone context has no default framebuffer.
+        GL_INVALID_OPERATION. A surfaceless EGL context has no default framebuffer to
+        draw into, but binding name 0 is always valid.
         """
         if self._idle is None:
-            self._idle = (self.ctx.renderbuffer((1, 1)),)
-            self._idle += (self.ctx.framebuffer(color_attachments=[self._idle[0]]),)
-        self._idle[1].use()
+            self._idle = self.ctx.detect_framebuffer(0)
+        self._idle.use()
 
     # --- geometry passes ------------------------------------------------------------
 
@@ -158,9 +158,6 @@ class GpuDevice:
             if gpass is not None:
                 gpass.release()
         self._gbuffer_pass = self._silhouette_pass = None
-        self._idle[1].release()
-        self._idle[0].release()
-        self._idle = None
         self.closed = True
 
 
