@@ -34,7 +34,7 @@ _EXPORTS = {
     "load_mesh": "npr_post.io.mesh",
     "read_gbuffer": "npr_post.io.gbuffer_file",
     "write_gbuffer": "npr_post.io.gbuffer_file",
-    "load_pipeline": "npr_post.graph.pipeline",
+    "load_pipeline": "npr_post.nodes",
     "GpuDevice": "npr_post.gpu.device",
     "Stylizer": "npr_post.gpu.stylizer",
     "render_gbuffer": "npr_post.gpu.stylizer",
