@@ -3,32 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
-import resource
-import subprocess
-import sys
+import signal
 
 import numpy as np
 import OpenEXR
 import pytest
-from conftest import assert_one_line_error
+from child_batch import run_batch
+from conftest import SHARED_DATA, assert_one_line_error
 
 from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
 from npr_post.io.exr import read_layout
-
-LIMIT_BYTES = 3 * 2**30  # address space for a child reading a hostile file
-LIMIT_SECONDS = 90
-
-
-def _limited():
-    resource.setrlimit(resource.RLIMIT_AS, (LIMIT_BYTES, LIMIT_BYTES))
-
-
-def run_limited(*args):
-    """`python -m npr_post ARGS` in a child with a memory and a time limit."""
-    return subprocess.run([sys.executable, "-m", "npr_post", *map(str, args)], capture_output=True, text=True,
-                          timeout=LIMIT_SECONDS, preexec_fn=_limited, env=dict(os.environ))
-
 
 def write_exr(path, channels: dict, header: dict | None = None):
     base = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
@@ -144,82 +128,270 @@ def test_native_files_read_back_with_no_assumptions(native):
         np.testing.assert_array_equal(back.channels()[name], array)
 
 
+# Every file of ../shared/data/exr, with the outcome it must have. The npr-post runs go through one
+# child process per module (child_batch: a memory and a time limit per file, one crash never hides
+# the others); the pytest process itself never decodes a hostile file.
+
+DEEP = "deep data"  # the refusal of a deep part: "part 0 holds deep data, which npr_post does not read"
+
+# gbuffer/: roles that read_layout must find (None: the header is refused) and `stylize -p gooch`'s
+# exit code, with a fragment of its one error line when that is 3.
+GBUFFER = {
+    "Cryptomatte/cornellBox_CryptoWildcard.0001.exr": ({"normal": ["normals.X", "normals.Y", "normals.Z"]}, 0, ""),
+    "Cryptomatte/multichannel.exr": ({"coverage": ["A"]}, 3, "neither depth nor normals"),  # Cryptomatte only
+    "OpenImageIO/rgbaz.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),
+    "OpenImageIO/tinydeep.exr": (None, 3, DEEP),
+    "gaffer/channelTestMultiViewNukeCompat.exr": ({"depth": ["rgba.left:Z"], "coverage": ["rgba.left:A"]}, 0, ""),
+    "gaffer/channelTestMultiViewNukeSinglePart.exr": ({"depth": ["depth.Z"]}, 0, ""),
+    "gaffer/channelTestNukePartPerLayer.exr": ({"depth": ["depth.main:Z"]}, 0, ""),
+    "gaffer/imitateProductionLayers2.exr": ({"depth": ["depth_main:depth.Z"]}, 0, ""),
+    "gaffer/multipart.exr": ({"depth": ["customDepth:Z"]}, 0, ""),
+    "gaffer/representativeDeepImage.exr": (None, 3, DEEP),
+    "openexr/sample.exr": ({"depth": ["Z"]}, 0, ""),
+    "openexr/v1.7.test.1.exr": ({"depth": ["Z"]}, 0, ""),
+    "openexr-images/Balls.exr": (None, 3, DEEP),
+    "openexr-images/multipart.0001.exr": ({"depth": ["depth_right:Z"]}, 0, ""),
+    "openexr-images/singlepart.0001.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),
+}
+
+# edge/: valid files of unusual structure; `inspect`'s exit code, with a fragment when it is 3.
+EDGE = {
+    "Cryptomatte/special_chars.exr": (0, ""),
+    "OpenImageIO/bad.exr": (0, ""),  # a valid file despite its name
+    "OpenImageIO/deep-nosamples.exr": (3, DEEP),
+    "OpenImageIO/deep-onesample.exr": (3, DEEP),
+    "OpenImageIO/multipart-preview.exr": (0, ""),
+    "OpenImageIO/normal.exr": (0, ""),
+    "OpenImageIO/rowsperstrip-zero.exr": (0, ""),
+    "OpenImageIO/tiny-az.exr": (0, ""),
+    "gaffer/defaultNegativeDisplayWindow.exr": (0, ""),
+    "gaffer/floatValues.exr": (0, ""),
+    "gaffer/invalidMultiViewAttribute.exr": (0, ""),
+    "gaffer/layers.10x10.exr": (0, ""),
+    "gaffer/negativeDisplayWindow.exr": (0, ""),
+    "gaffer/singlePartBogusName.exr": (0, ""),
+    "gaffer/unsupportedMultipart.exr": (0, ""),
+    "gaffer/weirdPartNames.exr": (0, ""),
+    # A valid deep file whose deepImageState attribute the OpenEXR binding cannot read: refused,
+    # though today's line calls the header damaged.
+    "openexr/11.deep.exr": (3, "11.deep.exr"),
+    "openexr/lineOrder_decreasing.exr": (0, ""),
+    "openexr/manifest_id.exr": (0, ""),
+    "openexr-images/AllHalfValues.exr": (0, ""),
+    "openexr-images/BrightRingsNanInf.exr": (0, ""),
+    "openexr-images/ColorCodedLevels.exr": (0, ""),
+    # Sub-sampled luminance/chroma channels (RY, BY at 2x2): refused, though today's line calls
+    # a channel damaged ("did not arrive in full").
+    "openexr-images/Rec709_YC.exr": (3, "Rec709_YC.exr"),
+    "openexr-images/WideFloatRange.exr": (0, ""),
+    "openexr-images/singlepart.0007.exr": (0, ""),
+    "openexr-images/stripes.exr": (0, ""),
+    "openexr-images/t08.exr": (0, ""),
+    "openexr-images/t09.exr": (0, ""),
+    "openexr-images/t13.exr": (0, ""),
+    "openexr-images/t14.exr": (0, ""),
+    "openexr-images/t15.exr": (0, ""),
+    "tinyexr/2by2.exr": (0, ""),
+    "tinyexr/flaga.exr": (0, ""),
+    "tinyexr/piz-bug-issue-100.exr": (0, ""),
+    "tinyexr/tiled_half_1x1_alpha.exr": (0, ""),
+}
+
+# bad/: malformed and hostile files. Both `inspect` and `stylize -p toon` must end in exit 3 with
+# one error line holding these fragments. The size refusals matter most: a bomb must be refused
+# by the estimate, not by a MemoryError that happens to give exit 3 too.
+DAMAGED = ("did not arrive in full", "neither depth nor normals")  # stylize finds no roles first
+HEADER = ("damaged header", "damaged header")
+CONTRADICTORY = ("contradictory header", "contradictory header")
+NOT_EXR = ("not an EXR file", "unsupported format")  # stylize takes a non-EXR input for a mesh
+SIZE = ("megapixel limit", "megapixel limit")
+BAD = {
+    "OpenImageIO/bomb.exr": SIZE,
+    "OpenImageIO/incomplete.exr": DAMAGED,
+    "OpenImageIO/partial.exr": DAMAGED,
+    "openexr/comp_bad_bounds_piz.exr": HEADER,
+    "openexr/comp_bad_neg_bounds_pxr24.exr": HEADER,
+    "openexr/comp_bad_pos_bounds_pxr24.exr": HEADER,
+    "openexr/comp_early_eof_piz.exr": HEADER,
+    "openexr/comp_invalid_unknown.exr": DAMAGED,
+    "openexr/comp_short_decode_piz.exr": HEADER,
+    "openexr/invalid.exr": ("not an EXR file", "not an EXR file"),
+    "openexr/invalid_shared_attrs_multipart.exr": HEADER,
+    "openexr/scanline_with_deepscanline_type.exr": CONTRADICTORY,
+    "openexr/tiled.exr": DAMAGED,
+    "openexr/tiled_with_scanlineimage_type.exr": CONTRADICTORY,
+    "openexr/unfinished_multipart.exr": DAMAGED,
+    "openexr-images/NULL_pointer": HEADER,
+    "openexr-images/README.rst": NOT_EXR,
+    "openexr-images/asan_heap-oob_7f171b7ab3a2_937_b4e2415c399c2ab39548de911223769d_exr": DAMAGED,
+    "openexr-images/asan_heap-oob_7fce901e7498_737_927b67c9a1ecd5f997d3a2620fdbf639_exr": DAMAGED,
+    "openexr-images/clusterfuzz-testcase-minimized-openexr_deeptiles_fuzzer-4690719340756992": NOT_EXR,
+    "openexr-images/clusterfuzz-testcase-minimized-openexr_exrheader_fuzzer-5714896743038976": HEADER,
+    "openexr-images/heap_overflow_exr": HEADER,
+    "openexr-images/imf_test_deep_tile_file_fuzz_broken_exr": CONTRADICTORY,
+    "openexr-images/imf_test_tile_file_fuzz_broken_memleak_exr": DAMAGED,
+    "openexr-images/memory_DOS_1": SIZE,
+    "openexr-images/oom_exr": HEADER,
+    "openexr-images/openexr_2.2.0_heap_buffer_overflow_exr": DAMAGED,
+    "openexr-images/openexr_2.5.1_null_deref_error": HEADER,
+    "openexr-images/poc-bd9579c640a6ee867d140c2a4d3bbd6f0452d4726f3f25ed53bf666f558ed245_min": HEADER,
+}
+FOLDERS = {"gbuffer": GBUFFER, "edge": EDGE, "bad": BAD}
+MUTATIONS = 10  # seeded byte mutations of the native file
+
+
+def _mutation_command(trial: int) -> str:
+    return "inspect" if trial % 2 else "stylize"
+
+
+def _mutate(data: bytes, rng) -> bytes:
+    mutated = bytearray(data)
+    for position in rng.integers(0, len(data), size=int(rng.integers(1, 9))):
+        mutated[position] = int(rng.integers(0, 256))
+    return bytes(mutated)
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory, native):
+    """Every npr-post run of this module's data-driven tests, in one child: key → (Result, output
+    path or None). Keys: (folder, command, file) for ../shared/data files present on disk,
+    ("mutation", command, trial) for the seeded mutations."""
+    folder = tmp_path_factory.mktemp("batch")
+    jobs, outputs = {}, {}
+
+    def add(key, argv, output=None):
+        jobs[key] = argv
+        outputs[key] = output
+
+    root = SHARED_DATA / "exr"
+    for name in GBUFFER:
+        if (root / "gbuffer" / name).is_file():
+            out = folder / f"gbuffer-{len(jobs)}.png"
+            add(("gbuffer", "stylize", name), ["stylize", root / "gbuffer" / name, "-p", "gooch", "-o", out], out)
+            add(("gbuffer", "inspect", name), ["inspect", root / "gbuffer" / name])
+    for name in EDGE:
+        if (root / "edge" / name).is_file():
+            add(("edge", "inspect", name), ["inspect", root / "edge" / name])
+    for name in BAD:
+        if (root / "bad" / name).is_file():
+            add(("bad", "inspect", name), ["inspect", root / "bad" / name])
+            out = folder / f"bad-{len(jobs)}.png"
+            add(("bad", "stylize", name), ["stylize", root / "bad" / name, "-p", "toon", "-o", out], out)
+    data = native[0].read_bytes()
+    rng = np.random.default_rng(1234)
+    for trial in range(MUTATIONS):
+        target = folder / f"m{trial}.exr"
+        target.write_bytes(_mutate(data, rng))
+        if _mutation_command(trial) == "inspect":
+            add(("mutation", "inspect", trial), ["inspect", target])
+        else:
+            out = folder / f"m{trial}.png"
+            add(("mutation", "stylize", trial), ["stylize", target, "-p", "toon", "-o", out], out)
+    results = run_batch(jobs)
+    return {key: (results[key], outputs[key]) for key in jobs}
+
+
+def _result(batch, key):
+    """The (Result, output path) of one run; a child that died in it fails the test here."""
+    if key not in batch:
+        pytest.skip(f"{key[2]} is not in this copy of the shared data "
+                    "(test_every_shared_file_has_an_expected_outcome says which)")
+    result, out = batch[key]
+    assert result.crashed is None, (key, result.describe())
+    return result, out
+
+
+def _assert_no_error_line(result, name):
+    errors = [line for line in result.err.splitlines() if line.startswith("npr-post: error")]
+    assert result.crashed is None and result.code == 0, (name, result.describe())
+    assert not errors and "Traceback" not in result.err, (name, result.err[-500:])
+
+
 @pytest.mark.shared_data
-def test_real_gbuffer_files_get_their_roles_and_stylise(shared_data, tmp_path):
-    expected = {
-        "OpenImageIO/rgbaz.exr": {"depth": ["Z"], "coverage": ["A"]},
-        "openexr/v1.7.test.1.exr": {"depth": ["Z"]},
-        "openexr/sample.exr": {"depth": ["Z"]},
-        "gaffer/multipart.exr": {"depth": ["customDepth:Z"]},
-        "gaffer/imitateProductionLayers2.exr": {"depth": ["depth_main:depth.Z"]},
-        "gaffer/channelTestNukePartPerLayer.exr": {"depth": ["depth.main:Z"]},
-        "gaffer/channelTestMultiViewNukeSinglePart.exr": {"depth": ["depth.Z"]},
-        "openexr-images/singlepart.0001.exr": {"depth": ["Z"], "coverage": ["A"]},
-        "openexr-images/multipart.0001.exr": {"depth": ["depth_right:Z"]},
-        "Cryptomatte/cornellBox_CryptoWildcard.0001.exr": {"normal": ["normals.X", "normals.Y", "normals.Z"]},
-    }
-    for name, roles in expected.items():
-        path = shared_data / "exr" / "gbuffer" / name
-        if not path.exists():
-            continue
+@pytest.mark.parametrize("folder", sorted(FOLDERS))
+def test_every_shared_file_has_an_expected_outcome(shared_data, folder):
+    root = shared_data / "exr" / folder
+    on_disk = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+    listed = set(FOLDERS[folder])
+    assert not on_disk - listed, f"files in {root} with no expected outcome here: {sorted(on_disk - listed)}"
+    assert not listed - on_disk, f"files listed here but not in {root}: {sorted(listed - on_disk)}"
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize("name", sorted(GBUFFER))
+def test_real_gbuffer_files_get_their_roles_and_stylise(shared_data, batch, name):
+    roles, code, fragment = GBUFFER[name]
+    path = shared_data / "exr" / "gbuffer" / name
+    stylized, out = _result(batch, ("gbuffer", "stylize", name))
+    inspected, _ = _result(batch, ("gbuffer", "inspect", name))
+    if roles is None:  # the header is refused: inspect says so too
+        assert_one_line_error(inspected.code, inspected.err, 3, fragment)
+    else:
+        _assert_no_error_line(inspected, name)
         found = read_layout(path).describe()["roles"]
         for role, channels in roles.items():
             assert found.get(role) == channels, (name, role, found)
-        result = run_limited("stylize", path, "-p", "gooch", "-o", tmp_path / "out.png")
-        assert result.returncode == 0, (name, result.stderr)
-        assert "Traceback" not in result.stderr
-
-
-BAD = "bad"
-
-
-def _files(shared_data, folder):
-    root = shared_data / "exr" / folder
-    return sorted(p for p in root.rglob("*") if p.is_file())
+    if code == 0:
+        _assert_no_error_line(stylized, name)
+        assert out.is_file()
+    else:
+        assert_one_line_error(stylized.code, stylized.err, code, fragment)
+        assert not out.exists()
 
 
 @pytest.mark.shared_data
-def test_hostile_files_end_in_exit_3_with_one_line(shared_data, tmp_path):
-    files = _files(shared_data, BAD)
-    assert files
-    for path in files:
-        for command in (["inspect", path], ["stylize", path, "-p", "toon", "-o", tmp_path / "o.png"]):
-            result = run_limited(*command)
-            assert result.returncode == 3, (path.name, command[0], result.returncode, result.stderr[-500:])
-            lines = [line for line in result.stderr.splitlines() if line.startswith("npr-post: error")]
-            assert len(lines) == 1 and "Traceback" not in result.stderr, (path.name, result.stderr[-500:])
-            assert not (tmp_path / "o.png").exists()
+@pytest.mark.parametrize("command", ["inspect", "stylize"])
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_hostile_files_end_in_exit_3_with_one_line(shared_data, batch, name, command):
+    result, out = _result(batch, ("bad", command, name))
+    fragment = BAD[name][0 if command == "inspect" else 1]
+    assert_one_line_error(result.code, result.err, 3, fragment)
+    assert out is None or not out.exists()
 
 
 @pytest.mark.shared_data
-def test_edge_files_are_handled_or_refused_clearly(shared_data):
-    for path in _files(shared_data, "edge"):
-        result = run_limited("inspect", path)
-        assert result.returncode in (0, 3), (path.name, result.returncode, result.stderr[-300:])
-        assert "Traceback" not in result.stderr
-        if result.returncode == 3:
-            assert len([l for l in result.stderr.splitlines() if l.startswith("npr-post: error")]) == 1
+@pytest.mark.parametrize("name", sorted(EDGE))
+def test_edge_files_are_handled_or_refused_clearly(shared_data, batch, name):
+    code, fragment = EDGE[name]
+    result, _ = _result(batch, ("edge", "inspect", name))
+    if code == 0:
+        _assert_no_error_line(result, name)
+    else:
+        assert_one_line_error(result.code, result.err, code, fragment)
 
 
-def test_seeded_byte_mutations_never_crash(tmp_path, native):
-    path, _ = native
-    data = bytearray(path.read_bytes())
-    rng = np.random.default_rng(1234)
-    outcomes = []
-    for trial in range(10):
-        mutated = bytearray(data)
-        for position in rng.integers(0, len(data), size=int(rng.integers(1, 9))):
-            mutated[position] = int(rng.integers(0, 256))
-        target = tmp_path / f"m{trial}.exr"
-        target.write_bytes(bytes(mutated))
-        command = ["inspect", target] if trial % 2 else ["stylize", target, "-p", "toon", "-o", tmp_path / "o.png"]
-        result = run_limited(*command)
-        outcomes.append(result.returncode)
-        assert result.returncode in (0, 3), (trial, result.returncode, result.stderr[-400:])
-        assert "Traceback" not in result.stderr
-        errors = [line for line in result.stderr.splitlines() if line.startswith("npr-post: error")]
-        assert len(errors) == (1 if result.returncode == 3 else 0)
-    assert 3 in outcomes  # the mutations did damage something
+@pytest.mark.parametrize("trial", range(MUTATIONS), ids=lambda t: f"m{t}")
+def test_seeded_byte_mutations_never_crash(batch, trial):
+    command = _mutation_command(trial)
+    result, out = _result(batch, ("mutation", command, trial))
+    assert result.code in (0, 3), (trial, command, result.describe())
+    assert "Traceback" not in result.err
+    errors = [line for line in result.err.splitlines() if line.startswith("npr-post: error")]
+    assert len(errors) == (1 if result.code == 3 else 0), result.err
+    if out is not None:
+        assert out.exists() == (result.code == 0)
+
+
+def test_the_mutations_did_damage_something(batch):
+    assert 3 in [result.code for key, (result, _) in batch.items() if key[0] == "mutation"]
+
+
+def test_the_batch_runner_names_a_crashed_job_and_runs_the_rest():
+    """child_batch itself: a segfault, an abort, a hang and an exit each end one child and are
+    reported on their own job; the jobs after them still run; fd 2 is captured; the memory limit holds."""
+    jobs = {"first": ["ok", "one"], "segv": ["segv"], "after segv": ["ok", "two", "3"], "hang": ["sleep", "30"],
+            "abort": ["abort"], "greedy": ["allocate", "4"], "exit": ["exit", "0"], "last": ["ok", "three"]}
+    results = run_batch(jobs, seconds=1, memory_bytes=2**31, entry="child_batch:fake_cli")
+    assert set(results) == set(jobs)
+    assert (results["first"].code, results["first"].out, results["first"].err) == (0, "one\n", "from C: one\n")
+    assert results["segv"].code == -signal.SIGSEGV and "SIGSEGV" in results["segv"].crashed
+    assert "Fatal Python error" in results["segv"].err  # faulthandler's stack, in that job's own stderr
+    assert (results["after segv"].code, results["after segv"].err) == (3, "from C: two\n")
+    assert results["hang"].code == -signal.SIGALRM and "timed out" in results["hang"].crashed
+    assert results["abort"].code == -signal.SIGABRT
+    assert results["exit"].crashed is not None  # exit 0, but the child vanished mid-job: not a success
+    assert results["greedy"].code == 1 and "MemoryError" in results["greedy"].err  # 4 GiB over a 2 GiB limit
+    assert results["last"].crashed is None and results["last"].out == "three\n"
 
 
 def test_map_checks_its_channel_count(cli, tmp_path, native):

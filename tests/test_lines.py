@@ -45,9 +45,11 @@ def test_line_width_scales_with_the_image(device, case):
                                   'normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }\n'
                                   'params = { depth_edges = false, normal_edges = false }\n')
         silhouette = "2"
-    small = _line_share(device, 512, pipeline, silhouette)
-    large = _line_share(device, 2048, pipeline, silhouette)
-    assert large / small == pytest.approx(1.0, rel=0.15), (small * 512, large * 2048)
+    # Line width is width x H / 480 px: 2 px at 480 (the bare 3x3 core, no widening), 6 px at
+    # 1440 (widened by R = 2). A width fixed in pixels would give a ratio of 1/3.
+    small = _line_share(device, 480, pipeline, silhouette)
+    large = _line_share(device, 1440, pipeline, silhouette)
+    assert large / small == pytest.approx(1.0, rel=0.15), (small * 480, large * 1440)
 
 
 @pytest.mark.parametrize("name", ["comic", "technical", "sketch"])

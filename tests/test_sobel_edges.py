@@ -118,20 +118,62 @@ def test_widening_reaches_the_requested_width(device):
             assert width == pytest.approx(expected, abs=0.35), (line_width, width)
 
 
+def sparse_scene(seed: int, width: int = 160, height: int = 120):
+    """A seeded scene as a renderer would give it: smooth surfaces with a few real discontinuities.
+
+    A floor (id 1) tilted away from the camera, its depth growing gently with the row, folded
+    into a ridge (a 70° crease) at a random column; background (no surface) above a random horizon;
+    a sphere (id 2) in front, with smooth normals and depth, outlined in the silhouette channel;
+    a box (id 3) nearer than the floor. Lines: the horizon, the sphere's outline, the box's
+    outline and the ridge, a few per cent of the pixels; everything else is smooth.
+    """
+    rng = np.random.default_rng(seed)
+    g = random_gbuffer(width, height, seed=seed, background_share=0.0)
+    rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
+    # The floor: normal tilted up by `tilt`, split at the ridge into ±35° about the vertical.
+    tilt, ridge, half = np.radians(rng.uniform(30, 60)), rng.integers(width // 3, 2 * width // 3), np.radians(35)
+    side = np.where(cols <= ridge, 1.0, -1.0)
+    normal = np.stack([side * np.sin(half), np.full_like(cols, np.sin(tilt) * np.cos(half)),
+                       np.full_like(cols, np.cos(tilt) * np.cos(half))], axis=-1)
+    depth = 4.0 * (1 + 0.004 * rows) + 0.004 * np.abs(cols - ridge - 0.5)  # a shallow roof: no depth step
+    ids = np.ones((height, width))
+    # The box: a rectangle at 70 % of the floor's depth, facing the camera.
+    top, left = rng.integers(height // 2, height - 30), rng.integers(5, width - 45)
+    box = (rows >= top) & (rows < top + 22) & (cols >= left) & (cols < left + 36)
+    depth[box] *= 0.7
+    normal[box] = (0.0, 0.0, 1.0)
+    ids[box] = 3
+    # The sphere: radius r pixels (ρ scene units) around (cy, cx), its centre at depth 2.5 + ρ.
+    r, cy, cx, rho = rng.uniform(18, 26), rng.uniform(35, 60), rng.uniform(30, width - 30), 0.6
+    dy, dx = (rows + 0.5 - cy) / r, (cols + 0.5 - cx) / r
+    inside = dx * dx + dy * dy < 1
+    nz = np.sqrt(np.clip(1 - dx * dx - dy * dy, 0, 1))
+    normal[inside] = np.stack([dx, -dy, nz], axis=-1)[inside]  # row down is camera −y
+    depth[inside] = (2.5 + rho - rho * nz)[inside]
+    ids[inside] = 2
+    # Background above the horizon (the sphere may stand in front of it).
+    sky = (rows < rng.integers(10, 25)) & ~inside
+    depth[sky], normal[sky], ids[sky] = BACKGROUND_DEPTH, 0.0, 0
+    g.depth, g.normal = depth.astype(np.float32), normal.astype(np.float32)
+    g.id, g.coverage = ids.astype(np.float32), (ids > 0).astype(np.float32)
+    # The silhouette pass's anti-aliased one-pixel outline of the sphere.
+    g.silhouette = np.clip(1 - np.abs(np.sqrt(dx * dx + dy * dy) - 1) * r, 0, 1).astype(np.float32)
+    return g
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_gpu_matches_the_opencv_twin(device, seed):
-    g = random_gbuffer(97, 61, seed=seed)
-    # Structure worth finding: random depth steps and creases on top of the smooth field.
-    rng = np.random.default_rng(seed)
-    for _ in range(6):
-        r0, c0 = rng.integers(0, 50), rng.integers(0, 80)
-        g.depth[r0:r0 + 12, c0:c0 + 15] *= rng.uniform(1.2, 2.0)
-        g.id[r0:r0 + 12, c0:c0 + 15] = rng.integers(1, 5)
-    g.silhouette = (rng.random(g.depth.shape) > 0.97).astype(np.float32)
+    g = sparse_scene(seed)
     inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
-    # line_width 40 at H = 61: R = (40·61/480 − 2)/2 = 1.5, so the widening passes are compared too.
-    for params in ({}, {"line_width": 40.0, "softness": 0.5}, {"normal_threshold": 20.0, "depth_threshold": 0.03}):
-        gpu, cpu = lines_of(device, g, {**params} if params else {"line_width": 2.0}, inputs)
+    # line_width 20 at H = 120: R = (20·120/480 − 2)/2 = 1.5, so the widening passes are compared too.
+    for params in ({"line_width": 2.0}, {"line_width": 20.0, "softness": 0.5},
+                   {"normal_threshold": 20.0, "depth_threshold": 0.03}):
+        gpu, cpu = lines_of(device, g, params, inputs)
+        # The input is sparse: a map of all lines (or none) must not pass the F1 check below.
+        share = float((cpu["edges"] > 0.5).mean())
+        assert 0.01 < share < 0.15, (params, share)
+        assert edge_scores(np.ones_like(cpu["edges"]), cpu["edges"], tolerance=1).f1 < 0.5, params
+        assert edge_scores(np.zeros_like(cpu["edges"]), cpu["edges"], tolerance=1).f1 < 0.5, params
         scores = edge_scores(gpu["edges"], cpu["edges"], tolerance=1)
         assert scores.f1 >= 0.99, (params, scores)
         assert_twins_agree(gpu["edges"], cpu["edges"], "sobel_edges")

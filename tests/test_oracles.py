@@ -1,0 +1,158 @@
+"""Independent oracles: expected values written down by hand or computed from first principles,
+never by the code under test (sRGB codes from IEC 61966-2-1, view vectors from the matrices'
+own inverse, composite values worked out on paper)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from helpers import pixel_rays
+from node_harness import random_gbuffer, run_cpu, run_gpu
+
+from npr_post.core.camera import look_at, orbit_camera
+from npr_post.core.gbuffer import Frame, view_vectors
+from npr_post.io.images import srgb_encode, to_8bit, write_output
+
+# ---------------------------------------------------------------- sRGB
+
+# Linear value → 8-bit sRGB code, by hand from IEC 61966-2-1 (12.92·L up to 0.0031308, else
+# 1.055·L^(1/2.4) − 0.055), times 255, rounded:
+#   0.5       → 1.055 · 0.749154 − 0.055 = 0.735357 → 187.52 → 188
+#   0.18      → 1.055 · 0.489449 − 0.055 = 0.461369 → 117.65 → 118  (18 % grey)
+#   0.0031308 → 12.92 · 0.0031308 = 0.040450 → 10.31 → 10          (where the two pieces meet)
+SRGB_CODES = {0.0: 0, 0.0031308: 10, 0.18: 118, 0.5: 188, 1.0: 255}
+
+
+def test_srgb_encode_and_8bit_quantisation_give_the_standard_codes():
+    linear = np.array(list(SRGB_CODES), dtype=np.float32)
+    np.testing.assert_array_equal(to_8bit(srgb_encode(linear)), list(SRGB_CODES.values()))
+
+
+def test_a_png_colour_output_holds_the_standard_codes(tmp_path):
+    linear = np.array(list(SRGB_CODES), dtype=np.float32)
+    rgba = np.ones((1, len(linear), 4), np.float32)
+    rgba[0, :, :3] = linear[:, None]
+    write_output(tmp_path / "c.png", rgba, "vec4", color=True)
+    png = cv2.imread(str(tmp_path / "c.png"), cv2.IMREAD_UNCHANGED)  # BGRA
+    for channel in range(3):
+        np.testing.assert_array_equal(png[0, :, channel], list(SRGB_CODES.values()))
+    np.testing.assert_array_equal(png[0, :, 3], 255)  # alpha stays linear
+
+
+# ---------------------------------------------------------------- view vectors
+
+W, H = 24, 16
+
+
+def _frustum(left, right, bottom, top, near, far):
+    """glFrustum: a perspective projection whose axis need not pass through the image centre."""
+    return np.array([
+        [2 * near / (right - left), 0, (right + left) / (right - left), 0],
+        [0, 2 * near / (top - bottom), (top + bottom) / (top - bottom), 0],
+        [0, 0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+        [0, 0, -1, 0],
+    ])
+
+
+def _ortho(left, right, bottom, top, near, far):
+    """glOrtho."""
+    return np.array([
+        [2 / (right - left), 0, 0, -(right + left) / (right - left)],
+        [0, 2 / (top - bottom), 0, -(top + bottom) / (top - bottom)],
+        [0, 0, -2 / (far - near), -(far + near) / (far - near)],
+        [0, 0, 0, 1],
+    ])
+
+
+def _cameras():
+    """name → (world_to_camera, world_to_ndc), OpenGL convention (column vectors, clip space)."""
+    orbit = orbit_camera([0.2, -0.1, 0.3], 1.5, size=(W, H), azimuth=215, elevation=25)
+    view = look_at(np.array([1.0, 2.0, 5.0]), np.array([0.0, 0.3, 0.0]))
+    # Shifted frustum: P02 = (r + l)/(r − l) = 0.25, P12 = (t + b)/(t − b) = 0.6, a lens shift.
+    shifted = _frustum(-0.3, 0.5, -0.1, 0.4, 1.0, 50.0)
+    assert shifted[0, 2] == pytest.approx(0.25) and shifted[1, 2] == pytest.approx(0.6)
+    return {
+        "orbit": (orbit.world_to_camera, orbit.world_to_ndc),
+        "off-centre": (view, shifted @ view),
+        "orthographic": (view, _ortho(-2.0, 1.0, -1.0, 1.0, 0.5, 20.0) @ view),
+    }
+
+
+ORTHOGRAPHIC_MISSING = pytest.mark.xfail(
+    strict=True, reason="orthographic cameras are not supported yet: Frame.ndc_to_ray (and npr_view_vector in "
+                        "shaders/common.glsl) treat every projection as perspective, so the view vector "
+                        "fans out instead of being the camera axis (0, 0, 1); a later issue adds them")
+CASES = [pytest.param("orbit"), pytest.param("off-centre"), pytest.param("orthographic", marks=ORTHOGRAPHIC_MISSING)]
+
+
+def expected_view(case: str) -> np.ndarray:
+    """(H, W, 3) unit vectors toward the camera, camera space, from the matrices alone."""
+    world_to_camera, world_to_ndc = _cameras()[case]
+    if case == "orthographic":  # every ray is parallel to the camera's −z axis
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), (H, W, 3))
+    _, directions = pixel_rays(world_to_camera, world_to_ndc, W, H)  # world space, unit
+    return -(directions @ world_to_camera[:3, :3].T)  # rotated into camera space, reversed
+
+
+def _gbuffer(case: str):
+    g = random_gbuffer(W, H, seed=3, background_share=0.0)
+    g.world_to_camera, g.world_to_ndc = _cameras()[case]
+    return g
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_view_vectors_match_rays_from_the_matrices(case):
+    np.testing.assert_allclose(view_vectors(Frame.of(_gbuffer(case))), expected_view(case), atol=2e-6)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_gpu_view_socket_matches_rays_from_the_matrices(device, case):
+    # composite with coverage 1 and no lines passes its base through: rgb = mix(background, base, 1).
+    g = _gbuffer(case)
+    color = run_gpu(device, g, "composite", {"background": (0.3, 0.3, 0.3)}, {"base": "gbuffer.view"})["color"]
+    np.testing.assert_allclose(color[..., :3], expected_view(case), atol=2e-6)
+
+
+def test_the_off_centre_case_is_not_centred():
+    """The shifted frustum really moves the rays: the image centre does not look down the axis."""
+    centre = expected_view("off-centre")[H // 2, W // 2]
+    assert np.degrees(np.arccos(centre[2])) > 5  # atan(hypot(0.25 / 2.5, 0.6 / 4)) ≈ 10°
+
+
+# ---------------------------------------------------------------- composite
+
+LINE = (0.1, 0.2, 0.3)
+BACKGROUND = (0.9, 0.8, 0.7)
+PARAMS = {"line_color": LINE, "background": BACKGROUND, "background_alpha": 0.25}
+# (base, lines, coverage) → (R, G, B, A), worked out by hand from today's formula
+#   surface = background·(1 − coverage) + base·coverage
+#   rgb     = surface·(1 − lines) + line_color·lines
+#   alpha   = max(coverage, lines, background_alpha), lines and coverage clamped to [0, 1]
+COMPOSITE_CASES = [
+    # the surface alone: the base colour, opaque
+    (((0.5, 0.4, 0.3), 0.0, 1.0), (0.5, 0.4, 0.3, 1.0)),
+    # half covered, half a line: surface = (0.45 + 0.25, 0.4 + 0.2, 0.35 + 0.15) = (0.7, 0.6, 0.5);
+    # rgb = (0.35 + 0.05, 0.3 + 0.1, 0.25 + 0.15) = (0.4, 0.4, 0.4)
+    (((0.5, 0.4, 0.3), 0.5, 0.5), (0.4, 0.4, 0.4, 0.5)),
+    # coverage 0.75, lines 0.25: surface = (0.225 + 0.15, 0.2 + 0.45, 0.175 + 0.75) = (0.375, 0.65, 0.925);
+    # rgb = (0.28125 + 0.025, 0.4875 + 0.05, 0.69375 + 0.075)
+    (((0.2, 0.6, 1.0), 0.25, 0.75), (0.30625, 0.5375, 0.76875, 0.75)),
+    # no surface, no line: the background colour with background_alpha
+    (((0.5, 0.4, 0.3), 0.0, 0.0), (0.9, 0.8, 0.7, 0.25)),
+    # a whole line off the surface: the line colour, opaque
+    (((0.5, 0.4, 0.3), 1.0, 0.0), (0.1, 0.2, 0.3, 1.0)),
+    # out of range: lines 1.5 → 1, coverage −0.5 → 0
+    (((0.5, 0.4, 0.3), 1.5, -0.5), (0.1, 0.2, 0.3, 1.0)),
+]
+
+
+def test_composite_matches_hand_computed_pixels(device):
+    g = random_gbuffer(len(COMPOSITE_CASES), 1, seed=5, background_share=0.0)
+    for i, ((base, lines, coverage), _) in enumerate(COMPOSITE_CASES):
+        g.pref[0, i], g.ndotl[0, i], g.coverage[0, i] = base, lines, coverage
+    expected = np.array([value for _, value in COMPOSITE_CASES])
+    inputs = {"base": "gbuffer.pref", "lines": "gbuffer.ndotl", "coverage": "gbuffer.coverage"}
+    for side, color in (("gpu", run_gpu(device, g, "composite", PARAMS, inputs)["color"][0]),
+                        ("cpu", run_cpu(g, "composite", PARAMS, inputs)["color"][0])):
+        np.testing.assert_allclose(color, expected, atol=1e-6, err_msg=side)
