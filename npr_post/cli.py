@@ -155,6 +155,9 @@ def _input_and_pipeline(parser, default_pipeline: str | None) -> None:
                         + (f" (default {default_pipeline})" if default_pipeline else ""))
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="override a parameter; VALUE is TOML (e.g. 3, 0.5, [0.8,0.5,0.3])")
+    parser.add_argument("--no-fuse", dest="fuse", action="store_false",
+                        help="run one GPU pass per node pass instead of fusing per-pixel chains (debugging; "
+                             "--debug prints the passes)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -244,7 +247,8 @@ def _stylize(args) -> int:
         log.warning("warning: node '%s' reaches no output and is skipped", name)
     targets = output_targets(pipeline, args.output, args.extra_outputs)
     _log_driver(args)
-    for name, path in stylize(args.input, pipeline, targets, _camera_options(args), _exr_options(args)).items():
+    for name, path in stylize(args.input, pipeline, targets, _camera_options(args), _exr_options(args),
+                              fuse=args.fuse).items():
         print(f"wrote {path} ({name})")
     return 0
 
@@ -255,7 +259,8 @@ def _check_edges(args) -> int:
         raise UsageError("--tolerance must be 0 or more pixels")
     _log_driver(args)
     report = check_edges_tool.check_input(args.input, pipeline, _camera_options(args), _exr_options(args),
-                                          args.node, args.tolerance, Path(args.save) if args.save else None)
+                                          args.node, args.tolerance, Path(args.save) if args.save else None,
+                                          args.fuse)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -276,7 +281,7 @@ def _tune(args) -> int:
     tune_tool.check_reference(args.reference)
     _log_driver(args)
     outcome = tune_tool.tune_input(args.input, pipeline, sweeps, folder, _camera_options(args), _exr_options(args),
-                                   args.reference, args.tolerance)
+                                   args.reference, args.tolerance, args.fuse)
     result = outcome.result
     best = result.rows[result.best]
     values = " ".join(f"--set {s.name}={best[s.name]}" for s in result.sweeps)

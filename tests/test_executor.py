@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from node_harness import random_gbuffer
 from test_pipeline import gooch_chain
 
@@ -10,15 +11,20 @@ from npr_post.nodes import load_pipeline, parse_pipeline
 from npr_post.gpu.stylizer import Stylizer
 
 
-def test_pool_peak_matches_the_plan_and_textures_are_reused(device):
+@pytest.mark.parametrize("fuse,peak", [(False, 2), (True, 1)])
+def test_pool_peak_matches_the_plan_and_textures_are_reused(device, fuse, peak):
+    """Unfused, a chain of five nodes holds two textures at once (the plan's own count);
+    fused into one shader it writes only the last node's colour."""
     pipeline = parse_pipeline(gooch_chain(5))
-    stylizer = Stylizer(device)
+    stylizer = Stylizer(device, fuse=fuse)
     pool = device.pool
     with stylizer.upload(random_gbuffer(33, 21, seed=1)) as gpu:
         held = pool.live  # the uploaded G-buffer's own textures
         pool.peak = held
         stylizer.run(pipeline, gpu)
-        assert pool.peak - held == pipeline.plan().peak_live_textures() == 2
+        assert pool.peak - held == peak
+        if not fuse:
+            assert peak == pipeline.plan().peak_live_textures()
         created = pool.created
         stylizer.run(pipeline, gpu)
         assert pool.created == created  # a second run allocates nothing

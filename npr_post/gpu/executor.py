@@ -1,25 +1,29 @@
 """Runs a pipeline `Plan` on the GPU: one generic executor for every per-pixel node.
 
-For each node it generates a fragment shader around the node's GLSL function —
-fetch each input (texture + swizzle, a derived value, or a neutral constant),
-call `void <type>(inputs…, params…, out outputs…)`, write each output to its own
-render target — compiles it once per device, and binds textures and uniforms by
-the declared names. Uniforms and locals carry a per-node prefix (`n0_levels`), so
-several nodes can share one generated shader. Intermediate textures come from the
-device's pool and go back after their last consumer; the outputs stay checked out
+The plan's node passes are grouped into GPU passes (`npr_post.graph.fusion`): a pass
+that reads neighbours starts a new one, and the per-pixel nodes after it join it. For
+each GPU pass the executor generates one fragment shader around the nodes' GLSL
+functions — fetch each input (a texture, a derived value, a neutral constant, or a value
+an earlier node of the same shader computed), call `void <type>(inputs…, params…, out
+outputs…)` node after node, write the values later passes or the caller need — compiles
+it once per device, and binds textures and uniforms by the declared names. Uniforms and
+locals carry a per-node prefix (`n0_p_levels`, `n1_o_color`). Intermediate textures come
+from the device's pool and go back after their last reader; the outputs stay checked out
 until the caller releases them. Nothing is read back between nodes.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import Frame
 from npr_post.core.resources import expand_includes, shader_source
-from npr_post.graph.node_types import PARAM_KINDS, NodeType, Stage
+from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
+from npr_post.graph.node_types import PARAM_KINDS
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.textures import GpuGBuffer, TextureValue
@@ -36,60 +40,64 @@ DERIVED = {"view": "npr_view_vector(uv)"}
 
 @dataclass
 class _Binding:
-    """How the generated shader gets one input: a texture, a derived value or a constant."""
+    """How the generated shader gets one input."""
 
-    kind: str  # "texture", "derived" or "constant"
+    kind: str  # "texture", "derived", "constant" or "local"
     swizzle: str = ""  # components, for a texture; the DERIVED name, for a derived value
-    sampler: str = ""  # the sampler uniform; sockets reading one texture share it
+    sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
 
 
-def generate_source(node_type: NodeType, stage: Stage, bindings: dict[str, _Binding], prefix: str = "n0_") -> str:
-    """The fragment shader that runs one pass of `node_type` once per pixel.
-
-    Every uniform and local the node brings is named `<prefix><name>`: `n0_p_levels`,
-    `n0_i_ndotl`, so that nodes with the same parameter names can share a shader."""
+def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]]) -> str:
+    """The fragment shader that runs one GPU pass once per pixel: each step's function in
+    turn, with `bindings[k]` saying how step k gets each of its reads."""
     head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
-    body = []
-    for name in stage.reads:
-        socket = node_type.socket(name)
-        glsl = socket.format
-        binding = bindings[name]
-        if binding.kind == "texture":
-            # One sampler per texture: reads of the same texel by two sockets (depth and
-            # normal share a target) become one fetch the compiler can merge.
-            if f"uniform sampler2D {binding.sampler};" not in head:
-                head.append(f"uniform sampler2D {binding.sampler};")
-            fetch = f"texture({binding.sampler}, uv).{binding.swizzle}"
-            sampled = f"texture({binding.sampler}, uv + vec2(offset) / u_size).{binding.swizzle}"
-        elif binding.kind == "derived":
-            fetch = sampled = DERIVED[binding.swizzle]
-        else:
-            fetch = sampled = f"{glsl}(0.0)"
-        if socket.sampled:
-            head.append(f"{glsl} {name}_at(ivec2 offset) {{ return {sampled}; }}")
-        else:
-            body.append(f"    {glsl} {prefix}i_{name} = {fetch};")
-    # Every pass's function is in the node's one GLSL file: the sampled sockets other
-    # passes read get helpers here too, reading 0, so that the file compiles.
-    others = [*node_type.inputs, *(o for st in node_type.stages[:-1] for o in st.outputs)]
-    for socket in others:
-        if socket.sampled and socket.name not in stage.reads:
-            glsl = socket.format
-            head.append(f"{glsl} {socket.name}_at(ivec2 offset) {{ return {glsl}(0.0); }}")
-    for param in node_type.params:
-        head.append(f"uniform {PARAM_KINDS[param.kind]} {prefix}p_{param.name};")
-    for name, value in node_type.defines.items():
-        head.append(f"#define {name} {value}")
-    head.append(f'#include "{node_type.shader_file}"')
-    stage_params = stage.param_names(node_type)
-    for location, socket in enumerate(stage.outputs):
-        head.append(f"layout(location = {location}) out vec4 out_{socket.name};")
-        body.append(f"    {socket.format} {prefix}o_{socket.name};")
-    args = [f"{prefix}i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
-    args += [f"{prefix}p_{name}" for name in stage_params] + [f"{prefix}o_{s.name}" for s in stage.outputs]
-    body.append(f"    {stage.function}({', '.join(args)});")
-    for socket in stage.outputs:
-        body.append(f"    out_{socket.name} = {_PAD[socket.format].format(prefix + 'o_' + socket.name)};")
+    body: list[str] = []
+    included: list = []
+    for k, (step, binds) in enumerate(zip(gpu_pass.steps, bindings)):
+        node_type, stage, prefix = step.node.type, step.stage, f"n{k}_"
+        for name in stage.reads:
+            socket = node_type.socket(name)
+            glsl, binding = socket.format, binds[name]
+            if binding.kind == "texture":
+                # One sampler per texture: reads of the same texel by two sockets (depth and
+                # normal share a target) become one fetch the compiler can merge.
+                if f"uniform sampler2D {binding.sampler};" not in head:
+                    head.append(f"uniform sampler2D {binding.sampler};")
+                fetch = f"texture({binding.sampler}, uv).{binding.swizzle}"
+                sampled = f"texture({binding.sampler}, uv + vec2(offset) / u_size).{binding.swizzle}"
+            elif binding.kind == "derived":
+                fetch = sampled = DERIVED[binding.swizzle]
+            elif binding.kind == "local":
+                fetch = sampled = binding.sampler
+            else:
+                fetch = sampled = f"{glsl}(0.0)"
+            if socket.sampled:  # only a pass's first step reads neighbours (fusion's rule)
+                head.append(f"{glsl} {name}_at(ivec2 offset) {{ return {sampled}; }}")
+            else:
+                body.append(f"    {glsl} {prefix}i_{name} = {fetch};")
+        if node_type not in included:
+            included.append(node_type)
+            # Every pass's function is in the node's one GLSL file: the sampled sockets other
+            # passes read get helpers here too, reading 0, so that the file compiles.
+            others = [*node_type.inputs, *(o for st in node_type.stages[:-1] for o in st.outputs)]
+            for socket in others:
+                if socket.sampled and not (k == 0 and socket.name in stage.reads):
+                    head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
+            for name, value in node_type.defines.items():
+                head.append(f"#define {name} {value}")
+            head.append(f'#include "{node_type.shader_file}"')
+        for param in node_type.params:
+            head.append(f"uniform {PARAM_KINDS[param.kind]} {prefix}p_{param.name};")
+        for socket in stage.outputs:
+            body.append(f"    {socket.format} {prefix}o_{socket.name};")
+        args = [f"{prefix}i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
+        args += [f"{prefix}p_{name}" for name in stage.param_names(node_type)]
+        args += [f"{prefix}o_{s.name}" for s in stage.outputs]
+        body.append(f"    {stage.function}({', '.join(args)});")
+    local = {step.key(s.name): f"n{k}_o_{s.name}" for k, step in enumerate(gpu_pass.steps) for s in step.stage.outputs}
+    for location, (key, socket) in enumerate(gpu_pass.writes):
+        head.append(f"layout(location = {location}) out vec4 out_{location};")
+        body.append(f"    out_{location} = {_PAD[socket.format].format(local[key])};")
     return expand_includes("\n".join(head + ["", "void main() {"] + body + ["}"]))
 
 
@@ -115,29 +123,39 @@ class Outputs(dict):
 
 
 class Executor:
-    """Runs plans on one device; its pool and programs outlive the runs."""
+    """Runs plans on one device; its pool and programs outlive the runs.
 
-    def __init__(self, device):
+    fuse: group per-pixel chains into one shader (the default); False runs one GPU pass
+    per node pass, for debugging and for the benchmark."""
+
+    def __init__(self, device, fuse: bool = True):
         self.device = device
         self.ctx = device.ctx
         self.pool = device.pool
+        self.fuse = fuse
         self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
 
-    def run(self, plan: Plan, gbuffer: GpuGBuffer) -> Outputs:
-        """Execute every step. The outputs' textures stay checked out of the pool until
-        the returned `Outputs` is released; on an exception nothing stays checked out."""
+    def passes(self, plan: Plan) -> list[GpuPass]:
+        return plan_passes(plan, self.fuse)
+
+    def run(self, plan: Plan, gbuffer: GpuGBuffer, timings: dict | None = None) -> Outputs:
+        """Execute every pass. The outputs' textures stay checked out of the pool until
+        the returned `Outputs` is released; on an exception nothing stays checked out.
+
+        timings: a dict that receives {pass label: ms} with ctx.finish() after every pass
+        (for benchmarks: it stops llvmpipe overlapping the passes)."""
         self._check_roles(plan, gbuffer)
-        values: dict[Ref, TextureValue] = {}
-        pooled: dict[int, object] = {}  # id → texture checked out for a node's final outputs
+        values: dict[str, TextureValue] = {}  # value key → texture holding it
+        pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
         try:
-            for step in plan.steps:
-                self._run_node(step.node, gbuffer, values, pooled)
-                for ref in step.release:
-                    value = values.pop(ref, None)
+            for gpu_pass in self.passes(plan):
+                self._run_pass(gpu_pass, gbuffer, values, pooled, timings)
+                for key in gpu_pass.release:
+                    value = values.pop(key, None)
                     if value is not None and id(value.texture) in pooled:
                         self.pool.release(pooled.pop(id(value.texture)))
             self.device.check_error("a pipeline pass")
-            outputs = {name: values[ref] if ref.node != SOURCE else gbuffer.roles[ref.socket]
+            outputs = {name: values[str(ref)] if ref.node != SOURCE else gbuffer.roles[ref.socket]
                        for name, ref in plan.outputs.items()}
         except BaseException:
             for texture in pooled.values():
@@ -145,6 +163,9 @@ class Executor:
             raise
         finally:
             restore_state(self.ctx)
+        kept = {id(v.texture) for v in outputs.values()}
+        for texture_id in [t for t in pooled if t not in kept]:  # written but unread: free now
+            self.pool.release(pooled.pop(texture_id))
         return Outputs(outputs, self.pool, list(pooled.values()))
 
     def _check_roles(self, plan: Plan, gbuffer: GpuGBuffer) -> None:
@@ -163,52 +184,64 @@ class Executor:
         for role, where in sorted(absent_optional):
             log.warning("warning: the input has no %s: %s reads 0", role, where)
 
-    def _run_node(self, node, gbuffer: GpuGBuffer, values: dict, pooled: dict) -> None:
-        node_type: NodeType = node.type
-        inputs: dict[str, TextureValue | _Binding] = {}
-        for socket in node_type.inputs:
-            ref = node.inputs.get(socket.name)
-            if ref is None or _absent(ref, gbuffer):
-                inputs[socket.name] = _Binding("constant")  # unconnected, or an optional role the input lacks
-            elif ref.node == SOURCE and ref.socket in DERIVED:
-                inputs[socket.name] = _Binding("derived", ref.socket)
-            else:
-                inputs[socket.name] = gbuffer.roles[ref.socket] if ref.node == SOURCE else values[ref]
-        passes = node_type.passes()
-        internal = []
-        try:
-            for index, stage in enumerate(passes):
-                final = index == len(passes) - 1
-                key = None
-                # Cacheable: reads no parameter and only the G-buffer (a pooled texture may hold
-                # another setting's result next time under the same id).
-                from_gbuffer = all(node.inputs.get(n) is None or node.inputs[n].node == SOURCE for n in stage.reads)
-                if not final and stage.params == () and from_gbuffer and self._stage_cache is not None:
-                    key = (node.name, stage.function, tuple(
-                        (n, id(v.texture), v.swizzle) if isinstance(v, TextureValue) else (n, v.kind, v.swizzle)
-                        for n, v in ((n, inputs[n]) for n in stage.reads)))
-                    if key in self._stage_cache:
-                        for socket, value in zip(stage.outputs, self._stage_cache[key]):
-                            inputs[socket.name] = value
-                        continue
-                outputs = []
-                for socket in stage.outputs:
-                    texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
-                    value = TextureValue(texture, _SWIZZLE[socket.format])
-                    if final:
-                        pooled[id(texture)] = texture
-                        values[Ref(node.name, socket.name)] = value
-                    else:
-                        inputs[socket.name] = value
-                        internal.append(texture)
-                    outputs.append(texture)
-                self._draw(node, stage, {name: inputs[name] for name in stage.reads}, outputs, gbuffer.frame)
-                if key is not None:  # drawn: the sweep's cache owns these textures from now on
-                    self._stage_cache[key] = [inputs[socket.name] for socket in stage.outputs]
-                    internal = [t for t in internal if t not in outputs]
-        finally:
-            for texture in internal:
-                self.pool.release(texture)
+    def _cache_key(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer):
+        """A key when the pass may be reused within reusing_parameter_free_passes: one
+        intermediate step that reads no parameter and only the G-buffer (a pooled texture
+        may hold another setting's result next time under the same id)."""
+        if self._stage_cache is None or len(gpu_pass.steps) != 1:
+            return None
+        step = gpu_pass.steps[0]
+        refs = [step.node.inputs.get(n) for n in step.stage.reads]
+        if step.final or step.stage.params != () or any(r is not None and r.node != SOURCE for r in refs):
+            return None
+        roles = tuple((str(r), id(gbuffer.roles[r.socket].texture)) if r is not None and r.socket in gbuffer.roles
+                      else str(r) for r in refs)
+        return step.node.name, step.stage.function, roles
+
+    def _run_pass(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer, values: dict, pooled: dict, timings) -> None:
+        key = self._cache_key(gpu_pass, gbuffer)
+        if key is not None and key in self._stage_cache:
+            values.update(self._stage_cache[key])
+            return
+        units: dict[int, tuple[int, object]] = {}  # texture id → (unit, texture)
+        local: dict[str, str] = {}
+        bindings = []
+        for k, step in enumerate(gpu_pass.steps):
+            binds = {}
+            for name in step.stage.reads:
+                binds[name] = self._binding(step, name, gbuffer, values, local, units)
+            bindings.append(binds)
+            local.update({step.key(s.name): f"n{k}_o_{s.name}" for s in step.stage.outputs})
+        written = {}
+        for value_key, socket in gpu_pass.writes:
+            texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
+            pooled[id(texture)] = texture
+            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format])
+        values.update(written)
+        start = time.perf_counter()
+        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame)
+        if timings is not None:
+            self.ctx.finish()
+            timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
+        if key is not None:  # drawn: the sweep's cache owns these textures from now on
+            for value in written.values():
+                del pooled[id(value.texture)]
+            self._stage_cache[key] = written
+
+    def _binding(self, step: NodeStep, name: str, gbuffer, values: dict, local: dict, units: dict) -> _Binding:
+        ref = step.node.inputs.get(name)
+        if ref is not None and _absent(ref, gbuffer):
+            return _Binding("constant")  # an optional role the input lacks
+        if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
+            return _Binding("derived", ref.socket)
+        key = step.read_key(name)
+        if not key:
+            return _Binding("constant")  # unconnected
+        if key in local:
+            return _Binding("local", sampler=local[key])
+        value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
+        unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
+        return _Binding("texture", value.swizzle, f"tex_{unit}")
 
     @contextmanager
     def reusing_parameter_free_passes(self):
@@ -219,31 +252,23 @@ class Executor:
         try:
             yield
         finally:
-            for values in self._stage_cache.values():
-                for value in values:
+            for written in self._stage_cache.values():
+                for value in written.values():
                     self.pool.release(value.texture)
             self._stage_cache = None
 
-    def _draw(self, node, stage: Stage, inputs: dict, outputs: list, frame: Frame) -> None:
-        node_type = node.type
-        units: dict[int, tuple[int, object]] = {}  # texture id → (unit, texture)
-        bindings = {}
-        for name, value in inputs.items():
-            if isinstance(value, _Binding):
-                bindings[name] = value
-                continue
-            unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
-            bindings[name] = _Binding("texture", value.swizzle, f"tex_{unit}")
-        source = generate_source(node_type, stage, bindings)
+    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame) -> None:
+        source = generate_source(gpu_pass, bindings)
         program, vao = self.device.program(source, lambda: self._compile(source))
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)
         _set_frame_uniforms(program, frame)
-        for param in node_type.params:
-            name = f"n0_p_{param.name}"
-            if name in program:
-                value = node.params[param.name]
-                program[name].value = int(value) if param.kind in ("int", "bool") else value
+        for k, step in enumerate(gpu_pass.steps):
+            for param in step.node.type.params:
+                name = f"n{k}_p_{param.name}"
+                if name in program:
+                    value = step.node.params[param.name]
+                    program[name].value = int(value) if param.kind in ("int", "bool") else value
         for unit, texture in units.values():
             if f"tex_{unit}" in program:
                 program[f"tex_{unit}"].value = unit

@@ -36,10 +36,11 @@ if TYPE_CHECKING:
 class Stylizer:
     """Renders or uploads G-buffers and runs pipelines on one `GpuDevice`."""
 
-    def __init__(self, device: GpuDevice | None = None):
+    def __init__(self, device: GpuDevice | None = None, fuse: bool = True):
+        """fuse=False runs one GPU pass per node pass (`--no-fuse`: debugging, benchmarks)."""
         self.device = device or default_device()
         self.ctx = self.device.ctx
-        self.executor = Executor(self.device)
+        self.executor = Executor(self.device, fuse)
 
     def render(self, mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None) -> GpuGBuffer:
         """The mesh's G-buffer as GPU textures, owned by the caller until released.
@@ -58,7 +59,10 @@ class Stylizer:
         return upload_gbuffer(self.device, gbuffer)
 
     def run(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names=None) -> dict[str, np.ndarray]:
-        """Execute the pipeline and read back the named outputs (all by default)."""
+        """Execute the pipeline and read back the named outputs (all by default); the nodes
+        that feed none of them do not run."""
+        if names is not None:
+            pipeline = pipeline.only(sorted(set(names) & set(pipeline.outputs)))
         with self.executor.run(pipeline.plan(), gbuffer) as outputs:
             return {name: read_value(value, pipeline.output_format(name))
                     for name, value in outputs.items() if names is None or name in names}

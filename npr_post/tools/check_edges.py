@@ -98,9 +98,9 @@ def save_maps(folder: Path, gpu_edges: np.ndarray, cpu_edges: np.ndarray, inputs
 
 def check_input(input_text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
                 exr: ExrOptions = ExrOptions(), node_name: str = "edges", tolerance: int = 1,
-                save: Path | None = None) -> dict:
+                save: Path | None = None, fuse: bool = True) -> dict:
     """check_edges on INPUT (a mesh or a G-buffer EXR); `save` writes the three maps there."""
-    loaded = load_input(input_text, pipeline, camera, exr)
+    loaded = load_input(input_text, pipeline, camera, exr, fuse=fuse)
     with loaded.gpu:
         report, gpu_edges, cpu_edges = check_edges(loaded.stylizer, pipeline, loaded.gpu, node_name, tolerance)
     report["input"], report["pipeline"] = str(loaded.source), pipeline.name

@@ -108,18 +108,19 @@ class LoadedInput:
 
 def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
                exr: ExrOptions = ExrOptions(), device: GpuDevice | None = None,
-               silhouette_width: str | None = None) -> LoadedInput:
+               silhouette_width: str | None = None, fuse: bool = True) -> LoadedInput:
     """Load INPUT onto the GPU for `pipeline`.
 
     A mesh gets the silhouette pass at `camera.silhouette_width` when the pipeline reads
-    it, or at `silhouette_width` when that is given."""
+    it, or at `silhouette_width` when that is given. fuse=False: one GPU pass per node pass."""
     source, is_exr = input_path(text)
+    stylizer = Stylizer(device, fuse)
+    for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
+        log.debug("pass %d: %s", index + 1, gpu_pass.label)
     if is_exr:
         gbuffer = read_exr(source, exr)
-        stylizer = Stylizer(device)
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     mesh = load_mesh(source, camera.crease_angle)
-    stylizer = Stylizer(device)
     if silhouette_width is None and "silhouette" in pipeline.sources():
         silhouette_width = camera.silhouette_width
     gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width)

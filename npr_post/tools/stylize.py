@@ -49,14 +49,14 @@ def output_targets(pipeline: Pipeline, color_path: str | Path, extra: list[str] 
 
 
 def stylize(input_text: str, pipeline: Pipeline, targets: dict[str, Path], camera: CameraOptions = CameraOptions(),
-            exr: ExrOptions = ExrOptions(), device=None) -> dict[str, Path]:
+            exr: ExrOptions = ExrOptions(), device=None, fuse: bool = True) -> dict[str, Path]:
     """Stylise INPUT through `pipeline` and write each target; returns {name: path written}."""
     source, _ = input_path(input_text)
     inputs = [source, Path(pipeline.source)]
     for path in targets.values():
         check_image_path(path)
         check_output(path, inputs)
-    loaded = load_input(input_text, pipeline, camera, exr, device)
+    loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse)
     with loaded.gpu:
         images = loaded.stylizer.run(pipeline, loaded.gpu, names=set(targets))
         # The alpha of a vec3 colour is the coverage: read it back only when one is written.

@@ -442,10 +442,11 @@ class TuneOutcome:
 
 def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder: Path,
                camera: CameraOptions = CameraOptions(), exr: ExrOptions = ExrOptions(),
-               reference: str | None = None, tolerance: int = 1) -> TuneOutcome:
+               reference: str | None = None, tolerance: int = 1, fuse: bool = True) -> TuneOutcome:
     """Load INPUT, choose the reference, sweep, and write the results folder."""
     check_reference(reference)
-    loaded = load_input(input_text, pipeline, camera, exr, silhouette_width=reference_silhouette_width(reference))
+    loaded = load_input(input_text, pipeline, camera, exr, silhouette_width=reference_silhouette_width(reference),
+                        fuse=fuse)
     with loaded.gpu:
         target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source)
         progress = Progress(math.prod(len(s.values) for s in sweeps))

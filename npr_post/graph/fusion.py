@@ -1,0 +1,105 @@
+"""Grouping a plan's node passes into GPU passes: automatic fusion of per-pixel chains.
+
+A node pass that reads an input at neighbouring pixels (a `sampled` socket: Sobel's taps,
+a widening footprint) needs its inputs in textures, so it starts a new GPU pass. A node
+with one pass that reads every input only at the pixel it writes joins the GPU pass
+before it: its inputs are G-buffer roles, textures written earlier, or values computed in
+the same shader a few lines up, which never leave the registers. Plain Python: the
+executor turns each `GpuPass` into one generated shader.
+
+    comic: [edges.gradient] [edges.widen_x] [edges.final + toon + composite]
+
+A value is written to a texture only when a later GPU pass reads it or it is a pipeline
+output; everything else stays local to its shader.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from npr_post.graph.node_types import Socket, Stage
+from npr_post.graph.pipeline import SOURCE, NodeSpec, Plan
+
+MAX_WRITES = 8  # colour attachments every GL 4.5 implementation offers
+
+
+@dataclass(frozen=True)
+class NodeStep:
+    """One pass of one node inside a GPU pass."""
+
+    node: NodeSpec
+    stage: Stage
+    final: bool  # the node's last pass: its outputs are the node's outputs
+
+    def key(self, socket: str) -> str:
+        """The value key of one of this step's outputs: `node.socket` for a node output,
+        `node/socket` for an internal result read by the node's next pass."""
+        return f"{self.node.name}.{socket}" if self.final else f"{self.node.name}/{socket}"
+
+    def read_key(self, name: str) -> str:
+        """The value key an input name of this step reads: a node input's reference
+        (`node.socket` or `gbuffer.role`), or an earlier pass's internal result."""
+        ref = self.node.inputs.get(name)
+        if ref is not None:
+            return str(ref)
+        if self.node.type.input(name) is not None:
+            return ""  # an unconnected optional input
+        return f"{self.node.name}/{name}"
+
+    @property
+    def label(self) -> str:
+        return self.node.name if self.final and len(self.node.type.passes()) == 1 else \
+            f"{self.node.name}.{self.stage.function}"
+
+
+@dataclass
+class GpuPass:
+    steps: list[NodeStep]
+    writes: list[tuple[str, Socket]] = field(default_factory=list)  # (value key, socket) in location order
+    release: list[str] = field(default_factory=list)  # value keys free after this pass
+
+    @property
+    def label(self) -> str:
+        return " + ".join(step.label for step in self.steps)
+
+
+def reads_neighbours(step: NodeStep) -> bool:
+    return any(step.node.type.socket(name).sampled for name in step.stage.reads)
+
+
+def plan_passes(plan: Plan, fuse: bool = True) -> list[GpuPass]:
+    """The plan's node passes grouped into GPU passes (one pass per node pass when not `fuse`)."""
+    passes: list[GpuPass] = []
+    for plan_step in plan.steps:
+        node = plan_step.node
+        stages = node.type.passes()
+        for index, stage in enumerate(stages):
+            step = NodeStep(node, stage, index == len(stages) - 1)
+            current = passes[-1] if passes else None
+            joins = (fuse and current is not None and len(stages) == 1 and not reads_neighbours(step)
+                     and sum(len(s.stage.outputs) for s in current.steps) + len(stage.outputs) <= MAX_WRITES)
+            if joins:
+                current.steps.append(step)
+            else:
+                passes.append(GpuPass([step]))
+    _lifetimes(passes, {str(ref) for ref in plan.outputs.values()})
+    return passes
+
+
+def _lifetimes(passes: list[GpuPass], outputs: set[str]) -> None:
+    """Which values each pass writes, and after which pass each texture is free."""
+    last_read: dict[str, int] = {}
+    for index, gpu_pass in enumerate(passes):
+        for step in gpu_pass.steps:
+            for name in step.stage.reads:
+                last_read[step.read_key(name)] = index
+    for index, gpu_pass in enumerate(passes):
+        for step in gpu_pass.steps:
+            for socket in step.stage.outputs:
+                key = step.key(socket.name)
+                if key in outputs or last_read.get(key, -1) > index:
+                    gpu_pass.writes.append((key, socket))
+    written = {key for gpu_pass in passes for key, _ in gpu_pass.writes}
+    for key, index in last_read.items():
+        if key in written and key not in outputs and not key.startswith(f"{SOURCE}."):
+            passes[index].release.append(key)

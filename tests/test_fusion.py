@@ -1,0 +1,96 @@
+"""Fusion: per-pixel chains run as one generated shader, with the same results as one pass per node."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from node_harness import assert_twins_agree, random_gbuffer
+from test_pipeline import gooch_chain
+
+from npr_post.graph.fusion import plan_passes
+from npr_post.graph.pipeline import bundled_pipelines
+from npr_post.gpu.stylizer import Stylizer
+from npr_post.nodes import load_pipeline, parse_pipeline
+
+
+def labels(pipeline, fuse=True):
+    return [p.label for p in plan_passes(pipeline.plan(), fuse)]
+
+
+def test_comic_runs_three_full_screen_passes():
+    """Sobel's gradient and its horizontal widening read neighbours, so each needs the one
+    before in a texture; the vertical widening, toon and composite all read at the pixel
+    and share the third shader. Unfused, the same plan takes five passes."""
+    pipeline = load_pipeline("comic")
+    assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x",
+                                "edges.sobel_edges + toon + composite"]
+    assert len(labels(pipeline, fuse=False)) == 5
+
+
+def test_fused_values_stay_in_registers_unless_read_later_or_output():
+    passes = plan_passes(load_pipeline("comic").plan())
+    last = passes[-1]
+    assert [key for key, _ in last.writes] == ["edges.edges", "edges.edge_type", "composite.color"]
+    assert "toon.color" not in [key for p in passes for key, _ in p.writes]  # read only inside its shader
+    assert [key for key, _ in passes[0].writes] == ["edges/gradient"]
+    assert passes[1].release == ["edges/gradient"]
+
+
+def test_a_chain_of_per_pixel_nodes_is_one_pass():
+    assert len(labels(parse_pipeline(gooch_chain(6)))) == 1
+    assert len(labels(parse_pipeline(gooch_chain(6)), fuse=False)) == 7
+
+
+def _both(device, pipeline, gbuffer):
+    fused, unfused = Stylizer(device, fuse=True), Stylizer(device, fuse=False)
+    with fused.upload(gbuffer) as gpu:
+        a = fused.run(pipeline, gpu)
+        b = unfused.run(pipeline, gpu)
+    return a, b
+
+
+def _type_of(pipeline, output):
+    ref = pipeline.outputs[output]
+    return pipeline.nodes[ref.node].type.name, ref.socket
+
+
+@pytest.mark.parametrize("name", sorted(bundled_pipelines()))
+def test_fused_equals_unfused_for_every_bundled_pipeline(device, name):
+    from npr_post import load_mesh, orbit_camera
+
+    pipeline = load_pipeline(name)
+    mesh = load_mesh("spot")
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(96, 80), azimuth=215),
+                         silhouette_width="2") as gpu:
+        gbuffer = stylizer.read(gpu)
+    fused, unfused = _both(device, pipeline, gbuffer)
+    for output in pipeline.outputs:
+        type_name, socket = _type_of(pipeline, output)
+        assert_twins_agree(fused[output], unfused[output], type_name, socket)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fused_equals_unfused_on_random_chains_of_per_pixel_nodes(device, seed):
+    """Random DAGs of toon, gooch and composite nodes reading the G-buffer and each other."""
+    rng = np.random.default_rng(seed)
+    lines = ["[pipeline]", 'outputs = { color = "c3.color", extra = "n1.color" }']
+    colours = ["gbuffer.normal", "gbuffer.pref"]
+    for index in range(4):
+        kind = rng.choice(["toon", "gooch"])
+        name = f"n{index}"
+        if kind == "toon":
+            lines += [f"[nodes.{name}]", 'type = "toon"', 'inputs = { ndotl = "gbuffer.ndotl" }',
+                      f"params = {{ levels = {int(rng.integers(2, 7))}, antialias = {str(bool(seed % 2)).lower()} }}"]
+        else:
+            lines += [f"[nodes.{name}]", 'type = "gooch"',
+                      f'inputs = {{ normal = "{rng.choice(colours)}", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }}']
+        colours.append(f"{name}.color")
+    for index in range(4):  # composite's vec4 colour feeds no vec3 input: each reads a shading node
+        lines += [f"[nodes.c{index}]", 'type = "composite"',
+                  f'inputs = {{ base = "{rng.choice(colours[2:])}", lines = "gbuffer.ndotl" }}']
+    pipeline = parse_pipeline("\n".join(lines))
+    assert len(plan_passes(pipeline.plan())) == 1
+    fused, unfused = _both(device, pipeline, random_gbuffer(47, 31, seed=seed))
+    assert_twins_agree(fused["color"], unfused["color"], "composite")
+    np.testing.assert_allclose(fused["extra"], unfused["extra"], atol=1e-5)
