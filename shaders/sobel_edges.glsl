@@ -11,7 +11,12 @@
 //   pass 2 thresholds and widens along x, pass 3 along y
 //   R = max(0, (line_width·H/480 − 2)/2): the 3×3 core is about 2 pixels wide already.
 
-// NPR_MAX_RADIUS and NPR_REFERENCE_HEIGHT come from npr_post/nodes/sobel_edges.py (defines).
+// NPR_MAX_RADIUS and NPR_REFERENCE_HEIGHT come from npr_post/nodes/sobel_edges.py (defines);
+// NPR_REACH = min(ceil(R), NPR_MAX_RADIUS) too (specialize), so the widening loops have
+// compile-time bounds and unroll: each line width in pixels compiles once.
+#ifndef NPR_REACH
+#define NPR_REACH NPR_MAX_RADIUS
+#endif
 
 float npr_log_depth(float z) {
     return log(isnan(z) ? 1e10 : clamp(z, 1e-30, 1e10));
@@ -66,9 +71,8 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
                          in float normal_threshold, in bool id_edges, in float softness, in float line_width,
                          out vec4 partial) {
     float radius = npr_widen_radius(line_width);
-    int reach = min(int(ceil(radius)), NPR_MAX_RADIUS);
     partial = vec4(0.0);
-    for (int i = -reach; i <= reach; ++i) {
+    for (int i = -NPR_REACH; i <= NPR_REACH; ++i) {
         vec4 core = npr_edge_core(gradient_at(ivec2(i, 0)), depth_edges, depth_threshold, normal_edges,
                                   normal_threshold, id_edges, softness);
         partial = max(partial, core * npr_widen_weight(i, radius));
@@ -78,9 +82,8 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
 // Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
 void sobel_edges(in float silhouette, in float line_width, out float edges, out vec4 edge_type) {
     float radius = npr_widen_radius(line_width);
-    int reach = min(int(ceil(radius)), NPR_MAX_RADIUS);
     vec4 widened = vec4(0.0);
-    for (int j = -reach; j <= reach; ++j) {
+    for (int j = -NPR_REACH; j <= NPR_REACH; ++j) {
         widened = max(widened, partial_at(ivec2(0, j)) * npr_widen_weight(j, radius));
     }
     float s = clamp(npr_finite(silhouette), 0.0, 1.0);

@@ -47,9 +47,10 @@ class _Binding:
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
 
 
-def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]]) -> str:
+def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0) -> str:
     """The fragment shader that runs one GPU pass once per pixel: each step's function in
-    turn, with `bindings[k]` saying how step k gets each of its reads."""
+    turn, with `bindings[k]` saying how step k gets each of its reads. `height` is the
+    image's, for nodes that specialise their shader on it (NodeType.specialize)."""
     head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
     body: list[str] = []
     included: list = []
@@ -83,7 +84,10 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]]) -> s
             for socket in others:
                 if socket.sampled and not (k == 0 and socket.name in stage.reads):
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
-            for name, value in node_type.defines.items():
+            defines = dict(node_type.defines)
+            if node_type.specialize is not None:
+                defines.update(node_type.specialize(step.node.params, height))
+            for name, value in defines.items():
                 head.append(f"#define {name} {value}")
             head.append(f'#include "{node_type.shader_file}"')
         for param in node_type.params:
@@ -258,7 +262,7 @@ class Executor:
             self._stage_cache = None
 
     def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame) -> None:
-        source = generate_source(gpu_pass, bindings)
+        source = generate_source(gpu_pass, bindings, frame.height)
         program, vao = self.device.program(source, lambda: self._compile(source))
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)

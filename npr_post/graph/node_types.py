@@ -138,6 +138,10 @@ class NodeType:
     # Constants the shader shares with the CPU twin, emitted as `#define NAME value`
     # before the node's GLSL: one source for both.
     defines: dict = field(default_factory=dict, compare=False)
+    # Compile-time constants from the parameters and the image height, emitted as
+    # `#define`s like `defines`: `specialize(params, height) -> {NAME: value}`. A loop bound
+    # known when the shader compiles is unrolled; each distinct value compiles once.
+    specialize: Callable | None = field(default=None, compare=False)
     # GPU against twin, by output name: what the tests allow (see Tolerance).
     tolerance: dict = field(default_factory=dict, compare=False)
     # A wiring of every input to G-buffer roles (`{"ndotl": "gbuffer.ndotl"}`): what the

@@ -96,6 +96,11 @@ def widen_radius(params, height: int) -> float:
     return max(0.0, (params["line_width"] * height / REFERENCE_HEIGHT - 2.0) * 0.5)
 
 
+def widen_reach(params, height: int) -> int:
+    """How many pixels the widening reads on each side: ceil(R), capped at MAX_RADIUS."""
+    return min(int(np.ceil(np.float32(widen_radius(params, height)))), MAX_RADIUS)
+
+
 def widen(image: np.ndarray, radius: float) -> np.ndarray:
     """max over |i|, |j| ≤ R of image(x + i, y + j) · w(i) · w(j), w(k) = clamp(R + 1 − |k|, 0, 1):
     one pass along x, one along y (the product weight makes the maximum separable); clamped borders."""
@@ -159,6 +164,7 @@ SOBEL_EDGES = NodeType(
     example={"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id",
              "silhouette": "gbuffer.silhouette"},
     defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
+    specialize=lambda params, height: {"NPR_REACH": widen_reach(params, height)},
     stages=(
         Stage("sobel_edges_gradient", ("depth", "normal", "id"),
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change", sampled=True),),
