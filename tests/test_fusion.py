@@ -94,3 +94,24 @@ def test_fused_equals_unfused_on_random_chains_of_per_pixel_nodes(device, seed):
     fused, unfused = _both(device, pipeline, random_gbuffer(47, 31, seed=seed))
     assert_twins_agree(fused["color"], unfused["color"], "composite")
     np.testing.assert_allclose(fused["extra"], unfused["extra"], atol=1e-5)
+
+
+@pytest.mark.parametrize("name", sorted(bundled_pipelines()))
+def test_colour_encoded_in_the_last_shader_matches_the_cpu_encoder(device, name):
+    """PNG colour is sRGB-encoded and quantised on the GPU; the bytes must be what the CPU
+    encoder (npr_post.io.images.encode_srgb8) makes of the float output."""
+    from npr_post import load_mesh, orbit_camera
+    from npr_post.io.images import encode_srgb8
+
+    pipeline = load_pipeline(name)
+    mesh = load_mesh("spot")
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(120, 90), azimuth=215),
+                         silhouette_width="2") as gpu:
+        floats = stylizer.run(pipeline, gpu, names={"color"})["color"]
+        encoded = stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"})["color"]
+        if floats.shape[-1] == 3:  # a vec3 colour's alpha is the coverage
+            floats = np.concatenate([floats, stylizer.coverage(gpu)[..., None]], axis=-1)
+    assert encoded.dtype == np.uint8 and encoded.shape == (90, 120, 4)
+    difference = np.abs(encoded.astype(int) - encode_srgb8(floats).astype(int))
+    assert difference.max() <= 1 and (difference > 0).mean() <= 0.001  # llvmpipe: identical

@@ -22,6 +22,7 @@ from npr_post.gpu.gbuffer_pass import GBufferPass
 from npr_post.gpu.silhouette_pass import SilhouettePass
 
 DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
+RGBA8 = "rgba8"  # the pool's key for 8-bit RGBA textures (encoded colour outputs)
 
 
 class TexturePool:
@@ -45,6 +46,9 @@ class TexturePool:
         else:
             if components == DEPTH:
                 texture = self.ctx.depth_renderbuffer(key[0])
+            elif components == RGBA8:
+                texture = self.ctx.texture(key[0], 4, dtype="f1")
+                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
             else:
                 texture = float_texture(self.ctx, key[0], components)
             self._key[id(texture)] = key

@@ -26,6 +26,7 @@ from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
 from npr_post.graph.node_types import PARAM_KINDS
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
+from npr_post.gpu.device import RGBA8
 from npr_post.gpu.textures import GpuGBuffer, TextureValue
 
 log = logging.getLogger("npr_post")
@@ -47,10 +48,12 @@ class _Binding:
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
 
 
-def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0) -> str:
+def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0,
+                    coverage: _Binding | None = None) -> str:
     """The fragment shader that runs one GPU pass once per pixel: each step's function in
     turn, with `bindings[k]` saying how step k gets each of its reads. `height` is the
-    image's, for nodes that specialise their shader on it (NodeType.specialize)."""
+    image's, for nodes that specialise their shader on it (NodeType.specialize); `coverage`
+    the G-buffer's coverage texture, the alpha of an encoded vec3 colour."""
     head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
     body: list[str] = []
     included: list = []
@@ -102,6 +105,15 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
     for location, (key, socket) in enumerate(gpu_pass.writes):
         head.append(f"layout(location = {location}) out vec4 out_{location};")
         body.append(f"    out_{location} = {_PAD[socket.format].format(local[key])};")
+    for location, (_, key, socket) in enumerate(gpu_pass.encodes, start=len(gpu_pass.writes)):
+        head.append(f"layout(location = {location}) out vec4 out_{location};")
+        if socket.format == "vec4":
+            rgb, alpha = f"{local[key]}.rgb", f"{local[key]}.a"
+        else:
+            if f"uniform sampler2D {coverage.sampler};" not in head:
+                head.append(f"uniform sampler2D {coverage.sampler};")
+            rgb, alpha = local[key], f"texture({coverage.sampler}, uv).{coverage.swizzle}"
+        body.append(f"    out_{location} = npr_encode_srgb8({rgb}, {alpha});")
     return expand_includes("\n".join(head + ["", "void main() {"] + body + ["}"]))
 
 
@@ -139,28 +151,32 @@ class Executor:
         self.fuse = fuse
         self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
 
-    def passes(self, plan: Plan) -> list[GpuPass]:
-        return plan_passes(plan, self.fuse)
+    def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
+        return plan_passes(plan, self.fuse, encoded)
 
-    def run(self, plan: Plan, gbuffer: GpuGBuffer, timings: dict | None = None) -> Outputs:
+    def run(self, plan: Plan, gbuffer: GpuGBuffer, timings: dict | None = None,
+            encoded=frozenset()) -> Outputs:
         """Execute every pass. The outputs' textures stay checked out of the pool until
         the returned `Outputs` is released; on an exception nothing stays checked out.
 
         timings: a dict that receives {pass label: ms} with ctx.finish() after every pass
-        (for benchmarks: it stops llvmpipe overlapping the passes)."""
+        (for benchmarks: it stops llvmpipe overlapping the passes).
+        encoded: colour output names to compute as 8-bit sRGB with straight alpha in the shader
+        that makes them (an RGBA8 texture: what a PNG stores, read back at a quarter of the
+        bytes); vec3 colours take the coverage as alpha."""
         self._check_roles(plan, gbuffer)
         values: dict[str, TextureValue] = {}  # value key → texture holding it
         pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
         try:
-            for gpu_pass in self.passes(plan):
+            for gpu_pass in self.passes(plan, encoded):
                 self._run_pass(gpu_pass, gbuffer, values, pooled, timings)
                 for key in gpu_pass.release:
                     value = values.pop(key, None)
                     if value is not None and id(value.texture) in pooled:
                         self.pool.release(pooled.pop(id(value.texture)))
             self.device.check_error("a pipeline pass")
-            outputs = {name: values[str(ref)] if ref.node != SOURCE else gbuffer.roles[ref.socket]
-                       for name, ref in plan.outputs.items()}
+            outputs = {name: values.get(f"{name}#srgb8") or values[str(ref)] if ref.node != SOURCE
+                       else gbuffer.roles[ref.socket] for name, ref in plan.outputs.items()}
         except BaseException:
             for texture in pooled.values():
                 self.pool.release(texture)
@@ -221,9 +237,18 @@ class Executor:
             texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
             pooled[id(texture)] = texture
             written[value_key] = TextureValue(texture, _SWIZZLE[socket.format])
+        for name, _, _ in gpu_pass.encodes:
+            texture = self.pool.acquire(gbuffer.size, RGBA8)
+            pooled[id(texture)] = texture
+            written[f"{name}#srgb8"] = TextureValue(texture, "xyzw")
+        coverage = None
+        if any(socket.format == "vec3" for _, _, socket in gpu_pass.encodes):
+            value = gbuffer.roles["coverage"]
+            unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
+            coverage = _Binding("texture", value.swizzle, f"tex_{unit}")
         values.update(written)
         start = time.perf_counter()
-        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame)
+        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame, coverage)
         if timings is not None:
             self.ctx.finish()
             timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
@@ -261,8 +286,9 @@ class Executor:
                     self.pool.release(value.texture)
             self._stage_cache = None
 
-    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame) -> None:
-        source = generate_source(gpu_pass, bindings, frame.height)
+    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
+              coverage: _Binding | None = None) -> None:
+        source = generate_source(gpu_pass, bindings, frame.height, coverage)
         program, vao = self.device.program(source, lambda: self._compile(source))
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)

@@ -58,12 +58,14 @@ class Stylizer:
             gbuffer = relight(gbuffer, light)
         return upload_gbuffer(self.device, gbuffer)
 
-    def run(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names=None) -> dict[str, np.ndarray]:
+    def run(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names=None, encoded=frozenset()) -> dict[str, np.ndarray]:
         """Execute the pipeline and read back the named outputs (all by default); the nodes
-        that feed none of them do not run."""
+        that feed none of them do not run. Colour outputs named in `encoded` come back as
+        8-bit sRGB with straight alpha, (H, W, 4) uint8, computed in the last shader."""
         if names is not None:
             pipeline = pipeline.only(sorted(set(names) & set(pipeline.outputs)))
-        with self.executor.run(pipeline.plan(), gbuffer) as outputs:
+        encoded = {name for name in encoded if name in pipeline.outputs and pipeline.output_is_color(name)}
+        with self.executor.run(pipeline.plan(), gbuffer, encoded=encoded) as outputs:
             return {name: read_value(value, pipeline.output_format(name))
                     for name, value in outputs.items() if names is None or name in names}
 

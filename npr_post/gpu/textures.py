@@ -145,9 +145,14 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:
-    """Read one socket's texture back: (H, W) for float, (H, W, C) otherwise; top row first."""
+    """Read one socket's texture back: (H, W) for float, (H, W, C) otherwise; top row first.
+    An 8-bit encoded colour output comes back as it is stored: (H, W, 4) uint8 sRGB + alpha."""
     texture = value.texture
     width, height = texture.size
+    if texture.dtype == "f1":
+        encoded = np.empty((height, width, 4), dtype=np.uint8)
+        texture.read_into(encoded)
+        return encoded
     buffer = np.empty((height, width, texture.components), dtype=np.float32)
     texture.read_into(buffer)
     return select_components(buffer, value.swizzle[:FORMATS[fmt]])

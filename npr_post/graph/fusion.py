@@ -56,6 +56,9 @@ class NodeStep:
 class GpuPass:
     steps: list[NodeStep]
     writes: list[tuple[str, Socket]] = field(default_factory=list)  # (value key, socket) in location order
+    # (output name, value key, socket): colour outputs written as 8-bit sRGB by this pass's
+    # shader, after `writes` (see plan_passes' `encoded`)
+    encodes: list[tuple[str, str, Socket]] = field(default_factory=list)
     release: list[str] = field(default_factory=list)  # value keys free after this pass
 
     @property
@@ -67,8 +70,12 @@ def reads_neighbours(step: NodeStep) -> bool:
     return any(step.node.type.socket(name).sampled for name in step.stage.reads)
 
 
-def plan_passes(plan: Plan, fuse: bool = True) -> list[GpuPass]:
-    """The plan's node passes grouped into GPU passes (one pass per node pass when not `fuse`)."""
+def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset()) -> list[GpuPass]:
+    """The plan's node passes grouped into GPU passes (one pass per node pass when not `fuse`).
+
+    encoded: names of colour outputs wanted as 8-bit sRGB (what a PNG stores): the shader
+    that computes one writes it so, and its float value is written only if something else
+    needs it."""
     passes: list[GpuPass] = []
     for plan_step in plan.steps:
         node = plan_step.node
@@ -76,13 +83,23 @@ def plan_passes(plan: Plan, fuse: bool = True) -> list[GpuPass]:
         for index, stage in enumerate(stages):
             step = NodeStep(node, stage, index == len(stages) - 1)
             current = passes[-1] if passes else None
-            joins = (fuse and current is not None and len(stages) == 1 and not reads_neighbours(step)
-                     and sum(len(s.stage.outputs) for s in current.steps) + len(stage.outputs) <= MAX_WRITES)
+            joins = fuse and current is not None and len(stages) == 1 and not reads_neighbours(step)
             if joins:
                 current.steps.append(step)
             else:
                 passes.append(GpuPass([step]))
-    _lifetimes(passes, {str(ref) for ref in plan.outputs.values()})
+    encoded = {name for name in encoded if plan.outputs[name].node != SOURCE}
+    floats = {str(ref) for name, ref in plan.outputs.items() if name not in encoded}
+    _lifetimes(passes, floats)
+    for name in sorted(encoded):
+        key = str(plan.outputs[name])
+        for gpu_pass in passes:
+            for step in gpu_pass.steps:
+                socket = next((s for s in step.stage.outputs if step.key(s.name) == key), None)
+                if socket is not None:
+                    gpu_pass.encodes.append((name, key, socket))
+    if fuse and any(len(p.writes) + len(p.encodes) > MAX_WRITES for p in passes):
+        return plan_passes(plan, False, encoded)  # too many values leave one shader: do not fuse
     return passes
 
 

@@ -55,17 +55,42 @@ def write_output(path: str | Path, array: np.ndarray, fmt: str, coverage: np.nda
     return path
 
 
-def _write_8bit(path: Path, array: np.ndarray, fmt: str, color: bool, inputs) -> None:
+def encode_srgb8(rgba: np.ndarray) -> np.ndarray:
+    """(H, W, 4) linear straight RGBA → (H, W, 4) uint8 sRGB colour, linear alpha: what a PNG
+    stores. CPU twin of npr_encode_srgb8 (shaders/common.glsl), which GPU outputs use."""
+    return np.concatenate([to_8bit(srgb_encode(rgba[..., :3])), to_8bit(rgba[..., 3:4])], axis=-1)
+
+
+def write_srgb8(path: str | Path, rgba8: np.ndarray, inputs=()) -> Path:
+    """Write 8-bit sRGB RGBA (top row first) as PNG with alpha, or JPEG without."""
     import cv2
 
+    path = Path(path)
+    check_image_path(path)
+    jpeg = path.suffix.lower() in (".jpg", ".jpeg")
+    pixels = cv2.cvtColor(np.ascontiguousarray(rgba8), cv2.COLOR_RGBA2BGR if jpeg else cv2.COLOR_RGBA2BGRA)
+    _encode(path, pixels, jpeg, inputs)
+    return path
+
+
+def _write_8bit(path: Path, array: np.ndarray, fmt: str, color: bool, inputs) -> None:
+    if color:  # vec4 by now: write_output gave a vec3 colour its alpha
+        write_srgb8(path, encode_srgb8(array), inputs)
+        return
     jpeg = path.suffix.lower() in (".jpg", ".jpeg")
     if fmt == "float":
         pixels = to_8bit(array)
     else:
         channels = array if fmt != "vec2" else np.concatenate([array, np.zeros_like(array[..., :1])], axis=-1)
-        rgb = to_8bit(srgb_encode(channels[..., :3]) if color else channels[..., :3])[..., ::-1]  # BGR
+        rgb = to_8bit(channels[..., :3])[..., ::-1]  # BGR
         has_alpha = fmt == "vec4" and not jpeg
         pixels = np.concatenate([rgb, to_8bit(array[..., 3:4])], axis=-1) if has_alpha else rgb
+    _encode(path, pixels, jpeg, inputs)
+
+
+def _encode(path: Path, pixels: np.ndarray, jpeg: bool, inputs) -> None:
+    import cv2
+
     ok, encoded = cv2.imencode(".jpg" if jpeg else ".png", np.ascontiguousarray(pixels))
     if not ok:
         raise UsageError(f"could not encode '{path}'")
