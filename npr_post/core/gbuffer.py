@@ -44,6 +44,35 @@ ROLES: dict[str, tuple[int, float]] = {
 }
 
 
+# The packing of the roles into three RGBA32F planes: the GPU pass's render targets
+# (shaders/gbuffer.frag), upload and read-back, and the EXR reader, which decodes our own
+# files straight into it. Role → (plane, components); the one table of the packing.
+PLANES = ("normal_depth", "pref_coverage", "uv_ndotl_id")
+LAYOUT = {
+    "normal": ("normal_depth", "xyz"),
+    "depth": ("normal_depth", "w"),
+    "pref": ("pref_coverage", "xyz"),
+    "coverage": ("pref_coverage", "w"),
+    "uv": ("uv_ndotl_id", "xy"),
+    "ndotl": ("uv_ndotl_id", "z"),
+    "id": ("uv_ndotl_id", "w"),
+}
+_COMPONENT = {"x": 0, "y": 1, "z": 2, "w": 3}
+
+
+def select_components(plane: np.ndarray, swizzle: str) -> np.ndarray:
+    """The components `swizzle` of an (H, W, 4) plane, as a view; one component drops the axis."""
+    first, count = _COMPONENT[swizzle[0]], len(swizzle)
+    return plane[..., first] if count == 1 else plane[..., first:first + count]
+
+
+def packed_gbuffer(planes: dict[str, np.ndarray], **fields) -> "GBuffer":
+    """A GBuffer whose role arrays are views into the three (H, W, 4) `planes` (LAYOUT), so that
+    uploading it copies the planes as they are (see `GBuffer.packed_planes`)."""
+    roles = {role: select_components(planes[plane], swizzle) for role, (plane, swizzle) in LAYOUT.items()}
+    return GBuffer(**roles, **fields, planes=planes)
+
+
 @dataclass
 class GBuffer:
     """A rendered or loaded G-buffer.
@@ -65,6 +94,8 @@ class GBuffer:
     uv_source: str = "mesh"
     silhouette: np.ndarray | None = None  # (H, W)
     attributes: dict = field(default_factory=dict)  # other header attributes, kept on load
+    # The packed planes the role arrays are views of, when they are (packed_gbuffer).
+    planes: dict | None = field(default=None, repr=False, compare=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -74,6 +105,20 @@ class GBuffer:
     def roles(self) -> dict[str, np.ndarray]:
         """The role arrays that are present, by role name."""
         return {name: getattr(self, name) for name in ROLES if getattr(self, name) is not None}
+
+    def packed_planes(self) -> dict[str, np.ndarray] | None:
+        """The three LAYOUT planes, if every role array still is the view into them that
+        packed_gbuffer made (a role replaced since, e.g. by re-lighting, means no)."""
+        if self.planes is None:
+            return None
+        for role, (plane, swizzle) in LAYOUT.items():
+            array, packed = getattr(self, role), self.planes[plane]
+            start = packed.__array_interface__["data"][0] + _COMPONENT[swizzle[0]] * packed.itemsize
+            if not (isinstance(array, np.ndarray) and array.dtype == np.float32
+                    and array.__array_interface__["data"][0] == start and array.shape[:2] == packed.shape[:2]
+                    and array.strides[:2] == packed.strides[:2]):
+                return None
+        return self.planes
 
     def channels(self) -> dict[str, np.ndarray]:
         """Every present role split into its EXR channels, contiguous float32 (H, W)."""

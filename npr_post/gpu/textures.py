@@ -13,24 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from npr_post.core.errors import InputError, UsageError
-from npr_post.core.gbuffer import Frame, GBuffer
+from npr_post.core.gbuffer import LAYOUT, PLANES, Frame, GBuffer, packed_gbuffer, select_components
 from npr_post.graph.node_types import FORMATS
 from npr_post.gpu.context import max_framebuffer_size
 
-TARGETS = ("normal_depth", "pref_coverage", "uv_ndotl_id")
-# Where each role lives on the GPU: target and components. The one table of the
-# packing: the pass writes it (shaders/gbuffer.frag), read-back, upload and the
-# node executor read it.
-LAYOUT = {
-    "normal": ("normal_depth", "xyz"),
-    "depth": ("normal_depth", "w"),
-    "pref": ("pref_coverage", "xyz"),
-    "coverage": ("pref_coverage", "w"),
-    "uv": ("uv_ndotl_id", "xy"),
-    "ndotl": ("uv_ndotl_id", "z"),
-    "id": ("uv_ndotl_id", "w"),
-}
-_COMPONENT = {"x": 0, "y": 1, "z": 2, "w": 3}
+TARGETS = PLANES  # the pass's three RGBA32F render targets hold core.gbuffer's packed planes
 # Bytes per pixel a rendered G-buffer allocates: three RGBA32F targets, the silhouette's
 # R32F and a depth buffer (24-bit, stored in 32).
 BYTES_PER_PIXEL = len(TARGETS) * 16 + 4 + 4
@@ -93,18 +80,16 @@ def check_size(ctx, width: int, height: int) -> None:
                          f"more than half of this machine's {memory / 2**30:.1f} GiB; choose a smaller --size")
 
 
-def select_components(plane: np.ndarray, swizzle: str) -> np.ndarray:
-    """The components `swizzle` of an (H, W, 4) plane, as a view; one component drops the axis."""
-    first, count = _COMPONENT[swizzle[0]], len(swizzle)
-    return plane[..., first] if count == 1 else plane[..., first:first + count]
-
-
 def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
-    """The G-buffer's roles packed into the pass's (H, W, 4) target layout, for upload."""
+    """The G-buffer's roles packed into the pass's (H, W, 4) target layout, for upload: the
+    planes it is already packed in when it is (an EXR of ours, a read-back), else new ones."""
+    packed = gbuffer.packed_planes()
+    if packed is not None:
+        return packed
     width, height = gbuffer.size
     planes = {name: np.zeros((height, width, 4), dtype=np.float32) for name in TARGETS}
     for role, (target, swizzle) in LAYOUT.items():
-        first, count = _COMPONENT[swizzle[0]], len(swizzle)
+        first, count = "xyzw".index(swizzle[0]), len(swizzle)
         planes[target][..., first:first + count] = np.asarray(getattr(gbuffer, role)).reshape(height, width, count)
     return planes
 
@@ -160,16 +145,14 @@ def read_value(value: TextureValue, fmt: str) -> np.ndarray:
 
 def read_gbuffer_back(gpu: GpuGBuffer) -> GBuffer:
     """Read a GPU G-buffer into a CPU `GBuffer`; the role arrays are views into the
-    three read planes (no copies)."""
+    three read planes (no copies), so uploading it again copies the planes as they are."""
     width, height = gpu.size
     planes = {}
     for role, (target, _) in LAYOUT.items():
-        texture = gpu.roles[role].texture
         if target not in planes:
             planes[target] = np.empty((height, width, 4), dtype=np.float32)
-            texture.read_into(planes[target])
-    roles = {role: select_components(planes[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
-    if "silhouette" in gpu.roles:
-        roles["silhouette"] = read_value(gpu.roles["silhouette"], "float")
-    return GBuffer(**roles, world_to_camera=np.array(gpu.world_to_camera), world_to_ndc=np.array(gpu.world_to_ndc),
-                   light=np.array(gpu.light), uv_source=gpu.uv_source)
+            gpu.roles[role].texture.read_into(planes[target])
+    silhouette = read_value(gpu.roles["silhouette"], "float") if "silhouette" in gpu.roles else None
+    return packed_gbuffer(planes, world_to_camera=np.array(gpu.world_to_camera),
+                          world_to_ndc=np.array(gpu.world_to_ndc), light=np.array(gpu.light),
+                          uv_source=gpu.uv_source, silhouette=silhouette)

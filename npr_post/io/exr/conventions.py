@@ -11,7 +11,7 @@ import numpy as np
 
 from npr_post.core.camera import from_exr_matrices
 from npr_post.core.errors import InputError
-from npr_post.core.gbuffer import BACKGROUND_DEPTH, GBuffer
+from npr_post.core.gbuffer import BACKGROUND_DEPTH, LAYOUT, PLANES, GBuffer, packed_gbuffer
 from npr_post.io.exr.decode import Layout
 
 DEPTH_CONVENTIONS = ("planar", "euclidean", "ndc", "inverse")
@@ -42,13 +42,21 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
     if (header.get("npr_post/depth") == "planar" and header.get("npr_post/normalSpace") == "camera"
             and all(r in layout.roles for r in required) and depth_convention in (None, "planar")
             and normal_space in (None, "camera")):
-        # npr_post's own file: the arrays as stored, bit for bit.
+        # npr_post's own file: the arrays as stored, bit for bit, copied once, straight into
+        # the planes the GPU packs them in (an upload then copies nothing more).
         if assumptions is not None:
             assumptions.extend(notes)
-        return GBuffer(**{r: role(r) for r in required}, silhouette=role("silhouette"),
-                       world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
-                       world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
-                       light=light, uv_source=str(header.get("npr_post/uvSource", "mesh")), attributes=attributes)
+        height, width = next(iter(planes.values())).shape
+        packed = {name: np.empty((height, width, 4), dtype=np.float32) for name in PLANES}
+        for name, (target, swizzle) in LAYOUT.items():
+            first = "xyzw".index(swizzle[0])
+            for offset, channel in enumerate(layout.roles[name]):
+                packed[target][..., first + offset] = planes[channel.qualified]
+        return packed_gbuffer(packed, silhouette=role("silhouette"),
+                              world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
+                              world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
+                              light=light, uv_source=str(header.get("npr_post/uvSource", "mesh")),
+                              attributes=attributes)
 
     height, width = next(iter(planes.values())).shape
     depth = role("depth")
