@@ -17,12 +17,22 @@ vec3 npr_view_vector(vec2 uv) {
 float npr_finite(float x) { return isnan(x) ? 0.0 : x; }
 vec2 npr_finite(vec2 v) { return vec2(npr_finite(v.x), npr_finite(v.y)); }
 vec3 npr_finite(vec3 v) { return vec3(npr_finite(v.x), npr_finite(v.y), npr_finite(v.z)); }
+vec4 npr_finite(vec4 v) { return vec4(npr_finite(v.xyz), npr_finite(v.w)); }
 
-// Linear colour → what an 8-bit PNG stores: IEC 61966-2-1 sRGB, 12.92·x up to 0.0031308, else
+// Colour sockets carry premultiplied RGBA: a shading node's colour times the pixel's coverage.
+// CPU twin: nodes/_math.py premultiply(). Colour is kept finite first (Inf·0 would be NaN).
+vec4 npr_premultiply(vec3 rgb, float coverage) {
+    float a = clamp(npr_finite(coverage), 0.0, 1.0);
+    return vec4(clamp(npr_finite(rgb), -1e30, 1e30) * a, a);
+}
+
+// Premultiplied linear RGBA → what an 8-bit PNG stores: straight alpha (colour divided by
+// alpha; 0 where alpha is 0), IEC 61966-2-1 sRGB, 12.92·x up to 0.0031308, else
 // 1.055·x^(1/2.4) − 0.055, on colour clamped to [0, 1] (NaN → 0); alpha stays linear. The
 // RGBA8 target quantises to round(255·x). CPU twin: npr_post/io/images.py encode_srgb8.
-vec4 npr_encode_srgb8(vec3 rgb, float alpha) {
-    vec3 c = clamp(npr_finite(rgb), 0.0, 1.0);
+vec4 npr_encode_srgb8(vec4 premultiplied) {
+    float a = clamp(npr_finite(premultiplied.a), 0.0, 1.0);
+    vec3 c = a > 0.0 ? clamp(npr_finite(premultiplied.rgb) / a, 0.0, 1.0) : vec3(0.0);
     vec3 curve = 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055;
-    return vec4(mix(curve, 12.92 * c, vec3(lessThanEqual(c, vec3(0.0031308)))), clamp(npr_finite(alpha), 0.0, 1.0));
+    return vec4(mix(curve, 12.92 * c, vec3(lessThanEqual(c, vec3(0.0031308)))), a);
 }

@@ -12,9 +12,9 @@ float npr_stroke_coverage(float s, float width, float w) {
     return (npr_stroke_integral(s + 0.5 * w + shift, width) - npr_stroke_integral(s - 0.5 * w + shift, width)) / w;
 }
 
-void hatching(in vec2 uv, in float ndotl, in vec3 pref, in float frequency, in float angle,
+void hatching(in vec2 uv, in float ndotl, in vec3 pref, in float coverage, in float frequency, in float angle,
               in float stroke_width, in float cross_tone, in float cross_angle, in float noise_amount,
-              in float noise_scale, in int seed, in vec3 ink_color, in vec3 paper_color, out vec3 color) {
+              in float noise_scale, in int seed, in vec3 ink_color, in vec3 paper_color, out vec4 color) {
     float x = clamp(npr_finite(ndotl), 0.0, 1.0);
     vec2 t = clamp(npr_finite(uv), -1e6, 1e6);  // bounded, so Inf inputs stay finite
     float wobble = noise_amount * npr_noise(clamp(npr_finite(pref), -1e6, 1e6) * noise_scale, uint(seed));
@@ -28,5 +28,5 @@ void hatching(in vec2 uv, in float ndotl, in vec3 pref, in float frequency, in f
     float ink1 = npr_stroke_coverage(s1, width1, max(fwidthFine(s1), 1e-4));
     float ink2 = npr_stroke_coverage(s2, width2, max(fwidthFine(s2), 1e-4));
     float ink = 1.0 - (1.0 - ink1) * (1.0 - ink2);
-    color = mix(paper_color, ink_color, ink);
+    color = npr_premultiply(mix(paper_color, ink_color, ink), coverage);
 }

@@ -2,8 +2,9 @@
 //   q = (floor(s) + ramp(fract(s))) / levels,  s = clamp(N·L, 0, 1)·levels
 //   lit = ambient + (1 − ambient)·q,  color = lit·base_color + (1 − lit)·shadow_color
 //   ramp width = feather, or with antialias at least one pixel's worth of s (fwidthFine)
-void toon(in float ndotl, in int levels, in vec3 base_color, in float ambient, in float feather,
-          in vec3 shadow_color, in bool antialias, out vec3 color) {
+//   out: premultiplied (color·coverage, coverage)
+void toon(in float ndotl, in float coverage, in int levels, in vec3 base_color, in float ambient, in float feather,
+          in vec3 shadow_color, in bool antialias, out vec4 color) {
     float x = clamp(npr_finite(ndotl), 0.0, 1.0);
     float n = float(levels);
     float s = x * n;
@@ -17,5 +18,5 @@ void toon(in float ndotl, in int levels, in vec3 base_color, in float ambient, i
     }
     float q = (floor(s) + ramp) / n;
     float lit = ambient + (1.0 - ambient) * q;
-    color = lit * base_color + (1.0 - lit) * shadow_color;
+    color = npr_premultiply(lit * base_color + (1.0 - lit) * shadow_color, coverage);
 }

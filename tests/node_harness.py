@@ -49,10 +49,14 @@ def random_gbuffer(width=67, height=43, seed=0, background_share=0.2) -> GBuffer
     ndotl[off] = 0
     from npr_post.core.camera import orbit_camera
 
+    # A foreign render: smooth colour, premultiplied by an alpha that is fractional at the rim.
+    alpha = np.clip(coverage + 0.3 * smooth_field(rng, height, width, 1)[..., 0], 0, 1)
+    beauty = np.concatenate([(0.5 + 0.5 * smooth_field(rng, height, width, 3)) * alpha[..., None],
+                             alpha[..., None]], axis=-1).astype(np.float32)
     camera = orbit_camera([0, 0, 0], 1.0, size=(width, height))
     return GBuffer(coverage=coverage, depth=depth, normal=normal.astype(np.float32), ndotl=ndotl,
                    uv=uv.astype(np.float32), pref=pref, id=coverage.copy(), world_to_camera=camera.world_to_camera,
-                   world_to_ndc=camera.world_to_ndc, light=light)
+                   world_to_ndc=camera.world_to_ndc, light=light, beauty=beauty)
 
 
 def wiring(node_type) -> dict[str, str]:

@@ -75,7 +75,7 @@ def test_fused_equals_unfused_on_random_chains_of_per_pixel_nodes(device, seed):
     """Random DAGs of toon, gooch and composite nodes reading the G-buffer and each other."""
     rng = np.random.default_rng(seed)
     lines = ["[pipeline]", 'outputs = { color = "c3.color", extra = "n1.color" }']
-    colours = ["gbuffer.normal", "gbuffer.pref"]
+    vectors, colours = ["gbuffer.normal", "gbuffer.pref"], ["gbuffer.beauty", "gbuffer.beauty"]
     for index in range(4):
         kind = rng.choice(["toon", "gooch"])
         name = f"n{index}"
@@ -84,11 +84,12 @@ def test_fused_equals_unfused_on_random_chains_of_per_pixel_nodes(device, seed):
                       f"params = {{ levels = {int(rng.integers(2, 7))}, antialias = {str(bool(seed % 2)).lower()} }}"]
         else:
             lines += [f"[nodes.{name}]", 'type = "gooch"',
-                      f'inputs = {{ normal = "{rng.choice(colours)}", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }}']
+                      f'inputs = {{ normal = "{rng.choice(vectors)}", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }}']
         colours.append(f"{name}.color")
-    for index in range(4):  # composite's vec4 colour feeds no vec3 input: each reads a shading node
+    for index in range(4):  # composites over shading nodes, the beauty and each other
         lines += [f"[nodes.c{index}]", 'type = "composite"',
-                  f'inputs = {{ base = "{rng.choice(colours[2:])}", lines = "gbuffer.ndotl" }}']
+                  f'inputs = {{ base = "{rng.choice(colours)}", lines = "gbuffer.ndotl" }}']
+        colours.append(f"c{index}.color")
     pipeline = parse_pipeline("\n".join(lines))
     assert len(plan_passes(pipeline.plan())) == 1
     fused, unfused = _both(device, pipeline, random_gbuffer(47, 31, seed=seed))

@@ -1,7 +1,8 @@
 """Golden images of every bundled pipeline on the bundled mesh at 256².
 
 A pipeline passes when at most SHARE of its pixels differ from the reference by more
-than MAX_ERROR (in [0, 1], any channel of the 8-bit RGBA), Blender's compositor rule.
+than MAX_ERROR (in [0, 1], any channel of the 8-bit RGBA, compared premultiplied: the
+colour of a transparent pixel is no part of the picture), Blender's compositor rule.
 NPR_POST_REGENERATE_GOLDEN=1 rewrites the references; on failure the actual, expected
 and difference images go to tests/golden/failures/.
 """
@@ -36,7 +37,7 @@ def test_bundled_pipeline_matches_its_golden_image(cli, tmp_path, pipeline):
     actual = cv2.imread(str(actual_path), cv2.IMREAD_UNCHANGED).astype(np.float64) / 255
     expected = cv2.imread(str(expected_path), cv2.IMREAD_UNCHANGED).astype(np.float64) / 255
     assert actual.shape == expected.shape
-    error = np.abs(actual - expected).max(axis=-1)
+    error = np.abs(_premultiplied(actual) - _premultiplied(expected)).max(axis=-1)
     share = float((error > MAX_ERROR).mean())
     if share > SHARE:
         failures = GOLDEN / "failures"
@@ -46,3 +47,7 @@ def test_bundled_pipeline_matches_its_golden_image(cli, tmp_path, pipeline):
         cv2.imwrite(str(failures / f"{pipeline}_diff.png"), np.clip(error * 255 * 8, 0, 255).astype(np.uint8))
         pytest.fail(f"{pipeline}: {share:.2%} of pixels differ by more than {MAX_ERROR} (allowed {SHARE:.0%}); "
                     f"largest {error.max():.3f}; images in {failures}")
+
+
+def _premultiplied(rgba: np.ndarray) -> np.ndarray:
+    return np.concatenate([rgba[..., :3] * rgba[..., 3:], rgba[..., 3:]], axis=-1)

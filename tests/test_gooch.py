@@ -18,7 +18,8 @@ def test_lit_side_is_warm_and_dark_side_cool(device):
     g = random_gbuffer(2, 1, seed=1, background_share=0.0)
     g.ndotl[0] = [1.0, -1.0]
     color = run_gpu(device, g, "gooch", {"specular": 0.0})["color"][0]
-    lit, dark = color
+    np.testing.assert_array_equal(color[:, 3], 1.0)  # fully covered: premultiplied = straight
+    lit, dark = color[:, :3]
     assert lit[0] > lit[2] and lit[1] > lit[2]  # yellow: red and green over blue
     assert dark[2] > dark[0] and dark[2] > dark[1]  # blue
     # Exactly k_warm and k_cool at N·L = ±1 with the RenderMan defaults.
@@ -30,7 +31,7 @@ def test_highlight_peaks_at_the_mirror_direction(device):
     g = random_gbuffer(64, 64, seed=4, background_share=0.0)
     with_spec = run_gpu(device, g, "gooch")["color"]
     without = run_gpu(device, g, "gooch", {"specular": 0.0})["color"]
-    highlight = (with_spec - without).sum(axis=-1)
+    highlight = (with_spec - without)[..., :3].sum(axis=-1)
     assert (highlight >= 0).all() and highlight.max() > 0.1
     assert np.all(highlight[g.ndotl <= 0] == 0)  # no highlight on the unlit side
     # Phong peaks where R = V, i.e. where N is the half-vector of L and V.

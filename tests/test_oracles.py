@@ -108,10 +108,17 @@ def test_view_vectors_match_rays_from_the_matrices(case):
 
 @pytest.mark.parametrize("case", CASES)
 def test_gpu_view_socket_matches_rays_from_the_matrices(device, case):
-    # composite with coverage 1 and no lines passes its base through: rgb = mix(background, base, 1).
+    """gbuffer.view on the GPU, seen through gooch's highlight alone: with no diffuse terms
+    (b = y = 0, k_d = 0) and shininess 1, colour = max(R·V, 0) with R = 2(N·L)N − L where
+    N·L > 0, computed here from the oracle's V."""
     g = _gbuffer(case)
-    color = run_gpu(device, g, "composite", {"background": (0.3, 0.3, 0.3)}, {"base": "gbuffer.view"})["color"]
-    np.testing.assert_allclose(color[..., :3], expected_view(case), atol=2e-6)
+    params = {"b": 0.0, "y": 0.0, "diffuse_color": (0.0, 0.0, 0.0), "specular": 1.0, "shininess": 1.0}
+    color = run_gpu(device, g, "gooch", params)["color"][..., 0]
+    light = np.asarray(Frame.of(g).light)
+    n = g.normal.astype(np.float64)
+    r = 2 * g.ndotl[..., None] * n - light
+    expected = np.where(g.ndotl > 0, np.maximum(np.sum(r * expected_view(case), axis=-1), 0), 0)
+    np.testing.assert_allclose(color, expected, atol=2e-5)
 
 
 def test_the_off_centre_case_is_not_centred():
@@ -125,34 +132,33 @@ def test_the_off_centre_case_is_not_centred():
 LINE = (0.1, 0.2, 0.3)
 BACKGROUND = (0.9, 0.8, 0.7)
 PARAMS = {"line_color": LINE, "background": BACKGROUND, "background_alpha": 0.25}
-# (base, lines, coverage) → (R, G, B, A), worked out by hand from today's formula
-#   surface = background·(1 − coverage) + base·coverage
-#   rgb     = surface·(1 − lines) + line_color·lines
-#   alpha   = max(coverage, lines, background_alpha), lines and coverage clamped to [0, 1]
+# (base S premultiplied, lines l) → (R, G, B, A) premultiplied, worked out by hand:
+#   out = L + (1 − l)·(S + (1 − S.a)·B),  L = (line·l, l),  B = (background·0.25, 0.25)
+#   B = (0.225, 0.2, 0.175, 0.25); lines clamped to [0, 1]
 COMPOSITE_CASES = [
-    # the surface alone: the base colour, opaque
-    (((0.5, 0.4, 0.3), 0.0, 1.0), (0.5, 0.4, 0.3, 1.0)),
-    # half covered, half a line: surface = (0.45 + 0.25, 0.4 + 0.2, 0.35 + 0.15) = (0.7, 0.6, 0.5);
-    # rgb = (0.35 + 0.05, 0.3 + 0.1, 0.25 + 0.15) = (0.4, 0.4, 0.4)
-    (((0.5, 0.4, 0.3), 0.5, 0.5), (0.4, 0.4, 0.4, 0.5)),
-    # coverage 0.75, lines 0.25: surface = (0.225 + 0.15, 0.2 + 0.45, 0.175 + 0.75) = (0.375, 0.65, 0.925);
-    # rgb = (0.28125 + 0.025, 0.4875 + 0.05, 0.69375 + 0.075)
-    (((0.2, 0.6, 1.0), 0.25, 0.75), (0.30625, 0.5375, 0.76875, 0.75)),
-    # no surface, no line: the background colour with background_alpha
-    (((0.5, 0.4, 0.3), 0.0, 0.0), (0.9, 0.8, 0.7, 0.25)),
-    # a whole line off the surface: the line colour, opaque
-    (((0.5, 0.4, 0.3), 1.0, 0.0), (0.1, 0.2, 0.3, 1.0)),
-    # out of range: lines 1.5 → 1, coverage −0.5 → 0
-    (((0.5, 0.4, 0.3), 1.5, -0.5), (0.1, 0.2, 0.3, 1.0)),
+    # the surface alone, opaque: S
+    (((0.5, 0.4, 0.3, 1.0), 0.0), (0.5, 0.4, 0.3, 1.0)),
+    # half a surface (straight colour (1.0, 0.8, 0.6) at alpha 0.5), half a line:
+    # under = (0.5 + 0.1125, 0.4 + 0.1, 0.3 + 0.0875, 0.5 + 0.125) = (0.6125, 0.5, 0.3875, 0.625)
+    # out = (0.05 + 0.30625, 0.1 + 0.25, 0.15 + 0.19375, 0.5 + 0.3125)
+    (((0.5, 0.4, 0.3, 0.5), 0.5), (0.35625, 0.35, 0.34375, 0.8125)),
+    # no surface, no line: the background at its alpha
+    (((0.0, 0.0, 0.0, 0.0), 0.0), (0.225, 0.2, 0.175, 0.25)),
+    # a quarter line off the surface: (0.025, 0.05, 0.075, 0.25) + 0.75·B
+    (((0.0, 0.0, 0.0, 0.0), 0.25), (0.19375, 0.2, 0.20625, 0.4375)),
+    # a whole line: the line colour, opaque, whatever is under it
+    (((0.5, 0.4, 0.3, 1.0), 1.0), (0.1, 0.2, 0.3, 1.0)),
+    # out of range: lines 1.5 → 1
+    (((0.5, 0.4, 0.3, 1.0), 1.5), (0.1, 0.2, 0.3, 1.0)),
 ]
 
 
 def test_composite_matches_hand_computed_pixels(device):
     g = random_gbuffer(len(COMPOSITE_CASES), 1, seed=5, background_share=0.0)
-    for i, ((base, lines, coverage), _) in enumerate(COMPOSITE_CASES):
-        g.pref[0, i], g.ndotl[0, i], g.coverage[0, i] = base, lines, coverage
+    for i, ((base, lines), _) in enumerate(COMPOSITE_CASES):
+        g.beauty[0, i], g.ndotl[0, i] = base, lines
     expected = np.array([value for _, value in COMPOSITE_CASES])
-    inputs = {"base": "gbuffer.pref", "lines": "gbuffer.ndotl", "coverage": "gbuffer.coverage"}
+    inputs = {"base": "gbuffer.beauty", "lines": "gbuffer.ndotl"}
     for side, color in (("gpu", run_gpu(device, g, "composite", PARAMS, inputs)["color"][0]),
                         ("cpu", run_cpu(g, "composite", PARAMS, inputs)["color"][0])):
         np.testing.assert_allclose(color, expected, atol=1e-6, err_msg=side)

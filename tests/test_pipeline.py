@@ -41,7 +41,7 @@ def test_order_is_computed_and_unreached_nodes_are_culled():
     assert pipeline.order == ["b", "c"]  # file order is c, b
     assert pipeline.culled == ["unused"]
     assert "unused" not in pipeline.nodes
-    assert pipeline.nodes["c"].inputs["coverage"].socket == "coverage"  # the optional input's default
+    assert pipeline.nodes["b"].inputs["coverage"].socket == "coverage"  # the optional input's default
     assert pipeline.sources() == {"ndotl", "coverage"}
 
 
@@ -85,16 +85,16 @@ inputs = { normal = "gbuffer.normals", ndotl = "gbuffer.ndotl", view = "gbuffer.
 
 
 def test_cycles_print_their_path():
-    # gooch takes a vec3 normal and gives a vec3 colour, so two can feed each other.
+    # composite takes and gives premultiplied colour, so two can feed each other.
     text = """
 [pipeline]
 outputs = { color = "a.color" }
 [nodes.a]
-type = "gooch"
-inputs = { normal = "b.color", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }
+type = "composite"
+inputs = { base = "b.color" }
 [nodes.b]
-type = "gooch"
-inputs = { normal = "a.color", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }
+type = "composite"
+inputs = { base = "a.color" }
 """
     issues = issues_of(text)
     cycles = [i for i in issues if i.kind == "cycle"]
@@ -133,12 +133,14 @@ def test_syntax_errors_are_one_issue():
 
 
 def gooch_chain(length: int) -> str:
-    """gooch → gooch → … → composite: each gooch reads the previous one's colour as its normal."""
-    lines = ['[pipeline]', 'outputs = { color = "out.color" }']
-    previous = "gbuffer.normal"
-    for index in range(length):
-        lines += [f"[nodes.g{index}]", 'type = "gooch"',
-                  f'inputs = {{ normal = "{previous}", ndotl = "gbuffer.ndotl", view = "gbuffer.view" }}']
+    """gooch → composite → … → composite: g0 shades, each g<i> lays lines (N·L) over the one before."""
+    lines = ['[pipeline]', 'outputs = { color = "out.color" }',
+             "[nodes.g0]", 'type = "gooch"', 'inputs = { normal = "gbuffer.normal", ndotl = "gbuffer.ndotl", '
+             'view = "gbuffer.view" }']
+    previous = "g0.color"
+    for index in range(1, length):
+        lines += [f"[nodes.g{index}]", 'type = "composite"', f'inputs = {{ base = "{previous}", lines = "gbuffer.ndotl" }}',
+                  f"params = {{ line_color = [{index / length}, 0.2, 0.3] }}"]
         previous = f"g{index}.color"
     lines += ["[nodes.out]", 'type = "composite"', f'inputs = {{ base = "{previous}" }}']
     return "\n".join(lines)
@@ -155,8 +157,8 @@ def test_pool_reuse_keeps_a_chain_at_two_live_textures():
 def test_lifetimes_release_each_texture_after_its_last_reader():
     plan = parse_pipeline(CHAIN).plan()
     released = {step.node.name: [str(r) for r in step.release] for step in plan.steps}
-    assert released["c"] == ["b.color", "gbuffer.coverage", "gbuffer.ndotl"]
-    assert released["b"] == []
+    assert released["c"] == ["b.color", "gbuffer.ndotl"]
+    assert released["b"] == ["gbuffer.coverage"]  # toon's default coverage input, read by it alone
 
 
 def test_bundled_pipelines_are_valid_and_named_after_their_shading_node():

@@ -38,6 +38,8 @@ def test_slides_formula_with_defaults(device):
     x = np.maximum(g.ndotl, 0)
     expected = np.asarray(params["base_color"]) * (params["ambient"] + (1 - params["ambient"])
                                                    * (np.floor(x * params["levels"]) / params["levels"]))[..., None]
+    coverage = g.coverage[..., None]
+    expected = np.concatenate([expected * coverage, coverage], axis=-1)  # premultiplied RGBA
     assert_twins_agree(run_gpu(device, g, "toon")["color"], expected.astype(np.float32), "toon")
 
 

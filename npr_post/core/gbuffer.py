@@ -41,6 +41,9 @@ ROLES: dict[str, tuple[int, float]] = {
     "pref": (3, 0.0),
     "silhouette": (1, 0.0),
     "id": (1, 0.0),
+    # A foreign file's rendered image (Blender's Combined, Nuke's rgba, plain R, G, B, A):
+    # premultiplied linear RGBA, as EXR stores it. npr_post's own files have none.
+    "beauty": (4, 0.0),
 }
 
 
@@ -93,6 +96,7 @@ class GBuffer:
     light: np.ndarray  # (3,) unit, camera space, toward the light
     uv_source: str = "mesh"
     silhouette: np.ndarray | None = None  # (H, W)
+    beauty: np.ndarray | None = None  # (H, W, 4) premultiplied RGBA, from another tool's render
     attributes: dict = field(default_factory=dict)  # other header attributes, kept on load
     # The packed planes the role arrays are views of, when they are (packed_gbuffer).
     planes: dict | None = field(default=None, repr=False, compare=False)

@@ -95,7 +95,7 @@ class GpuDevice:
             try:
                 program = build()
             except Exception as exc:  # moderngl raises its own Error with the driver's log
-                raise GLContextError(f"a shader failed to compile: {str(exc).strip().splitlines()[-1]}") from exc
+                raise GLContextError(f"a shader failed to compile: {_first_error(str(exc))}") from exc
             self._programs[key] = (program, self.ctx.vertex_array(program, []))
         return self._programs[key]
 
@@ -163,6 +163,12 @@ class GpuDevice:
                 gpass.release()
         self._gbuffer_pass = self._silhouette_pass = None
         self.closed = True
+
+
+def _first_error(log: str) -> str:
+    """The driver log's first error line (warnings often follow it), else its last line."""
+    lines = [line.strip() for line in log.strip().splitlines() if line.strip()]
+    return next((line for line in lines if "error" in line.lower()), lines[-1] if lines else "no log")
 
 
 _default: GpuDevice | None = None

@@ -48,12 +48,10 @@ class _Binding:
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
 
 
-def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0,
-                    coverage: _Binding | None = None) -> str:
+def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0) -> str:
     """The fragment shader that runs one GPU pass once per pixel: each step's function in
     turn, with `bindings[k]` saying how step k gets each of its reads. `height` is the
-    image's, for nodes that specialise their shader on it (NodeType.specialize); `coverage`
-    the G-buffer's coverage texture, the alpha of an encoded vec3 colour."""
+    image's, for nodes that specialise their shader on it (NodeType.specialize)."""
     head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
     body: list[str] = []
     included: list = []
@@ -107,13 +105,7 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
         body.append(f"    out_{location} = {_PAD[socket.format].format(local[key])};")
     for location, (_, key, socket) in enumerate(gpu_pass.encodes, start=len(gpu_pass.writes)):
         head.append(f"layout(location = {location}) out vec4 out_{location};")
-        if socket.format == "vec4":
-            rgb, alpha = f"{local[key]}.rgb", f"{local[key]}.a"
-        else:
-            if f"uniform sampler2D {coverage.sampler};" not in head:
-                head.append(f"uniform sampler2D {coverage.sampler};")
-            rgb, alpha = local[key], f"texture({coverage.sampler}, uv).{coverage.swizzle}"
-        body.append(f"    out_{location} = npr_encode_srgb8({rgb}, {alpha});")
+        body.append(f"    out_{location} = npr_encode_srgb8({local[key]});")  # colour is premultiplied vec4
     return expand_includes("\n".join(head + ["", "void main() {"] + body + ["}"]))
 
 
@@ -163,7 +155,7 @@ class Executor:
         (for benchmarks: it stops llvmpipe overlapping the passes).
         encoded: colour output names to compute as 8-bit sRGB with straight alpha in the shader
         that makes them (an RGBA8 texture: what a PNG stores, read back at a quarter of the
-        bytes); vec3 colours take the coverage as alpha."""
+        bytes)."""
         self._check_roles(plan, gbuffer)
         values: dict[str, TextureValue] = {}  # value key → texture holding it
         pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
@@ -241,14 +233,9 @@ class Executor:
             texture = self.pool.acquire(gbuffer.size, RGBA8)
             pooled[id(texture)] = texture
             written[f"{name}#srgb8"] = TextureValue(texture, "xyzw")
-        coverage = None
-        if any(socket.format == "vec3" for _, _, socket in gpu_pass.encodes):
-            value = gbuffer.roles["coverage"]
-            unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
-            coverage = _Binding("texture", value.swizzle, f"tex_{unit}")
         values.update(written)
         start = time.perf_counter()
-        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame, coverage)
+        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame)
         if timings is not None:
             self.ctx.finish()
             timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
@@ -286,9 +273,8 @@ class Executor:
                     self.pool.release(value.texture)
             self._stage_cache = None
 
-    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
-              coverage: _Binding | None = None) -> None:
-        source = generate_source(gpu_pass, bindings, frame.height, coverage)
+    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame) -> None:
+        source = generate_source(gpu_pass, bindings, frame.height)
         program, vao = self.device.program(source, lambda: self._compile(source))
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)

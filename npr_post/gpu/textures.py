@@ -94,11 +94,13 @@ def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
     return planes
 
 
-def role_values(textures: dict, silhouette=None) -> dict[str, TextureValue]:
-    """Each role as (target texture, swizzle), per LAYOUT; the silhouette if there is one."""
+def role_values(textures: dict, silhouette=None, beauty=None) -> dict[str, TextureValue]:
+    """Each role as (target texture, swizzle), per LAYOUT; the silhouette and beauty if there are."""
     roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
     if silhouette is not None:
         roles["silhouette"] = TextureValue(silhouette, "x")
+    if beauty is not None:
+        roles["beauty"] = TextureValue(beauty, "xyzw")
     return roles
 
 
@@ -120,11 +122,16 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
             silhouette = device.pool.acquire((width, height), 1)
             owned.append(silhouette)
             silhouette.write(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
+        beauty = None
+        if gbuffer.beauty is not None:
+            beauty = device.pool.acquire((width, height), 4)
+            owned.append(beauty)
+            beauty.write(np.ascontiguousarray(gbuffer.beauty, dtype=np.float32))
     except BaseException:
         for texture in owned:
             device.pool.release(texture)
         raise
-    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette), gbuffer.world_to_camera,
+    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty), gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned)
 

@@ -36,29 +36,41 @@ def check_image_path(path: Path) -> None:
         raise UsageError(f"cannot tell the image format of '{path}': use {', '.join(IMAGE_SUFFIXES)}")
 
 
-def write_output(path: str | Path, array: np.ndarray, fmt: str, coverage: np.ndarray | None = None,
-                 inputs=(), color: bool = False) -> Path:
-    """Write one pipeline output; `coverage` is the alpha of vec3 colours."""
+def write_output(path: str | Path, array: np.ndarray, fmt: str, inputs=(), color: bool = False) -> Path:
+    """Write one pipeline output. Colour (`color`, vec4) is premultiplied RGBA: EXR stores it
+    so; PNG gets straight alpha; JPEG, which has no alpha, gets it flattened over white."""
     path = Path(path)
     check_image_path(path)
     array = np.asarray(array, dtype=np.float32)
-    if color and fmt == "vec3":
-        alpha = coverage if coverage is not None else np.ones(array.shape[:2], dtype=np.float32)
-        array = np.concatenate([array, np.asarray(alpha, dtype=np.float32)[..., None]], axis=-1)
-        fmt = "vec4"
+    if color and fmt != "vec4":
+        raise ValueError(f"colour outputs are premultiplied RGBA (vec4), got {fmt}")
     if path.suffix.lower() == ".exr":
-        if color:  # EXR colour is premultiplied (associated) alpha
-            array = np.concatenate([array[..., :3] * array[..., 3:4], array[..., 3:4]], axis=-1)
         _write_exr(path, array, fmt, inputs)
     else:
         _write_8bit(path, array, fmt, color, inputs)
     return path
 
 
+def unpremultiply(rgba: np.ndarray) -> np.ndarray:
+    """Premultiplied → straight RGBA: colour divided by alpha, 0 where alpha is 0."""
+    alpha = np.clip(np.nan_to_num(rgba[..., 3:4], nan=0.0), 0.0, 1.0).astype(np.float32)
+    colour = np.nan_to_num(rgba[..., :3], nan=0.0).astype(np.float32)
+    safe = np.where(alpha > 0, alpha, np.float32(1))
+    return np.concatenate([np.where(alpha > 0, colour / safe, np.float32(0)), alpha], axis=-1)
+
+
 def encode_srgb8(rgba: np.ndarray) -> np.ndarray:
-    """(H, W, 4) linear straight RGBA → (H, W, 4) uint8 sRGB colour, linear alpha: what a PNG
-    stores. CPU twin of npr_encode_srgb8 (shaders/common.glsl), which GPU outputs use."""
-    return np.concatenate([to_8bit(srgb_encode(rgba[..., :3])), to_8bit(rgba[..., 3:4])], axis=-1)
+    """(H, W, 4) premultiplied linear RGBA → (H, W, 4) uint8 straight sRGB colour, linear alpha:
+    what a PNG stores. CPU twin of npr_encode_srgb8 (shaders/common.glsl), which GPU outputs use."""
+    straight = unpremultiply(rgba)
+    return np.concatenate([to_8bit(srgb_encode(straight[..., :3])), to_8bit(straight[..., 3:4])], axis=-1)
+
+
+def flatten_over_white(rgba: np.ndarray) -> np.ndarray:
+    """Premultiplied RGBA over an opaque white plate, for formats without alpha (JPEG)."""
+    alpha = np.clip(np.nan_to_num(rgba[..., 3:4], nan=0.0), 0.0, 1.0)
+    flat = np.nan_to_num(rgba[..., :3], nan=0.0) + (1.0 - alpha)
+    return np.concatenate([flat, np.ones_like(alpha)], axis=-1).astype(np.float32)
 
 
 def write_srgb8(path: str | Path, rgba8: np.ndarray, inputs=()) -> Path:
@@ -74,10 +86,10 @@ def write_srgb8(path: str | Path, rgba8: np.ndarray, inputs=()) -> Path:
 
 
 def _write_8bit(path: Path, array: np.ndarray, fmt: str, color: bool, inputs) -> None:
-    if color:  # vec4 by now: write_output gave a vec3 colour its alpha
-        write_srgb8(path, encode_srgb8(array), inputs)
-        return
     jpeg = path.suffix.lower() in (".jpg", ".jpeg")
+    if color:
+        write_srgb8(path, encode_srgb8(flatten_over_white(array) if jpeg else array), inputs)
+        return
     if fmt == "float":
         pixels = to_8bit(array)
     else:

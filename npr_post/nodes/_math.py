@@ -44,3 +44,10 @@ def fwidth(s: np.ndarray) -> np.ndarray:
     dx = np.repeat(dx, 2, axis=1)[:height, :width]
     dy = np.repeat(dy, 2, axis=0)[:height, :width]
     return (np.abs(dx) + np.abs(dy)).astype(F32)
+
+
+def premultiply(rgb: np.ndarray, coverage: np.ndarray) -> np.ndarray:
+    """(H, W, 3) colour and (H, W) coverage → premultiplied RGBA: (rgb·a, a), a = clamp(coverage, 0, 1).
+    Like npr_premultiply in shaders/common.glsl; colour is kept finite first (Inf·0 would be NaN)."""
+    a = clamp(finite(coverage), 0.0, 1.0)[..., None]
+    return np.concatenate([clamp(finite(rgb), -1e30, 1e30) * a, a], axis=-1).astype(F32)

@@ -1,12 +1,13 @@
-"""composite: lines over a shaded base, the background colour where there is no surface.
+"""composite: lines over the shaded surface over the background ("over" on premultiplied RGBA).
 
-    surface = mix(background, base, coverage)
-    rgb     = mix(surface, line_color, lines)
-    alpha   = max(coverage, lines, background_alpha)
+    S     = base                          premultiplied: a shading node's colour·coverage, coverage
+    L     = (line_color · l, l)           l = line coverage
+    B     = (background · b, b)           b = background_alpha
+    color = L over (S over B) = L + (1 − l) · (S + (1 − S.a) · B)
 
-Lines may lie outside the coverage (silhouettes do): they count toward alpha.
-`lines` unconnected reads 0 (no lines); `coverage` unconnected reads gbuffer.coverage.
-GPU: shaders/composite.glsl.
+A line off the surface (S.a = 0, b = 0) is the line colour with the line's coverage as alpha:
+no mix with the background colour, so no light halo over a dark plate. `lines` unconnected
+reads 0 (no lines). GPU: shaders/composite.glsl.
 """
 
 from __future__ import annotations
@@ -18,27 +19,24 @@ from npr_post.nodes._math import F32, clamp, finite
 
 
 def composite_cpu(inputs, params, frame):
-    coverage = clamp(finite(inputs["coverage"]), 0.0, 1.0)[..., None]
+    surface = clamp(finite(inputs["base"]), -1e30, 1e30)  # Inf·0 would be NaN
+    surface[..., 3] = clamp(surface[..., 3], 0.0, 1.0)
     lines = clamp(finite(inputs["lines"]), 0.0, 1.0)[..., None]
-    base = clamp(finite(inputs["base"]), -1e30, 1e30)  # Inf·0 would be NaN
-    background = np.asarray(params["background"], dtype=F32)
-    line_color = np.asarray(params["line_color"], dtype=F32)
-    surface = background * (F32(1) - coverage) + base * coverage
-    rgb = surface * (F32(1) - lines) + line_color * lines
-    alpha = np.maximum(np.maximum(coverage, lines), F32(params["background_alpha"]))
-    return {"color": np.concatenate([rgb, alpha], axis=-1).astype(F32)}
+    b = F32(params["background_alpha"])
+    background = np.append(np.asarray(params["background"], dtype=F32) * b, b).astype(F32)
+    line = np.append(np.asarray(params["line_color"], dtype=F32), F32(1))
+    under = surface + (F32(1) - surface[..., 3:4]) * background
+    return {"color": (line * lines + (F32(1) - lines) * under).astype(F32)}
 
 
 COMPOSITE = NodeType(
     name="composite",
-    doc="Lays a line mask over a base colour and fills the background where coverage is 0.",
+    doc="Lines over the shaded surface over the background colour: the over operator on premultiplied RGBA.",
     inputs=(
-        Socket("base", "vec3", "shaded colour, linear RGB"),
+        Socket("base", "vec4", "shaded surface, premultiplied linear RGBA (a shading node's colour)"),
         Socket("lines", "float", "line coverage in [0, 1] (unconnected: no lines)", optional=True),
-        Socket("coverage", "float", "surface coverage (unconnected: gbuffer.coverage)", optional=True,
-               default="gbuffer.coverage"),
     ),
-    outputs=(Socket("color", "vec4", "linear RGB and (straight) alpha", color=True),),
+    outputs=(Socket("color", "vec4", "linear RGB, premultiplied by its alpha", color=True),),
     params=(
         Param("line_color", "color", [0.0, 0.0, 0.0], "colour of the lines"),
         Param("background", "color", [1.0, 1.0, 1.0], "colour where there is no surface"),
@@ -47,5 +45,5 @@ COMPOSITE = NodeType(
     ),
     cpu=composite_cpu,
     tolerance={"color": Tolerance(1e-6, 0.0, 0.0, "llvmpipe, seeds 0-3: at most 2.4e-7 (mix and max only)")},
-    example={"base": "gbuffer.pref", "lines": "gbuffer.ndotl", "coverage": "gbuffer.coverage"},
+    example={"base": "gbuffer.beauty", "lines": "gbuffer.ndotl"},
 )

@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
-from npr_post.nodes._math import F32, clamp, finite
+from npr_post.nodes._math import F32, clamp, finite, premultiply
+from npr_post.nodes._sockets import COVERAGE_INPUT
 
 
 def gooch_cpu(inputs, params, frame):
@@ -34,7 +35,7 @@ def gooch_cpu(inputs, params, frame):
         rv = np.maximum(np.sum(r * clamp(finite(inputs["view"]), -1.0, 1.0), axis=-1, keepdims=True), F32(0))
         highlight = F32(params["specular"]) * np.power(rv, F32(params["shininess"]))
         color = color + np.where((x > 0) & (length > 0), highlight, F32(0))
-    return {"color": color.astype(F32)}
+    return {"color": premultiply(color, inputs["coverage"])}
 
 
 GOOCH = NodeType(
@@ -44,8 +45,10 @@ GOOCH = NodeType(
         Socket("normal", "vec3", "unit camera-space normal"),
         Socket("ndotl", "float", "signed N·L"),
         Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)"),
+        COVERAGE_INPUT,
     ),
-    outputs=(Socket("color", "vec3", "linear RGB (a highlight may exceed 1)", color=True),),
+    outputs=(Socket("color", "vec4", "linear RGB (a highlight may exceed 1), premultiplied by the coverage",
+                    color=True),),
     params=(
         Param("b", "float", 0.55, "blue of the cool colour", 0.0, 1.0),
         Param("y", "float", 0.3, "yellow of the warm colour", 0.0, 1.0),
@@ -58,5 +61,6 @@ GOOCH = NodeType(
     cpu=gooch_cpu,
     tolerance={"color": Tolerance(2e-5, 1e-5, 0.0, "llvmpipe, seeds 0-3: at most 5.5e-6; GLSL's pow() in the "
                                               "highlight may be several ULPs off (GLSL 4.50 §4.7.1)")},
-    example={"normal": "gbuffer.normal", "ndotl": "gbuffer.ndotl", "view": "gbuffer.view"},
+    example={"normal": "gbuffer.normal", "ndotl": "gbuffer.ndotl", "view": "gbuffer.view",
+             "coverage": "gbuffer.coverage"},
 )

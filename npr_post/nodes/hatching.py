@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
-from npr_post.nodes._math import F32, clamp, finite, fwidth
+from npr_post.nodes._math import F32, clamp, finite, fwidth, premultiply
+from npr_post.nodes._sockets import COVERAGE_INPUT
 from npr_post.nodes.noise import gradient_noise
 
 MIN_FILTER_WIDTH = 1e-4
@@ -51,7 +52,7 @@ def hatching_cpu(inputs, params, frame):
     ink = (F32(1) - (F32(1) - inks[0]) * (F32(1) - inks[1]))[..., None]
     paper = np.asarray(params["paper_color"], dtype=F32)
     pencil = np.asarray(params["ink_color"], dtype=F32)
-    return {"color": (paper * (F32(1) - ink) + pencil * ink).astype(F32)}
+    return {"color": premultiply(paper * (F32(1) - ink) + pencil * ink, inputs["coverage"])}
 
 
 def _cross_width(x, params):
@@ -69,8 +70,9 @@ HATCHING = NodeType(
         Socket("uv", "vec2", "texture coordinates the strokes follow"),
         Socket("ndotl", "float", "signed N·L: the tone"),
         Socket("pref", "vec3", "rest position: where the noise sticks"),
+        COVERAGE_INPUT,
     ),
-    outputs=(Socket("color", "vec3", "linear RGB", color=True),),
+    outputs=(Socket("color", "vec4", "linear RGB, premultiplied by the coverage", color=True),),
     params=(
         Param("frequency", "float", 150.0, "strokes per UV unit", 0.0, 10000.0),
         Param("angle", "float", 45.0, "stroke direction in UV space, degrees", -360.0, 360.0),
@@ -86,5 +88,5 @@ HATCHING = NodeType(
     cpu=hatching_cpu,
     tolerance={"color": Tolerance(1e-4, 0.0, 0.01, "llvmpipe, seeds 0-3: 2.7e-5 away from stroke edges, 2.2e-4 on "
                                                "them (the noise's exp2/fract and the box filter's slope)")},
-    example={"uv": "gbuffer.uv", "ndotl": "gbuffer.ndotl", "pref": "gbuffer.pref"},
+    example={"uv": "gbuffer.uv", "ndotl": "gbuffer.ndotl", "pref": "gbuffer.pref", "coverage": "gbuffer.coverage"},
 )

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
-from npr_post.nodes._math import F32, clamp, finite, fract, fwidth
+from npr_post.nodes._math import F32, clamp, finite, fract, fwidth, premultiply
+from npr_post.nodes._sockets import COVERAGE_INPUT
 
 
 def ramp(f: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -39,14 +40,14 @@ def toon_cpu(inputs, params, frame):
     lit = (ambient + (F32(1) - ambient) * q)[..., None]
     base = np.asarray(params["base_color"], dtype=F32)
     shadow = np.asarray(params["shadow_color"], dtype=F32)
-    return {"color": (lit * base + (F32(1) - lit) * shadow).astype(F32)}
+    return {"color": premultiply(lit * base + (F32(1) - lit) * shadow, inputs["coverage"])}
 
 
 TOON = NodeType(
     name="toon",
     doc="Cel shading: N·L quantised into flat bands over an ambient floor.",
-    inputs=(Socket("ndotl", "float", "signed N·L"),),
-    outputs=(Socket("color", "vec3", "linear RGB", color=True),),
+    inputs=(Socket("ndotl", "float", "signed N·L"), COVERAGE_INPUT),
+    outputs=(Socket("color", "vec4", "linear RGB, premultiplied by the coverage", color=True),),
     params=(
         Param("levels", "int", 5, "number of bands (the slides use 5)", 1, 64),
         Param("base_color", "color", [0.9, 0.5, 0.3], "colour of the fully lit band"),
@@ -59,5 +60,5 @@ TOON = NodeType(
     cpu=toon_cpu,
     tolerance={"color": Tolerance(1e-5, 0.0, 0.002, "llvmpipe, seeds 0-3: 0 everywhere; floor(N·L·levels) may round "
                                                 "either way exactly on a band edge, hence the budget")},
-    example={"ndotl": "gbuffer.ndotl"},
+    example={"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage"},
 )

@@ -56,21 +56,18 @@ def stylize(input_text: str, pipeline: Pipeline, targets: dict[str, Path], camer
     for path in targets.values():
         check_image_path(path)
         check_output(path, inputs)
-    # Colour going to PNG/JPEG is encoded to 8-bit sRGB in the last shader (read back at a
-    # quarter of the bytes, no float conversion on the CPU); EXR colour stays float.
+    # Colour going to PNG is encoded to 8-bit sRGB with straight alpha in the last shader (read
+    # back at a quarter of the bytes, no float conversion on the CPU); EXR and JPEG colour is
+    # read back as float (premultiplied; JPEG is flattened over white on the CPU).
     encoded = {name for name, path in targets.items()
-               if pipeline.output_is_color(name) and path.suffix.lower() != ".exr"}
+               if pipeline.output_is_color(name) and path.suffix.lower() == ".png"}
     loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse)
     with loaded.gpu:
         images = loaded.stylizer.run(pipeline, loaded.gpu, names=set(targets), encoded=encoded)
-        # The alpha of a vec3 colour is the coverage: read it back only when one goes to an EXR.
-        vec3_float = any(n not in encoded and pipeline.output_is_color(n) and pipeline.output_format(n) == "vec3"
-                         for n in targets)
-        coverage = loaded.stylizer.coverage(loaded.gpu) if vec3_float else None
     for name, path in targets.items():
         if name in encoded:
             write_srgb8(path, images[name], inputs)
         else:
-            write_output(path, images[name], pipeline.output_format(name), coverage, inputs=inputs,
+            write_output(path, images[name], pipeline.output_format(name), inputs=inputs,
                          color=pipeline.output_is_color(name))
     return dict(targets)

@@ -28,6 +28,8 @@ _OTHER_LAYOUTS: dict[str, list[tuple[str, tuple[str, ...]]]] = {
     "uv": [(r"(.+)\.UV\.U", ("{0}.UV.V",)), (r"(.+)\.UV\.X", ("{0}.UV.Y",))],
     "pref": [(r"P\.X", ("P.Y", "P.Z")), (r"P\.R", ("P.G", "P.B"))],
     "id": [(r"(.+)\.IndexOB\.X", ()), (r"(.+)\.IndexOB\.R", ())],
+    "beauty": [(r"(.+)\.Combined\.R", ("{0}.Combined.G", "{0}.Combined.B", "{0}.Combined.A")),
+               (r"(?i)(rgba)\.R", ("{0}.G", "{0}.B", "{0}.A")), (r"R", ("G", "B", "A"))],
 }
 
 
@@ -40,7 +42,8 @@ def _spec_names(role: str) -> tuple[str, tuple[str, ...]]:
 
 # Role → candidates, SPEC names first: a regular expression for the first channel's
 # layer-qualified name, and the other components' names with {0} for its layer.
-_PATTERNS = {role: [_spec_names(role), *_OTHER_LAYOUTS.get(role, [])] for role in ROLES}
+_PATTERNS = {role: [*([_spec_names(role)] if any(r == role for r, _ in CHANNELS.values()) else []),
+                    *_OTHER_LAYOUTS.get(role, [])] for role in ROLES}
 
 
 def views_of(parts: list[PartInfo]) -> list[str]:
