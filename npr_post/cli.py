@@ -27,7 +27,7 @@ from npr_post.io.gbuffer_file import COMPRESSIONS
 from npr_post.nodes import REGISTRY, load_pipeline
 from npr_post.tools import check_edges as check_edges_tool
 from npr_post.tools import tune as tune_tool
-from npr_post.tools.inputs import CameraOptions, ExrOptions, parse_mapping
+from npr_post.tools.inputs import DEFAULT_SAMPLES, MAX_SAMPLES, CameraOptions, ExrOptions, parse_mapping
 from npr_post.tools.inspect import inspect_file, report_lines
 from npr_post.tools.render import render
 from npr_post.tools.stylize import output_targets, stylize
@@ -82,6 +82,16 @@ def _angle(text: str) -> float:
     return value
 
 
+def _samples(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if not 1 <= value <= MAX_SAMPLES:
+        raise argparse.ArgumentTypeError(f"must be between 1 and {MAX_SAMPLES}, got '{text}'")
+    return value
+
+
 def _fov(text: str) -> float:
     value = _positive(text)
     if not value < 180:
@@ -132,7 +142,7 @@ def _exr_flags() -> argparse.ArgumentParser:
 def _camera_options(args) -> CameraOptions:
     return CameraOptions(size=args.size, azimuth=args.azimuth, elevation=args.elevation, distance=args.distance,
                          fov=args.fov, light=args.light, crease_angle=args.crease_angle,
-                         silhouette_width=args.silhouette_width)
+                         silhouette_width=args.silhouette_width, samples=getattr(args, "samples", 1))
 
 
 def _exr_options(args) -> ExrOptions:
@@ -188,6 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
                          help="where the pipeline's 'color' output goes (.png, .jpg or .exr)")
     stylize.add_argument("--output", dest="extra_outputs", action="append", default=[], metavar="NAME=PATH",
                          help="also write the pipeline output NAME to PATH (repeatable)")
+    stylize.add_argument("--samples", type=_samples, default=None, metavar="N",
+                         help=f"render NxN samples per pixel and box-filter the colour and line outputs, so "
+                              f"silhouettes are anti-aliased (mesh inputs; default {DEFAULT_SAMPLES}; G-buffer data "
+                              f"outputs take one sample per pixel)")
     stylize.set_defaults(run=_stylize)
 
     check = commands.add_parser(

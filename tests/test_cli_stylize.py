@@ -22,7 +22,8 @@ def _png(path):
 
 @pytest.mark.parametrize("pipeline", ["toon", "gooch", "hatching"])
 def test_mesh_and_saved_gbuffer_give_the_same_image(cli, tmp_path, pipeline):
-    code, _, err = cli("stylize", "spot", "-p", pipeline, "-o", tmp_path / "direct.png", *VIEW)
+    # One sample per pixel, as the EXR holds: the same pixels, rendered or read back.
+    code, _, err = cli("stylize", "spot", "-p", pipeline, "-o", tmp_path / "direct.png", "--samples", "1", *VIEW)
     assert code == 0, err
     code, _, err = cli("render", "spot", "-o", tmp_path / "spot.exr", *VIEW)
     assert code == 0, err
@@ -120,7 +121,8 @@ def test_light_relights_a_saved_gbuffer(cli, tmp_path):
     assert cli("stylize", tmp_path / "g.exr", "-p", "gooch", "-o", tmp_path / "same.png")[0] == 0
     assert cli("stylize", tmp_path / "g.exr", "-p", "gooch", "-o", tmp_path / "relit.png",
                "--light=-1,0.2,0.5")[0] == 0
-    assert cli("stylize", "spot", "-p", "gooch", "-o", tmp_path / "mesh.png", "--light=-1,0.2,0.5", *VIEW)[0] == 0
+    assert cli("stylize", "spot", "-p", "gooch", "-o", tmp_path / "mesh.png", "--light=-1,0.2,0.5", "--samples", "1",
+               *VIEW)[0] == 0
     same, relit, mesh = (_png(tmp_path / f"{n}.png").astype(int) for n in ("same", "relit", "mesh"))
     assert np.abs(relit - same).mean() > 2
     assert np.abs(relit - mesh).max() <= 1

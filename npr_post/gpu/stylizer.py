@@ -24,9 +24,10 @@ import numpy as np
 from npr_post.core.camera import DEFAULT_LIGHT, Camera, unit_light
 from npr_post.core.gbuffer import GBuffer
 from npr_post.core.units import DEFAULT_LINE_WIDTH, line_width_pixels
-from npr_post.graph.pipeline import Pipeline
+from npr_post.graph.pipeline import SOURCE, Pipeline
 from npr_post.gpu.device import GpuDevice, default_device
 from npr_post.gpu.executor import Executor
+from npr_post.gpu.resolve import BOX, POINT, resolve
 from npr_post.gpu.textures import GpuGBuffer, read_gbuffer_back, read_value, upload_gbuffer
 
 if TYPE_CHECKING:
@@ -42,15 +43,22 @@ class Stylizer:
         self.ctx = self.device.ctx
         self.executor = Executor(self.device, fuse)
 
-    def render(self, mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None) -> GpuGBuffer:
+    def render(self, mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None,
+               samples: int = 1) -> GpuGBuffer:
         """The mesh's G-buffer as GPU textures, owned by the caller until released.
 
         silhouette_width: '2' (2 × height / 480 px) or '3px' runs the silhouette pass.
+        samples: N renders N×N samples per output pixel (the camera's size × N); `run` resolves
+        the outputs back to the camera's size. Widths stay the same in output pixels.
         """
         gpass = self.device.gbuffer_pass
-        width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height)
+        width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
+        if samples > 1:
+            camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
         with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-            return gpass.draw(gpu_mesh, camera, light, width)
+            gpu = gpass.draw(gpu_mesh, camera, light, width)
+        gpu.samples = samples
+        return gpu
 
     def upload(self, gbuffer: GBuffer, light=None) -> GpuGBuffer:
         """Upload a CPU G-buffer; `light` re-lights it: N·L is recomputed from its normals."""
@@ -65,15 +73,34 @@ class Stylizer:
         if names is not None:
             pipeline = pipeline.only(sorted(set(names) & set(pipeline.outputs)))
         encoded = {name for name in encoded if name in pipeline.outputs and pipeline.output_is_color(name)}
+        if gbuffer.samples > 1:
+            return self._run_supersampled(pipeline, gbuffer, names, encoded)
         with self.executor.run(pipeline.plan(), gbuffer, encoded=encoded) as outputs:
             return {name: read_value(value, pipeline.output_format(name))
                     for name, value in outputs.items() if names is None or name in names}
+
+    def _run_supersampled(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names, encoded) -> dict[str, np.ndarray]:
+        """Run at N× and resolve each output to the output size: node outputs (colour, line
+        coverage) by the box filter, G-buffer roles by the centre sample."""
+        images = {}
+        with self.executor.run(pipeline.plan(), gbuffer) as outputs:
+            for name, value in outputs.items():
+                if names is not None and name not in names:
+                    continue
+                mode = POINT if pipeline.outputs[name].node == SOURCE else BOX
+                resolved = resolve(self.device, value, gbuffer.samples, mode, encode=name in encoded)
+                try:
+                    images[name] = read_value(resolved, pipeline.output_format(name))
+                finally:
+                    self.device.pool.release(resolved.texture)
+        return images
 
     def read(self, gbuffer: GpuGBuffer) -> GBuffer:
         """The GPU G-buffer back on the CPU."""
         return read_gbuffer_back(gbuffer)
 
     def coverage(self, gbuffer: GpuGBuffer) -> np.ndarray:
+        """The G-buffer's 0/1 coverage at the texture size (N× the output size when supersampled)."""
         return read_value(gbuffer.roles["coverage"], "float")
 
     def close(self) -> None:

@@ -43,10 +43,16 @@ class GpuGBuffer:
     uv_source: str = "mesh"
     pool: object = None  # the TexturePool the owned textures go back to
     owned: list = field(default_factory=list)
+    samples: int = 1  # rendered with N×N samples per output pixel: the textures are N× the output size
 
     @property
     def size(self) -> tuple[int, int]:
+        """The size of the textures (N× the output size when supersampled)."""
         return self.frame.width, self.frame.height
+
+    @property
+    def output_size(self) -> tuple[int, int]:
+        return self.frame.width // self.samples, self.frame.height // self.samples
 
     def release(self) -> None:
         """Hand the textures back to the pool; the roles are unusable afterwards."""

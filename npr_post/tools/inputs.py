@@ -33,6 +33,12 @@ from npr_post.io.mesh import Mesh, load_mesh, resolve_mesh_path
 log = logging.getLogger("npr_post")
 
 
+# The least N×N that makes a silhouette's alpha follow the covered area (mean absolute error
+# 0.033 on an analytic sphere's rim at N = 3, 0.071 at N = 2; tests/test_samples.py).
+DEFAULT_SAMPLES = 3
+MAX_SAMPLES = 8
+
+
 @dataclass(frozen=True)
 class CameraOptions:
     """How a mesh input is seen and lit (SPEC §4's camera and light flags)."""
@@ -45,6 +51,9 @@ class CameraOptions:
     light: tuple[float, float, float] | None = None  # None: DEFAULT_LIGHT for meshes, the file's for EXRs
     crease_angle: float | None = None
     silhouette_width: str = DEFAULT_LINE_WIDTH
+    # N×N samples per pixel for the colour outputs of a mesh input (SPEC §4 --samples); None:
+    # DEFAULT_SAMPLES for a mesh, 1 for an EXR (which holds one sample per pixel).
+    samples: int | None = None
 
     def camera(self, mesh: Mesh) -> Camera:
         centre, radius = mesh.bounding_sphere()
@@ -114,6 +123,8 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     A mesh gets the silhouette pass at `camera.silhouette_width` when the pipeline reads
     it, or at `silhouette_width` when that is given. fuse=False: one GPU pass per node pass."""
     source, is_exr = input_path(text)
+    if is_exr and camera.samples not in (None, 1):
+        raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample per pixel")
     stylizer = Stylizer(device, fuse)
     for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
         log.debug("pass %d: %s", index + 1, gpu_pass.label)
@@ -123,5 +134,6 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     mesh = load_mesh(source, camera.crease_angle)
     if silhouette_width is None and "silhouette" in pipeline.sources():
         silhouette_width = camera.silhouette_width
-    gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width)
+    samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
+    gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width, samples)
     return LoadedInput(stylizer, gpu, source, False)
