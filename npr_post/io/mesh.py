@@ -31,6 +31,10 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 # --crease-angle's corner pairs (Σ valence² over vertices): 30M is about 1 GB of work arrays.
 MAX_CREASE_PAIRS = 30_000_000
 _AXES = "xyz"
+DEFAULT_ALBEDO = 0.8  # SPEC §2: the surface colour when a mesh says none
+MAX_TEXTURE_PIXELS = 8192 * 8192
+# The strongest albedo source present names the mesh's (npr_post/albedoSource).
+_SOURCE_RANK = ("default", "vertex", "material", "texture")
 
 
 @dataclass
@@ -55,6 +59,20 @@ class Mesh:
     name: str = "mesh"
     object_names: list[str] = field(default_factory=list)
     dropped_faces: int = 0
+    # Surface colour (SPEC §2 albedo): a linear RGB factor per vertex (the material's base
+    # colour, the vertex colours, or 0.8 grey), times the object's texture where it has one.
+    albedo: np.ndarray | None = None  # (V, 3) float32 linear
+    textures: list = field(default_factory=list)  # (h, w, 4) uint8 sRGB images, top row first
+    object_texture: list[int] = field(default_factory=list)  # per object: index into textures, or −1
+    object_faces: list[tuple[int, int]] = field(default_factory=list)  # per object: (first face, count)
+    albedo_source: str = "default"  # "texture", "material", "vertex" or "default" (SPEC §2)
+
+    def __post_init__(self):
+        if self.albedo is None:
+            self.albedo = np.full((len(self.positions), 3), DEFAULT_ALBEDO, dtype=np.float32)
+        if not self.object_faces:
+            self.object_faces = [(0, int(self.faces.shape[0]))]
+            self.object_texture = [-1]
 
     @property
     def triangle_count(self) -> int:
@@ -107,13 +125,13 @@ def load_mesh(path: str | Path, crease_angle: float | None = None) -> Mesh:
     import trimesh
 
     try:
-        scene = trimesh.load(str(path), force="scene", process=False)
+        scene = trimesh.load(str(path), force="scene", process=False, resolver=_folder_resolver(path))
     except IndexError as exc:
         raise InputError(f"mesh '{path}': a face refers to a vertex that does not exist ({exc})") from exc
     except Exception as exc:  # trimesh's loaders raise many kinds for damaged files
         raise InputError(f"mesh '{path}' could not be parsed as {suffix[1:].upper()}: {first_line(exc)}") from exc
 
-    objects = _scene_objects(scene)
+    objects = _scene_objects(scene, _obj_materials(path) if suffix == ".obj" else None)
     if not objects:
         raise InputError(f"mesh '{path}' contains no triangles")
     return _assemble(path, objects, crease_angle)
@@ -162,6 +180,90 @@ def mesh_from_arrays(vertices, faces, normals=None, uvs=None, name: str = "mesh"
     return _assemble(Path(name), [obj], crease_angle)
 
 
+def inside_folder(mesh_path: Path, name: str) -> Path | None:
+    """`name` (from an .mtl or a glTF) as a path inside the mesh's own folder tree, or None —
+    with a warning — for a `../..` or absolute path, which is never opened."""
+    root = mesh_path.resolve().parent
+    candidate = Path(str(name).strip())
+    target = (root / candidate).resolve()
+    if candidate.is_absolute() or (target != root and root not in target.parents):
+        log.warning("warning: '%s' names '%s', outside its folder: not read", mesh_path, name)
+        return None
+    return target
+
+
+def _folder_resolver(mesh_path: Path):
+    """A trimesh resolver that opens only files inside the mesh's own folder tree."""
+    import trimesh
+
+    class FolderResolver(trimesh.resolvers.FilePathResolver):
+        def get(self, name: str):
+            target = inside_folder(mesh_path, name)
+            if target is None:
+                raise FileNotFoundError(name)
+            with open(target, "rb") as handle:
+                return handle.read()
+
+    return FolderResolver(str(mesh_path))
+
+
+def _obj_materials(path: Path) -> dict[str, tuple]:
+    """An OBJ's materials from its own `mtllib` files: {name: (Kd or None, texture or None)}.
+
+    Read here rather than from trimesh, which invents a grey 2x2 material for any OBJ with
+    UVs. Kd is taken as linear (as Blender does), map_Kd as an sRGB image."""
+    import cv2
+
+    materials: dict[str, tuple] = {}
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        if not line.startswith("mtllib"):
+            continue
+        for library in line.split()[1:]:
+            mtl = inside_folder(path, library)
+            if mtl is None or not mtl.is_file():
+                continue
+            name, colour, texture = None, None, None
+            for entry in mtl.read_text(encoding="utf-8", errors="replace").splitlines() + ["newmtl"]:
+                words = entry.split()
+                if not words:
+                    continue
+                if words[0] == "newmtl":
+                    if name is not None:
+                        materials[name] = (colour, texture)
+                    name, colour, texture = (words[1] if len(words) > 1 else ""), None, None
+                elif words[0] == "Kd" and len(words) >= 4:
+                    try:
+                        colour = np.clip([float(w) for w in words[1:4]], 0.0, 1.0)
+                    except ValueError:
+                        log.warning("warning: '%s': bad Kd line '%s'", mtl, entry.strip())
+                elif words[0] == "map_Kd" and len(words) >= 2:
+                    image = inside_folder(path, words[-1])  # options come first; the file is last
+                    if image is not None:
+                        texture = _read_texture(cv2, image, path)
+    return materials
+
+
+def _read_texture(cv2, image: Path, mesh_path: Path) -> np.ndarray | None:
+    """An image file as (h, w, 4) uint8 RGBA, or None with a warning."""
+    pixels = cv2.imread(str(image), cv2.IMREAD_UNCHANGED) if image.is_file() else None
+    if pixels is None:
+        log.warning("warning: '%s': texture '%s' is missing or not an image: not used", mesh_path, image.name)
+        return None
+    if pixels.shape[0] * pixels.shape[1] > MAX_TEXTURE_PIXELS:
+        log.warning("warning: '%s': texture '%s' is over %d megapixels: not used", mesh_path, image.name,
+                    MAX_TEXTURE_PIXELS // 1_000_000)
+        return None
+    if pixels.dtype != np.uint8:
+        pixels = (pixels.astype(np.float64) / np.iinfo(pixels.dtype).max * 255).round().astype(np.uint8)
+    if pixels.ndim == 2:
+        pixels = cv2.cvtColor(pixels, cv2.COLOR_GRAY2RGBA)
+    elif pixels.shape[2] == 3:
+        pixels = cv2.cvtColor(pixels, cv2.COLOR_BGR2RGBA)
+    else:
+        pixels = cv2.cvtColor(pixels, cv2.COLOR_BGRA2RGBA)
+    return np.ascontiguousarray(pixels)
+
+
 @dataclass
 class _Object:
     name: str
@@ -170,9 +272,12 @@ class _Object:
     faces: np.ndarray  # (F, 3) int64
     normals: np.ndarray | None  # (V, 3) world space, from the file
     uvs: np.ndarray | None  # (V, 2)
+    albedo: np.ndarray | None = None  # (V, 3) linear factor; None: DEFAULT_ALBEDO
+    texture: np.ndarray | None = None  # (h, w, 4) uint8 sRGB
+    albedo_source: str = "default"
 
 
-def _scene_objects(scene) -> list[_Object]:
+def _scene_objects(scene, obj_materials: dict | None = None) -> list[_Object]:
     import trimesh
 
     objects = []
@@ -205,8 +310,53 @@ def _scene_objects(scene) -> list[_Object]:
             if uvs.shape != (len(rest), 2) or not np.isfinite(uvs).all():
                 log.info("ignored the UVs of '%s': %s values for %d vertices", node, uvs.shape, len(rest))
                 uvs = None
-        objects.append(_Object(str(node), world, rest, faces, normals, uvs))
+        albedo, texture, source = _material(geometry, str(node), uvs is not None, obj_materials)
+        objects.append(_Object(str(node), world, rest, faces, normals, uvs, albedo, texture, source))
     return objects
+
+
+def srgb_to_linear(values: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1 decoding of [0, 1] sRGB values."""
+    values = np.asarray(values, dtype=np.float64)
+    return np.where(values <= 0.04045, values / 12.92, ((values + 0.055) / 1.055) ** 2.4)
+
+
+def _material(geometry, name: str, has_uvs: bool, obj_materials: dict | None = None):
+    """(per-vertex linear factor or None, sRGB texture or None, source) of one object.
+
+    OBJ: its .mtl's Kd × map_Kd (see _obj_materials); glTF: baseColorFactor (linear) ×
+    baseColorTexture (sRGB); vertex colours (8-bit, taken as sRGB, as PLY files mean them)."""
+    visual = geometry.visual
+    count = len(geometry.vertices)
+    kind = getattr(visual, "kind", None)
+    if kind in ("vertex", "face"):
+        colours = np.asarray(visual.vertex_colors, dtype=np.float64).reshape(-1, 4)[:, :3] / 255.0
+        if colours.shape == (count, 3):
+            return srgb_to_linear(colours).astype(np.float32), None, "vertex"
+        return None, None, "default"
+    material = getattr(visual, "material", None)
+    if obj_materials is not None:
+        colour, texture = obj_materials.get(getattr(material, "name", None), (None, None))
+    elif material is not None and type(material).__name__ == "PBRMaterial":
+        factor = getattr(material, "baseColorFactor", None)
+        colour = None if factor is None else np.asarray(factor, dtype=np.float64).reshape(-1)[:3] / 255.0
+        image = getattr(material, "baseColorTexture", None)
+        texture = None if image is None else np.ascontiguousarray(np.asarray(image.convert("RGBA"), dtype=np.uint8))
+        if texture is not None and texture.shape[0] * texture.shape[1] > MAX_TEXTURE_PIXELS:
+            log.warning("warning: the texture of '%s' is over %d megapixels: not used", name,
+                        MAX_TEXTURE_PIXELS // 1_000_000)
+            texture = None
+    else:
+        colour, texture = None, None
+    if texture is not None and not has_uvs:
+        log.warning("warning: '%s' has a texture but no UVs: its material colour is used", name)
+        texture = None
+    if texture is not None:
+        factor = colour if colour is not None else np.ones(3)
+        return np.array(np.broadcast_to(factor, (count, 3)), dtype=np.float32), texture, "texture"
+    if colour is not None:
+        return np.array(np.broadcast_to(colour, (count, 3)), dtype=np.float32), None, "material"
+    return None, None, "default"
 
 
 def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = None) -> Mesh:
@@ -243,8 +393,9 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         uv_source, planar = _planar_mapping(lo, hi)
         log.info("'%s' has no UVs on every object: generated the '%s' mapping", path, uv_source)
 
-    positions, rest, normals, uvs, ids, faces = [], [], [], [], [], []
-    offset = 0
+    positions, rest, normals, uvs, ids, faces, albedo = [], [], [], [], [], [], []
+    textures, object_texture, object_faces = [], [], []
+    offset = face_offset = 0
     for index, obj in enumerate(kept, start=1):
         uv = obj.uvs if has_uvs else planar(obj.world)
         n = obj.normals
@@ -257,8 +408,11 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
             corners = obj.faces.ravel()
             rows = np.concatenate([obj.world[corners], obj.rest[corners],
                                    _crease_normals(obj.world, obj.faces, crease_angle), uv[corners]], axis=1)
+            colour = obj.albedo if obj.albedo is not None else np.full((len(obj.world), 3), DEFAULT_ALBEDO)
+            rows = np.concatenate([rows, colour[corners]], axis=1)
             unique, inverse = np.unique(rows, axis=0, return_inverse=True)
             obj.world, obj.rest, n, uv = unique[:, :3], unique[:, 3:6], unique[:, 6:9], unique[:, 9:11]
+            obj.albedo = unique[:, 11:14]
             obj.faces = inverse.reshape(-1, 3)
         n = _unit_everywhere(n, obj.world, obj.faces)
         positions.append(obj.world)
@@ -266,8 +420,14 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         normals.append(n)
         uvs.append(uv)
         ids.append(np.full(len(obj.world), index, dtype=np.float64))
+        albedo.append(obj.albedo if obj.albedo is not None else np.full((len(obj.world), 3), DEFAULT_ALBEDO))
+        if obj.texture is not None:
+            textures.append(obj.texture)
+        object_texture.append(len(textures) - 1 if obj.texture is not None else -1)
         faces.append(obj.faces + offset)
+        object_faces.append((face_offset, len(obj.faces)))
         offset += len(obj.world)
+        face_offset += len(obj.faces)
 
     as32 = lambda parts: np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)  # noqa: E731
     return Mesh(
@@ -281,6 +441,11 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         name=path.stem,
         object_names=[o.name for o in kept],
         dropped_faces=dropped,
+        albedo=as32(albedo),
+        textures=textures,
+        object_texture=object_texture,
+        object_faces=object_faces,
+        albedo_source=max((o.albedo_source for o in kept), key=_SOURCE_RANK.index),
     )
 
 
