@@ -53,10 +53,11 @@ def random_gbuffer(width=67, height=43, seed=0, background_share=0.2) -> GBuffer
     alpha = np.clip(coverage + 0.3 * smooth_field(rng, height, width, 1)[..., 0], 0, 1)
     beauty = np.concatenate([(0.5 + 0.5 * smooth_field(rng, height, width, 3)) * alpha[..., None],
                              alpha[..., None]], axis=-1).astype(np.float32)
+    albedo = ((0.5 + 0.4 * smooth_field(rng, height, width, 3)) * coverage[..., None]).astype(np.float32)
     camera = orbit_camera([0, 0, 0], 1.0, size=(width, height))
     return GBuffer(coverage=coverage, depth=depth, normal=normal.astype(np.float32), ndotl=ndotl,
                    uv=uv.astype(np.float32), pref=pref, id=coverage.copy(), world_to_camera=camera.world_to_camera,
-                   world_to_ndc=camera.world_to_ndc, light=light, beauty=beauty)
+                   world_to_ndc=camera.world_to_ndc, light=light, beauty=beauty, albedo=albedo)
 
 
 def wiring(node_type) -> dict[str, str]:
@@ -133,3 +134,23 @@ def assert_twins_agree(gpu: np.ndarray, cpu: np.ndarray, type_name: str, output:
     share = float(over.mean())
     assert share <= tol.boundary_share, (f"{type_name}.{output}: {share:.2%} of pixels differ beside boundaries "
                                          f"(budget {tol.boundary_share:.2%})")
+
+
+def spot_gbuffer(device, size=(96, 80)) -> GBuffer:
+    """spot rendered (silhouette included) and read back, with every role a bundled pipeline
+    may read: a foreign-style `beauty` (its toon shading, premultiplied) is added, and an
+    `albedo` when the render has none."""
+    from npr_post import Stylizer, load_mesh, orbit_camera
+
+    mesh = load_mesh("spot")
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=size, azimuth=215),
+                         silhouette_width="2") as gpu:
+        gbuffer = stylizer.read(gpu)
+    shade = np.clip(gbuffer.ndotl, 0.2, 1.0)[..., None] * np.array([0.8, 0.6, 0.4], np.float32)
+    gbuffer.beauty = np.concatenate([shade, np.ones_like(shade[..., :1])], -1) * gbuffer.coverage[..., None]
+    if gbuffer.albedo is None:
+        gbuffer.albedo = np.broadcast_to(np.float32(0.8), gbuffer.normal.shape) * gbuffer.coverage[..., None]
+    gbuffer.beauty = gbuffer.beauty.astype(np.float32)
+    gbuffer.albedo = np.ascontiguousarray(gbuffer.albedo, dtype=np.float32)
+    return gbuffer

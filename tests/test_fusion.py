@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from node_harness import assert_twins_agree, random_gbuffer
+from node_harness import assert_twins_agree, random_gbuffer, spot_gbuffer
 from test_pipeline import gooch_chain
 
 from npr_post.graph.fusion import plan_passes
@@ -56,15 +56,8 @@ def _type_of(pipeline, output):
 
 @pytest.mark.parametrize("name", sorted(bundled_pipelines()))
 def test_fused_equals_unfused_for_every_bundled_pipeline(device, name):
-    from npr_post import load_mesh, orbit_camera
-
     pipeline = load_pipeline(name)
-    mesh = load_mesh("spot")
-    stylizer = Stylizer(device)
-    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(96, 80), azimuth=215),
-                         silhouette_width="2") as gpu:
-        gbuffer = stylizer.read(gpu)
-    fused, unfused = _both(device, pipeline, gbuffer)
+    fused, unfused = _both(device, pipeline, spot_gbuffer(device))
     for output in pipeline.outputs:
         type_name, socket = _type_of(pipeline, output)
         assert_twins_agree(fused[output], unfused[output], type_name, socket)
@@ -101,18 +94,13 @@ def test_fused_equals_unfused_on_random_chains_of_per_pixel_nodes(device, seed):
 def test_colour_encoded_in_the_last_shader_matches_the_cpu_encoder(device, name):
     """PNG colour is sRGB-encoded and quantised on the GPU; the bytes must be what the CPU
     encoder (npr_post.io.images.encode_srgb8) makes of the float output."""
-    from npr_post import load_mesh, orbit_camera
     from npr_post.io.images import encode_srgb8
 
     pipeline = load_pipeline(name)
-    mesh = load_mesh("spot")
     stylizer = Stylizer(device)
-    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(120, 90), azimuth=215),
-                         silhouette_width="2") as gpu:
+    with stylizer.upload(spot_gbuffer(device, (120, 90))) as gpu:
         floats = stylizer.run(pipeline, gpu, names={"color"})["color"]
         encoded = stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"})["color"]
-        if floats.shape[-1] == 3:  # a vec3 colour's alpha is the coverage
-            floats = np.concatenate([floats, stylizer.coverage(gpu)[..., None]], axis=-1)
     assert encoded.dtype == np.uint8 and encoded.shape == (90, 120, 4)
     difference = np.abs(encoded.astype(int) - encode_srgb8(floats).astype(int))
     assert difference.max() <= 1 and (difference > 0).mean() <= 0.001  # llvmpipe: identical

@@ -24,10 +24,18 @@ SHARE = 0.01
 VIEW = ["--size", "256x256", "--azimuth", "215"]
 
 
+# A pipeline that needs another renderer's passes is drawn on a shared file that has them.
+FOREIGN = {"lines_over_beauty": "exr/gbuffer/openexr-images/singlepart.0001.exr"}
+
+
 @pytest.mark.parametrize("pipeline", sorted(bundled_pipelines()))
-def test_bundled_pipeline_matches_its_golden_image(cli, tmp_path, pipeline):
+def test_bundled_pipeline_matches_its_golden_image(cli, tmp_path, pipeline, request):
     actual_path = tmp_path / f"{pipeline}.png"
-    code, _, err = cli("stylize", "spot", "-p", pipeline, "-o", actual_path, *VIEW)
+    if pipeline in FOREIGN:
+        source = request.getfixturevalue("shared_data") / FOREIGN[pipeline]
+        code, _, err = cli("stylize", source, "-p", pipeline, "-o", actual_path)
+    else:
+        code, _, err = cli("stylize", "spot", "-p", pipeline, "-o", actual_path, *VIEW)
     assert code == 0, err
     expected_path = GOLDEN / f"{pipeline}.png"
     if os.environ.get("NPR_POST_REGENERATE_GOLDEN"):

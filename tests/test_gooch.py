@@ -51,3 +51,12 @@ def test_nan_and_inf_never_produce_nan(device):
     g.normal[0, 3] = [np.inf, -np.inf, np.inf]
     for color in (run_gpu(device, g, "gooch")["color"], run_cpu(g, "gooch")["color"]):
         assert np.isfinite(color).all()
+
+
+def test_the_albedo_input_replaces_diffuse_color_per_pixel(device):
+    g = random_gbuffer(37, 23, seed=9)
+    inputs = {"normal": "gbuffer.normal", "ndotl": "gbuffer.ndotl", "view": "gbuffer.view",
+              "coverage": "gbuffer.coverage", "albedo": "gbuffer.albedo"}
+    params = {"specular": 0.0}
+    assert_twins_agree(run_gpu(device, g, "gooch", params, inputs)["color"],
+                       run_cpu(g, "gooch", params, inputs)["color"], "gooch")

@@ -62,3 +62,19 @@ def test_antialias_softens_band_edges_over_about_a_pixel(device):
     between = (soft > 0.001) & (np.abs(soft[:, None] - np.unique(hard)[None]).min(axis=1) > 1e-3)
     assert 3 <= between.sum() <= 12  # a pixel or so at each of the three edges
     assert np.all(np.diff(soft) >= -1e-6)  # still monotonic
+
+
+def test_the_albedo_input_replaces_base_color_per_pixel(device):
+    g = random_gbuffer(41, 29, seed=8)
+    inputs = {"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage", "albedo": "gbuffer.albedo"}
+    gpu = run_gpu(device, g, "toon", {"levels": 3}, inputs)["color"]
+    assert_twins_agree(gpu, run_cpu(g, "toon", {"levels": 3}, inputs)["color"], "toon")
+    # lit = ambient + (1 − ambient)·q with a black shadow colour: colour / albedo is the same grey lit
+    covered = g.coverage > 0
+    ratio = gpu[..., :3][covered] / np.maximum(g.albedo[covered], 1e-6)
+    np.testing.assert_allclose(ratio, ratio[:, :1].repeat(3, axis=1), rtol=1e-4)
+    # unconnected, the input is base_color: today's output exactly
+    plain = run_gpu(device, g, "toon", {"levels": 3})["color"]
+    with_param = run_gpu(device, g, "toon", {"levels": 3},
+                         {"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage"})["color"]
+    np.testing.assert_array_equal(plain, with_param)

@@ -29,6 +29,9 @@ CHANNELS: dict[str, tuple[str, int | None]] = {
     "Pref.Z": ("pref", 2),
     "silhouette": ("silhouette", None),
     "id": ("id", None),
+    "albedo.R": ("albedo", 0),
+    "albedo.G": ("albedo", 1),
+    "albedo.B": ("albedo", 2),
 }
 
 # Role → (components, background value).
@@ -41,6 +44,7 @@ ROLES: dict[str, tuple[int, float]] = {
     "pref": (3, 0.0),
     "silhouette": (1, 0.0),
     "id": (1, 0.0),
+    "albedo": (3, 0.0),  # linear surface colour, never premultiplied
     # A foreign file's rendered image (Blender's Combined, Nuke's rgba, plain R, G, B, A):
     # premultiplied linear RGBA, as EXR stores it. npr_post's own files have none.
     "beauty": (4, 0.0),
@@ -97,6 +101,8 @@ class GBuffer:
     uv_source: str = "mesh"
     silhouette: np.ndarray | None = None  # (H, W)
     beauty: np.ndarray | None = None  # (H, W, 4) premultiplied RGBA, from another tool's render
+    albedo: np.ndarray | None = None  # (H, W, 3) linear surface colour (SPEC §2), not premultiplied
+    albedo_source: str = "default"  # npr_post/albedoSource: texture, material, vertex or default
     attributes: dict = field(default_factory=dict)  # other header attributes, kept on load
     # The packed planes the role arrays are views of, when they are (packed_gbuffer).
     planes: dict | None = field(default=None, repr=False, compare=False)

@@ -71,6 +71,8 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                 fetch = sampled = DERIVED[binding.swizzle]
             elif binding.kind == "local":
                 fetch = sampled = binding.sampler
+            elif socket.fallback:
+                fetch = sampled = f"{prefix}p_{socket.fallback}"  # unconnected: the parameter
             else:
                 fetch = sampled = f"{glsl}(0.0)"
             if socket.sampled:  # only a pass's first step reads neighbours (fusion's rule)

@@ -44,6 +44,7 @@ class GpuGBuffer:
     pool: object = None  # the TexturePool the owned textures go back to
     owned: list = field(default_factory=list)
     samples: int = 1  # rendered with N×N samples per output pixel: the textures are N× the output size
+    albedo_source: str = "default"
 
     @property
     def size(self) -> tuple[int, int]:
@@ -100,13 +101,16 @@ def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
     return planes
 
 
-def role_values(textures: dict, silhouette=None, beauty=None) -> dict[str, TextureValue]:
-    """Each role as (target texture, swizzle), per LAYOUT; the silhouette and beauty if there are."""
+def role_values(textures: dict, silhouette=None, beauty=None, albedo=None) -> dict[str, TextureValue]:
+    """Each role as (target texture, swizzle), per LAYOUT; the silhouette, beauty and albedo if
+    there are."""
     roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
     if silhouette is not None:
         roles["silhouette"] = TextureValue(silhouette, "x")
     if beauty is not None:
         roles["beauty"] = TextureValue(beauty, "xyzw")
+    if albedo is not None:
+        roles["albedo"] = TextureValue(albedo, "xyz")
     return roles
 
 
@@ -128,18 +132,24 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
             silhouette = device.pool.acquire((width, height), 1)
             owned.append(silhouette)
             silhouette.write(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
-        beauty = None
+        beauty = albedo = None
         if gbuffer.beauty is not None:
             beauty = device.pool.acquire((width, height), 4)
             owned.append(beauty)
             beauty.write(np.ascontiguousarray(gbuffer.beauty, dtype=np.float32))
+        if gbuffer.albedo is not None:  # RGB in an RGBA texture (RGB32F need not be renderable)
+            albedo = device.pool.acquire((width, height), 4)
+            owned.append(albedo)
+            plane = np.zeros((height, width, 4), dtype=np.float32)
+            plane[..., :3] = gbuffer.albedo
+            albedo.write(plane)
     except BaseException:
         for texture in owned:
             device.pool.release(texture)
         raise
-    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty), gbuffer.world_to_camera,
+    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty, albedo), gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
-                      device.pool, owned)
+                      device.pool, owned, albedo_source=gbuffer.albedo_source)
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:
@@ -165,7 +175,8 @@ def read_gbuffer_back(gpu: GpuGBuffer) -> GBuffer:
         if target not in planes:
             planes[target] = np.empty((height, width, 4), dtype=np.float32)
             gpu.roles[role].texture.read_into(planes[target])
-    silhouette = read_value(gpu.roles["silhouette"], "float") if "silhouette" in gpu.roles else None
+    extra = {role: read_value(gpu.roles[role], fmt) for role, fmt in (("silhouette", "float"), ("albedo", "vec3"),
+                                                                       ("beauty", "vec4")) if role in gpu.roles}
     return packed_gbuffer(planes, world_to_camera=np.array(gpu.world_to_camera),
                           world_to_ndc=np.array(gpu.world_to_ndc), light=np.array(gpu.light),
-                          uv_source=gpu.uv_source, silhouette=silhouette)
+                          uv_source=gpu.uv_source, albedo_source=gpu.albedo_source, **extra)

@@ -37,6 +37,9 @@ class Socket:
     # An output holding linear RGB(A) colour (written with sRGB to PNG, premultiplied to EXR);
     # other outputs are data and are written as they are.
     color: bool = False
+    # An optional input that, unconnected, reads this parameter instead of 0 (a per-pixel
+    # override of a parameter: toon's `albedo` input replaces `base_color`).
+    fallback: str | None = None
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", 
         "npr_post/depth": "planar",
         "npr_post/normalSpace": "camera",
         "npr_post/uvSource": gbuffer.uv_source,
+        "npr_post/albedoSource": gbuffer.albedo_source,
     }
     path = Path(path)
     with atomic_output(path, inputs) as temp:

@@ -16,12 +16,12 @@ import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, premultiply
-from npr_post.nodes._sockets import COVERAGE_INPUT
+from npr_post.nodes._sockets import COVERAGE_INPUT, albedo_or
 
 
 def gooch_cpu(inputs, params, frame):
     x = clamp(finite(inputs["ndotl"]), -1.0, 1.0)[..., None]
-    kd = np.asarray(params["diffuse_color"], dtype=F32)
+    kd = albedo_or(inputs, params, "diffuse_color")
     k_cool = np.array([0, 0, params["b"]], dtype=F32) + F32(params["alpha"]) * kd
     k_warm = np.array([params["y"], params["y"], 0], dtype=F32) + F32(params["beta"]) * kd
     t = (F32(1) + x) * F32(0.5)
@@ -46,6 +46,8 @@ GOOCH = NodeType(
         Socket("ndotl", "float", "signed N·L"),
         Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)"),
         COVERAGE_INPUT,
+        Socket("albedo", "vec3", "surface colour per pixel, e.g. gbuffer.albedo (unconnected: diffuse_color)",
+               optional=True, fallback="diffuse_color"),
     ),
     outputs=(Socket("color", "vec4", "linear RGB (a highlight may exceed 1), premultiplied by the coverage",
                     color=True),),

@@ -18,7 +18,7 @@ import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, fract, fwidth, premultiply
-from npr_post.nodes._sockets import COVERAGE_INPUT
+from npr_post.nodes._sockets import COVERAGE_INPUT, albedo_or
 
 
 def ramp(f: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -38,7 +38,7 @@ def toon_cpu(inputs, params, frame):
     q = (np.floor(s) + ramp(fract(s), width)) / levels
     ambient = F32(params["ambient"])
     lit = (ambient + (F32(1) - ambient) * q)[..., None]
-    base = np.asarray(params["base_color"], dtype=F32)
+    base = albedo_or(inputs, params, "base_color")
     shadow = np.asarray(params["shadow_color"], dtype=F32)
     return {"color": premultiply(lit * base + (F32(1) - lit) * shadow, inputs["coverage"])}
 
@@ -46,7 +46,9 @@ def toon_cpu(inputs, params, frame):
 TOON = NodeType(
     name="toon",
     doc="Cel shading: N·L quantised into flat bands over an ambient floor.",
-    inputs=(Socket("ndotl", "float", "signed N·L"), COVERAGE_INPUT),
+    inputs=(Socket("ndotl", "float", "signed N·L"), COVERAGE_INPUT,
+            Socket("albedo", "vec3", "surface colour per pixel, e.g. gbuffer.albedo (unconnected: base_color)",
+                   optional=True, fallback="base_color")),
     outputs=(Socket("color", "vec4", "linear RGB, premultiplied by the coverage", color=True),),
     params=(
         Param("levels", "int", 5, "number of bands (the slides use 5)", 1, 64),

@@ -52,7 +52,9 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
             first = "xyzw".index(swizzle[0])
             for offset, channel in enumerate(layout.roles[name]):
                 packed[target][..., first + offset] = planes[channel.qualified]
-        return packed_gbuffer(packed, silhouette=role("silhouette"), beauty=role("beauty"),
+        albedo = role("albedo")
+        return packed_gbuffer(packed, silhouette=role("silhouette"), beauty=role("beauty"), albedo=albedo,
+                              albedo_source=str(header.get("npr_post/albedoSource", "default")),
                               world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
                               world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
                               light=light, uv_source=str(header.get("npr_post/uvSource", "mesh")),
@@ -102,6 +104,9 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         notes.append("Pref from P (world position): strokes stick to the surface only while it does not move")
     silhouette = role("silhouette")
     beauty = role("beauty")
+    albedo = role("albedo")
+    if albedo is not None and "albedo" in layout.roles and layout.roles["albedo"][0].qualified != "albedo.R":
+        notes.append("albedo from " + "+".join(c.qualified for c in layout.roles["albedo"]))
     if beauty is not None:
         notes.append("beauty from " + "+".join(c.qualified for c in layout.roles["beauty"]) + " (premultiplied, as EXR stores it)")
     if assumptions is not None:
@@ -114,6 +119,7 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         light=light, uv_source="mesh" if role("uv") is not None else "none",
         silhouette=None if silhouette is None else np.nan_to_num(silhouette, nan=0.0).astype(np.float32),
         beauty=None if beauty is None else np.nan_to_num(beauty, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32),
+        albedo=None if albedo is None else surface(albedo, 3),
         attributes=attributes,
     )
 

@@ -28,6 +28,10 @@ _OTHER_LAYOUTS: dict[str, list[tuple[str, tuple[str, ...]]]] = {
     "uv": [(r"(.+)\.UV\.U", ("{0}.UV.V",)), (r"(.+)\.UV\.X", ("{0}.UV.Y",))],
     "pref": [(r"P\.X", ("P.Y", "P.Z")), (r"P\.R", ("P.G", "P.B"))],
     "id": [(r"(.+)\.IndexOB\.X", ()), (r"(.+)\.IndexOB\.R", ())],
+    # Blender's diffuse colour pass, V-Ray's diffuse filter, Arnold's albedo AOVs.
+    "albedo": [(r"(.+)\.DiffCol\.R", ("{0}.DiffCol.G", "{0}.DiffCol.B")),
+               (r"(?i)(.*VRayDiffuseFilter)\.R", ("{0}.G", "{0}.B")),
+               (r"(?i)(diffuse_albedo)\.R", ("{0}.G", "{0}.B")), (r"(?i)(diffuse)\.R", ("{0}.G", "{0}.B"))],
     "beauty": [(r"(.+)\.Combined\.R", ("{0}.Combined.G", "{0}.Combined.B", "{0}.Combined.A")),
                (r"(?i)(rgba)\.R", ("{0}.G", "{0}.B", "{0}.A")), (r"R", ("G", "B", "A"))],
 }
