@@ -1,0 +1,76 @@
+"""The cost of --samples N at 1080p for `comic` on spot, against doing it by hand in the same
+process: render at N× the size with one sample, read the colour back and downscale it with
+cv2.resize(INTER_AREA). Both do the same rendering work; the built-in path resolves on the GPU
+and reads back the output size only.
+
+    python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--max-samples 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import parse_size  # noqa: E402
+
+import cv2  # noqa: E402
+
+from npr_post import Stylizer, load_mesh, load_pipeline, orbit_camera  # noqa: E402
+from npr_post.gpu.context import describe  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="1920x1080")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--max-samples", type=int, default=4)
+    args = parser.parse_args()
+    width, height = parse_size(args.size)
+    stylizer = Stylizer()
+    print(describe(stylizer.ctx), f"| load average {os.getloadavg()[0]:.2f}")
+    mesh = load_mesh("spot")
+    camera = orbit_camera(*mesh.bounding_sphere(), size=(width, height), azimuth=215)
+    pipeline = load_pipeline("comic")
+
+    def built_in(n):
+        def run():
+            with stylizer.render(mesh, camera, silhouette_width="2", samples=n) as gpu:
+                stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"})
+        return run
+
+    def by_hand(n):
+        big = replace(camera, width=width * n, height=height * n)
+
+        def run():
+            with stylizer.render(mesh, big, silhouette_width="2") as gpu:
+                colour = stylizer.run(pipeline, gpu, names={"color"})["color"]
+            cv2.resize(colour, (width, height), interpolation=cv2.INTER_AREA)
+        return run
+
+    print(f"\n{width}x{height}, comic on spot, {args.rounds} interleaved rounds after a warm-up; median ms")
+    base = None
+    for n in range(1, args.max_samples + 1):
+        functions = {"built-in": built_in(n), "by hand": by_hand(n)}
+        for function in functions.values():
+            function()
+        samples = {name: [] for name in functions}
+        for index in range(args.rounds):
+            for name in (list(functions) if index % 2 == 0 else list(functions)[::-1]):
+                start = time.perf_counter()
+                functions[name]()
+                samples[name].append((time.perf_counter() - start) * 1e3)
+        ours, hand = statistics.median(samples["built-in"]), statistics.median(samples["by hand"])
+        base = base or ours
+        ratio = statistics.median(a / b for a, b in zip(samples["built-in"], samples["by hand"]))
+        print(f"  --samples {n}: built-in {ours:8.0f} ({ours / base:4.1f} x N=1)   render {n}x + INTER_AREA "
+              f"{hand:8.0f}   built-in / by hand {ratio:.2f}")
+
+
+if __name__ == "__main__":
+    main()
