@@ -1,14 +1,18 @@
-// Silhouette pass, geometry stage: the slides' recipe — back faces drawn as lines over the
-// filled surface, the depth test keeping only what peeks out — with each line expanded into a
-// screen-space quad, because core profiles do not promise glLineWidth above 1.
+// Silhouette pass, geometry stage of the brute-force reference (method="brute"): the slides'
+// recipe — back faces drawn as lines over the filled surface, the depth test keeping only what
+// peeks out — with each line expanded into a screen-space quad, because core profiles do not
+// promise glLineWidth above 1. The default method draws only the contour edges instead
+// (silhouette.vert); tests/test_silhouette.py compares the two.
 //
 // Per back-facing triangle, each edge (a, b) becomes a quad reaching `half_width` pixels
 // either side of it and past its ends; the fragment stage keeps a capsule of radius `width`
 // around the segment (round caps: joints have no gaps, and an edge that points outward does
 // not poke a spike past the line). The inner half lies over the object's own front faces and
-// fails the depth test; the outer half is the visible line, `width` pixels wide. Quads are pushed back by `depth_bias` (NDC) so that the
-// edges of back faces seen through openings fail against their own fill instead of drawing
-// a wireframe. CPU twin: none (rasterisation); see tests/test_silhouette.py.
+// fails the depth test; the outer half is the visible line, `width` pixels wide. Quads are
+// pushed back by `depth_bias` (NDC) so that edges of back faces seen head-on through openings
+// fail against their own fill; seen obliquely, the fill beside an edge is farther than the
+// flat quad, and a wireframe shows (the contour-only method draws none). CPU twin: none
+// (rasterisation); see tests/test_silhouette.py.
 #version 450 core
 
 layout(triangles) in;

@@ -6,15 +6,24 @@ silhouette pass's R32F target, all taken from the device's pool. Only the depth
 buffer is cleared; the background texels are filled afterwards by one full-screen
 triangle that passes the depth test only where no surface was drawn
 (shaders/gbuffer_background.frag).
+
+Back faces are culled when the mesh is closed (every edge between two faces wound
+in opposite directions, every object's volume positive: npr_post/core/adjacency.py)
+and the whole mesh lies beyond the near plane: then every surface point the camera
+sees is front-facing, so culling changes no pixel and saves rasterising half of the
+triangles. Open meshes, and cameras inside or clipping a closed one, keep two-sided
+rendering: back faces are drawn with their normals flipped toward the camera.
 """
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from npr_post.core.adjacency import EdgeAdjacency, edge_adjacency
 from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
@@ -30,20 +39,41 @@ _VERTEX_ATTRIBUTES = ("in_position", "in_rest", "in_normal", "in_uv", "in_id")
 
 @dataclass
 class GpuMesh:
-    """A mesh uploaded once: interleaved vertex buffer, index buffer, vertex array."""
+    """A mesh uploaded once: interleaved vertex buffer, index buffer, vertex array, and
+    for the silhouette pass its edge records (`EdgeAdjacency.records`, edge_count of them)
+    and packed float32 positions (xyz per vertex), as storage buffers.
+
+    closed: back faces may be culled (`EdgeAdjacency.closed`); bounds: (centre, radius)
+    of a sphere around the vertices its faces use, for culling's near-plane test."""
 
     vao: object
-    buffers: tuple
+    buffers: tuple  # (vertex buffer, index buffer)
     triangle_count: int
     uv_source: str
-    silhouette_vao: object = None  # made by the silhouette pass on first use
+    vertex_count: int
+    positions: object
+    edges: object
+    edge_count: int
+    closed: bool
+    bounds: tuple
+    silhouette_vao: object = None  # the brute-force silhouette's, made on first use
 
     def release(self) -> None:
         self.vao.release()
         if self.silhouette_vao is not None:
             self.silhouette_vao.release()
-        for buffer in self.buffers:
+        for buffer in (*self.buffers, self.positions, self.edges):
             buffer.release()
+
+    def culls(self, camera: Camera) -> bool:
+        """Whether the G-buffer pass culls back faces from this camera: the mesh is closed
+        and its bounding sphere lies wholly beyond the near plane, so the camera is outside
+        the mesh and no opening clipped by the near plane shows its inside."""
+        if not self.closed:
+            return False
+        centre, radius = self.bounds
+        depth = -float((camera.world_to_camera @ np.append(centre, 1.0))[2])  # planar, camera space
+        return depth - radius >= camera.near
 
     def __enter__(self) -> "GpuMesh":
         return self
@@ -69,9 +99,11 @@ class GBufferPass:
             vertex_shader=shader_source("fullscreen.vert"), fragment_shader=shader_source("gbuffer_background.frag")))
         self.background["clip_depth"].value = 1.0
         self.background["background_depth"].value = BACKGROUND_DEPTH
+        self._last_adjacency = None  # (key, EdgeAdjacency) of the last mesh uploaded
 
     def release(self) -> None:
         self.program.release()  # the background program belongs to the device's table
+        self._last_adjacency = None
 
     def upload(self, mesh: "Mesh") -> GpuMesh:
         """Copy a mesh to the GPU once; draw it from any camera afterwards. The caller
@@ -83,14 +115,31 @@ class GBufferPass:
         ibo = ctx.buffer(np.ascontiguousarray(mesh.faces, dtype=np.uint32))
         vao = ctx.vertex_array(self.program, [(vbo, _VERTEX_FORMAT, *_VERTEX_ATTRIBUTES)],
                                index_buffer=ibo, index_element_size=4)
-        return GpuMesh(vao, (vbo, ibo), mesh.triangle_count, mesh.uv_source)
+        adjacency = self._adjacency(mesh)
+        records = adjacency.records
+        positions = ctx.buffer(np.ascontiguousarray(mesh.positions, dtype=np.float32))
+        edges = ctx.buffer(records) if len(records) else ctx.buffer(reserve=16)
+        return GpuMesh(vao, (vbo, ibo), mesh.triangle_count, mesh.uv_source, len(mesh.positions), positions,
+                       edges, len(records), adjacency.closed, adjacency.bounds)
+
+    def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
+        """The mesh's edge adjacency, built once per mesh content: a caller that uploads the
+        same mesh for every frame (`Stylizer.render`) reuses the last build. Keyed by the
+        arrays' dtypes, shapes and CRC-32s: about 4 ms for 1M triangles, where the build
+        takes about 300 ms."""
+        arrays = [np.ascontiguousarray(a) for a in (mesh.positions, mesh.faces, mesh.object_id)]
+        key = tuple((a.dtype.str, a.shape, zlib.crc32(memoryview(a).cast("B"))) for a in arrays)
+        if self._last_adjacency is None or self._last_adjacency[0] != key:
+            self._last_adjacency = (key, edge_adjacency(*arrays))
+        return self._last_adjacency[1]
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
-             silhouette_width: float | None = None) -> GpuGBuffer:
+             silhouette_width: float | None = None, silhouette_method: str = "adjacency") -> GpuGBuffer:
         """Render the G-buffer into pooled GPU textures (nothing is read back).
 
         The caller owns the result until it releases it. silhouette_width: line width in
-        pixels for the silhouette pass; None skips it.
+        pixels for the silhouette pass; None skips it. silhouette_method: see
+        `SilhouettePass.draw` (`brute` is the tests' reference).
         """
         device, ctx = self.device, self.device.ctx
         size = (camera.width, camera.height)
@@ -108,11 +157,15 @@ class GBufferPass:
             self.program["light"].value = tuple(float(c) for c in light)
             device.framebuffer([], depth).clear(depth=1.0)  # depth only: the background pass fills colour
             framebuffer.use()
-            ctx.enable_only(ctx.DEPTH_TEST)  # no culling: open meshes are two-sided
+            # Open meshes are two-sided; closed ones seen from outside show only front faces.
+            ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if gpu_mesh.culls(camera) else 0))
+            ctx.cull_face = "back"
             ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding of counter-clockwise front faces
             ctx.depth_func = "<"
             gpu_mesh.vao.render()
-            # Background: far-plane triangle, passes where depth is still the cleared 1.0.
+            # Background: far-plane triangle, passes where depth is still the cleared 1.0
+            # (never culled: its winding is not the mesh's business).
+            ctx.enable_only(ctx.DEPTH_TEST)
             ctx.depth_func = "<="
             framebuffer.depth_mask = False
             try:
@@ -125,7 +178,7 @@ class GBufferPass:
                 silhouette = pool.acquire(size, 1)
                 owned.append(silhouette)
                 device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer([silhouette], depth),
-                                            silhouette_width)
+                                            silhouette_width, silhouette_method)
         except BaseException:
             for texture in owned:
                 pool.release(texture)

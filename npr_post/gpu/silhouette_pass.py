@@ -1,11 +1,29 @@
 """The silhouette geometry pass: the `silhouette` channel of the G-buffer (SPEC §2).
 
-The slides' OpenGL recipe — fill the faces, then draw the back faces as lines
-and let the depth test keep the parts that peek out around the object — with
-the lines expanded into anti-aliased screen-space quads by a geometry shader
-(shaders/silhouette.geom). It runs right after the G-buffer pass, against that
-pass's depth buffer (both faces of open meshes are filled there), into its own
-R32F target, blended with MAX.
+The slides' OpenGL recipe — fill the faces, then draw the back faces' edges as
+lines and let the depth test keep the parts that peek out around the object —
+with the lines expanded into anti-aliased screen-space quads. It runs right
+after the G-buffer pass, against that pass's depth buffer (both faces of open
+meshes are filled there), into its own R32F target, blended with MAX.
+
+Only the edges that can peek out are drawn: those where a front face meets a
+back face (and open boundaries whose face is back-facing). Per frame, one draw of
+points with the rasterizer off tests every record of the mesh's edge list, built
+once at upload (npr_post/core/adjacency.py), and appends the contour edges to a
+storage buffer; one indirect draw expands them into quads (both vertex stages in
+shaders/silhouette.vert). On a 100k-triangle sphere at 1080p that is about 500
+quads instead of three for each of 73k back faces. `method="brute"` is the
+slides' own version, a geometry shader that expands every edge of every back face
+(shaders/silhouette.geom); the tests use it as the reference, and it is the
+fallback where vertex shaders have no storage blocks (GL allows none) or the
+mesh's positions exceed one.
+
+Measured on llvmpipe (1080p, 1M-triangle sphere, 1.5M edge records): the brute
+force 1.25 s; a geometry shader on the edge list as GL_LINES_ADJACENCY (the
+classic way) 0.15-0.2 s, its vertex and geometry stages being single-threaded
+there; one vertex shader expanding every record into a quad 0.65 s; this test-
+and-append 0.08 s. (A compute shader doing the same test, on llvmpipe's thread
+pool, takes 0.04 s.)
 
 Width follows Freestyle's convention by default: `2` means 2 × height / 480
 pixels, so lines keep their share of the image at any resolution; `3px` is an
@@ -14,6 +32,8 @@ absolute width in pixels.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from npr_post.core.camera import GL_FLIP_Y, Camera
@@ -21,54 +41,142 @@ from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import gl_matrix
 
+log = logging.getLogger("npr_post")
+
 # NDC depth added to the line quads, so that edges of visible back faces fail against
 # their own fill; a few 24-bit depth steps over the pass's tight near/far range.
 DEPTH_BIAS = 2e-5
+METHODS = ("adjacency", "brute")
+_RECORD_BYTES = 16  # uvec4 (c, a, b, d)
+_DRAWN_BYTES = 8  # uvec2 (a, b)
+_FRESH_COMMAND = np.array([0, 1, 0, 0, 0], dtype=np.uint32)  # no vertices, one instance; nothing appended
+
+
+def _vertex_stage(define: str | None) -> str:
+    """silhouette.vert as one of its three programs; the define goes right after the
+    #version line, which must come first."""
+    source = shader_source("silhouette.vert")
+    return source if define is None else source.replace(
+        "#version 450 core\n", f"#version 450 core\n#define {define} 1\n", 1)
 
 
 class SilhouettePass:
-    """The silhouette pass's program on one device (made by `GpuDevice.silhouette_pass`)."""
+    """The silhouette pass's programs on one device (made by `GpuDevice.silhouette_pass`):
+    the edge test and the quad expansion, and the brute-force program compiled on first use."""
 
     def __init__(self, device):
         self.device = device
-        self.ctx = device.ctx
-        self.program = self.ctx.program(vertex_shader=shader_source("silhouette.vert"),
-                                        geometry_shader=shader_source("silhouette.geom"),
-                                        fragment_shader=shader_source("silhouette.frag"))
+        ctx = self.ctx = device.ctx
         # GL_FLIP_Y mirrors screen space: a front (counter-clockwise) face then has negative area.
-        self.program["front_sign"].value = float(np.sign(np.linalg.det(GL_FLIP_Y[:2, :2])))
-        self.program["depth_bias"].value = DEPTH_BIAS
+        self.front_sign = float(np.sign(np.linalg.det(GL_FLIP_Y[:2, :2])))
+        self.max_block = int(ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 0))
+        # The edge test reads and writes four storage blocks from a vertex shader, which GL
+        # allows but does not promise (the minimum is 0); without them, the brute force.
+        self.edge_test = self.records = self.program = self.quads = self.command = None
+        if int(ctx.info.get("GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS", 0)) >= 4:
+            self.edge_test = ctx.program(vertex_shader=_vertex_stage("EDGE_TEST"))  # rasterizer off
+            self.records = ctx.vertex_array(self.edge_test, [])  # one point per record, from gl_VertexID
+            self.program = ctx.program(vertex_shader=_vertex_stage(None),
+                                       fragment_shader=shader_source("silhouette.frag"))
+            self.quads = ctx.vertex_array(self.program, [])  # corners from gl_VertexID
+            self.command = ctx.buffer(_FRESH_COMMAND)
+            self.edge_test["front_sign"].value = self.front_sign
+            self.program["depth_bias"].value = DEPTH_BIAS
+        self._drawn = None  # the appended edges, grown to the largest edge list drawn
+        self._brute = None
 
     def release(self) -> None:
-        self.program.release()
+        for thing in (self.records, self.edge_test, self.quads, self.program, self.command, self._drawn,
+                      self._brute):
+            if thing is not None:
+                thing.release()
+        self.edge_test = self.records = self.program = self.quads = self.command = None
+        self._drawn = self._brute = None
 
-    def vertex_array(self, gpu_mesh):
-        """The mesh's buffers seen through this pass's program (made once per mesh)."""
+    def brute_program(self):
+        """The slides' geometry-shader program (silhouette.vert with BRUTE_FORCE, silhouette.geom)."""
+        if self._brute is None:
+            self._brute = self.ctx.program(vertex_shader=_vertex_stage("BRUTE_FORCE"),
+                                           geometry_shader=shader_source("silhouette.geom"),
+                                           fragment_shader=shader_source("silhouette.frag"))
+            self._brute["front_sign"].value = self.front_sign
+            self._brute["depth_bias"].value = DEPTH_BIAS
+        return self._brute
+
+    def brute_vertex_array(self, gpu_mesh):
+        """The mesh's triangles seen through the brute-force program (made once per mesh)."""
         if gpu_mesh.silhouette_vao is None:
             vbo, ibo = gpu_mesh.buffers
             gpu_mesh.silhouette_vao = self.ctx.vertex_array(
-                self.program, [(vbo, "3f 36x", "in_position")], index_buffer=ibo, index_element_size=4)
+                self.brute_program(), [(vbo, "3f 36x", "in_position")], index_buffer=ibo, index_element_size=4)
         return gpu_mesh.silhouette_vao
 
-    def draw(self, gpu_mesh, camera: Camera, framebuffer, width_pixels: float) -> None:
+    def fits(self, gpu_mesh) -> bool:
+        """Whether the edge method runs here and can bind this mesh's positions as one
+        storage block (the records go in chunks)."""
+        return self.edge_test is not None and 12 * gpu_mesh.vertex_count <= self.max_block
+
+    def draw(self, gpu_mesh, camera: Camera, framebuffer, width_pixels: float, method: str = "adjacency") -> None:
         """Draw into `framebuffer` (the silhouette target over the G-buffer pass's depth),
-        depth-tested against that depth and never writing it."""
+        depth-tested against that depth and never writing it. method: `adjacency` (the
+        contour edges of the mesh's edge list) or `brute` (every edge of every back face)."""
+        if method not in METHODS:
+            raise ValueError(f"unknown silhouette method {method!r} (use one of {', '.join(METHODS)})")
+        if method == "adjacency" and not self.fits(gpu_mesh):
+            log.warning("this GL cannot bind the mesh's %d vertex positions as a vertex shader's storage "
+                        "block (%d bytes at most): drawing the silhouette by brute force",
+                        gpu_mesh.vertex_count, self.max_block)
+            method = "brute"
         ctx = self.ctx
-        self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
-        self.program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
-        self.program["viewport"].value = (float(camera.width), float(camera.height))
-        self.program["width"].value = float(width_pixels)
-        self.program["half_width"].value = float(width_pixels) + 1.0
         framebuffer.use()
         framebuffer.depth_mask = False
         try:
             framebuffer.clear(0.0, 0.0, 0.0, 0.0)
-            if width_pixels > 0:
+            if width_pixels > 0 and gpu_mesh.edge_count:
+                program = self.brute_program() if method == "brute" else self.program
+                program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
+                program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+                program["viewport"].value = (float(camera.width), float(camera.height))
+                program["width"].value = float(width_pixels)
+                program["half_width"].value = float(width_pixels) + 1.0
+                if method == "adjacency":
+                    self._append_contour_edges(gpu_mesh, camera)
                 ctx.enable_only(ctx.DEPTH_TEST | ctx.BLEND)
                 ctx.depth_func = "<="
                 ctx.blend_equation = ctx.MAX
-                self.vertex_array(gpu_mesh).render()
+                if method == "brute":
+                    self.brute_vertex_array(gpu_mesh).render()
+                else:
+                    self.quads.render_indirect(self.command, mode=ctx.TRIANGLES, count=1)
         finally:
             framebuffer.depth_mask = True
             restore_state(ctx)
         self.device.check_error("the silhouette pass")
+
+    def _append_contour_edges(self, gpu_mesh, camera: Camera) -> None:
+        """Test every edge record (silhouette.vert's EDGE_TEST): the contour edges land in
+        `_drawn` and their vertex count in `command`, ready for the indirect draw."""
+        ctx, test = self.ctx, self.edge_test
+        capacity = min(gpu_mesh.edge_count, self.max_block // _DRAWN_BYTES)
+        if self._drawn is None or self._drawn.size < capacity * _DRAWN_BYTES:
+            if self._drawn is not None:
+                self._drawn.release()  # GL keeps it until queued draws that read it are done
+            self._drawn = ctx.buffer(reserve=capacity * _DRAWN_BYTES)
+        test["world_to_camera"].write(gl_matrix(camera.world_to_camera))
+        test["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+        test["viewport"].value = (float(camera.width), float(camera.height))
+        test["capacity"].value = capacity
+        self.command.write(_FRESH_COMMAND)
+        gpu_mesh.positions.bind_to_storage_buffer(0)
+        self.command.bind_to_storage_buffer(2)
+        self._drawn.bind_to_storage_buffer(3)
+        # Records in chunks that fit a storage block, each offset a multiple of 64 KiB
+        # (any GL's SSBO offset alignment divides it).
+        chunk = max(self.max_block // _RECORD_BYTES // 4096 * 4096, 4096)
+        ctx.enable_only(ctx.RASTERIZER_DISCARD)
+        for first in range(0, gpu_mesh.edge_count, chunk):
+            count = min(chunk, gpu_mesh.edge_count - first)
+            gpu_mesh.edges.bind_to_storage_buffer(1, offset=first * _RECORD_BYTES, size=count * _RECORD_BYTES)
+            self.records.render(mode=ctx.POINTS, vertices=count)
+        ctx.enable_only(0)
+        ctx.memory_barrier(ctx.SHADER_STORAGE_BARRIER_BIT | ctx.COMMAND_BARRIER_BIT)
