@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import logging
+import signal
 import sys
 import traceback
+import warnings
 from pathlib import Path
 
 import moderngl
@@ -52,23 +55,84 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def _vector3(text: str) -> tuple[float, float, float]:
+def _light(text: str) -> tuple[float, float, float]:
     try:
         values = tuple(float(part) for part in text.split(","))
     except ValueError:
         values = ()
     if len(values) != 3:
         raise argparse.ArgumentTypeError(f"expected X,Y,Z such as 1,1,1, got '{text}'")
+    if not all(math.isfinite(v) for v in values) or not any(values):
+        raise argparse.ArgumentTypeError(f"must be a finite, non-zero direction, got '{text}'")
     return values
 
 
-def _positive(text: str) -> float:
+def _number(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got '{text}'")
+    return value
+
+
+def _degrees(text: str) -> float:
+    value = _number(text)
+    if abs(value) > 1e6:
+        raise argparse.ArgumentTypeError(f"must be within ±1e6 degrees, got '{text}'")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = _number(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be greater than 0, got '{text}'")
+    return value
+
+
+MAX_DISTANCE = 1e4  # bounding-sphere radii: beyond it float32 depth cannot tell the surface apart
+
+
+def _distance(text: str) -> float:
+    value = _positive(text)
+    if not 1e-3 <= value <= MAX_DISTANCE:
+        raise argparse.ArgumentTypeError(f"must be between 0.001 and {MAX_DISTANCE:g} radii, got '{text}'")
+    return value
+
+
+def _line_width(text: str) -> str:
+    """W (× height / 480) up to MAX_RELATIVE_WIDTH, or Npx up to MAX_PIXEL_WIDTH."""
+    spec = text.strip().lower()
+    absolute = spec.endswith("px")
+    value = _number(spec[:-2] if absolute else spec)
+    limit = MAX_PIXEL_WIDTH if absolute else MAX_RELATIVE_WIDTH
+    if not 0 <= value <= limit:
+        raise argparse.ArgumentTypeError(f"must be between 0 and {limit:g}{'px' if absolute else ''}, got '{text}'")
+    return text
+
+
+MAX_RELATIVE_WIDTH = 32.0  # 72 px at 1080p
+MAX_PIXEL_WIDTH = 128.0
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got '{text}'")
+    return value
+
+
+def _tolerance(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of pixels, got '{text}'") from None
+    if not 0 <= value <= 64:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 64 pixels, got '{text}'")
     return value
 
 
@@ -94,8 +158,8 @@ def _samples(text: str) -> int:
 
 def _fov(text: str) -> float:
     value = _positive(text)
-    if not value < 180:
-        raise argparse.ArgumentTypeError(f"must be below 180 degrees, got '{text}'")
+    if not 0.01 <= value < 180:
+        raise argparse.ArgumentTypeError(f"must be between 0.01 and 180 degrees, got '{text}'")
     return value
 
 
@@ -104,21 +168,21 @@ def _camera_flags() -> argparse.ArgumentParser:
     group = flags.add_argument_group("mesh inputs: camera, light, normals")
     group.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
                        help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
-    group.add_argument("--azimuth", type=float, default=DEFAULT_AZIMUTH, metavar="DEG",
+    group.add_argument("--azimuth", type=_degrees, default=DEFAULT_AZIMUTH, metavar="DEG",
                        help=f"orbit angle around +Y; 0 looks at the model's +Z side (default {DEFAULT_AZIMUTH:g})")
-    group.add_argument("--elevation", type=float, default=DEFAULT_ELEVATION, metavar="DEG",
+    group.add_argument("--elevation", type=_degrees, default=DEFAULT_ELEVATION, metavar="DEG",
                        help=f"orbit angle above the horizon (default {DEFAULT_ELEVATION:g})")
-    group.add_argument("--distance", type=_positive, default=None, metavar="D",
+    group.add_argument("--distance", type=_distance, default=None, metavar="D",
                        help="camera distance in bounding-sphere radii (default: frame the whole mesh)")
     group.add_argument("--fov", type=_fov, default=DEFAULT_FOV, metavar="DEG",
                        help=f"vertical field of view (default {DEFAULT_FOV:g})")
     group.add_argument("--crease-angle", type=_angle, default=None, metavar="DEG",
                        help="for meshes without normals: faces meeting at more than DEG degrees keep apart "
                             "normals, so hard edges stay sharp (default: smooth everywhere)")
-    group.add_argument("--silhouette-width", default=DEFAULT_LINE_WIDTH, metavar="W",
+    group.add_argument("--silhouette-width", type=_line_width, default=DEFAULT_LINE_WIDTH, metavar="W",
                        help=f"silhouette line width: W x height / 480 pixels (Freestyle's convention), or Npx "
                             f"(default {DEFAULT_LINE_WIDTH})")
-    group.add_argument("--light", type=_vector3, default=None, metavar="X,Y,Z",
+    group.add_argument("--light", type=_light, default=None, metavar="X,Y,Z",
                        help="camera-space direction toward the light (default 1,1,1: up, right, front); "
                             "on an EXR input it re-lights: N·L is recomputed from the normals")
     return flags
@@ -210,7 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "precision, recall and F1 at a pixel tolerance. Exit 1 when F1 is below the threshold.")
     _input_and_pipeline(check, "comic")
     check.add_argument("--node", default="edges", help="the edge node's name in the pipeline (default edges)")
-    check.add_argument("--tolerance", type=int, default=1, metavar="PX", help="match tolerance in pixels (default 1)")
+    check.add_argument("--tolerance", type=_tolerance, default=1, metavar="PX",
+                       help="match tolerance in pixels (default 1)")
     check.add_argument("--json", action="store_true", help="print the report as JSON")
     check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png")
     check.set_defaults(run=_check_edges)
@@ -224,9 +289,12 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--sweep", action="append", default=[], metavar="NODE.PARAM=SPEC",
                       help="LO:HI:N (linear), LO:HI:N:log, or a,b,c (repeatable: the product is swept)")
     tune.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the results")
+    tune.add_argument("--max-settings", type=_count, default=tune_tool.MAX_SETTINGS, metavar="N",
+                      help=f"refuse sweeps of more settings than this (default {tune_tool.MAX_SETTINGS:,})")
     tune.add_argument("--reference", default=None, metavar="REF",
                       help="'silhouette' (default when the input has one), 'opencv', or a PNG line drawing")
-    tune.add_argument("--tolerance", type=int, default=1, metavar="PX", help="match tolerance in pixels (default 1)")
+    tune.add_argument("--tolerance", type=_tolerance, default=1, metavar="PX",
+                       help="match tolerance in pixels (default 1)")
     tune.set_defaults(run=_tune)
 
     inspect = commands.add_parser("inspect", parents=[common, _exr_flags()],
@@ -269,8 +337,6 @@ def _stylize(args) -> int:
 
 def _check_edges(args) -> int:
     pipeline = load_pipeline(args.pipeline, args.overrides)
-    if args.tolerance < 0:
-        raise UsageError("--tolerance must be 0 or more pixels")
     _log_driver(args)
     report = check_edges_tool.check_input(args.input, pipeline, _camera_options(args), _exr_options(args),
                                           args.node, args.tolerance, Path(args.save) if args.save else None,
@@ -284,11 +350,9 @@ def _check_edges(args) -> int:
 
 def _tune(args) -> int:
     pipeline = load_pipeline(args.pipeline, args.overrides)
-    sweeps = tune_tool.parse_sweeps(args.sweep, pipeline)
+    sweeps = tune_tool.parse_sweeps(args.sweep, pipeline, args.max_settings)
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")
-    if args.tolerance < 0:
-        raise UsageError("--tolerance must be 0 or more pixels")
     folder = Path(args.output)
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"-o '{folder}' exists and is not a folder")
@@ -358,41 +422,81 @@ def _configure_logging(args) -> None:
     log.handlers[:] = [handler]
     log.propagate = False
     log.setLevel(logging.DEBUG if args.debug else logging.INFO if args.verbose else logging.WARNING)
-    # trimesh logs its own warnings about files we already judge and report.
-    logging.getLogger("trimesh").setLevel(logging.DEBUG if args.debug else logging.CRITICAL)
+    # trimesh logs its own warnings about files we already judge and report; matplotlib about
+    # its font cache (with an unwritable HOME it makes a temporary one, which is fine).
+    for name in ("trimesh", "matplotlib"):
+        logging.getLogger(name).setLevel(logging.DEBUG if args.debug else logging.CRITICAL)
+
+
+class _Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised where the program is, so that every `with` block unwinds and
+    removes its temporaries, as KeyboardInterrupt does for SIGINT."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated(signum)
+
+
+MAX_PROBLEM_LINES = 20  # a screenful of a pipeline file's problems; the rest are counted
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    previous = {s: signal.signal(s, _raise_terminated) for s in (signal.SIGTERM, signal.SIGHUP)}
     try:
-        args = build_parser().parse_args(argv)
-        _configure_logging(args)
-        return args.run(args)
+        with warnings.catch_warnings():
+            if not debug:  # numpy's RuntimeWarnings and the like are not messages for the user
+                warnings.simplefilter("ignore")
+            args = build_parser().parse_args(argv)
+            _configure_logging(args)
+            return args.run(args)
     except KeyboardInterrupt:
         return _fail("interrupted", 130, debug)
+    except _Terminated as exc:
+        return _fail(f"terminated by {signal.Signals(exc.signum).name}", 128 + exc.signum, debug)
     except BrokenPipeError:  # the reader went away (npr-post … | head): nothing left to say
         return 0
     except PipelineError as exc:
-        for line in exc.lines()[:-1]:
-            print(f"npr-post: error: {line}", file=sys.stderr)
-        return _fail(exc.lines()[-1], exc.exit_code, debug)
+        lines = exc.lines()
+        shown = lines if len(lines) <= MAX_PROBLEM_LINES else lines[:MAX_PROBLEM_LINES - 1] + [
+            f"{exc.source}: … and {len(lines) - MAX_PROBLEM_LINES + 1} more problems"]
+        for line in shown[:-1]:
+            print(f"npr-post: error: {_one_line(line)}", file=sys.stderr)
+        return _fail(shown[-1], exc.exit_code, debug)
     except NprError as exc:
         return _fail(str(exc), exc.exit_code, debug)
+    except OSError as exc:  # a path the user gave that the system refused (disk full, read-only, …)
+        where = f" '{exc.filename}'" if exc.filename else ""
+        return _fail(f"cannot write or read{where}: {exc.strerror or exc}", UsageError.exit_code, debug)
     except MemoryError:
-        return _fail("out of memory; try a smaller --size", 3, debug)
+        return _fail("out of memory: make the request smaller (--size, --samples, the sweep, or the input) "
+                     "or raise --max-memory", 3, debug)
     except Exception as exc:
         if isinstance(exc, moderngl.Error):
             return _fail(f"the GPU failed: {first_line(exc)}", GLContextError.exit_code, debug)
         # A bug in npr_post: still one line, with the way to see more.
         return _fail(f"internal error: {type(exc).__name__}: {first_line(exc)} (rerun with --debug for a "
                      "traceback)", 1, debug)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _one_line(message: str) -> str:
+    """A message as one line: newlines and other control characters (from a file name, say)
+    are shown escaped, and undecodable bytes as \\x.. escapes."""
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in str(message))
 
 
 def _fail(message: str, code: int, debug: bool) -> int:
     if debug:
         traceback.print_exc()
-    print(f"npr-post: error: {message}", file=sys.stderr)
+    print(f"npr-post: error: {_one_line(message)}", file=sys.stderr)
     return code
 
 

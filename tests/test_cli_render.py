@@ -60,7 +60,7 @@ def test_missing_mesh(cli, tmp_path):
     (["--size", "0x10"], "positive"),
     (["--size", "12"], "WxH"),
     (["--size", "99999x10"], "limit"),
-    (["--fov", "180"], "below 180"),
+    (["--fov", "180"], "180 degrees"),
     (["--distance", "-1"], "greater than 0"),
     (["--light", "1,2"], "X,Y,Z"),
     (["--light", "0,0,0"], "non-zero"),

@@ -104,14 +104,13 @@ def test_mesh_input_scores_against_its_silhouette(cli, tmp_path):
 
 def test_log_and_list_sweeps_and_ints(cli, tmp_path):
     from npr_post.nodes import load_pipeline
-    from npr_post.tools.tune import parse_sweeps
+    from npr_post.tools.tune import _values, parse_sweeps
 
     pipeline = load_pipeline("comic")
-    sweeps = parse_sweeps(["edges.depth_threshold=0.01:1:3:log", "toon.levels=2:6:3", "edges.id_edges=true,false"],
-                          pipeline)
+    sweeps = parse_sweeps(["edges.depth_threshold=0.01:1:3:log", "edges.id_edges=true,false"], pipeline)
     assert sweeps[0].values == pytest.approx((0.01, 0.1, 1.0)) and sweeps[0].scale == "log"
-    assert sweeps[1].values == (2, 4, 6)
-    assert sweeps[2].values == (True, False)
+    assert sweeps[1].values == (True, False)
+    assert _values("2:6:3", "int") == ((2, 4, 6), "linear", None)  # whole-number parameters
 
 
 def test_bad_sweeps_exit_2_before_any_gl(tmp_path):

@@ -16,7 +16,7 @@ import os
 import moderngl
 import numpy as np
 
-from npr_post.core.errors import GLContextError
+from npr_post.core.errors import GLContextError, UsageError
 
 REQUIRED_GL_VERSION = 450
 
@@ -41,7 +41,8 @@ def _create_context():
         try:
             kwargs["device_index"] = int(device)
         except ValueError:
-            raise GLContextError(f"NPR_POST_EGL_DEVICE must be a whole number, got {device!r}") from None
+            raise UsageError(f"NPR_POST_EGL_DEVICE must be a whole number (an EGL device index), "
+                             f"got {device!r}") from None
     try:
         return moderngl.create_standalone_context(**kwargs)
     except Exception as exc:  # glcontext raises bare Exception with a useful message

@@ -187,14 +187,49 @@ def load_pipeline(name: str, registry: dict[str, NodeType], overrides: list[str]
     raise PipelineError listing every problem."""
     path = resolve_pipeline(name)
     try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise PipelineError(str(path), [Issue("too-large", f"the file is {path.stat().st_size:,} bytes, over "
+                                                               f"the {MAX_FILE_BYTES:,} a pipeline file may have")])
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise UsageError(f"cannot read pipeline '{path}': {exc}") from None
     return parse_pipeline(text, registry, str(path), overrides)
 
 
+MAX_FILE_BYTES = 1 << 20  # a pipeline file is a few KB; this bounds the parser's work
+MAX_NESTING = 16  # brackets and braces, and the parts of a dotted key
+MAX_TABLES = 2000
+
+
+def _check_shape(text: str, source: str) -> None:
+    """Refuse, before the TOML parser sees it, a file that would make it work without end:
+    too large, nested too deep (RecursionError), or too many or too deeply dotted tables
+    (quadratic)."""
+    if len(text) > MAX_FILE_BYTES:
+        raise PipelineError(source, [Issue("too-large", f"the file is {len(text):,} characters, over the "
+                                                        f"{MAX_FILE_BYTES:,} a pipeline file may have")])
+    depth = deepest = tables = 0
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("["):
+            tables += 1
+            head = stripped.split("]")[0]
+            deepest = max(deepest, head.count(".") + 1)
+        for char in line.split("#")[0]:
+            if char in "[{":
+                depth += 1
+                deepest = max(deepest, depth)
+            elif char in "]}":
+                depth = max(0, depth - 1)
+    if deepest > MAX_NESTING or tables > MAX_TABLES:
+        raise PipelineError(source, [Issue("too-deep", f"the file nests {deepest} levels deep in {tables} tables; "
+                                                       f"a pipeline file needs at most {MAX_NESTING} and "
+                                                       f"{MAX_TABLES}")])
+
+
 def parse_pipeline(text: str, registry: dict[str, NodeType], source: str = "<pipeline>",
                    overrides: list[str] = ()) -> Pipeline:
+    _check_shape(text, source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -1,14 +1,37 @@
-"""Safe output files: written under a temporary name in the same folder, then
-renamed into place, and never over one of the command's inputs (SPEC §4)."""
+"""Safe output files (SPEC §4): written under a temporary name in the same folder and renamed
+into place, never over one of the command's inputs; several files replaced together or not
+at all; temporaries removed on failure, on SIGTERM/SIGHUP/SIGINT, and — when a run was killed
+outright — by the next run that writes to that folder.
+
+    with write_batch():                       # every atomic_output inside commits together
+        with atomic_output("a.png") as temp:
+            temp.write_bytes(...)
+        with atomic_output("b.exr") as temp:
+            ...
+    # both renamed into place here, or neither (and no temporary left)
+
+Temporary names are short whatever the target's (`.npr-<pid>-<start>-<n>.partial`) and record
+their owner: the process id and its start time, so a later run can tell a dead owner's files.
+"""
 
 from __future__ import annotations
 
+import contextvars
+import itertools
+import logging
 import os
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 from npr_post.core.errors import UsageError
+
+log = logging.getLogger("npr_post")
+
+PREFIX = ".npr-"
+SUFFIX = ".partial"
+_counter = itertools.count()
+_batch: contextvars.ContextVar = contextvars.ContextVar("npr_post_write_batch", default=None)
+_swept: set[Path] = set()
 
 
 def check_not_input(output: str | Path, inputs) -> None:
@@ -26,39 +49,134 @@ def check_not_input(output: str | Path, inputs) -> None:
 
 
 def check_output(output: str | Path, inputs) -> None:
-    """Everything knowable about an output path before any work: not an input, not a
-    folder, and in a folder that exists."""
+    """Everything knowable about an output path before any work: not an input, not a folder,
+    in a folder that exists and can be written, a name the file system takes."""
     output = Path(output)
-    check_not_input(output, inputs)
     folder = output.parent if str(output.parent) else Path(".")
+    try:
+        limit = os.pathconf(folder if folder.is_dir() else ".", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    if len(os.fsencode(output.name)) > limit:
+        raise UsageError(f"cannot write '{output}': the name is longer than the {limit} bytes this file system takes")
+    check_not_input(output, inputs)
     if not folder.is_dir():
-        raise UsageError(f"cannot write '{output}': folder '{folder}' does not exist")
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise UsageError(f"cannot write '{output}': '{folder}' {what}")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write '{output}': folder '{folder}' is not writable")
+
+
+def _start_time(pid: int) -> str | None:
+    """A process's start time (clock ticks since boot), or None if there is no such process."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as handle:
+            return handle.read().rsplit(b")", 1)[1].split()[19].decode()
+    except (OSError, IndexError):
+        return None
+
+
+_OWNER = f"{os.getpid()}-{_start_time(os.getpid()) or 0}"
+
+
+def temporary_name(folder: Path) -> Path:
+    return folder / f"{PREFIX}{_OWNER}-{next(_counter)}{SUFFIX}"
+
+
+def remove_stale_temporaries(folder: Path) -> None:
+    """Remove temporaries whose owner process is gone (a SIGKILL leaves them), once per folder."""
+    folder = folder.resolve()
+    if folder in _swept:
+        return
+    _swept.add(folder)
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        name = entry.name
+        if not (name.startswith(PREFIX) and name.endswith(SUFFIX)):
+            continue
+        parts = name[len(PREFIX):-len(SUFFIX)].split("-")
+        if len(parts) != 3 or not parts[0].isdigit():
+            continue
+        if _start_time(int(parts[0])) == parts[1]:
+            continue  # its owner is still running
+        try:
+            if entry.is_dir():
+                for child in entry.iterdir():
+                    child.unlink()
+                entry.rmdir()
+            else:
+                entry.unlink()
+            log.info("removed '%s', left by a run that was killed", entry)
+        except OSError:
+            pass
+
+
+class WriteBatch:
+    """Temporaries waiting to be renamed into place together."""
+
+    def __init__(self):
+        self.pending: list[tuple[Path, Path]] = []  # (temporary, final)
+
+    def commit(self) -> None:
+        try:
+            for index, (temp, final) in enumerate(self.pending):
+                os.replace(temp, final)
+        except OSError as exc:
+            for temp, _ in self.pending[index:]:
+                temp.unlink(missing_ok=True)
+            raise UsageError(f"cannot write '{final}': {exc.strerror or exc}") from exc
+        finally:
+            self.pending = []
+
+    def discard(self) -> None:
+        for temp, _ in self.pending:
+            temp.unlink(missing_ok=True)
+        self.pending = []
+
+
+@contextmanager
+def write_batch():
+    """Within the block every atomic_output waits; at its end all are renamed into place,
+    or, on any failure or signal, all temporaries are removed and no target is touched."""
+    batch = WriteBatch()
+    token = _batch.set(batch)
+    try:
+        yield batch
+    except BaseException:
+        batch.discard()
+        raise
+    else:
+        batch.commit()
+    finally:
+        _batch.reset(token)
 
 
 @contextmanager
 def atomic_output(path: str | Path, inputs=()):
-    """Yield a temporary path next to `path`; rename it to `path` if the block succeeds.
+    """Yield a temporary path next to `path`; rename it to `path` if the block succeeds (at the
+    end of the enclosing write_batch, if there is one).
 
     On any failure the temporary file is removed and `path` is left as it was.
     """
     path = Path(path)
-    check_not_input(path, inputs)
+    check_output(path, inputs)
     folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise UsageError(f"cannot write '{path}': folder '{folder}' does not exist")
+    remove_stale_temporaries(folder)
+    temp = temporary_name(folder)
     try:
-        fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{path.suffix}", dir=folder)
+        temp.touch(mode=0o666)  # the permissions a plain open() would give, after the umask
     except OSError as exc:
         raise UsageError(f"cannot write in '{folder}': {exc.strerror}") from None
-    os.close(fd)
-    temp = Path(temp_name)
+    batch = _batch.get()
     try:
         yield temp
-        # mkstemp makes the file private (0600); give it the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temp, 0o666 & ~umask)
-        os.replace(temp, path)
+        if batch is not None:
+            batch.pending.append((temp, path))
+        else:
+            os.replace(temp, path)
     except OSError as exc:
         temp.unlink(missing_ok=True)
         raise UsageError(f"cannot write '{path}': {exc.strerror or exc}") from exc

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from npr_post.core.errors import UsageError
 from npr_post.graph.pipeline import Pipeline, suggest
-from npr_post.io.atomic import check_output
+from npr_post.io.atomic import check_output, write_batch
 from npr_post.io.images import check_image_path, write_output, write_srgb8
 from npr_post.tools.inputs import CameraOptions, ExrOptions, input_path, load_input
 
@@ -64,10 +64,11 @@ def stylize(input_text: str, pipeline: Pipeline, targets: dict[str, Path], camer
     loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse)
     with loaded.gpu:
         images = loaded.stylizer.run(pipeline, loaded.gpu, names=set(targets), encoded=encoded)
-    for name, path in targets.items():
-        if name in encoded:
-            write_srgb8(path, images[name], inputs)
-        else:
-            write_output(path, images[name], pipeline.output_format(name), inputs=inputs,
-                         color=pipeline.output_is_color(name))
+    with write_batch():  # every output replaced together, or none
+        for name, path in targets.items():
+            if name in encoded:
+                write_srgb8(path, images[name], inputs)
+            else:
+                write_output(path, images[name], pipeline.output_format(name), inputs=inputs,
+                             color=pipeline.output_is_color(name))
     return dict(targets)

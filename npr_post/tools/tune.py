@@ -20,6 +20,7 @@ import io
 import itertools
 import json
 import math
+import os
 import sys
 import time
 import tomllib
@@ -32,9 +33,10 @@ import tomli_w
 
 from npr_post.tools.edge_metrics import edge_scores
 from npr_post.core.errors import InputError, UsageError
-from npr_post.io.atomic import atomic_output
+from npr_post.io.atomic import (atomic_output, check_not_input, remove_stale_temporaries, temporary_name,
+                               write_batch)
 from npr_post.gpu.textures import read_value
-from npr_post.tools.inputs import CameraOptions, ExrOptions, load_input
+from npr_post.tools.inputs import CameraOptions, ExrOptions, input_path, load_input
 from npr_post.tools.check_edges import twin_outputs, without_silhouette
 from npr_post.graph.pipeline import Issue, Pipeline, PipelineError, suggest
 
@@ -55,9 +57,16 @@ class Sweep:
         return f"{self.node}.{self.param}"
 
 
-def parse_sweeps(texts: list[str], pipeline: Pipeline) -> list[Sweep]:
-    """Parse `node.param=LO:HI:N`, `LO:HI:N:log` and `a,b,c`; raise PipelineError listing every problem."""
+MAX_SETTINGS = 2_000  # default --max-settings: a sweep's Cartesian product (a 130 KB thumbnail each)
+
+
+def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_SETTINGS) -> list[Sweep]:
+    """Parse `node.param=LO:HI:N`, `LO:HI:N:log` and `a,b,c`; raise PipelineError listing every problem.
+
+    Only nodes that feed the `edges` output can be swept (nothing else changes the score),
+    and the product of the sweeps may hold at most `max_settings` settings."""
     issues: list[Issue] = []
+    scored = set(pipeline.only(["edges"]).nodes) if "edges" in pipeline.outputs else set()
     sweeps: list[Sweep] = []
     seen: set[str] = set()
     if not texts:
@@ -93,7 +102,16 @@ def parse_sweeps(texts: list[str], pipeline: Pipeline) -> list[Sweep]:
             issues.append(Issue("out-of-range", f"{where}: {', '.join(_show(v) for v in bad)} outside "
                                 f"{param.describe_range()} for {param_name}", node_name, param_name))
             continue
+        if node_name not in scored:
+            issues.append(Issue("bad-sweep", f"{where}: node '{node_name}' does not feed the 'edges' output, so "
+                                "no setting of it changes the score; sweep a node that does "
+                                f"({', '.join(sorted(scored)) or 'none'})", node_name, param_name))
+            continue
         sweeps.append(Sweep(node_name, param_name, tuple(param.normalise(v) for v in values), scale))
+    total = math.prod(len(s.values) for s in sweeps)
+    if not issues and total > max_settings:
+        issues.append(Issue("too-many-settings", f"the sweeps make {total:,} settings, over --max-settings "
+                            f"{max_settings:,}; sweep fewer values or raise --max-settings"))
     if issues:
         raise PipelineError("tune", issues)
     return sweeps
@@ -112,6 +130,8 @@ def _values(spec: str, kind: str):
             return (), "", "LO and HI must be numbers and N a whole number"
         if count < 1:
             return (), "", f"N must be at least 1, got {count}"
+        if count > 100_000:
+            return (), "", f"N = {count} values is too many for one sweep (at most 100000)"
         if not (math.isfinite(low) and math.isfinite(high)):
             return (), "", "LO and HI must be finite"
         if high < low:
@@ -406,7 +426,6 @@ def write_results(folder: Path, result: TuneResult, pipeline: Pipeline, meta: di
 
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"-o '{folder}' exists and is not a folder")
-    folder.mkdir(parents=True, exist_ok=True)
     best_row = result.rows[result.best]
     best_setting = tuple(best_row[s.name] for s in result.sweeps)
     best_pipeline = with_setting(pipeline, result.sweeps, best_setting)
@@ -425,12 +444,53 @@ def write_results(folder: Path, result: TuneResult, pipeline: Pipeline, meta: di
         "score_plot.png": score_plot(result),
         "best.toml": pipeline_toml(best_pipeline, comment).encode(),
     }
-    written = {}
-    for name, data in files.items():
-        with atomic_output(folder / name, inputs) as temp:
-            temp.write_bytes(data)
-        written[name] = folder / name
-    return written
+    if not folder.exists():  # a new folder is built beside its final name and renamed into place
+        return _write_new_folder(folder, files)
+    with write_batch():  # in an existing folder, the five files are replaced together, or none
+        for name, data in files.items():
+            with atomic_output(folder / name, inputs) as temp:
+                temp.write_bytes(data)
+    return {name: folder / name for name in files}
+
+
+def _write_new_folder(folder: Path, files: dict[str, bytes]) -> dict[str, Path]:
+    parent = folder.parent if str(folder.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot make '{parent}': {exc.strerror or exc}") from exc
+    remove_stale_temporaries(parent)
+    building = temporary_name(parent)
+    try:
+        building.mkdir()
+        for name, data in files.items():
+            (building / name).write_bytes(data)
+        os.rename(building, folder)
+    except OSError as exc:
+        raise UsageError(f"cannot write '{folder}': {exc.strerror or exc}") from exc
+    finally:
+        if building.exists():
+            for child in building.iterdir():
+                child.unlink()
+            building.rmdir()
+    return {name: folder / name for name in files}
+
+
+RESULT_FILES = ("results.csv", "results.json", "contact_sheet.png", "score_plot.png", "best.toml")
+
+
+def check_results_folder(folder: Path, inputs) -> None:
+    """Before any work: the folder can be made or written, and no result file would land on
+    an input (`-p DIR/best.toml`, `--reference DIR/score_plot.png`)."""
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"-o '{folder}' exists and is not a folder")
+    parent = folder if folder.exists() else folder.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write the results in '{folder}': '{parent}' is not writable")
+    for name in RESULT_FILES:
+        check_not_input(folder / name, [p for p in inputs if Path(p).exists()])
 
 
 @dataclass
@@ -445,6 +505,9 @@ def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder:
                reference: str | None = None, tolerance: int = 1, fuse: bool = True) -> TuneOutcome:
     """Load INPUT, choose the reference, sweep, and write the results folder."""
     check_reference(reference)
+    source, _ = input_path(input_text)
+    check_results_folder(folder, [source, Path(pipeline.source)]
+                         + ([Path(reference)] if reference not in (None, *REFERENCES) else []))
     loaded = load_input(input_text, pipeline, camera, exr, silhouette_width=reference_silhouette_width(reference),
                         fuse=fuse)
     with loaded.gpu:

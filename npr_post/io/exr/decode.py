@@ -74,6 +74,23 @@ class Layout:
 
 
 @contextlib.contextmanager
+def binding_path(path: Path):
+    """A name the OpenEXR binding can open: the path itself, or — for a file name that is not
+    valid UTF-8, which the binding cannot pass on — the /proc name of an open descriptor."""
+    text = str(path)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            yield f"/proc/self/fd/{fd}"
+        finally:
+            os.close(fd)
+        return
+    yield text
+
+
+@contextlib.contextmanager
 def captured_output():
     """Collect what the binding prints (its warnings go to stdout and stderr, from C++ and
     Python alike) into a list of lines instead of the terminal."""
@@ -194,7 +211,8 @@ def read_header(path: str | Path) -> list[PartInfo]:
         raise InputError(f"'{path}' is not an EXR file (no EXR magic number)")
     try:
         with captured_output() as said:
-            exr = OpenEXR.File(str(path), separate_channels=True, header_only=True)
+            with binding_path(path) as name:
+                exr = OpenEXR.File(name, separate_channels=True, header_only=True)
             raw_parts = list(exr.parts)
     except Exception as exc:  # RuntimeError, UnicodeDecodeError, MemoryError, …
         raise InputError(f"'{path}' has a damaged header: {_reason(exc, said)}") from None
@@ -271,7 +289,8 @@ def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.nda
     wanted = {(c.part, c.name): c for c in chosen if "deep" not in layout.parts[c.part].type.lower()}
     try:
         with captured_output() as said:
-            exr = OpenEXR.File(str(layout.path), separate_channels=True)
+            with binding_path(layout.path) as name:
+                exr = OpenEXR.File(name, separate_channels=True)
             arrived = {}
             for index, part in enumerate(exr.parts):
                 channels = part.channels

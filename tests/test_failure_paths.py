@@ -1,0 +1,225 @@
+"""Failure paths (SPEC §4): all-or-nothing writes, temporaries removed after signals and kills,
+flags refused before any work, pipeline files that cannot make the parser work without end."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import assert_one_line_error
+
+FAST = ["--size", "48x40", "--samples", "1"]
+
+
+def _leftovers(folder):
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(".npr-"))
+
+
+# ------------------------------------------------------------------ all-or-nothing writes
+
+def test_several_outputs_are_replaced_together_or_not_at_all(cli, tmp_path, monkeypatch):
+    import npr_post.io.images as images
+
+    (tmp_path / "a.png").write_bytes(b"old a")
+    (tmp_path / "e.exr").write_bytes(b"old e")
+
+    def disk_full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(images, "_write_exr", disk_full)
+    code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "a.png",
+                       "--output", f"edges={tmp_path / 'e.exr'}", *FAST)
+    assert_one_line_error(code, err, 2, "no space left")
+    assert (tmp_path / "a.png").read_bytes() == b"old a"  # written first, yet not replaced
+    assert (tmp_path / "e.exr").read_bytes() == b"old e"
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("where", ["missing/e.png", "a.png/e.png"])
+def test_an_unwritable_second_output_fails_before_any_work(cli, tmp_path, where):
+    (tmp_path / "a.png").write_bytes(b"old a")
+    code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "x.png",
+                       "--output", f"edges={tmp_path / where}", *FAST)
+    assert_one_line_error(code, err, 2, "cannot write")
+    assert not (tmp_path / "x.png").exists() and _leftovers(tmp_path) == []
+
+
+def test_a_long_legal_name_is_written(cli, tmp_path):
+    name = "n" * 245 + ".png"  # 249 characters: legal on every common file system
+    code, _, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / name, *FAST)
+    assert code == 0, err
+    assert (tmp_path / name).is_file()
+    code, _, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / ("n" * 300 + ".png"), *FAST)
+    assert_one_line_error(code, err, 2, "longer than")
+
+
+def test_tune_refuses_a_pipeline_inside_its_own_results_before_the_sweep(cli, tmp_path):
+    results = tmp_path / "out"
+    results.mkdir()
+    (results / "best.toml").write_text(open(_bundled("comic")).read())
+    for name in ("results.csv", "contact_sheet.png"):
+        (results / name).write_bytes(b"old")
+    start = time.perf_counter()
+    code, _, err = cli("tune", "spot", "-p", results / "best.toml", "--sweep", "edges.depth_threshold=0.1,0.2",
+                       "-o", results, *FAST[:2])
+    assert_one_line_error(code, err, 2, "over the input")
+    assert (results / "results.csv").read_bytes() == b"old"
+    assert time.perf_counter() - start < 5
+
+
+def _bundled(name):
+    from npr_post.graph.pipeline import bundled_pipelines
+
+    return bundled_pipelines()[name]
+
+
+def test_tune_writes_a_new_folder_whole(cli, tmp_path):
+    code, _, err = cli("tune", "spot", "--sweep", "edges.depth_threshold=0.1,0.2", "-o", tmp_path / "new" / "dir",
+                       *FAST[:2])
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "new" / "dir").iterdir()) == sorted(
+        ["results.csv", "results.json", "contact_sheet.png", "score_plot.png", "best.toml"])
+    assert _leftovers(tmp_path / "new") == []
+
+
+# ------------------------------------------------------------------ signals and kills
+
+def _start(tmp_path, output, *extra):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "npr_post", "render", "spot", "-o", str(output),
+                             "--size", "3000x3000", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env, text=True)
+
+
+def _wait_for_temporary(folder, process, seconds=60):
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        if _leftovers(folder):
+            return True
+        if process.poll() is not None:
+            return False
+        time.sleep(0.005)
+    return False
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_a_signal_while_a_temporary_exists_removes_it(tmp_path, signum):
+    output = tmp_path / "g.exr"
+    output.write_bytes(b"old")
+    process = _start(tmp_path, output)
+    try:
+        if not _wait_for_temporary(tmp_path, process):
+            pytest.skip("the write finished before a temporary was seen")
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode in (128 + signum, 130), err
+    assert len([line for line in err.splitlines() if line.strip()]) == 1, err
+    assert _leftovers(tmp_path) == []
+    assert output.read_bytes() == b"old"
+
+
+def test_a_killed_runs_temporary_is_removed_by_the_next_run(cli, tmp_path):
+    output = tmp_path / "g.exr"
+    process = _start(tmp_path, output)
+    try:
+        if not _wait_for_temporary(tmp_path, process):
+            pytest.skip("the write finished before a temporary was seen")
+        process.kill()
+        process.wait(timeout=30)
+    finally:
+        process.kill()
+    assert _leftovers(tmp_path), "SIGKILL runs no clean-up: its temporary stays until the next run"
+    mine = tmp_path / ".npr-999999999-1-0.partial"  # a name whose owner cannot exist
+    mine.write_bytes(b"x")
+    code, _, err = cli("render", "spot", "-o", output, "--size", "32x32")
+    assert code == 0, err
+    assert _leftovers(tmp_path) == []
+
+
+# ------------------------------------------------------------------ flags refused before any work
+
+@pytest.mark.parametrize("flags,fragment", [
+    (["--distance", "inf"], "distance"), (["--distance", "1e30"], "distance"), (["--distance=-1"], "distance"),
+    (["--azimuth", "nan"], "azimuth"), (["--azimuth", "inf"], "azimuth"), (["--elevation", "1e300"], "elevation"),
+    (["--fov", "1e-300"], "fov"), (["--light", "nan,0,1"], "light"), (["--light", "0,0,0"], "light"),
+    (["--silhouette-width", "1000"], "silhouette-width"), (["--silhouette-width", "nanpx"], "silhouette-width"),
+    (["--samples", "100"], "samples"),
+])
+def test_extreme_flags_exit_2_before_any_gl(cli, tmp_path, flags, fragment, monkeypatch):
+    import npr_post.gpu.context as context
+
+    monkeypatch.setattr(context, "_create_context", lambda: pytest.fail("a GL context was made"))
+    monkeypatch.setattr(context, "_context", None)
+    code, _, err = cli("stylize", tmp_path / "missing.obj", "-p", "comic", "-o", tmp_path / "x.png", *flags)
+    assert_one_line_error(code, err, 2, fragment)
+
+
+@pytest.mark.parametrize("flags,fragment", [
+    (["--tolerance", "100000"], "tolerance"), (["--sweep", "edges.depth_threshold=0:1:1000000"], "too many"),
+    (["--sweep", "toon.levels=2,3"], "does not feed"),
+    (["--sweep", "edges.depth_threshold=0:1:100", "--sweep", "edges.normal_threshold=1:90:100"], "max-settings"),
+])
+def test_runaway_sweeps_exit_2(cli, tmp_path, flags, fragment):
+    if not any(f == "--sweep" for f in flags):
+        flags = [*flags, "--sweep", "edges.depth_threshold=0.1"]
+    code, _, err = cli("tune", "spot", *flags, "-o", tmp_path / "t", *FAST[:2])
+    assert code == 2, err
+    assert fragment in err.lower() or fragment in err
+    assert not (tmp_path / "t").exists()
+
+
+def test_a_bad_egl_device_index_is_a_usage_error(tmp_path):
+    from conftest import run_subprocess
+
+    result = run_subprocess("render", "spot", "-o", tmp_path / "g.exr", "--size", "16x16",
+                            env={"NPR_POST_EGL_DEVICE": "abc"})
+    assert_one_line_error(result.returncode, result.stderr, 2, "NPR_POST_EGL_DEVICE")
+
+
+# ------------------------------------------------------------------ pipeline files that would run away
+
+def test_deep_nesting_is_refused_before_the_parser(cli, tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 3000 + "]" * 3000 + "\n")
+    code, _, err = cli("stylize", "spot", "-p", path, "-o", tmp_path / "x.png")
+    assert_one_line_error(code, err, 2, "nests")
+
+
+def test_quadratic_dotted_tables_are_refused_quickly(cli, tmp_path):
+    path = tmp_path / "dotted.toml"
+    path.write_text("".join(f"[{'.'.join(['a'] * (i % 40 + 1))}x{i}]\n" for i in range(20000)))
+    start = time.perf_counter()
+    code, _, err = cli("stylize", "spot", "-p", path, "-o", tmp_path / "x.png")
+    assert code == 2 and time.perf_counter() - start < 5, err
+
+
+def test_thousands_of_problems_print_a_screenful(cli, tmp_path):
+    path = tmp_path / "many.toml"
+    path.write_text('[pipeline]\noutputs = { color = "t.color" }\n[nodes.t]\ntype = "toon"\n'
+                    'inputs = { ndotl = "gbuffer.ndotl" }\nparams = { '
+                    + ", ".join(f"k{i} = {i}" for i in range(800)) + " }\n")
+    code, _, err = cli("stylize", "spot", "-p", path, "-o", tmp_path / "x.png")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 20, err[:500]
+    assert "more problems" in lines[-1]
+
+
+def test_a_newline_in_a_path_stays_on_one_line(cli, tmp_path):
+    code, _, err = cli("stylize", tmp_path / "bad\nname.exr", "-p", "comic", "-o", tmp_path / "x.png")
+    assert_one_line_error(code, err, 3, "bad\\nname")
+
+
+def test_a_non_utf8_file_name_works(cli, tmp_path):
+    name = os.fsdecode(b"caf\xe9.exr")  # Latin-1 bytes: undecodable as UTF-8, surrogate-escaped
+    code, _, err = cli("render", "spot", "-o", tmp_path / name, "--size", "16x16")
+    assert code == 0, err
+    code, _, err = cli("stylize", tmp_path / name, "-p", "toon", "-o", tmp_path / "x.png")
+    assert code == 0, err
+    assert np.frombuffer((tmp_path / "x.png").read_bytes()[:8], np.uint8).tolist()[:4] == [137, 80, 78, 71]
