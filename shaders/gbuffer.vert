@@ -18,6 +18,7 @@ out vec3 v_normal;    // camera space, not yet normalised
 out vec3 v_rest;
 out vec2 v_uv;
 flat out float v_id;
+invariant gl_Position;  // the albedo pass tests EQUAL against this depth
 
 void main() {
     vec4 p = world_to_camera * vec4(in_position, 1.0);

@@ -86,3 +86,74 @@ def test_a_texture_outside_the_mesh_folder_is_never_opened(tmp_path, caplog, ref
     assert mesh.albedo_source == "default"  # the texture is refused: the default grey
     np.testing.assert_allclose(mesh.albedo, 0.8)
     assert any("outside its folder" in record.getMessage() for record in caplog.records)
+
+
+# ------------------------------------------------------------------ the albedo pass on the GPU
+
+def _render(device, mesh, size=(96, 96), **camera):
+    from npr_post import Stylizer, orbit_camera
+
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=size, **camera), albedo=True) as gpu:
+        return stylizer.read(gpu)
+
+
+def test_the_gbuffer_albedo_is_the_material_colour_where_covered(device, tmp_path):
+    mesh = load_mesh(_quad_obj(tmp_path, "newmtl paint\nKd 0.2 0.5 0.7\n"))
+    g = _render(device, mesh, azimuth=0, elevation=0)
+    covered = g.coverage > 0
+    assert covered.mean() > 0.2
+    np.testing.assert_allclose(g.albedo[covered], np.broadcast_to([0.2, 0.5, 0.7], (covered.sum(), 3)), atol=1e-6)
+    assert (g.albedo[~covered] == 0).all()
+    assert g.albedo_source == "material"
+
+
+def test_a_minified_texture_is_filtered_not_aliased(device, tmp_path):
+    """A 512² one-texel checkerboard seen at 24²: mip-mapping averages it to its mean (linear
+    0.5 of sRGB 0 and 255); point sampling would show 0s and 1s."""
+    checker = (np.indices((512, 512)).sum(axis=0) % 2 * 255).astype(np.uint8)
+    image = np.repeat(checker[..., None], 3, axis=-1)
+    mesh = load_mesh(_quad_obj(tmp_path, "newmtl paint\nKd 1 1 1\nmap_Kd checker.png\n", ("checker.png", image)))
+    g = _render(device, mesh, size=(24, 24), azimuth=0, elevation=0)
+    inside = g.coverage > 0
+    inside &= np.roll(inside, 2, 0) & np.roll(inside, -2, 0) & np.roll(inside, 2, 1) & np.roll(inside, -2, 1)
+    values = g.albedo[inside]
+    assert inside.sum() > 50
+    assert abs(values.mean() - 0.5) < 0.05 and values.std() < 0.05
+
+
+def test_spot_through_comic_textured_follows_its_texture(device):
+    """The output's chroma, per lit pixel, against spot's texture sampled at the G-buffer's UVs
+    (numpy, nearest texel, sRGB decoded): correlation ≥ 0.9."""
+    from npr_post import Stylizer, load_pipeline, orbit_camera
+
+    mesh = load_mesh("spot")
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(256, 256), azimuth=215),
+                         silhouette_width="2", albedo=True) as gpu:
+        color = stylizer.run(load_pipeline("comic_textured"), gpu, names={"color", "edges"})
+        g = stylizer.read(gpu)
+    texture = mesh.textures[0][..., :3].astype(np.float64) / 255
+    texture = np.where(texture <= 0.04045, texture / 12.92, ((texture + 0.055) / 1.055) ** 2.4)
+    h, w = texture.shape[:2]
+    lit = (g.coverage > 0) & (g.ndotl > 0.3) & (color["edges"] < 0.01)
+    u, v = g.uv[lit, 0], g.uv[lit, 1]
+    sampled = texture[np.clip(((1 - v) * h).astype(int), 0, h - 1), np.clip((u * w).astype(int), 0, w - 1)]
+    out = color["color"][lit][:, :3] / color["color"][lit][:, 3:]
+
+    def chroma(rgb):
+        return rgb / np.maximum(rgb.sum(axis=1, keepdims=True), 1e-6)
+
+    a, b = chroma(out), chroma(sampled)
+    correlation = min(np.corrcoef(a[:, c], b[:, c])[0, 1] for c in (0, 2))
+    assert lit.sum() > 5000 and correlation >= 0.9, correlation
+
+
+def test_render_writes_the_albedo_and_its_source(cli, tmp_path):
+    from npr_post.io.gbuffer_file import read_gbuffer
+
+    code, _, err = cli("render", "spot", "-o", tmp_path / "s.exr", "--size", "48x48")
+    assert code == 0, err
+    g = read_gbuffer(tmp_path / "s.exr")
+    assert g.albedo_source == "texture" and g.albedo.shape == (48, 48, 3)
+    assert g.albedo[g.coverage > 0].mean() > 0.3 and (g.albedo[g.coverage == 0] == 0).all()

@@ -160,11 +160,12 @@ def test_exr_round_trip_is_bit_exact_and_follows_spec(ctx, tmp_path):
     assert header["npr_post/depth"] == "planar"
     assert header["npr_post/normalSpace"] == "camera"
     assert header["npr_post/uvSource"] == "mesh"
+    assert header["npr_post/albedoSource"] == "texture"  # spot's own texture
     assert np.asarray(header["npr_post/light"]).dtype == np.float32
     assert np.asarray(header["worldToCamera"]).dtype == np.float32  # M44f
     names = {c.name for c in header["channels"]}
     assert names == {"A", "Z", "N.X", "N.Y", "N.Z", "NdotL", "UV.U", "UV.V", "Pref.X", "Pref.Y", "Pref.Z", "id",
-                     "silhouette"}
+                     "silhouette", "albedo.R", "albedo.G", "albedo.B"}
     for channel in exr.channels().values():
         assert channel.type() == OpenEXR.FLOAT
 

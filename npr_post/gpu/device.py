@@ -19,6 +19,7 @@ from typing import Callable
 from npr_post.core.errors import GLContextError
 from npr_post.gpu.context import float_texture, get_context
 from npr_post.gpu.gbuffer_pass import GBufferPass
+from npr_post.gpu.albedo_pass import AlbedoPass
 from npr_post.gpu.silhouette_pass import SilhouettePass
 
 DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
@@ -83,6 +84,7 @@ class GpuDevice:
         self._idle = None
         self._gbuffer_pass = None
         self._silhouette_pass = None
+        self._albedo_pass = None
         self.closed = False
 
     # --- programs -----------------------------------------------------------------
@@ -140,6 +142,12 @@ class GpuDevice:
             self._silhouette_pass = SilhouettePass(self)
         return self._silhouette_pass
 
+    @property
+    def albedo_pass(self):
+        if self._albedo_pass is None:
+            self._albedo_pass = AlbedoPass(self)
+        return self._albedo_pass
+
     def check_error(self, what: str) -> None:
         error = self.ctx.error
         if error != "GL_NO_ERROR":
@@ -158,10 +166,10 @@ class GpuDevice:
             vao.release()
             program.release()
         self._programs.clear()
-        for gpass in (self._gbuffer_pass, self._silhouette_pass):
+        for gpass in (self._gbuffer_pass, self._silhouette_pass, self._albedo_pass):
             if gpass is not None:
                 gpass.release()
-        self._gbuffer_pass = self._silhouette_pass = None
+        self._gbuffer_pass = self._silhouette_pass = self._albedo_pass = None
         self.closed = True
 
 

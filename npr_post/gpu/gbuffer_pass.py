@@ -18,7 +18,7 @@ rendering: back faces are drawn with their normals flipped toward the camera.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -57,12 +57,22 @@ class GpuMesh:
     closed: bool
     bounds: tuple
     silhouette_vao: object = None  # the brute-force silhouette's, made on first use
+    # For the albedo pass (uploaded by it on first use): Mesh.albedo, textures, object_texture,
+    # object_faces and albedo_source, as the mesh gave them.
+    albedo: object = None
+    textures: list = field(default_factory=list)
+    object_texture: list = field(default_factory=list)
+    object_faces: list = field(default_factory=list)
+    albedo_source: str = "default"
+    albedo_vao: object = None
+    albedo_buffers: list = field(default_factory=list)  # its colour buffer, then its textures
 
     def release(self) -> None:
         self.vao.release()
-        if self.silhouette_vao is not None:
-            self.silhouette_vao.release()
-        for buffer in (*self.buffers, self.positions, self.edges):
+        for vao in (self.silhouette_vao, self.albedo_vao):
+            if vao is not None:
+                vao.release()
+        for buffer in (*self.buffers, self.positions, self.edges, *self.albedo_buffers):
             buffer.release()
 
     def culls(self, camera: Camera) -> bool:
@@ -120,7 +130,9 @@ class GBufferPass:
         positions = ctx.buffer(np.ascontiguousarray(mesh.positions, dtype=np.float32))
         edges = ctx.buffer(records) if len(records) else ctx.buffer(reserve=16)
         return GpuMesh(vao, (vbo, ibo), mesh.triangle_count, mesh.uv_source, len(mesh.positions), positions,
-                       edges, len(records), adjacency.closed, adjacency.bounds)
+                       edges, len(records), adjacency.closed, adjacency.bounds, albedo=mesh.albedo,
+                       textures=list(mesh.textures), object_texture=list(mesh.object_texture),
+                       object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source)
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
         """The mesh's edge adjacency, built once per mesh content: a caller that uploads the
@@ -134,12 +146,14 @@ class GBufferPass:
         return self._last_adjacency[1]
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
-             silhouette_width: float | None = None, silhouette_method: str = "adjacency") -> GpuGBuffer:
+             silhouette_width: float | None = None, silhouette_method: str = "adjacency",
+             albedo: bool = False) -> GpuGBuffer:
         """Render the G-buffer into pooled GPU textures (nothing is read back).
 
         The caller owns the result until it releases it. silhouette_width: line width in
         pixels for the silhouette pass; None skips it. silhouette_method: see
-        `SilhouettePass.draw` (`brute` is the tests' reference).
+        `SilhouettePass.draw` (`brute` is the tests' reference). albedo: also run the albedo
+        pass (`gbuffer.albedo`).
         """
         device, ctx = self.device, self.device.ctx
         size = (camera.width, camera.height)
@@ -149,7 +163,7 @@ class GBufferPass:
         textures = {name: pool.acquire(size, 4) for name in TARGETS}
         owned = list(textures.values())
         depth = pool.acquire(size, "depth")
-        silhouette = None
+        silhouette = albedo_target = None
         try:
             framebuffer = device.framebuffer([textures[n] for n in TARGETS], depth)
             self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
@@ -179,6 +193,11 @@ class GBufferPass:
                 owned.append(silhouette)
                 device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer([silhouette], depth),
                                             silhouette_width, silhouette_method)
+            if albedo:
+                albedo_target = pool.acquire(size, 4)
+                owned.append(albedo_target)
+                device.albedo_pass.draw(gpu_mesh, camera, device.framebuffer([albedo_target], depth),
+                                        gpu_mesh.culls(camera))
         except BaseException:
             for texture in owned:
                 pool.release(texture)
@@ -187,5 +206,6 @@ class GBufferPass:
             restore_state(ctx)
             pool.release(depth)  # only the passes here test against it
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
-        return GpuGBuffer(frame, role_values(textures, silhouette), camera.world_to_camera.copy(),
-                          camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned)
+        return GpuGBuffer(frame, role_values(textures, silhouette, albedo=albedo_target), camera.world_to_camera.copy(),
+                          camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
+                          albedo_source=gpu_mesh.albedo_source)

@@ -44,19 +44,20 @@ class Stylizer:
         self.executor = Executor(self.device, fuse)
 
     def render(self, mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None,
-               samples: int = 1) -> GpuGBuffer:
+               samples: int = 1, albedo: bool = False) -> GpuGBuffer:
         """The mesh's G-buffer as GPU textures, owned by the caller until released.
 
         silhouette_width: '2' (2 × height / 480 px) or '3px' runs the silhouette pass.
         samples: N renders N×N samples per output pixel (the camera's size × N); `run` resolves
         the outputs back to the camera's size. Widths stay the same in output pixels.
+        albedo: also draw `gbuffer.albedo` (a second geometry pass; pipelines that read it).
         """
         gpass = self.device.gbuffer_pass
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
         if samples > 1:
             camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
         with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-            gpu = gpass.draw(gpu_mesh, camera, light, width)
+            gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo)
         gpu.samples = samples
         return gpu
 
@@ -122,6 +123,6 @@ def render_gbuffer(mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, device: Gp
     silhouette_width: '2' (2 × height / 480 px), '3px', or None for no silhouette pass.
     """
     stylizer = Stylizer(device)
-    with stylizer.render(mesh, camera, light, silhouette_width) as gpu:
+    with stylizer.render(mesh, camera, light, silhouette_width, albedo=True) as gpu:
         gbuffer = stylizer.read(gpu)
     return gbuffer

@@ -135,5 +135,6 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     if silhouette_width is None and "silhouette" in pipeline.sources():
         silhouette_width = camera.silhouette_width
     samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
-    gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width, samples)
+    gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width, samples,
+                          albedo="albedo" in pipeline.sources())
     return LoadedInput(stylizer, gpu, source, False)
