@@ -12,7 +12,8 @@ What A does and does not do (../shared/baselines/README.md): A computes toon, Go
 hatching and mixes them (more shading than any one of our pipelines), but draws simpler
 lines: no geometric silhouette pass, no log-depth soft thresholds or normal angles, no id
 edges, fixed 3-px lines, no sRGB encoding, no pipeline graph or texture pool. Our read-back
-is the colour output as float32 RGBA (--read rgba8 reads 8-bit sRGB, as the PNG path does).
+is the colour output as 8-bit sRGB computed in the last shader, as the PNG path does (A reads RGBA8
+too; --read float reads float32 RGBA).
 
     python benchmarks/bench_frame.py [--triangles 100000] [--pipelines comic,technical,sketch]
                                      [--rounds 12] [--stages]
@@ -77,6 +78,8 @@ def main() -> None:
     parser.add_argument("--pipelines", default="comic,technical,sketch")
     parser.add_argument("--rounds", type=int, default=12)
     parser.add_argument("--stages", action="store_true", help="also time each stage with ctx.finish() between")
+    parser.add_argument("--read", choices=("rgba8", "float"), default="rgba8",
+                        help="read the colour back as 8-bit sRGB (what a PNG stores, as A reads RGBA8) or float")
     args = parser.parse_args()
     naive = import_baselines()
     size = parse_size(args.size)
@@ -86,19 +89,22 @@ def main() -> None:
     print(describe(ctx), f"| load average {os.getloadavg()[0]:.2f} | {os.cpu_count()} CPUs")
     baseline = naive.NaivePipeline(ctx, size=size, triangles=args.triangles)
     mesh = sphere(naive, args.triangles)
+    gpu_mesh = stylizer.upload_mesh(mesh)  # once, as A uploads its sphere once
     camera = orbit_camera([0, 0, 0], 1.0, size=size, azimuth=0, elevation=0, distance=3, fov_y=40)
     light = (1.0, 1.0, 1.0)
+
+    encoded = {"color"} if args.read == "rgba8" else set()
 
     def ours(pipeline):
         width = "2" if "silhouette" in pipeline.sources() else None
 
         def frame():
-            with stylizer.render(mesh, camera, light, width) as gpu:
-                stylizer.run(pipeline, gpu, names={"color"})
+            with stylizer.render(gpu_mesh, camera, light, width) as gpu:
+                stylizer.run(pipeline, gpu, names={"color"}, encoded=encoded)
         return frame
 
     def ours_gbuffer():
-        with stylizer.render(mesh, camera, light, None):
+        with stylizer.render(gpu_mesh, camera, light, None):
             ctx.finish()
 
     functions = {"A frame": baseline.frame, "A G-buffer": baseline.gbuffer_only, "our G-buffer": ours_gbuffer}
@@ -118,6 +124,7 @@ def main() -> None:
         for name in args.pipelines.split(","):
             print(f"{name} stages (ms):", {k: round(v, 1) for k, v in stage_times(stylizer, mesh, camera, light,
                                                                                load_pipeline(name)).items()})
+    gpu_mesh.release()
     baseline.release()
 
 

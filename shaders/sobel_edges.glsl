@@ -4,6 +4,7 @@
 //   ℓ = ln(clamp(Z, 1e-30, 1e10))        relative to depth; the 1e10 background stays finite
 //   g_d = |Sobel(ℓ)| / 8                  a step of Δℓ gives Δℓ/2 on the two pixels beside it
 //   g_n = |Sobel(N)| / 8,  θ = 2 asin(min(g_n, 1))   the angle between the normals across a crease
+//   id change = 1 where a neighbour belongs to another object (both ids non-zero)
 //   e = soft threshold of g_d at depth_threshold, of θ at normal_threshold (degrees)
 //   pass 1 stores (g_d, θ, id change): no parameter touches it, so a threshold sweep keeps it
 //   core = (max(e_depth, e_normal, e_id), e_depth, e_normal, e_id)
@@ -16,6 +17,11 @@
 // compile-time bounds and unroll: each line width in pixels compiles once.
 #ifndef NPR_REACH
 #define NPR_REACH NPR_MAX_RADIUS
+#endif
+// NPR_ID_EDGES = 0 when the G-buffer holds one object: no id boundary can exist (ids differ
+// only between two objects, both non-zero), so the id taps are left out.
+#ifndef NPR_ID_EDGES
+#define NPR_ID_EDGES 1
 #endif
 
 float npr_log_depth(float z) {
@@ -34,7 +40,10 @@ void sobel_edges_gradient(out vec4 gradient) {
     // Sobel x = [−1 0 1; −2 0 2; −1 0 1], y its transpose; weights by offset.
     vec2 gl = vec2(0.0);
     vec3 gnx = vec3(0.0), gny = vec3(0.0);
-    float id0 = id_at(ivec2(0)), id_change = 0.0;
+    float id_change = 0.0;
+#if NPR_ID_EDGES
+    float id0 = id_at(ivec2(0));
+#endif
     for (int j = -1; j <= 1; ++j) {
         for (int i = -1; i <= 1; ++i) {
             vec2 w = vec2(float(i) * (j == 0 ? 2.0 : 1.0), float(j) * (i == 0 ? 2.0 : 1.0));
@@ -43,7 +52,11 @@ void sobel_edges_gradient(out vec4 gradient) {
             gl += w * l;
             gnx += w.x * n;
             gny += w.y * n;
-            id_change = max(id_change, abs(npr_finite(id_at(ivec2(i, j))) - npr_finite(id0)) > 0.5 ? 1.0 : 0.0);
+#if NPR_ID_EDGES
+            float idn = npr_finite(id_at(ivec2(i, j)));
+            bool between_objects = abs(idn - npr_finite(id0)) > 0.5 && idn > 0.5 && npr_finite(id0) > 0.5;
+            id_change = max(id_change, between_objects ? 1.0 : 0.0);
+#endif
         }
     }
     float g_normal = sqrt(dot(gnx, gnx) + dot(gny, gny)) / 8.0;

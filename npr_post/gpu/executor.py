@@ -48,10 +48,12 @@ class _Binding:
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
 
 
-def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0) -> str:
+def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0,
+                    objects: int = 2) -> str:
     """The fragment shader that runs one GPU pass once per pixel: each step's function in
     turn, with `bindings[k]` saying how step k gets each of its reads. `height` is the
-    image's, for nodes that specialise their shader on it (NodeType.specialize)."""
+    image's and `objects` the G-buffer's object count (1, or 2 for more), for nodes that
+    specialise their shader on them (NodeType.specialize)."""
     head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
     body: list[str] = []
     included: list = []
@@ -89,7 +91,7 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
             defines = dict(node_type.defines)
             if node_type.specialize is not None:
-                defines.update(node_type.specialize(step.node.params, height))
+                defines.update(node_type.specialize(step.node.params, height, objects))
             for name, value in defines.items():
                 head.append(f"#define {name} {value}")
             head.append(f'#include "{node_type.shader_file}"')
@@ -144,6 +146,7 @@ class Executor:
         self.pool = device.pool
         self.fuse = fuse
         self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
+        self._objects = 2
 
     def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
         return plan_passes(plan, self.fuse, encoded)
@@ -159,6 +162,7 @@ class Executor:
         that makes them (an RGBA8 texture: what a PNG stores, read back at a quarter of the
         bytes)."""
         self._check_roles(plan, gbuffer)
+        self._objects = gbuffer.objects
         values: dict[str, TextureValue] = {}  # value key → texture holding it
         pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
         try:
@@ -276,7 +280,7 @@ class Executor:
             self._stage_cache = None
 
     def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame) -> None:
-        source = generate_source(gpu_pass, bindings, frame.height)
+        source = generate_source(gpu_pass, bindings, frame.height, self._objects)
         program, vao = self.device.program(source, lambda: self._compile(source))
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)

@@ -208,4 +208,4 @@ class GBufferPass:
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
         return GpuGBuffer(frame, role_values(textures, silhouette, albedo=albedo_target), camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
-                          albedo_source=gpu_mesh.albedo_source)
+                          albedo_source=gpu_mesh.albedo_source, objects=1 if len(gpu_mesh.object_faces) <= 1 else 2)

@@ -27,6 +27,7 @@ from npr_post.core.units import DEFAULT_LINE_WIDTH, line_width_pixels
 from npr_post.graph.pipeline import SOURCE, Pipeline
 from npr_post.gpu.device import GpuDevice, default_device
 from npr_post.gpu.executor import Executor
+from npr_post.gpu.gbuffer_pass import GpuMesh
 from npr_post.gpu.resolve import BOX, POINT, resolve
 from npr_post.gpu.textures import GpuGBuffer, read_gbuffer_back, read_value, upload_gbuffer
 
@@ -43,10 +44,16 @@ class Stylizer:
         self.ctx = self.device.ctx
         self.executor = Executor(self.device, fuse)
 
-    def render(self, mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None,
+    def upload_mesh(self, mesh: "Mesh") -> GpuMesh:
+        """The mesh on the GPU, to render from many cameras (a turntable, a benchmark) without
+        uploading it again; the caller releases it (or uses it as a context manager)."""
+        return self.device.gbuffer_pass.upload(mesh)
+
+    def render(self, mesh: "Mesh | GpuMesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None,
                samples: int = 1, albedo: bool = False) -> GpuGBuffer:
         """The mesh's G-buffer as GPU textures, owned by the caller until released.
 
+        mesh: a Mesh (uploaded for this render) or a GpuMesh from upload_mesh.
         silhouette_width: '2' (2 × height / 480 px) or '3px' runs the silhouette pass.
         samples: N renders N×N samples per output pixel (the camera's size × N); `run` resolves
         the outputs back to the camera's size. Widths stay the same in output pixels.
@@ -56,8 +63,11 @@ class Stylizer:
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
         if samples > 1:
             camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
-        with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-            gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo)
+        if isinstance(mesh, GpuMesh):
+            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo)
+        else:
+            with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
+                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo)
         gpu.samples = samples
         return gpu
 

@@ -45,6 +45,7 @@ class GpuGBuffer:
     owned: list = field(default_factory=list)
     samples: int = 1  # rendered with N×N samples per output pixel: the textures are N× the output size
     albedo_source: str = "default"
+    objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -149,7 +150,8 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
         raise
     return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty, albedo), gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
-                      device.pool, owned, albedo_source=gbuffer.albedo_source)
+                      device.pool, owned, albedo_source=gbuffer.albedo_source,
+                      objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2)
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:

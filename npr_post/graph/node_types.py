@@ -142,7 +142,8 @@ class NodeType:
     # before the node's GLSL: one source for both.
     defines: dict = field(default_factory=dict, compare=False)
     # Compile-time constants from the parameters and the image height, emitted as
-    # `#define`s like `defines`: `specialize(params, height) -> {NAME: value}`. A loop bound
+    # `#define`s like `defines`: `specialize(params, height, objects) -> {NAME: value}`, with
+    # `objects` the number of objects the G-buffer holds (1, or 2 for more). A loop bound
     # known when the shader compiles is unrolled; each distinct value compiles once.
     specialize: Callable | None = field(default=None, compare=False)
     # GPU against twin, by output name: what the tests allow (see Tolerance).

@@ -72,12 +72,17 @@ def gradient(inputs) -> np.ndarray:
     angle = np.degrees(F32(2) * np.arcsin(np.minimum(np.sqrt(g_normal_sq) / F32(8), F32(1)))).astype(F32)
     id_change = np.zeros_like(g_depth)
     if inputs.get("id") is not None:
-        cv2 = _opencv()
+        # A boundary between two objects: both ids non-zero and different (the boundary with
+        # the background, id 0, is the silhouette, which depth and the silhouette pass draw).
         ids = finite(inputs["id"])
-        kernel = np.ones((3, 3), np.uint8)
-        high = cv2.dilate(ids, kernel, borderType=cv2.BORDER_REPLICATE)
-        low = cv2.erode(ids, kernel, borderType=cv2.BORDER_REPLICATE)
-        id_change = ((high - ids > 0.5) | (ids - low > 0.5)).astype(F32)
+        padded = np.pad(ids, 1, mode="edge")  # BORDER_REPLICATE, GL's clamp-to-edge
+        height, width = ids.shape
+        change = np.zeros(ids.shape, bool)
+        for dy in range(3):
+            for dx in range(3):
+                other = padded[dy:dy + height, dx:dx + width]
+                change |= (np.abs(other - ids) > 0.5) & (other > 0.5) & (ids > 0.5)
+        id_change = change.astype(F32)
     return np.stack([g_depth, angle, id_change, np.zeros_like(g_depth)], axis=-1)
 
 
@@ -164,7 +169,9 @@ SOBEL_EDGES = NodeType(
     example={"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id",
              "silhouette": "gbuffer.silhouette"},
     defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
-    specialize=lambda params, height: {"NPR_REACH": widen_reach(params, height)},
+    # One object: no id boundary can exist, so the id taps are compiled out.
+    specialize=lambda params, height, objects: {"NPR_REACH": widen_reach(params, height),
+                                                "NPR_ID_EDGES": int(objects > 1)},
     stages=(
         Stage("sobel_edges_gradient", ("depth", "normal", "id"),
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change", sampled=True),),
