@@ -223,3 +223,71 @@ def test_a_non_utf8_file_name_works(cli, tmp_path):
     code, _, err = cli("stylize", tmp_path / name, "-p", "toon", "-o", tmp_path / "x.png")
     assert code == 0, err
     assert np.frombuffer((tmp_path / "x.png").read_bytes()[:8], np.uint8).tolist()[:4] == [137, 80, 78, 71]
+
+
+# ------------------------------------------------------------------ bad file content is exit 3
+
+def _exr_with(path, **attributes):
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, **attributes}
+    channels = {"Z": np.full((4, 6), 5.0, np.float32), "N.X": np.zeros((4, 6), np.float32),
+                "N.Y": np.zeros((4, 6), np.float32), "N.Z": np.ones((4, 6), np.float32)}
+    OpenEXR.File(header, channels).write(str(path))
+    return path
+
+
+@pytest.mark.parametrize("attributes", [
+    {"npr_post/light": "up and to the right"}, {"npr_post/light": np.array([1.0, 2.0], np.float32)},
+    {"worldToCamera": "identity"},
+], ids=["light-string", "light-2-vector", "matrix-string"])
+def test_bad_header_attributes_exit_3_and_inspect_still_prints(cli, tmp_path, attributes):
+    path = _exr_with(tmp_path / "f.exr", **attributes)
+    code, _, err = cli("stylize", path, "-p", "toon", "-o", tmp_path / "x.png")
+    assert_one_line_error(code, err, 3, list(attributes)[0])
+    code, out, err = cli("inspect", path)
+    assert code == 3 and "N.X" in out, (out, err)
+
+
+@pytest.mark.parametrize("coordinate", ["3e38", "1e39"])
+def test_vertices_beyond_float32_exit_3(cli, tmp_path, coordinate):
+    path = tmp_path / "huge.obj"
+    path.write_text(f"v 0 0 0\nv 1 0 0\nv 0 {coordinate} 0\nf 1 2 3\n")
+    code, _, err = cli("stylize", path, "-p", "toon", "-o", tmp_path / "x.png", *FAST)
+    assert_one_line_error(code, err, 3, "float32")
+
+
+def test_a_ply_claiming_more_faces_than_it_holds_exits_3(cli, tmp_path):
+    path = tmp_path / "liar.ply"
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                    "element face 20000000\nproperty list uchar int vertex_indices\nend_header\n"
+                    "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+    code, _, err = cli("render", path, "-o", tmp_path / "g.exr", "--size", "16x16")
+    assert_one_line_error(code, err, 3, "claims")
+
+
+def test_an_exr_named_otherwise_is_read_as_an_exr(cli, tmp_path):
+    path = _exr_with(tmp_path / "gbuffer.bin")
+    code, _, err = cli("stylize", path, "-p", "toon", "-o", tmp_path / "x.png")
+    assert code == 0, err
+
+
+def test_our_file_with_a_wider_display_window_has_no_nan(tmp_path):
+    """A G-buffer of ours whose display window is larger than its data window (a crop):
+    the pixels outside the data are background (depth 1e10, coverage 0), never NaN."""
+    import OpenEXR
+
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(24, 20)))
+    write_gbuffer(g, tmp_path / "full.exr")
+    source = OpenEXR.File(str(tmp_path / "full.exr"), separate_channels=True)
+    header = dict(source.header())
+    header["displayWindow"] = (np.array([0, 0], np.int32), np.array([31, 27], np.int32))
+    channels = {name: channel.pixels for name, channel in source.channels().items()}
+    OpenEXR.File(header, channels).write(str(tmp_path / "wide.exr"))
+    back = read_gbuffer(tmp_path / "wide.exr")
+    for role, array in back.roles().items():
+        assert np.isfinite(array).all(), role
+    assert back.depth.shape == (28, 32) and (back.depth[20:] == 1e10).all() and (back.coverage[20:] == 0).all()

@@ -31,6 +31,8 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 # --crease-angle's corner pairs (Σ valence² over vertices): 30M is about 1 GB of work arrays.
 MAX_CREASE_PAIRS = 30_000_000
 _AXES = "xyz"
+# float32 rendering squares coordinates (distances, the bounding sphere): beyond this they overflow.
+MAX_COORDINATE = 1e18
 DEFAULT_ALBEDO = 0.8  # SPEC §2: the surface colour when a mesh says none
 MAX_TEXTURE_PIXELS = 8192 * 8192
 # The strongest albedo source present names the mesh's (npr_post/albedoSource).
@@ -153,6 +155,7 @@ def _check_encoding(path: Path, suffix: str, data: bytes) -> None:
     if suffix == ".ply":
         if not data.startswith(b"ply"):
             raise InputError(f"mesh '{path}' is not a PLY file (it does not start with 'ply')")
+        _check_ply_counts(path, data)
         return
     if suffix in (".glb",):
         return
@@ -162,6 +165,29 @@ def _check_encoding(path: Path, suffix: str, data: bytes) -> None:
         data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputError(f"mesh '{path}' is not UTF-8 text (invalid byte at offset {exc.start})") from None
+
+
+def _check_ply_counts(path: Path, data: bytes) -> None:
+    """Refuse a PLY whose header claims more elements than the file can hold (a parser would
+    allocate for the claim): ASCII needs a line per element, binary at least 1 byte each."""
+    end = data.find(b"end_header")
+    if end < 0:
+        raise InputError(f"mesh '{path}': its PLY header has no end_header")
+    header = data[:end].decode("ascii", "replace").split("\n")
+    ascii_format = any(line.split()[:2] == ["format", "ascii"] for line in header if line.strip())
+    claimed = 0
+    for line in header:
+        words = line.split()
+        if len(words) == 3 and words[0] == "element":
+            if not words[2].isdigit():
+                raise InputError(f"mesh '{path}': PLY element '{words[1]}' has the count '{words[2]}'")
+            claimed += int(words[2])
+    body = data[end + len(b"end_header"):]
+    present = len([line for line in body.split(b"\n") if line.strip()]) if ascii_format else len(body)
+    if claimed > present:
+        what = "lines" if ascii_format else "bytes"
+        raise InputError(f"mesh '{path}': its PLY header claims {claimed:,} elements but the file holds "
+                         f"{present:,} {what}: truncated or damaged")
 
 
 def mesh_from_arrays(vertices, faces, normals=None, uvs=None, name: str = "mesh",
@@ -374,6 +400,10 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         if not finite.all():
             raise InputError(f"mesh '{path}': {int((~finite).sum())} vertices used by faces are NaN or Inf "
                              f"(object '{obj.name}')")
+        largest = float(np.abs(obj.world[used]).max(initial=0.0))
+        if largest > MAX_COORDINATE:
+            raise InputError(f"mesh '{path}': a vertex coordinate of {largest:.3g} (object '{obj.name}') is beyond "
+                             f"the {MAX_COORDINATE:g} that float32 rendering can hold; rescale the mesh")
         good = _non_degenerate(obj.world, obj.faces)
         dropped += int((~good).sum())
         obj.faces = obj.faces[good]

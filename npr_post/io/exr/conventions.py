@@ -11,7 +11,7 @@ import numpy as np
 
 from npr_post.core.camera import from_exr_matrices
 from npr_post.core.errors import InputError
-from npr_post.core.gbuffer import BACKGROUND_DEPTH, LAYOUT, PLANES, GBuffer, packed_gbuffer
+from npr_post.core.gbuffer import BACKGROUND_DEPTH, LAYOUT, PLANES, ROLES, GBuffer, packed_gbuffer
 from npr_post.io.exr.decode import Layout
 
 DEPTH_CONVENTIONS = ("planar", "euclidean", "ndc", "inverse")
@@ -24,7 +24,7 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
                  normal_space: str | None = None, assumptions: list[str] | None = None) -> GBuffer:
     """The GBuffer of a checked layout from its decoded channels (read_pixels)."""
     header = layout.parts[min(c.part for chans in layout.roles.values() for c in chans)].header
-    notes = layout.assumptions
+    notes = list(layout.assumptions)  # a copy: decoding the same layout twice says each thing once
 
     def role(name):
         chans = layout.roles.get(name)
@@ -33,11 +33,12 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         arrays = [planes[c.qualified] for c in chans]
         return arrays[0] if len(arrays) == 1 else np.stack(arrays, axis=-1)
 
-    world_to_camera, world_to_ndc = _matrices(header, notes)
+    world_to_camera, world_to_ndc = _matrices(header, notes, layout)
     attributes = {k: v for k, v in header.items() if str(k).startswith("npr_post/")}
-    light = header.get("npr_post/light")
-    light = np.asarray(light if light is not None else (1.0, 1.0, 1.0), dtype=np.float64).reshape(3)
-    light = light / max(float(np.linalg.norm(light)), 1e-30)
+    light = _numbers(header.get("npr_post/light", (1.0, 1.0, 1.0)), (3,), "npr_post/light", layout)
+    if not np.isfinite(light).all() or not light.any():
+        raise InputError(f"'{layout.path}': npr_post/light is {light.tolist()}, not a finite non-zero direction")
+    light = light / float(np.linalg.norm(light))
     required = [r for r in ("coverage", "depth", "normal", "ndotl", "uv", "pref", "id")]
     if (header.get("npr_post/depth") == "planar" and header.get("npr_post/normalSpace") == "camera"
             and all(r in layout.roles for r in required) and depth_convention in (None, "planar")
@@ -52,8 +53,16 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
             first = "xyzw".index(swizzle[0])
             for offset, channel in enumerate(layout.roles[name]):
                 packed[target][..., first + offset] = planes[channel.qualified]
-        albedo = role("albedo")
-        return packed_gbuffer(packed, silhouette=role("silhouette"), beauty=role("beauty"), albedo=albedo,
+        silhouette, beauty, albedo = role("silhouette"), role("beauty"), role("albedo")
+        if any(part.data_window != part.display_window for part in layout.parts):
+            # Pixels of the display window outside the data are background (SPEC §2: never NaN).
+            for name, (target, swizzle) in LAYOUT.items():
+                first, count = "xyzw".index(swizzle[0]), len(swizzle)
+                view = packed[target][..., first:first + count]
+                view[np.isnan(view)] = ROLES[name][1]
+            silhouette, beauty, albedo = (None if a is None else np.nan_to_num(a, nan=0.0)
+                                          for a in (silhouette, beauty, albedo))
+        return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
                               albedo_source=str(header.get("npr_post/albedoSource", "default")),
                               world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
                               world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
@@ -124,7 +133,21 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
     )
 
 
-def _matrices(header: dict, notes: list[str]):
+def _numbers(value, shape, name: str, layout) -> np.ndarray:
+    """A header attribute as float64 numbers of `shape` (None: any), else InputError: a string
+    or a vector of the wrong length is damage, not something to guess around."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+        if shape is not None:
+            array = array.reshape(shape)
+    except (TypeError, ValueError):
+        where = f"'{layout.path}': " if layout is not None else ""
+        raise InputError(f"{where}header attribute {name} is {str(value)[:60]!r}, not "
+                         f"{'numbers' if shape is None else f'{shape[0]} numbers'}") from None
+    return array
+
+
+def _matrices(header: dict, notes: list[str], layout=None):
     """The header's worldToCamera and worldToNDC in our OpenGL conventions, or None each.
 
     Imath's row-vector M44f is transposed into column-vector form, then OpenEXR's meaning
@@ -134,7 +157,7 @@ def _matrices(header: dict, notes: list[str]):
     found = []
     for name in ("worldToCamera", "worldToNDC"):
         value = header.get(name)
-        array = None if value is None else np.asarray(value, dtype=np.float64)
+        array = None if value is None else _numbers(value, None, name, layout)
         if array is not None and (array.shape != (4, 4) or not np.isfinite(array).all()):
             notes.append(f"ignored {name}: not a finite 4x4 matrix")
             array = None
