@@ -19,6 +19,7 @@ from pathlib import Path
 
 import moderngl
 
+from npr_post.core import budget
 from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE
 from npr_post.core.errors import GLContextError, NprError, UsageError, first_line
 from npr_post.core.units import DEFAULT_LINE_WIDTH
@@ -116,24 +117,11 @@ MAX_RELATIVE_WIDTH = 32.0  # 72 px at 1080p
 MAX_PIXEL_WIDTH = 128.0
 
 
-def _count(text: str) -> int:
+def _memory(text: str) -> int:
     try:
-        value = int(text)
+        return budget.parse_size(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got '{text}'")
-    return value
-
-
-def _tolerance(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of pixels, got '{text}'") from None
-    if not 0 <= value <= 64:
-        raise argparse.ArgumentTypeError(f"must be between 0 and 64 pixels, got '{text}'")
-    return value
+        raise argparse.ArgumentTypeError(f"expected a size such as 4G or 512M, got '{text}'") from None
 
 
 def _angle(text: str) -> float:
@@ -146,14 +134,23 @@ def _angle(text: str) -> float:
     return value
 
 
-def _samples(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if not 1 <= value <= MAX_SAMPLES:
-        raise argparse.ArgumentTypeError(f"must be between 1 and {MAX_SAMPLES}, got '{text}'")
-    return value
+def _int_in(low: int, high: int | None, unit: str = ""):
+    """An argparse type: a whole number in [low, high] (high None: no upper bound)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number{unit}, got '{text}'") from None
+        if value < low or (high is not None and value > high):
+            bound = f"at least {low}" if high is None else f"between {low} and {high}"
+            raise argparse.ArgumentTypeError(f"must be {bound}{unit}, got '{text}'")
+        return value
+    return parse
+
+
+_samples = _int_in(1, MAX_SAMPLES)
+_count = _int_in(1, None)
+_tolerance = _int_in(0, 64, " pixels")
 
 
 def _fov(text: str) -> float:
@@ -215,9 +212,14 @@ def _exr_options(args) -> ExrOptions:
 
 
 def _common_flags() -> argparse.ArgumentParser:
-    flags = argparse.ArgumentParser(add_help=False)
+    """Flags taken before or after the command. SUPPRESS: a subcommand's parser must not
+    overwrite what the top-level parser already read with its own default."""
+    flags = argparse.ArgumentParser(add_help=False, argument_default=argparse.SUPPRESS)
     flags.add_argument("--debug", action="store_true", help="show tracebacks and the OpenGL driver in use")
     flags.add_argument("-v", "--verbose", action="store_true", help="say what was assumed or repaired")
+    flags.add_argument("--max-memory", type=_memory, metavar="SIZE",
+                       help="refuse requests estimated to need more memory, e.g. 4G or 512M "
+                            f"(default: half of this machine's, {budget.show(budget.default_limit())})")
     return flags
 
 
@@ -453,7 +455,11 @@ def main(argv=None) -> int:
             if not debug:  # numpy's RuntimeWarnings and the like are not messages for the user
                 warnings.simplefilter("ignore")
             args = build_parser().parse_args(argv)
+            for name, default in (("debug", False), ("verbose", False), ("max_memory", None)):
+                if not hasattr(args, name):
+                    setattr(args, name, default)
             _configure_logging(args)
+            budget.set_limit(args.max_memory)
             return args.run(args)
     except KeyboardInterrupt:
         return _fail("interrupted", 130, debug)

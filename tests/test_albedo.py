@@ -68,8 +68,10 @@ def test_no_material_is_the_default_grey(tmp_path):
     np.testing.assert_allclose(mesh.albedo, 0.8)
 
 
-OPENED: list[str] = []  # every file Python opens from here on (an audit hook cannot be removed)
-sys.addaudithook(lambda event, args: OPENED.append(str(args[0])) if event == "open" and args else None)
+OPENED: list[str] = []  # the files Python opens while WATCHING is set (an audit hook cannot be removed)
+WATCHING = [False]
+sys.addaudithook(lambda event, args: OPENED.append(str(args[0]))
+                 if WATCHING[0] and event == "open" and args else None)
 
 
 @pytest.mark.parametrize("reference", ["../../secret.png", "ABSOLUTE", "sub/../../secret.png"])
@@ -80,8 +82,13 @@ def test_a_texture_outside_the_mesh_folder_is_never_opened(tmp_path, caplog, ref
     folder.mkdir(parents=True)
     if reference == "ABSOLUTE":
         reference = str(secret)
+    obj = _quad_obj(folder, f"newmtl paint\nmap_Kd {reference}\n")
     OPENED.clear()
-    mesh = load_mesh(_quad_obj(folder, f"newmtl paint\nmap_Kd {reference}\n"))
+    WATCHING[0] = True
+    try:
+        mesh = load_mesh(obj)
+    finally:
+        WATCHING[0] = False
     assert not any("secret" in path for path in OPENED), OPENED
     assert mesh.albedo_source == "default"  # the texture is refused: the default grey
     np.testing.assert_allclose(mesh.albedo, 0.8)

@@ -133,7 +133,7 @@ def _spot_frame(stylizer, pipeline):
 
     mesh = load_mesh("spot")
     with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(40, 32), azimuth=215),
-                         silhouette_width="2") as gpu:
+                         silhouette_width="2", samples=2, albedo="albedo" in pipeline.sources()) as gpu:
         return stylizer.run(pipeline, gpu)
 
 
@@ -144,6 +144,7 @@ def test_a_device_leaves_no_gl_object_behind_after_normal_and_failing_runs(ctx, 
     objects = _GlObjects(monkeypatch)
     device = GpuDevice(ctx)
     stylizer = Stylizer(device)
+    _spot_frame(stylizer, load_pipeline("comic_textured"))  # the albedo pass, textures, the resolve
     pipeline = load_pipeline("comic")
     _spot_frame(stylizer, pipeline)
     assert device.pool.live == 0

@@ -40,6 +40,42 @@ def test_several_outputs_are_replaced_together_or_not_at_all(cli, tmp_path, monk
     assert _leftovers(tmp_path) == []
 
 
+@pytest.mark.parametrize("failure", [OSError(28, "No space left on device"), KeyboardInterrupt()],
+                         ids=["disk-full", "interrupted"])
+def test_a_rename_failing_midway_puts_every_target_back(tmp_path, monkeypatch, failure):
+    """The renames themselves: the second fails, so the first target is restored from its
+    backup, the new file beside it removed, and no temporary is left."""
+    import npr_post.io.atomic as atomic
+    from npr_post.core.errors import UsageError
+
+    (tmp_path / "a").write_bytes(b"old a")
+    (tmp_path / "c").write_bytes(b"old c")
+    real, calls = os.replace, []
+
+    def flaky(source, target):
+        calls.append(target)
+        if len(calls) == 2 and str(source).endswith(atomic.SUFFIX) and not str(target).endswith(atomic.SUFFIX):
+            raise failure
+        return real(source, target)
+
+    monkeypatch.setattr(atomic.os, "replace", flaky)
+    with pytest.raises((UsageError, KeyboardInterrupt)):
+        with atomic.write_batch():
+            for name in ("a", "b", "c"):
+                with atomic.atomic_output(tmp_path / name) as temp:
+                    temp.write_bytes(b"new " + name.encode())
+    assert (tmp_path / "a").read_bytes() == b"old a" and (tmp_path / "c").read_bytes() == b"old c"
+    assert not (tmp_path / "b").exists() and _leftovers(tmp_path) == []
+
+
+def test_check_edges_save_over_a_file_fails_before_any_work(cli, tmp_path):
+    (tmp_path / "maps").write_bytes(b"a file")
+    start = time.perf_counter()
+    code, _, err = cli("check-edges", "spot", "--save", tmp_path / "maps", *FAST[:2])
+    assert_one_line_error(code, err, 2, "not a folder")
+    assert time.perf_counter() - start < 3
+
+
 @pytest.mark.parametrize("where", ["missing/e.png", "a.png/e.png"])
 def test_an_unwritable_second_output_fails_before_any_work(cli, tmp_path, where):
     (tmp_path / "a.png").write_bytes(b"old a")
@@ -136,11 +172,15 @@ def test_a_killed_runs_temporary_is_removed_by_the_next_run(cli, tmp_path):
     finally:
         process.kill()
     assert _leftovers(tmp_path), "SIGKILL runs no clean-up: its temporary stays until the next run"
-    mine = tmp_path / ".npr-999999999-1-0.partial"  # a name whose owner cannot exist
-    mine.write_bytes(b"x")
+    from npr_post.io.atomic import _HOST
+
+    dead = tmp_path / f".npr-{_HOST}.999999999-1-0.partial"  # a name whose owner cannot exist
+    dead.write_bytes(b"x")
+    elsewhere = tmp_path / ".npr-otherhost.1-1-0.partial"  # another host's: never ours to judge
+    elsewhere.write_bytes(b"x")
     code, _, err = cli("render", "spot", "-o", output, "--size", "32x32")
     assert code == 0, err
-    assert _leftovers(tmp_path) == []
+    assert _leftovers(tmp_path) == [elsewhere.name]
 
 
 # ------------------------------------------------------------------ flags refused before any work

@@ -203,3 +203,38 @@ def test_soft_threshold_value_on_a_hand_made_step(device):
     for out in lines_of(device, g):
         np.testing.assert_allclose(out["edges"][:, [C, C + 1]], expected, atol=1e-4)
         assert out["edges"][:, : C].max() == 0 and out["edges"][:, C + 2:].max() == 0
+
+
+def test_a_mesh_built_from_arrays_with_two_ids_keeps_its_id_lines(device):
+    """The object count comes from the ids themselves, not from how the mesh was loaded."""
+    from npr_post import Mesh, Stylizer, load_pipeline, orbit_camera
+
+    def box(x0, z):
+        corners = np.array([[x, y, z] for x in (x0, x0 + 1) for y in (0, 1)], np.float32)
+        return corners
+
+    positions = np.concatenate([box(-1, 0), box(0, 0)])  # two quads side by side at one depth
+    faces = np.array([[0, 2, 1], [1, 2, 3], [4, 6, 5], [5, 6, 7]], np.uint32)
+    normals = np.tile([0, 0, 1], (8, 1)).astype(np.float32)
+    ids = np.repeat([1.0, 2.0], 4).astype(np.float32)
+    mesh = Mesh(positions=positions, rest=positions, normals=normals, uvs=np.zeros((8, 2), np.float32),
+                object_id=ids, faces=faces)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, orbit_camera([0, 0.5, 0], 1.2, size=(64, 48), azimuth=0, elevation=0)) as gpu:
+        types = stylizer.run(load_pipeline("comic"), gpu, names={"edge_type"})["edge_type"]
+    assert types[..., 3].max() > 0.5  # the id line where the two objects meet
+
+
+def test_check_and_tune_from_python_with_default_camera_options(tmp_path):
+    """The library entry points run at one sample per pixel whatever CameraOptions says."""
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.check_edges import check_input
+    from npr_post.tools.inputs import CameraOptions
+    from npr_post.tools.tune import parse_sweeps, tune_input
+
+    pipeline = load_pipeline("comic")
+    report = check_input("spot", pipeline, CameraOptions(size=(64, 64)))
+    assert report["size"] == [64, 64] and report["passed"]
+    outcome = tune_input("spot", pipeline, parse_sweeps(["edges.depth_threshold=0.1,0.2"], pipeline),
+                         tmp_path / "t", CameraOptions(size=(64, 64)))
+    assert len(outcome.result.rows) == 2

@@ -10,6 +10,8 @@ background). It costs a second geometry pass, so it runs only for pipelines that
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from npr_post.core.camera import GL_FLIP_Y, Camera
@@ -18,6 +20,7 @@ from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import gl_matrix
 
 GL_SRGB8_ALPHA8 = 0x8C43
+log = logging.getLogger("npr_post")
 
 
 class AlbedoPass:
@@ -42,8 +45,15 @@ class AlbedoPass:
                 self.program, [(vbo, "3f 24x 2f 4x", "in_position", "in_uv"), (colours, "3f", "in_albedo")],
                 index_buffer=ibo, index_element_size=4)
             gpu_mesh.albedo_buffers = [colours]
-            for image in gpu_mesh.textures:
+            limit = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
+            for index, image in enumerate(gpu_mesh.textures):
                 height, width = image.shape[:2]
+                if max(width, height) > limit:  # the factor alone, rather than a GPU failure
+                    log.warning("warning: a %dx%d texture is over this GL's %d: its material colour is used",
+                                width, height, limit)
+                    gpu_mesh.object_texture = [-1 if t == index else t for t in gpu_mesh.object_texture]
+                    image = np.full((1, 1, 4), 255, np.uint8)
+                    height, width = 1, 1
                 texture = ctx.texture((width, height), 4, np.ascontiguousarray(image), internal_format=GL_SRGB8_ALPHA8)
                 texture.build_mipmaps()
                 texture.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.LINEAR)

@@ -60,8 +60,10 @@ class TexturePool:
         return texture
 
     def release(self, texture) -> None:
+        free = self._free[self._key[id(texture)]]
+        assert texture not in free, "a pooled texture was released twice"  # two owners would share it
         self.live -= 1
-        self._free[self._key[id(texture)]].append(texture)
+        free.append(texture)
 
     def clear(self) -> None:
         """Release every texture the pool made (checked out or not) on the GPU."""

@@ -64,6 +64,7 @@ class GpuMesh:
     object_texture: list = field(default_factory=list)
     object_faces: list = field(default_factory=list)
     albedo_source: str = "default"
+    objects: int = 2  # 1 when every vertex has the same object id
     albedo_vao: object = None
     albedo_buffers: list = field(default_factory=list)  # its colour buffer, then its textures
 
@@ -132,7 +133,8 @@ class GBufferPass:
         return GpuMesh(vao, (vbo, ibo), mesh.triangle_count, mesh.uv_source, len(mesh.positions), positions,
                        edges, len(records), adjacency.closed, adjacency.bounds, albedo=mesh.albedo,
                        textures=list(mesh.textures), object_texture=list(mesh.object_texture),
-                       object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source)
+                       object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source,
+                       objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2)
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
         """The mesh's edge adjacency, built once per mesh content: a caller that uploads the
@@ -208,4 +210,4 @@ class GBufferPass:
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
         return GpuGBuffer(frame, role_values(textures, silhouette, albedo=albedo_target), camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
-                          albedo_source=gpu_mesh.albedo_source, objects=1 if len(gpu_mesh.object_faces) <= 1 else 2)
+                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects)

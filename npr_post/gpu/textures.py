@@ -7,11 +7,11 @@ render never overwrites a G-buffer somebody still holds.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import LAYOUT, PLANES, Frame, GBuffer, packed_gbuffer, select_components
 from npr_post.graph.node_types import FORMATS
@@ -52,9 +52,6 @@ class GpuGBuffer:
         """The size of the textures (N× the output size when supersampled)."""
         return self.frame.width, self.frame.height
 
-    @property
-    def output_size(self) -> tuple[int, int]:
-        return self.frame.width // self.samples, self.frame.height // self.samples
 
     def release(self) -> None:
         """Hand the textures back to the pool; the roles are unusable afterwards."""
@@ -78,14 +75,9 @@ def check_size(ctx, width: int, height: int) -> None:
     if width > max_w or height > max_h:
         raise UsageError(f"image size {width}x{height} exceeds this OpenGL context's limit of "
                          f"{max_w}x{max_h}; choose a smaller --size")
-    needed = width * height * BYTES_PER_PIXEL
-    try:
-        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return
-    if needed > memory // 2:
-        raise UsageError(f"image size {width}x{height} needs {needed / 2**30:.1f} GiB of render targets, "
-                         f"more than half of this machine's {memory / 2**30:.1f} GiB; choose a smaller --size")
+    # The targets, and about as much again for the pipeline's intermediates and the read-back.
+    require(width * height * BYTES_PER_PIXEL * 2, f"an image of {width}x{height}",
+            "choose a smaller --size (or fewer --samples), or raise --max-memory", UsageError)
 
 
 def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:

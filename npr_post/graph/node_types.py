@@ -1,7 +1,7 @@
 """Node declarations: what a node is, independent of how it runs.
 
 A node type names its GLSL function, its input and output sockets and its typed
-parameters. The executor (npr_post/executor.py) binds textures and uniforms by
+parameters. The executor (npr_post/gpu/executor.py) binds textures and uniforms by
 these names and calls the GLSL function `void <type>(inputs…, params…, out outputs…)`
 in declaration order; `check_glsl_signature` proves the shader agrees, so no
 name is kept in sync by a comment. Each type also names its CPU twin, a numpy

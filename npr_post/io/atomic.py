@@ -10,8 +10,9 @@ outright — by the next run that writes to that folder.
             ...
     # both renamed into place here, or neither (and no temporary left)
 
-Temporary names are short whatever the target's (`.npr-<pid>-<start>-<n>.partial`) and record
-their owner: the process id and its start time, so a later run can tell a dead owner's files.
+Temporary names are short whatever the target's (`.npr-<host>.<pid>-<start>-<n>.partial`) and
+record their owner: the host, the process id and its start time, so a later run on the same
+host can tell a dead owner's files (another host's, on shared storage, are never touched).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import contextvars
 import itertools
 import logging
 import os
+import signal
+import socket
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -76,7 +79,9 @@ def _start_time(pid: int) -> str | None:
         return None
 
 
-_OWNER = f"{os.getpid()}-{_start_time(os.getpid()) or 0}"
+_HOST = "".join(c for c in socket.gethostname() if c.isalnum())[:16] or "host"
+_OWNER = f"{_HOST}.{os.getpid()}-{_start_time(os.getpid()) or 0}"
+_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
 def temporary_name(folder: Path) -> Path:
@@ -98,9 +103,10 @@ def remove_stale_temporaries(folder: Path) -> None:
         if not (name.startswith(PREFIX) and name.endswith(SUFFIX)):
             continue
         parts = name[len(PREFIX):-len(SUFFIX)].split("-")
-        if len(parts) != 3 or not parts[0].isdigit():
-            continue
-        if _start_time(int(parts[0])) == parts[1]:
+        host, _, pid = parts[0].rpartition(".")
+        if len(parts) != 3 or host != _HOST or not pid.isdigit() or _start_time(os.getpid()) is None:
+            continue  # not ours to judge: another host's, or no /proc to tell the living
+        if _start_time(int(pid)) == parts[1]:
             continue  # its owner is still running
         try:
             if entry.is_dir():
@@ -121,15 +127,41 @@ class WriteBatch:
         self.pending: list[tuple[Path, Path]] = []  # (temporary, final)
 
     def commit(self) -> None:
+        """Rename every temporary into place, or — if one rename fails — put back every target
+        already replaced (each old file is kept as a hard-linked backup until the end). The
+        termination signals wait until the renames are done."""
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        backups: list[tuple[Path, Path]] = []  # (backup, final) of targets that existed
+        done: list[Path] = []
         try:
-            for index, (temp, final) in enumerate(self.pending):
+            for temp, final in self.pending:
+                if final.exists():
+                    backup = temporary_name(final.parent if str(final.parent) else Path("."))
+                    try:
+                        os.link(final, backup)
+                    except OSError:  # no hard links here (FAT, some network shares): no rollback
+                        continue
+                    backups.append((backup, final))
+            for temp, final in self.pending:
                 os.replace(temp, final)
-        except OSError as exc:
-            for temp, _ in self.pending[index:]:
-                temp.unlink(missing_ok=True)
-            raise UsageError(f"cannot write '{final}': {exc.strerror or exc}") from exc
+                done.append(final)
+        except BaseException as exc:
+            restored = {final for _, final in backups}
+            for backup, final in backups:
+                if final in done:
+                    os.replace(backup, final)
+            for final in done:
+                if final not in restored:
+                    final.unlink(missing_ok=True)  # it did not exist before this run
+            self.discard()
+            if isinstance(exc, OSError):
+                raise UsageError(f"cannot write '{exc.filename or final}': {exc.strerror or exc}") from exc
+            raise
         finally:
+            for backup, _ in backups:
+                backup.unlink(missing_ok=True)
             self.pending = []
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
     def discard(self) -> None:
         for temp, _ in self.pending:

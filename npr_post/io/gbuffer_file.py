@@ -4,7 +4,7 @@ One scanline part, every channel FLOAT, lossless compression (ZIP by default).
 Matrices are stored with OpenEXR's meaning (camera.to_exr_matrices: RenderMan's
 left-handed +z-forward camera, NDC (0, 0) upper left to (1, 1) lower right) as M44f
 in Imath's row-vector convention, p' = p · M: the transposes of column-vector matrices.
-Reading (ours and other tools' files, safely) is npr_post/exr_input.py.
+Reading (ours and other tools' files, safely) is npr_post/io/exr.
 """
 
 from __future__ import annotations

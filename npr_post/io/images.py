@@ -1,9 +1,8 @@
 """Writing pipeline outputs: PNG/JPEG as 8-bit sRGB, EXR as linear float (SPEC §1, §4).
 
-Colour outputs (sockets declared `color`, linear RGB with straight alpha) are encoded
-with the sRGB transfer function for PNG and JPEG, alpha linear (a vec3 colour takes the
-coverage as alpha); EXR keeps them linear float R, G, B, A, premultiplied as EXR
-expects. Data outputs (edge maps, the edge-type map, G-buffer roles) are written as
+Colour outputs (sockets declared `color`: premultiplied linear RGBA) go to PNG with straight
+alpha and the sRGB transfer function (alpha linear), to JPEG flattened over white, and to EXR
+as linear float R, G, B, A, premultiplied as EXR expects. Data outputs (edge maps, the edge-type map, G-buffer roles) are written as
 they are: PNG as 8-bit clamp(x, 0, 1)·255 with no transfer function (float → grey,
 vec2 → R, G, vec3 → RGB, vec4 → RGBA), EXR as float Y, (R, G), (R, G, B) or (R, G, B, A).
 Every write is atomic.

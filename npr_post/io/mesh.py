@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from npr_post.core.budget import require
 from npr_post.core.errors import InputError, first_line
 from npr_post.core.resources import bundled_mesh
 
@@ -303,9 +304,21 @@ class _Object:
     albedo_source: str = "default"
 
 
+# Bytes a triangle costs from loading to drawing — trimesh's scene, the float64 copies while
+# assembling, normals' work arrays, the vertex buffers and the silhouette's edge list: measured,
+# 2000 instances of spot (11.7 M triangles) peaked at 15 GB resident.
+BYTES_PER_TRIANGLE = 1300
+
+
 def _scene_objects(scene, obj_materials: dict | None = None) -> list[_Object]:
     import trimesh
 
+    triangles = 0
+    for node in scene.graph.nodes_geometry:
+        geometry = scene.geometry[scene.graph[node][1]]
+        triangles += len(getattr(geometry, "faces", ()))
+    require(triangles * BYTES_PER_TRIANGLE, f"a scene of {triangles:,} triangles (instances counted)",
+            "simplify the mesh, draw fewer instances, or raise --max-memory", InputError)
     objects = []
     for node in scene.graph.nodes_geometry:
         transform, geometry_name = scene.graph[node]

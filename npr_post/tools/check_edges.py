@@ -9,6 +9,7 @@ tolerance; the run fails (exit 1) below MIN_F1.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +18,9 @@ from npr_post.tools.edge_metrics import difference_clusters, edge_scores
 from npr_post.core.errors import UsageError
 from npr_post.gpu.textures import read_value
 from npr_post.graph.pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
+from npr_post.io.atomic import check_not_input, write_batch
 from npr_post.io.images import write_output
-from npr_post.tools.inputs import CameraOptions, ExrOptions, load_input
+from npr_post.tools.inputs import CameraOptions, ExrOptions, input_path, load_input
 
 MIN_F1 = 0.99  # below this the GPU and OpenCV edge maps are said to disagree
 
@@ -87,20 +89,32 @@ def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges",
 
 
 def save_maps(folder: Path, gpu_edges: np.ndarray, cpu_edges: np.ndarray, inputs=()) -> list[Path]:
-    """gpu_edges.png, cpu_edges.png and difference.png (|gpu − cpu|, ×4 so small ones show)."""
+    """gpu_edges.png, cpu_edges.png and difference.png (|gpu − cpu|, ×4 so small ones show),
+    written together or not at all."""
     folder.mkdir(parents=True, exist_ok=True)
     difference = np.clip(np.abs(gpu_edges - cpu_edges) * 4, 0, 1).astype(np.float32)
     written = []
-    for name, array in (("gpu_edges", gpu_edges), ("cpu_edges", cpu_edges), ("difference", difference)):
-        written.append(write_output(folder / f"{name}.png", array, "float", inputs=inputs))
+    with write_batch():
+        for name, array in (("gpu_edges", gpu_edges), ("cpu_edges", cpu_edges), ("difference", difference)):
+            written.append(write_output(folder / f"{name}.png", array, "float", inputs=inputs))
     return written
+
+
+SAVED = ("gpu_edges.png", "cpu_edges.png", "difference.png")
 
 
 def check_input(input_text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
                 exr: ExrOptions = ExrOptions(), node_name: str = "edges", tolerance: int = 1,
                 save: Path | None = None, fuse: bool = True) -> dict:
     """check_edges on INPUT (a mesh or a G-buffer EXR); `save` writes the three maps there."""
-    loaded = load_input(input_text, pipeline, camera, exr, fuse=fuse)
+    if save is not None:  # before any work: a folder (or one to make), no file over an input
+        if save.exists() and not save.is_dir():
+            raise UsageError(f"--save '{save}' exists and is not a folder")
+        source, _ = input_path(input_text)
+        for name in SAVED:
+            check_not_input(save / name, [source])
+    # One sample per pixel: the CPU twin reads the very textures the GPU edges came from.
+    loaded = load_input(input_text, pipeline, replace(camera, samples=1), exr, fuse=fuse)
     with loaded.gpu:
         report, gpu_edges, cpu_edges = check_edges(loaded.stylizer, pipeline, loaded.gpu, node_name, tolerance)
     report["input"], report["pipeline"] = str(loaded.source), pipeline.name

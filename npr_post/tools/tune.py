@@ -32,6 +32,7 @@ import numpy as np
 import tomli_w
 
 from npr_post.tools.edge_metrics import edge_scores
+from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.io.atomic import (atomic_output, check_not_input, remove_stale_temporaries, temporary_name,
                                write_batch)
@@ -109,6 +110,9 @@ def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_S
             continue
         sweeps.append(Sweep(node_name, param_name, tuple(param.normalise(v) for v in values), scale))
     total = math.prod(len(s.values) for s in sweeps)
+    if not issues:  # a thumbnail (240 px wide, float32) and a table row per setting
+        require(total * (240 * 240 * 4 + 1024), f"a sweep of {total:,} settings",
+                "sweep fewer values, or raise --max-memory", UsageError)
     if not issues and total > max_settings:
         issues.append(Issue("too-many-settings", f"the sweeps make {total:,} settings, over --max-settings "
                             f"{max_settings:,}; sweep fewer values or raise --max-settings"))
@@ -508,7 +512,9 @@ def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder:
     source, _ = input_path(input_text)
     check_results_folder(folder, [source, Path(pipeline.source)]
                          + ([Path(reference)] if reference not in (None, *REFERENCES) else []))
-    loaded = load_input(input_text, pipeline, camera, exr, silhouette_width=reference_silhouette_width(reference),
+    # One sample per pixel: references and the CPU twin read the G-buffer at the output size.
+    loaded = load_input(input_text, pipeline, replace(camera, samples=1), exr,
+                        silhouette_width=reference_silhouette_width(reference),
                         fuse=fuse)
     with loaded.gpu:
         target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
+from npr_post.core.budget import require
 from npr_post.core.errors import InputError, first_line
 
 MAX_MEGAPIXELS = 268.0  # 16384²; per file, over all the parts that are read
@@ -276,6 +277,15 @@ def check_limits(layout: Layout, max_megapixels: float) -> None:
                 raise InputError(f"'{layout.path}': channel '{channel.name}' ({role}) is sub-sampled "
                                  f"{channel.sampling[0]}x{channel.sampling[1]}; npr_post reads full-resolution "
                                  "data channels only")
+    # Memory: the binding decodes every part (4 bytes a stored sample); each channel read is
+    # placed in the display window (4 bytes a pixel); the G-buffer's roles and the float64
+    # temporaries of the conventions take about 16 floats and 3 doubles a pixel more.
+    dx0, dy0, dx1, dy1 = layout.parts[0].display_window
+    display = max(0, dx1 - dx0 + 1) * max(0, dy1 - dy0 + 1)
+    channels = sum(len(p.channels) for p in layout.parts)
+    require(pixels * 4 + display * (channels * 4 + 16 * 4 + 3 * 8),
+            f"'{layout.path}' ({dx1 - dx0 + 1}x{dy1 - dy0 + 1}, {channels} channels)",
+            "raise --max-memory, or read fewer channels (--map) of a smaller file", InputError)
 
 
 def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.ndarray]:
