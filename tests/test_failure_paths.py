@@ -331,3 +331,58 @@ def test_our_file_with_a_wider_display_window_has_no_nan(tmp_path):
     for role, array in back.roles().items():
         assert np.isfinite(array).all(), role
     assert back.depth.shape == (28, 32) and (back.depth[20:] == 1e10).all() and (back.coverage[20:] == 0).all()
+
+
+# ------------------------------------------------------------------ the memory budget
+
+def test_a_tiny_exr_claiming_a_huge_display_window_is_refused_before_decoding(cli, tmp_path):
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              "dataWindow": (np.array([0, 0], np.int32), np.array([1, 1], np.int32)),
+              "displayWindow": (np.array([0, 0], np.int32), np.array([15999, 15999], np.int32))}
+    channels = {name: np.ones((2, 2), np.float32) for name in ("Z", "N.X", "N.Y", "N.Z")}
+    path = tmp_path / "wide.exr"
+    OpenEXR.File(header, channels).write(str(path))
+    assert path.stat().st_size < 2000
+    start = time.perf_counter()
+    code, _, err = cli("inspect", path, "--max-memory", "4G")
+    assert_one_line_error(code, err, 3, "max-memory")
+    code, _, err = cli("stylize", path, "-p", "toon", "-o", tmp_path / "x.png", "--max-memory", "4G")
+    assert_one_line_error(code, err, 3, "max-memory")
+    assert time.perf_counter() - start < 5
+
+
+def test_an_image_over_the_budget_is_a_usage_error(cli, tmp_path):
+    code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "x.png", "--size", "2000x2000",
+                       "--max-memory", "200M")
+    assert_one_line_error(code, err, 2, "--size")
+
+
+def test_thousands_of_instances_are_counted_before_they_are_copied(cli, tmp_path):
+    import trimesh
+
+    spot = trimesh.load(_bundled_mesh(), force="mesh", process=False)
+    scene = trimesh.Scene()
+    for index in range(2000):
+        transform = np.eye(4)
+        transform[:3, 3] = [index % 50, index // 50, 0]
+        scene.add_geometry(spot, node_name=f"n{index}", geom_name="spot", transform=transform)
+    path = tmp_path / "many.glb"
+    scene.export(str(path))
+    start = time.perf_counter()
+    code, _, err = cli("render", path, "-o", tmp_path / "g.exr", "--size", "64x64", "--max-memory", "4G")
+    assert_one_line_error(code, err, 3, "instances counted")
+    assert time.perf_counter() - start < 20
+
+
+def _bundled_mesh():
+    from npr_post.core.resources import bundled_mesh
+
+    return bundled_mesh("spot")
+
+
+@pytest.mark.parametrize("value", ["0", "-1G", "lots", "1e30T"])
+def test_bad_max_memory_values_exit_2(cli, value):
+    code, _, err = cli("nodes", f"--max-memory={value}")
+    assert_one_line_error(code, err, 2, "max-memory")
