@@ -386,3 +386,28 @@ def _bundled_mesh():
 def test_bad_max_memory_values_exit_2(cli, value):
     code, _, err = cli("nodes", f"--max-memory={value}")
     assert_one_line_error(code, err, 2, "max-memory")
+
+
+# ------------------------------------------------------------------ GPU failures and a full stdout
+
+def test_a_gpu_failure_is_exit_4(cli, tmp_path, monkeypatch):
+    """moderngl raises its own Error (module _moderngl) for an incomplete framebuffer or
+    GL_OUT_OF_MEMORY: one line, exit 4."""
+    import moderngl
+
+    from npr_post.gpu.executor import Executor
+
+    def out_of_memory(*args, **kwargs):
+        raise moderngl.Error("GL_OUT_OF_MEMORY")
+
+    monkeypatch.setattr(Executor, "_draw", out_of_memory)
+    code, _, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / "x.png", *FAST)
+    assert_one_line_error(code, err, 4, "GPU failed")
+    assert not (tmp_path / "x.png").exists() and _leftovers(tmp_path) == []
+
+
+def test_a_full_disk_behind_stdout_is_one_line_and_exit_2(tmp_path):
+    with open("/dev/full", "w") as full:
+        result = subprocess.run([sys.executable, "-m", "npr_post", "nodes"], stdout=full, stderr=subprocess.PIPE,
+                                text=True, timeout=60)
+    assert_one_line_error(result.returncode, result.stderr, 2, "no space")

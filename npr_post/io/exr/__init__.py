@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from npr_post.core.errors import UsageError
+from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import GBuffer
 from npr_post.io.exr.conventions import DEPTH_CONVENTIONS, NORMAL_SPACES, gbuffer_from
 from npr_post.io.exr.decode import (MAX_MEGAPIXELS, Layout, check_limits, is_exr_file, read_header,
@@ -46,5 +46,11 @@ def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, s
                  max_megapixels: float = MAX_MEGAPIXELS, assumptions: list[str] | None = None) -> GBuffer:
     """Any EXR G-buffer → GBuffer in npr_post's conventions; what was assumed goes to `assumptions`."""
     layout = read_layout(path, view, mapping, max_megapixels)
-    check_usable(layout)
+    try:
+        check_usable(layout)
+    except InputError:
+        # No depth or normals found: a damaged file whose parts the binding dropped says so here
+        # (naming the channel that did not arrive), rather than as missing roles.
+        read_pixels(layout, every_channel=True)
+        raise
     return gbuffer_from(layout, read_pixels(layout), depth_convention, normal_space, assumptions)
