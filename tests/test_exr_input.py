@@ -200,7 +200,7 @@ EDGE = {
 # bad/: malformed and hostile files. Both `inspect` and `stylize -p toon` must end in exit 3 with
 # one error line holding these fragments. The size refusals matter most: a bomb must be refused
 # by the estimate, not by a MemoryError that happens to give exit 3 too.
-DAMAGED = ("did not arrive in full", "neither depth nor normals")  # stylize finds no roles first
+DAMAGED = ("did not arrive in full", "did not arrive in full")  # stylize names the channel too
 HEADER = ("damaged header", "damaged header")
 CONTRADICTORY = ("contradictory header", "contradictory header")
 NOT_EXR = ("not an EXR file", "unsupported format")  # stylize takes a non-EXR input for a mesh
