@@ -17,6 +17,7 @@ become the generated `planar_*` mapping below.
 from __future__ import annotations
 
 import logging
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,7 +87,9 @@ class Mesh:
 
         Centre = middle of their bounding box (unused vertices never move the framing).
         """
-        used = self.positions[np.unique(self.faces)].astype(np.float64)
+        mask = np.zeros(len(self.positions), bool)
+        mask[self.faces.ravel()] = True  # O(F), where np.unique would sort the indices
+        used = self.positions[mask].astype(np.float64)
         lo, hi = used.min(axis=0), used.max(axis=0)
         centre = (lo + hi) / 2.0
         radius = float(np.sqrt(((used - centre) ** 2).sum(axis=1).max()))
@@ -128,7 +131,9 @@ def load_mesh(path: str | Path, crease_angle: float | None = None) -> Mesh:
     import trimesh
 
     try:
-        scene = trimesh.load(str(path), force="scene", process=False, resolver=_folder_resolver(path))
+        # OBJ: every `o` object and `g` group is an object of its own (its own id).
+        split = {"split_objects": True, "split_groups": True} if suffix == ".obj" else {}
+        scene = trimesh.load(str(path), force="scene", process=False, resolver=_folder_resolver(path), **split)
     except IndexError as exc:
         raise InputError(f"mesh '{path}': a face refers to a vertex that does not exist ({exc})") from exc
     except Exception as exc:  # trimesh's loaders raise many kinds for damaged files
@@ -302,12 +307,15 @@ class _Object:
     albedo: np.ndarray | None = None  # (V, 3) linear factor; None: DEFAULT_ALBEDO
     texture: np.ndarray | None = None  # (h, w, 4) uint8 sRGB
     albedo_source: str = "default"
+    # Instances of one geometry under the same linear transform share their generated normals.
+    instance_key: tuple | None = None
 
 
 # Bytes a triangle costs from loading to drawing — trimesh's scene, the float64 copies while
-# assembling, normals' work arrays, the vertex buffers and the silhouette's edge list: measured,
-# 2000 instances of spot (11.7 M triangles) peaked at 15 GB resident.
-BYTES_PER_TRIANGLE = 1300
+# assembling, generated normals, the vertex buffers and the silhouette's edge list — measured:
+# 100 instances of a 100k-triangle torus without normals peaked at 5.6 GB resident. Textures
+# are counted apart, once per geometry (instances share them).
+BYTES_PER_TRIANGLE = 600
 
 
 def _scene_objects(scene, obj_materials: dict | None = None) -> list[_Object]:
@@ -315,11 +323,11 @@ def _scene_objects(scene, obj_materials: dict | None = None) -> list[_Object]:
 
     triangles = 0
     for node in scene.graph.nodes_geometry:
-        geometry = scene.geometry[scene.graph[node][1]]
-        triangles += len(getattr(geometry, "faces", ()))
+        triangles += len(getattr(scene.geometry[scene.graph[node][1]], "faces", ()))
     require(triangles * BYTES_PER_TRIANGLE, f"a scene of {triangles:,} triangles (instances counted)",
             "simplify the mesh, draw fewer instances, or raise --max-memory", InputError)
     objects = []
+    images: dict = {}  # id of a decoded image → its pixels: instances share one texture
     for node in scene.graph.nodes_geometry:
         transform, geometry_name = scene.graph[node]
         geometry = scene.geometry[geometry_name]
@@ -349,8 +357,11 @@ def _scene_objects(scene, obj_materials: dict | None = None) -> list[_Object]:
             if uvs.shape != (len(rest), 2) or not np.isfinite(uvs).all():
                 log.info("ignored the UVs of '%s': %s values for %d vertices", node, uvs.shape, len(rest))
                 uvs = None
-        albedo, texture, source = _material(geometry, str(node), uvs is not None, obj_materials)
-        objects.append(_Object(str(node), world, rest, faces, normals, uvs, albedo, texture, source))
+        albedo, texture, source = _material(geometry, str(node), uvs is not None, obj_materials, images)
+        # Loaders copy a geometry per node: instances are recognised by content, not by name.
+        key = (zlib.crc32(np.ascontiguousarray(rest).tobytes()), zlib.crc32(np.ascontiguousarray(faces).tobytes()),
+               np.round(transform[:3, :3], 12).tobytes())
+        objects.append(_Object(str(node), world, rest, faces, normals, uvs, albedo, texture, source, key))
     return objects
 
 
@@ -360,7 +371,7 @@ def srgb_to_linear(values: np.ndarray) -> np.ndarray:
     return np.where(values <= 0.04045, values / 12.92, ((values + 0.055) / 1.055) ** 2.4)
 
 
-def _material(geometry, name: str, has_uvs: bool, obj_materials: dict | None = None):
+def _material(geometry, name: str, has_uvs: bool, obj_materials: dict | None = None, images: dict | None = None):
     """(per-vertex linear factor or None, sRGB texture or None, source) of one object.
 
     OBJ: its .mtl's Kd × map_Kd (see _obj_materials); glTF: baseColorFactor (linear) ×
@@ -380,7 +391,10 @@ def _material(geometry, name: str, has_uvs: bool, obj_materials: dict | None = N
         factor = getattr(material, "baseColorFactor", None)
         colour = None if factor is None else np.asarray(factor, dtype=np.float64).reshape(-1)[:3] / 255.0
         image = getattr(material, "baseColorTexture", None)
-        texture = None if image is None else np.ascontiguousarray(np.asarray(image.convert("RGBA"), dtype=np.uint8))
+        images = {} if images is None else images
+        if image is not None and id(image) not in images:
+            images[id(image)] = (image, np.ascontiguousarray(np.asarray(image.convert("RGBA"), dtype=np.uint8)))
+        texture = None if image is None else images[id(image)][1]
         if texture is not None and texture.shape[0] * texture.shape[1] > MAX_TEXTURE_PIXELS:
             log.warning("warning: the texture of '%s' is over %d megapixels: not used", name,
                         MAX_TEXTURE_PIXELS // 1_000_000)
@@ -437,6 +451,7 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         log.info("'%s' has no UVs on every object: generated the '%s' mapping", path, uv_source)
 
     positions, rest, normals, uvs, ids, faces, albedo = [], [], [], [], [], [], []
+    shared_normals: dict = {}
     textures, object_texture, object_faces = [], [], []
     offset = face_offset = 0
     for index, obj in enumerate(kept, start=1):
@@ -445,7 +460,13 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         if n is not None and _usable_normals(n, obj.faces):
             n = n / np.linalg.norm(n, axis=1, keepdims=True).clip(1e-30)
         elif crease_angle is None:
-            n = _smooth_normals(obj.world, obj.faces)
+            key = None if obj.instance_key is None else (obj.instance_key, obj.faces.shape)
+            if key is None or key not in shared_normals:
+                n = _smooth_normals(obj.world, obj.faces)
+                if key is not None:
+                    shared_normals[key] = n  # a translation moves no normal
+            else:
+                n = shared_normals[key]
         else:
             # Normals per face corner, then vertices split where their corners disagree.
             corners = obj.faces.ravel()
@@ -464,9 +485,12 @@ def _assemble(path: Path, objects: list[_Object], crease_angle: float | None = N
         uvs.append(uv)
         ids.append(np.full(len(obj.world), index, dtype=np.float64))
         albedo.append(obj.albedo if obj.albedo is not None else np.full((len(obj.world), 3), DEFAULT_ALBEDO))
-        if obj.texture is not None:
+        # One entry per distinct texture: instances point at the same one (uploaded once).
+        slot = next((i for i, known in enumerate(textures) if known is obj.texture), None)
+        if obj.texture is not None and slot is None:
             textures.append(obj.texture)
-        object_texture.append(len(textures) - 1 if obj.texture is not None else -1)
+            slot = len(textures) - 1
+        object_texture.append(-1 if obj.texture is None else slot)
         faces.append(obj.faces + offset)
         object_faces.append((face_offset, len(obj.faces)))
         offset += len(obj.world)
