@@ -71,3 +71,26 @@ def test_two_touching_objects_at_one_depth_get_a_line_between_them(device, tmp_p
     middle = types[16:48, 44:52, 3]  # the id detector's coverage where the quads meet
     assert middle.max() > 0.5
     assert types[16:48, 10:30, 3].max() == 0  # and nowhere inside either quad
+
+
+def test_instances_share_one_adjacency_build_with_the_same_edges(tmp_path):
+    """Built per distinct geometry and offset per instance, the edge records are the whole
+    mesh's (each pair may be described from either of its faces: (c, a, b, d) ≡ (d, b, a, c))."""
+    from npr_post.core.adjacency import edge_adjacency
+    from npr_post.gpu.gbuffer_pass import _per_object_adjacency
+
+    torus = trimesh.creation.torus(major_radius=1, minor_radius=0.3, major_sections=24, minor_sections=16)
+    scene = trimesh.Scene()
+    for index in range(3):
+        transform = np.eye(4)
+        transform[:3, 3] = [index * 3, 0, 0]
+        scene.add_geometry(torus, node_name=f"t{index}", geom_name="t", transform=transform)
+    scene.export(str(tmp_path / "three.glb"))
+    mesh = load_mesh(tmp_path / "three.glb")
+    shared, whole = _per_object_adjacency(mesh), edge_adjacency(mesh.positions, mesh.faces, mesh.object_id)
+
+    def edges(adjacency):
+        return {min((c, a, b, d), (d, b, a, c)) for c, a, b, d in map(tuple, adjacency.records)}
+
+    assert shared is not None and edges(shared) == edges(whole) and len(shared.records) == len(whole.records)
+    assert shared.closed == whole.closed is True

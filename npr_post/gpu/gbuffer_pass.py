@@ -93,6 +93,39 @@ class GpuMesh:
         self.release()
 
 
+def _per_object_adjacency(mesh: "Mesh") -> EdgeAdjacency | None:
+    """The adjacency built object by object, once per distinct geometry: the instances of a
+    scene (100 copies of one mesh) share one build, offset to their own vertices. Objects never
+    weld together, so the union is the whole mesh's adjacency. Welding and closedness are judged
+    in object space (`rest`), which instances share. None when the mesh's objects are not
+    contiguous vertex blocks in face order (then the whole mesh is built at once)."""
+    ids = np.asarray(mesh.object_id)
+    if len(mesh.object_faces) < 2 or len(ids) == 0:
+        return None
+    breaks = np.flatnonzero(np.diff(ids)) + 1
+    starts, ends = np.r_[0, breaks], np.r_[breaks, len(ids)]
+    if len(starts) != len(mesh.object_faces):
+        return None
+    built: dict = {}
+    paired, single, closed = [], [], True
+    for (v0, v1), (f0, count) in zip(zip(starts, ends), mesh.object_faces):
+        faces = np.asarray(mesh.faces[f0:f0 + count], dtype=np.int64) - v0
+        if len(faces) and (faces.min() < 0 or faces.max() >= v1 - v0):
+            return None  # a face reaches into another object's vertices
+        rest = np.ascontiguousarray(mesh.rest[v0:v1])
+        key = (zlib.crc32(memoryview(rest).cast("B")), zlib.crc32(memoryview(np.ascontiguousarray(faces)).cast("B")),
+               rest.shape, faces.shape)
+        if key not in built:
+            built[key] = edge_adjacency(rest, faces)
+        part = built[key]
+        paired.append(part.records[:part.paired] + np.uint32(v0))
+        single.append(part.records[part.paired:] + np.uint32(v0))
+        closed &= part.closed
+    records = np.ascontiguousarray(np.concatenate(paired + single), dtype=np.uint32)
+    return EdgeAdjacency(records, bool(closed), sum(len(r) for r in paired), sum(len(r) for r in single),
+                         mesh.bounding_sphere())
+
+
 def gl_matrix(matrix: np.ndarray) -> bytes:
     """GLSL mat4 uniforms are column-major: numpy's row-major transpose."""
     return np.ascontiguousarray(matrix.T, dtype=np.float32).tobytes()
@@ -144,7 +177,7 @@ class GBufferPass:
         arrays = [np.ascontiguousarray(a) for a in (mesh.positions, mesh.faces, mesh.object_id)]
         key = tuple((a.dtype.str, a.shape, zlib.crc32(memoryview(a).cast("B"))) for a in arrays)
         if self._last_adjacency is None or self._last_adjacency[0] != key:
-            self._last_adjacency = (key, edge_adjacency(*arrays))
+            self._last_adjacency = (key, _per_object_adjacency(mesh) or edge_adjacency(*arrays))
         return self._last_adjacency[1]
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
