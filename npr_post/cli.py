@@ -20,18 +20,18 @@ from pathlib import Path
 import moderngl
 
 from npr_post.core import budget
-from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE
+from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE, PROJECTIONS
 from npr_post.core.errors import GLContextError, NprError, UsageError, first_line
 from npr_post.core.units import DEFAULT_LINE_WIDTH
 from npr_post.core.version import __version__
 from npr_post.graph.pipeline import PipelineError, bundled_pipelines
 from npr_post.gpu.context import describe, get_context
 from npr_post.io.exr import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
-from npr_post.io.gbuffer_file import COMPRESSIONS
+from npr_post.io.gbuffer_file import COMPRESSIONS, read_camera
 from npr_post.nodes import REGISTRY, load_pipeline
 from npr_post.tools import check_edges as check_edges_tool
 from npr_post.tools import tune as tune_tool
-from npr_post.tools.inputs import DEFAULT_SAMPLES, MAX_SAMPLES, CameraOptions, ExrOptions, parse_mapping
+from npr_post.tools.inputs import DEFAULT_SAMPLES, MAX_SAMPLES, CameraOptions, ExrOptions, FileCamera, parse_mapping
 from npr_post.tools.inspect import inspect_file, report_lines
 from npr_post.tools.render import render
 from npr_post.tools.stylize import output_targets, stylize
@@ -161,18 +161,50 @@ def _fov(text: str) -> float:
 
 
 def _camera_flags() -> argparse.ArgumentParser:
+    def point(text: str) -> tuple[float, float, float]:  # --look-at: any finite world point
+        values = tuple(_number(part) for part in text.split(","))
+        if len(values) != 3:
+            raise argparse.ArgumentTypeError(f"expected X,Y,Z such as 0,1.5,0, got '{text}'")
+        if max(abs(v) for v in values) > MAX_COORDINATE:
+            raise argparse.ArgumentTypeError(f"must be within ±{MAX_COORDINATE:g}, got '{text}'")
+        return values
+
+    def extent(text: str) -> float:  # --ortho-height: world units
+        value = _positive(text)
+        if value > MAX_COORDINATE:
+            raise argparse.ArgumentTypeError(f"must be at most {MAX_COORDINATE:g}, got '{text}'")
+        return value
+
     flags = argparse.ArgumentParser(add_help=False)
     group = flags.add_argument_group("mesh inputs: camera, light, normals")
-    group.add_argument("--size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
-                       help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
-    group.add_argument("--azimuth", type=_degrees, default=DEFAULT_AZIMUTH, metavar="DEG",
-                       help=f"orbit angle around +Y; 0 looks at the model's +Z side (default {DEFAULT_AZIMUTH:g})")
-    group.add_argument("--elevation", type=_degrees, default=DEFAULT_ELEVATION, metavar="DEG",
-                       help=f"orbit angle above the horizon (default {DEFAULT_ELEVATION:g})")
+    # Defaults of None here are filled in by _camera_options, which also refuses an orbit flag
+    # given together with --camera-from.
+    group.add_argument("--size", type=_size, default=None, metavar="WxH",
+                       help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}, or the display "
+                            "window of --camera-from's file)")
+    group.add_argument("--azimuth", type=_degrees, default=None, metavar="DEG",
+                       help=f"orbit angle around the up axis; 0 looks at the model's +Z side (-Y for --up 0,0,1) "
+                            f"(default {DEFAULT_AZIMUTH:g})")
+    group.add_argument("--elevation", type=_degrees, default=None, metavar="DEG",
+                       help=f"orbit angle above the horizon, toward --up (default {DEFAULT_ELEVATION:g})")
     group.add_argument("--distance", type=_distance, default=None, metavar="D",
-                       help="camera distance in bounding-sphere radii (default: frame the whole mesh)")
-    group.add_argument("--fov", type=_fov, default=DEFAULT_FOV, metavar="DEG",
-                       help=f"vertical field of view (default {DEFAULT_FOV:g})")
+                       help="camera distance in bounding-sphere radii (default: the mesh's bounding sphere "
+                            "touches the narrower side of the image)")
+    group.add_argument("--fov", type=_fov, default=None, metavar="DEG",
+                       help=f"vertical field of view, perspective (default {DEFAULT_FOV:g})")
+    group.add_argument("--projection", choices=PROJECTIONS, default=None,
+                       help="perspective or orthographic (default perspective)")
+    group.add_argument("--ortho-height", type=extent, default=None, metavar="H",
+                       help="orthographic only: the height of the view in world units (default: the bounding "
+                            "sphere touches the narrower side of the image)")
+    group.add_argument("--look-at", type=point, default=None, metavar="X,Y,Z",
+                       help="world point the camera looks at and orbits around (default: the mesh's "
+                            "bounding-sphere centre)")
+    group.add_argument("--up", type=_light, default=None, metavar="X,Y,Z",
+                       help="world direction that is up in the image; the orbit turns around it (default 0,1,0)")
+    group.add_argument("--camera-from", default=None, metavar="FILE.exr",
+                       help="use the camera of a G-buffer EXR (ours or another tool's worldToCamera/worldToNDC), "
+                            "so the mesh lands on the same pixels; the size defaults to the file's")
     group.add_argument("--crease-angle", type=_angle, default=None, metavar="DEG",
                        help="for meshes without normals: faces meeting at more than DEG degrees keep apart "
                             "normals, so hard edges stay sharp (default: smooth everywhere)")
@@ -183,6 +215,9 @@ def _camera_flags() -> argparse.ArgumentParser:
                        help="camera-space direction toward the light (default 1,1,1: up, right, front); "
                             "on an EXR input it re-lights: N·L is recomputed from the normals")
     return flags
+
+
+MAX_COORDINATE = 1e9  # world units, for --look-at and --ortho-height: past it float32 depth is noise
 
 
 def _exr_flags() -> argparse.ArgumentParser:
@@ -201,9 +236,35 @@ def _exr_flags() -> argparse.ArgumentParser:
 
 
 def _camera_options(args) -> CameraOptions:
-    return CameraOptions(size=args.size, azimuth=args.azimuth, elevation=args.elevation, distance=args.distance,
-                         fov=args.fov, light=args.light, crease_angle=args.crease_angle,
-                         silhouette_width=args.silhouette_width, samples=getattr(args, "samples", 1))
+    """The camera flags as CameraOptions, checked together (exit 2) and, for --camera-from, with
+    the file's header read: all before any GL work."""
+    orbit = {"--azimuth": args.azimuth, "--elevation": args.elevation, "--distance": args.distance,
+             "--fov": args.fov, "--projection": args.projection, "--ortho-height": args.ortho_height,
+             "--look-at": args.look_at, "--up": args.up}
+    file_camera = None
+    if args.camera_from is not None:
+        given = [flag for flag, value in orbit.items() if value is not None]
+        if given:
+            raise UsageError(f"--camera-from takes the whole camera from '{args.camera_from}'; drop "
+                             f"{', '.join(given)}")
+        world_to_camera, world_to_ndc, size = read_camera(args.camera_from, getattr(args, "max_megapixels", None))
+        if args.size is not None and abs(args.size[0] * size[1] - size[0] * args.size[1]) > max(size):
+            raise UsageError(f"--size {args.size[0]}x{args.size[1]} does not have the aspect of "
+                             f"'{args.camera_from}' ({size[0]}x{size[1]}): the image would stretch")
+        file_camera = FileCamera(Path(args.camera_from), world_to_camera, world_to_ndc, size)
+    projection = args.projection or "perspective"
+    if args.ortho_height is not None and projection != "orthographic":
+        raise UsageError("--ortho-height needs --projection orthographic")
+
+    def value(given, default):
+        return default if given is None else given
+
+    return CameraOptions(size=args.size, azimuth=value(args.azimuth, DEFAULT_AZIMUTH),
+                         elevation=value(args.elevation, DEFAULT_ELEVATION), distance=args.distance,
+                         fov=value(args.fov, DEFAULT_FOV), light=args.light, crease_angle=args.crease_angle,
+                         silhouette_width=args.silhouette_width, samples=getattr(args, "samples", 1),
+                         projection=projection, ortho_height=args.ortho_height, look_at=args.look_at,
+                         up=value(args.up, (0.0, 1.0, 0.0)), camera_from=file_camera)
 
 
 def _exr_options(args) -> ExrOptions:

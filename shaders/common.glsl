@@ -1,13 +1,16 @@
 // Helpers every generated node shader includes. Frame uniforms (npr_post/gbuffer.py Frame):
 //   u_light      camera-space unit vector toward the light
-//   u_ndc_to_ray (1/P00, 1/P11, P02, P12): camera ray through NDC (x, y) = ((x+P02)/P00, (y+P12)/P11, −1)
+//   u_ndc_to_ray (1/P00, 1/P11, P02, P12): camera ray through NDC (x, y) = ((x+P02)/P00, (y+P12)/P11, −1);
+//                (0, 0, 0, 0) for an orthographic camera: every ray is the axis (0, 0, −1)
 //   u_size       image size in pixels
 uniform vec3 u_light;
 uniform vec4 u_ndc_to_ray;
 uniform vec2 u_size;
 
-// Texture uv (row 0 = top) → unit vector toward the camera. CPU twin: gbuffer.view_vectors.
+// Texture uv (row 0 = top) → unit vector toward the camera: −normalize(ray), or (0, 0, 1)
+// everywhere for parallel (orthographic) rays. CPU twin: gbuffer.view_vectors.
 vec3 npr_view_vector(vec2 uv) {
+    if (u_ndc_to_ray.xy == vec2(0.0)) return vec3(0.0, 0.0, 1.0);
     vec2 ndc = vec2(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0);
     vec3 ray = vec3((ndc + u_ndc_to_ray.zw) * u_ndc_to_ray.xy, -1.0);
     return -normalize(ray);

@@ -79,11 +79,7 @@ def _cameras():
     }
 
 
-ORTHOGRAPHIC_MISSING = pytest.mark.xfail(
-    strict=True, reason="orthographic cameras are not supported yet: Frame.ndc_to_ray (and npr_view_vector in "
-                        "shaders/common.glsl) treat every projection as perspective, so the view vector "
-                        "fans out instead of being the camera axis (0, 0, 1); a later issue adds them")
-CASES = [pytest.param("orbit"), pytest.param("off-centre"), pytest.param("orthographic", marks=ORTHOGRAPHIC_MISSING)]
+CASES = ["orbit", "off-centre", "orthographic"]
 
 
 def expected_view(case: str) -> np.ndarray:

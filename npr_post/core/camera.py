@@ -1,4 +1,4 @@
-"""The perspective camera: orbit framing, view and projection matrices.
+"""The camera: orbit framing, view and projection matrices (perspective or orthographic).
 
 Camera space is OpenGL's (SPEC §1): right-handed, camera at the origin looking
 down −Z, +Y up, +X right. Matrices here use the column-vector convention,
@@ -31,43 +31,106 @@ DEFAULT_LIGHT = (1.0, 1.0, 1.0)
 GL_FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 
 
+PROJECTIONS = ("perspective", "orthographic")
+
+
 @dataclass(frozen=True)
 class Camera:
+    """A camera's image size, pose and projection.
+
+    Perspective: `fov_y` (degrees, vertical) sets the lens. Orthographic: `ortho_height` (world
+    units) is the height of the view, its width follows the aspect; `fov_y` is unused.
+    `lens` (None: centred, from the above) holds the x and y rows of camera_to_ndc taken from
+    another file's camera (camera_from), so a re-render lands on the same pixels; the z row
+    always comes from our own `near` and `far` (tight around the mesh, for the depth buffer).
+    """
+
     width: int
     height: int
     fov_y: float  # degrees
     world_to_camera: np.ndarray  # (4, 4) float64, rigid
     near: float
     far: float
+    projection: str = "perspective"  # or "orthographic" (PROJECTIONS)
+    ortho_height: float = 2.0  # world units, orthographic only
+    lens: np.ndarray | None = None  # (2, 4): rows 0 and 1 of camera_to_ndc, or None
 
     @property
     def aspect(self) -> float:
         return self.width / self.height
 
     @property
+    def orthographic(self) -> bool:
+        return self.projection == "orthographic"
+
+    @property
     def camera_to_ndc(self) -> np.ndarray:
-        """OpenGL's perspective projection (to clip space; NDC after the divide by w)."""
-        f = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
+        """OpenGL's projection to clip space (NDC after the divide by w): glFrustum-style
+        perspective, or glOrtho over ±ortho_height/2 · (aspect, 1), whose w row is (0, 0, 0, 1)."""
         n, fa = self.near, self.far
-        return np.array([
-            [f / self.aspect, 0.0, 0.0, 0.0],
-            [0.0, f, 0.0, 0.0],
-            [0.0, 0.0, (fa + n) / (n - fa), 2.0 * fa * n / (n - fa)],
-            [0.0, 0.0, -1.0, 0.0],
-        ])
+        if self.orthographic:
+            half_y = self.ortho_height / 2.0
+            half_x = half_y * self.aspect
+            matrix = np.array([
+                [1.0 / half_x, 0.0, 0.0, 0.0],
+                [0.0, 1.0 / half_y, 0.0, 0.0],
+                [0.0, 0.0, -2.0 / (fa - n), -(fa + n) / (fa - n)],
+                [0.0, 0.0, 0.0, 1.0],
+            ])
+        else:
+            f = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
+            matrix = np.array([
+                [f / self.aspect, 0.0, 0.0, 0.0],
+                [0.0, f, 0.0, 0.0],
+                [0.0, 0.0, (fa + n) / (n - fa), 2.0 * fa * n / (n - fa)],
+                [0.0, 0.0, -1.0, 0.0],
+            ])
+        if self.lens is not None:
+            matrix[:2] = self.lens
+        return matrix
 
     @property
     def world_to_ndc(self) -> np.ndarray:
         return self.camera_to_ndc @ self.world_to_camera
 
 
+def projection_of(world_to_camera, world_to_ndc) -> str | None:
+    """"perspective" or "orthographic" from a pair of OpenGL-convention matrices, else None (a
+    missing, singular or non-finite pair, or a projection that is neither).
+
+    Orthographic: the w row of camera_to_ndc = world_to_ndc · world_to_camera⁻¹ is (0, 0, 0, c),
+    w does not depend on z; perspective: (0, 0, c, 0). Relative tolerance 1e-5, for float32 files.
+    """
+    try:
+        projection = np.asarray(world_to_ndc, dtype=np.float64) @ np.linalg.inv(
+            np.asarray(world_to_camera, dtype=np.float64))
+    except (np.linalg.LinAlgError, ValueError, TypeError):
+        return None
+    if projection.shape != (4, 4) or not np.isfinite(projection).all():
+        return None
+    w = projection[3]
+    scale = float(np.abs(w).max())
+    if scale == 0 or projection[0, 0] == 0 or projection[1, 1] == 0:
+        return None
+    w = w / scale
+    if np.abs(w[:3]).max() < 1e-5:
+        return "orthographic"
+    if abs(w[0]) < 1e-5 and abs(w[1]) < 1e-5 and abs(w[3]) < 1e-5:
+        return "perspective"
+    return None
+
+
 def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarray:
-    """World-to-camera matrix of a camera at `eye` looking at `target`."""
+    """World-to-camera matrix of a camera at `eye` looking at `target`, `up` (world) pointing
+    up in the image as far as it can."""
     eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
     forward = target - eye
     forward /= np.linalg.norm(forward)
-    if abs(np.dot(forward, up)) > 0.999:  # looking straight up or down: any other up will do
+    up = up / np.linalg.norm(up)
+    if abs(np.dot(forward, up)) > 0.999:  # looking straight along up: any other up will do
         up = np.array([0.0, 0.0, -1.0]) if forward[1] < 0 else np.array([0.0, 0.0, 1.0])
+        if abs(np.dot(forward, up)) > 0.999:  # and along world z as well
+            up = np.array([0.0, 1.0, 0.0])
     right = np.cross(forward, up)
     right /= np.linalg.norm(right)
     true_up = np.cross(right, forward)
@@ -79,33 +142,112 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarr
 
 
 def framing_distance(radius: float, fov_y: float, aspect: float) -> float:
-    """Distance at which a sphere of `radius` just fits the narrower field of view."""
+    """Distance at which a sphere of `radius` just fits the narrower field of view: its
+    silhouette cone touches the frustum's nearer pair of planes, so the sphere's image
+    touches the narrower sides of the image."""
     half_y = math.radians(fov_y) / 2.0
     half_x = math.atan(math.tan(half_y) * aspect)
     return radius / math.sin(min(half_x, half_y))
 
 
+def framing_height(radius: float, aspect: float) -> float:
+    """The orthographic view height (world units) whose image of a sphere of `radius` touches
+    the narrower sides of the image: 2r on a landscape image, 2r / aspect on a portrait one."""
+    return 2.0 * radius / min(1.0, aspect)
+
+
+def orbit_direction(azimuth: float, elevation: float, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """Unit vector from the orbit's centre toward the eye. Azimuth turns around `up`, elevation
+    lifts toward it. Azimuth 0 is world +Z (−Y when up is ±Z, Blender's front), 90 is +X for
+    up = +Y (and for up = +Z)."""
+    axis = np.asarray(up, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    reference = np.array([0.0, 0.0, 1.0]) - axis[2] * axis
+    if np.linalg.norm(reference) < 1e-3:  # up is ±Z
+        reference = np.array([0.0, -math.copysign(1.0, axis[2]), 0.0])
+    reference /= np.linalg.norm(reference)
+    side = np.cross(axis, reference)
+    az, el = math.radians(azimuth), math.radians(elevation)
+    return (math.cos(el) * (math.cos(az) * reference + math.sin(az) * side) + math.sin(el) * axis)
+
+
 def orbit_camera(centre, radius: float, size=DEFAULT_SIZE, azimuth=DEFAULT_AZIMUTH,
                  elevation=DEFAULT_ELEVATION, distance: float | None = None,
-                 fov_y=DEFAULT_FOV) -> Camera:
-    """A camera orbiting the bounding sphere (centre, radius).
+                 fov_y=DEFAULT_FOV, projection: str = "perspective", ortho_height: float | None = None,
+                 target=None, up=(0.0, 1.0, 0.0)) -> Camera:
+    """A camera orbiting `target` (None: the bounding sphere's centre), looking at it.
 
-    distance is in bounding-sphere radii; None frames the whole sphere.
-    Azimuth turns around world +Y (0 = on +Z, 90 = on +X); elevation lifts toward +Y.
+    distance is in bounding-sphere radii; None frames the whole sphere: the eye backs off
+    until a sphere around `target` holding the bounding sphere (radius r + |target − centre|)
+    touches the narrower side of the image. Orthographic: ortho_height None frames the same
+    way; the eye then sits where the perspective framing would put it (depth stays positive).
+    Azimuth and elevation: orbit_direction.
     """
+    if projection not in PROJECTIONS:
+        raise UsageError(f"unknown projection '{projection}' (choose one of {', '.join(PROJECTIONS)})")
     width, height = size
     centre = np.asarray(centre, dtype=np.float64)
+    target = centre if target is None else np.asarray(target, dtype=np.float64)
+    reach = radius + float(np.linalg.norm(target - centre))  # a sphere around target holding the mesh
     if distance is None:
-        dist = framing_distance(radius, fov_y, width / height)
+        dist = framing_distance(reach, fov_y, width / height)
     else:
         dist = distance * radius
-    az, el = math.radians(azimuth), math.radians(elevation)
-    direction = np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
-    eye = centre + dist * direction
+    eye = target + dist * orbit_direction(azimuth, elevation, up)
+    view = look_at(eye, target, up)
     # Tight clip planes around the sphere keep the 24-bit visibility depth precise.
-    far = dist + radius * 1.01
-    near = max(dist - radius * 1.01, far * 1e-5)
-    return Camera(width, height, fov_y, look_at(eye, centre), near, far)
+    near, far = clip_planes(view, centre, radius, projection)
+    if ortho_height is None:
+        ortho_height = framing_height(reach, width / height)
+    return Camera(width, height, fov_y, view, near, far, projection, float(ortho_height))
+
+
+def clip_planes(world_to_camera: np.ndarray, centre, radius: float, projection: str) -> tuple[float, float]:
+    """Near and far planes just around the bounding sphere (centre, radius) as this camera sees it.
+    A perspective near plane stays in front of the eye (at least far · 1e-5); an orthographic
+    one may lie behind it, since every ray is parallel."""
+    depth = -float((world_to_camera @ np.append(np.asarray(centre, dtype=np.float64), 1.0))[2])
+    far = depth + radius * 1.01
+    near = depth - radius * 1.01
+    if projection == "orthographic":
+        return near, far
+    if far <= 0:  # the mesh is wholly behind the eye: nothing to see, any valid planes will do
+        return 1e-3, 1.0
+    return max(near, far * 1e-5), far
+
+
+def camera_problem(world_to_camera: np.ndarray, world_to_ndc: np.ndarray) -> str | None:
+    """Why a pair of OpenGL-convention matrices is not a camera camera_from can use, or None:
+    world_to_camera must be rigid (a rotation and a translation, to 1e-3: float32 files) and the
+    projection perspective or orthographic (projection_of)."""
+    world_to_camera = np.asarray(world_to_camera, dtype=np.float64)
+    rotation = world_to_camera[:3, :3]
+    if not np.isfinite(world_to_camera).all() or np.abs(rotation @ rotation.T - np.eye(3)).max() > 1e-3 \
+            or abs(np.linalg.det(rotation) - 1) > 1e-3 or np.abs(world_to_camera[3] - [0, 0, 0, 1]).max() > 1e-6:
+        return "are not a rigid camera (worldToCamera must be a rotation and a translation)"
+    if projection_of(world_to_camera, world_to_ndc) is None:
+        return "are not a perspective or orthographic camera"
+    return None
+
+
+def camera_from(world_to_camera: np.ndarray, world_to_ndc: np.ndarray, size, centre, radius: float) -> Camera:
+    """The camera of another file's (OpenGL-convention) matrices, for re-rendering a mesh onto
+    the same pixels: its pose and the x and y rows of its projection, with our own near and far
+    around the mesh's bounding sphere (centre, radius). UsageError when the matrices are not a
+    rigid camera with a perspective or orthographic projection."""
+    world_to_camera = np.asarray(world_to_camera, dtype=np.float64)
+    world_to_ndc = np.asarray(world_to_ndc, dtype=np.float64)
+    problem = camera_problem(world_to_camera, world_to_ndc)
+    if problem is not None:
+        raise UsageError(f"the camera's worldToCamera/worldToNDC {problem}")
+    kind = projection_of(world_to_camera, world_to_ndc)
+    projection = world_to_ndc @ np.linalg.inv(world_to_camera)
+    projection = projection / (projection[3, 3] if kind == "orthographic" else -projection[3, 2])
+    width, height = size
+    near, far = clip_planes(world_to_camera, centre, radius, kind)
+    fov_y = math.degrees(2.0 * math.atan(1.0 / abs(projection[1, 1])))
+    return Camera(int(width), int(height), fov_y, world_to_camera, near, far, kind,
+                  2.0 / abs(projection[1, 1]), projection[:2].copy())
 
 
 # OpenEXR's own meaning of the header matrices (ImfStandardAttributes.h): its camera space is

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from npr_post.core.camera import projection_of
+
 # Blender's sentinel for "no surface" in planar depth; never Inf or NaN.
 BACKGROUND_DEPTH = 1.0e10
 
@@ -146,15 +148,18 @@ class GBuffer:
 class Frame:
     """Per-image values every node may read (GLSL uniforms u_light, u_ndc_to_ray, u_size).
 
-    ndc_to_ray = (1/P00, 1/P11, P02, P12) of the camera-to-NDC matrix P: the camera-space
-    ray through NDC (x, y) is ((x + P02)/P00, (y + P12)/P11, −1), and the point at planar
-    depth Z is Z times it.
+    Perspective: ndc_to_ray = (1/P00, 1/P11, P02, P12) of the camera-to-NDC matrix P: the
+    camera-space ray through NDC (x, y) is ((x + P02)/P00, (y + P12)/P11, −1), and the point at
+    planar depth Z is Z times it. Orthographic (P's w row is (0, 0, 0, c): w does not depend on
+    z), or no usable projection: ndc_to_ray = (0, 0, 0, 0), the convention for "every ray is the
+    camera axis (0, 0, −1)", so the view vector is (0, 0, 1) everywhere; `orthographic` says so.
     """
 
     width: int
     height: int
     light: tuple[float, float, float]
     ndc_to_ray: tuple[float, float, float, float]
+    orthographic: bool = False
 
     @classmethod
     def of(cls, gbuffer: "GBuffer") -> "Frame":
@@ -163,28 +168,30 @@ class Frame:
 
     @classmethod
     def from_matrices(cls, width, height, light, world_to_camera, world_to_ndc) -> "Frame":
-        """ndc_to_ray from the matrices; without a usable projection every ray is the camera
-        axis (0, 0, −1): an orthographic view."""
+        """ndc_to_ray from the matrices (camera.projection_of decides which projection); an
+        orthographic view, or one without a usable projection, has parallel rays."""
         light = np.asarray(light, dtype=np.float64)
         light = light / max(float(np.linalg.norm(light)), 1e-30)
         ndc_to_ray = (0.0, 0.0, 0.0, 0.0)
-        try:
+        if projection_of(world_to_camera, world_to_ndc) == "perspective":
             projection = np.asarray(world_to_ndc, dtype=np.float64) @ np.linalg.inv(world_to_camera)
-            p00, p11 = float(projection[0, 0]), float(projection[1, 1])
-            if np.isfinite(projection).all() and p00 != 0 and p11 != 0:
-                ndc_to_ray = (1.0 / p00, 1.0 / p11, float(projection[0, 2]), float(projection[1, 2]))
-        except (np.linalg.LinAlgError, ValueError, TypeError):
-            pass
-        return cls(int(width), int(height), tuple(float(c) for c in light), ndc_to_ray)
+            projection = projection / -projection[3, 2]  # w = −z: any homogeneous scale of P will do
+            ndc_to_ray = (1.0 / projection[0, 0], 1.0 / projection[1, 1], projection[0, 2], projection[1, 2])
+        orthographic = ndc_to_ray[0] == 0.0
+        return cls(int(width), int(height), tuple(float(c) for c in light), tuple(float(c) for c in ndc_to_ray),
+                   orthographic)
 
 
 def view_vectors(frame: Frame) -> np.ndarray:
-    """(H, W, 3) unit vectors from the surface toward the camera: normalize(−ray).
+    """(H, W, 3) unit vectors from the surface toward the camera: normalize(−ray), or (0, 0, 1)
+    everywhere when the rays are parallel (ndc_to_ray.xy = 0: orthographic).
 
     CPU twin of npr_view_vector in shaders/common.glsl. Pixel centres map to NDC as
     x = 2 (col + ½)/W − 1, y = 1 − 2 (row + ½)/H (row 0 is the top).
     """
     sx, sy, ox, oy = (np.float32(v) for v in frame.ndc_to_ray)
+    if sx == 0 and sy == 0:
+        return np.broadcast_to(np.array([0, 0, 1], np.float32), (frame.height, frame.width, 3)).copy()
     cols = (np.arange(frame.width, dtype=np.float32) + np.float32(0.5)) / np.float32(frame.width)
     rows = (np.arange(frame.height, dtype=np.float32) + np.float32(0.5)) / np.float32(frame.height)
     u, v = np.meshgrid(cols, rows)

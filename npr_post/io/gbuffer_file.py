@@ -4,7 +4,9 @@ One scanline part, every channel FLOAT, lossless compression (ZIP by default).
 Matrices are stored with OpenEXR's meaning (camera.to_exr_matrices: RenderMan's
 left-handed +z-forward camera, NDC (0, 0) upper left to (1, 1) lower right) as M44f
 in Imath's row-vector convention, p' = p · M: the transposes of column-vector matrices.
-Reading (ours and other tools' files, safely) is npr_post/io/exr.
+`npr_post/projection` says "perspective" or "orthographic", as Frame reads it off the matrices.
+Reading (ours and other tools' files, safely) is npr_post/io/exr; read_camera takes the camera
+of any G-buffer file for `--camera-from`.
 """
 
 from __future__ import annotations
@@ -14,10 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from npr_post.core.version import __version__
-from npr_post.core.errors import UsageError, first_line
-from npr_post.core.camera import to_exr_matrices
+from npr_post.core.errors import InputError, UsageError, first_line
+from npr_post.core.camera import camera_problem, from_exr_matrices, to_exr_matrices
 from npr_post.io.atomic import atomic_output
-from npr_post.core.gbuffer import GBuffer
+from npr_post.io.exr import load_gbuffer
+from npr_post.io.exr.decode import MAX_MEGAPIXELS, is_exr_file, read_header
+from npr_post.core.gbuffer import Frame, GBuffer
 
 # Lossless codecs only: data passes must survive bit for bit.
 COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
@@ -50,6 +54,7 @@ def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", 
         "npr_post/normalSpace": "camera",
         "npr_post/uvSource": gbuffer.uv_source,
         "npr_post/albedoSource": gbuffer.albedo_source,
+        "npr_post/projection": "orthographic" if Frame.of(gbuffer).orthographic else "perspective",
     }
     path = Path(path)
     with atomic_output(path, inputs) as temp:
@@ -71,6 +76,44 @@ def read_gbuffer(path: str | Path, **options) -> GBuffer:
     Options (see npr_post.io.exr.load_gbuffer): view, mapping, depth_convention,
     normal_space, max_megapixels, assumptions (a list that receives what was assumed).
     """
-    from npr_post.io.exr import load_gbuffer
-
     return load_gbuffer(path, **options)
+
+
+def read_camera(path: str | Path, max_megapixels: float | None = None) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """The camera of a G-buffer EXR, ours or another tool's (`--camera-from`): its worldToCamera
+    and worldToNDC (OpenEXR's meaning, camera.from_exr_matrices) in our OpenGL conventions and
+    the size of its display window (first part). Header only; no pixels are decoded.
+
+    UsageError (exit 2) for a path that is not an EXR file or a header without a usable camera
+    (both matrices, finite, perspective or orthographic); InputError (exit 3) for a damaged
+    header or a display window over `max_megapixels` (None: npr_post.io.exr's MAX_MEGAPIXELS).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"--camera-from '{path}' does not exist")
+    if not is_exr_file(path):
+        raise UsageError(f"--camera-from '{path}' is not an EXR file")
+    part = read_header(path)[0]
+    matrices = []
+    for name in ("worldToCamera", "worldToNDC"):
+        value = part.header.get(name)
+        try:
+            matrix = None if value is None else np.asarray(value, dtype=np.float64).reshape(4, 4).T
+        except (TypeError, ValueError):
+            matrix = None
+        if matrix is None or not np.isfinite(matrix).all():
+            state = "no" if value is None else "an unusable"
+            raise UsageError(f"--camera-from '{path}' has {state} {name} header attribute: choose a G-buffer file "
+                             "that carries its camera")
+        matrices.append(matrix)
+    world_to_camera, world_to_ndc = from_exr_matrices(*matrices)
+    problem = camera_problem(world_to_camera, world_to_ndc)
+    if problem is not None:
+        raise UsageError(f"--camera-from '{path}': its worldToCamera/worldToNDC {problem}")
+    x0, y0, x1, y1 = part.display_window
+    width, height = x1 - x0 + 1, y1 - y0 + 1
+    limit = MAX_MEGAPIXELS if max_megapixels is None else max_megapixels
+    if width < 1 or height < 1 or width * height > limit * 1e6:
+        raise InputError(f"--camera-from '{path}': display window {width}x{height} is empty or over the "
+                         f"{limit:g}-megapixel limit")
+    return world_to_camera, world_to_ndc, (int(width), int(height))

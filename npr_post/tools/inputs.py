@@ -17,8 +17,10 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from npr_post.core.camera import (DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE,
-                                  Camera, orbit_camera)
+                                  Camera, camera_from, orbit_camera)
 from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import ROLES, GBuffer
 from npr_post.core.units import DEFAULT_LINE_WIDTH
@@ -40,10 +42,25 @@ MAX_SAMPLES = 8
 
 
 @dataclass(frozen=True)
-class CameraOptions:
-    """How a mesh input is seen and lit (SPEC §4's camera and light flags)."""
+class FileCamera:
+    """Another G-buffer file's camera (`--camera-from`, io.gbuffer_file.read_camera): OpenGL-
+    convention matrices and the file's display-window size."""
 
-    size: tuple[int, int] = DEFAULT_SIZE
+    path: Path
+    world_to_camera: np.ndarray
+    world_to_ndc: np.ndarray
+    size: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class CameraOptions:
+    """How a mesh input is seen and lit (SPEC §4's camera and light flags).
+
+    With `camera_from`, the pose and lens are that file's and `size` (None: the file's) is the
+    image size; azimuth, elevation, distance, fov, projection, ortho_height, look_at and up are
+    then unused (the command line refuses them together)."""
+
+    size: tuple[int, int] | None = DEFAULT_SIZE  # None: DEFAULT_SIZE, or camera_from's size
     azimuth: float = DEFAULT_AZIMUTH
     elevation: float = DEFAULT_ELEVATION
     distance: float | None = None  # bounding-sphere radii; None frames the whole mesh
@@ -54,11 +71,26 @@ class CameraOptions:
     # N×N samples per pixel for the colour outputs of a mesh input (SPEC §4 --samples); None:
     # DEFAULT_SAMPLES for a mesh, 1 for an EXR (which holds one sample per pixel).
     samples: int | None = None
+    projection: str = "perspective"  # or "orthographic"
+    ortho_height: float | None = None  # world units; None frames the mesh
+    look_at: tuple[float, float, float] | None = None  # world; None: the bounding sphere's centre
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)  # world
+    camera_from: FileCamera | None = None
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        if self.size is not None:
+            return self.size
+        return self.camera_from.size if self.camera_from is not None else DEFAULT_SIZE
 
     def camera(self, mesh: Mesh) -> Camera:
         centre, radius = mesh.bounding_sphere()
-        return orbit_camera(centre, radius, size=self.size, azimuth=self.azimuth, elevation=self.elevation,
-                            distance=self.distance, fov_y=self.fov)
+        if self.camera_from is not None:
+            return camera_from(self.camera_from.world_to_camera, self.camera_from.world_to_ndc, self.image_size,
+                               centre, radius)
+        return orbit_camera(centre, radius, size=self.image_size, azimuth=self.azimuth, elevation=self.elevation,
+                            distance=self.distance, fov_y=self.fov, projection=self.projection,
+                            ortho_height=self.ortho_height, target=self.look_at, up=self.up)
 
 
 @dataclass(frozen=True)
