@@ -9,6 +9,7 @@
 #version 450 core
 
 uniform vec3 light;  // camera space, unit, toward the light
+uniform bool orthographic;  // parallel rays: the view vector is the camera axis everywhere
 
 in vec3 v_position;
 in vec3 v_normal;
@@ -21,7 +22,7 @@ layout(location = 1) out vec4 pref_coverage;
 layout(location = 2) out vec4 uv_ndotl_id;
 
 void main() {
-    vec3 view = normalize(-v_position);
+    vec3 view = orthographic ? vec3(0.0, 0.0, 1.0) : normalize(-v_position);
     vec3 n = v_normal;
     float len = length(n);
     if (!(len > 1e-20)) {

@@ -204,6 +204,7 @@ class GBufferPass:
             self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
             self.program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
             self.program["light"].value = tuple(float(c) for c in light)
+            self.program["orthographic"].value = camera.projection == "orthographic"
             device.framebuffer([], depth).clear(depth=1.0)  # depth only: the background pass fills colour
             framebuffer.use()
             # Open meshes are two-sided; closed ones seen from outside show only front faces.
