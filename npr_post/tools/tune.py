@@ -58,7 +58,7 @@ class Sweep:
         return f"{self.node}.{self.param}"
 
 
-MAX_SETTINGS = 2_000  # default --max-settings: a sweep's Cartesian product (a 130 KB thumbnail each)
+MAX_SETTINGS = 2_000  # default --max-settings: a sweep's Cartesian product (a 32 KB thumbnail each)
 
 
 def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_SETTINGS) -> list[Sweep]:
@@ -110,8 +110,8 @@ def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_S
             continue
         sweeps.append(Sweep(node_name, param_name, tuple(param.normalise(v) for v in values), scale))
     total = math.prod(len(s.values) for s in sweeps)
-    if not issues:  # a thumbnail (240 px wide, float32) and a table row per setting
-        require(total * (240 * 240 * 4 + 1024), f"a sweep of {total:,} settings",
+    if not issues:  # a thumbnail (at most 240 x 240, 8-bit) and a table row per setting
+        require(total * (240 * 240 + 1024), f"a sweep of {total:,} settings",
                 "sweep fewer values, or raise --max-memory", UsageError)
     if not issues and total > max_settings:
         issues.append(Issue("too-many-settings", f"the sweeps make {total:,} settings, over --max-settings "
@@ -301,7 +301,9 @@ def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference
                          "precision": scores.precision, "recall": scores.recall, "f1": scores.f1,
                          "predicted_pixels": scores.predicted, "reference_pixels": scores.reference,
                          "gpu_ms": round(gpu_ms, 3), "total_ms": round((time.perf_counter() - t0) * 1e3, 3)})
-            thumbnails.append(cv2.resize(edges, thumb_size, interpolation=cv2.INTER_AREA))
+            # Kept as the contact sheet draws it, 8-bit dark lines on white: a quarter of float32.
+            small = cv2.resize(edges, thumb_size, interpolation=cv2.INTER_AREA)
+            thumbnails.append((255 * (1 - np.clip(small, 0, 1))).astype(np.uint8))
             if progress:
                 progress.update(index + 1, " ".join(f"{s.param}={_show(v)}" for s, v in zip(sweeps, setting))
                                 + f" f1={scores.f1:.3f}")
@@ -381,7 +383,7 @@ def contact_sheet(result: TuneResult) -> np.ndarray:
     for index, (row, thumb) in enumerate(zip(result.rows, result.thumbnails)):
         r, c = divmod(index, cols)
         y, x = r * (th + caption + 6) + 3, c * (tw + 6) + 3
-        sheet[y:y + th, x:x + tw] = (255 * (1 - np.clip(thumb, 0, 1))).astype(np.uint8)
+        sheet[y:y + th, x:x + tw] = thumb
         text = [f"{s.param}={_show(row[s.name])}" for s in result.sweeps] + [f"F1 {row['f1']:.3f}"]
         for line, label in enumerate(text):
             cv2.putText(sheet, label, (x + 2, y + th + 14 + 16 * line), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
