@@ -10,7 +10,6 @@ import numpy as np
 
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame, GBuffer, view_vectors
 from npr_post.nodes import REGISTRY
-from npr_post.graph.pipeline import SOURCE
 from npr_post.nodes import parse_pipeline
 
 def smooth_field(rng, height, width, channels, scale=1.0, waves=3):

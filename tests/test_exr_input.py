@@ -132,7 +132,6 @@ def test_native_files_read_back_with_no_assumptions(native):
 # child process per module (child_batch: a memory and a time limit per file, one crash never hides
 # the others); the pytest process itself never decodes a hostile file.
 
-DEEP = "deep data"  # the refusal of a deep part: "part 0 holds deep data, which npr_post does not read"
 
 # gbuffer/: roles that read_layout must find (None: the header is refused) and `stylize -p gooch`'s
 # exit code, with a fragment of its one error line when that is 3.
@@ -140,16 +139,16 @@ GBUFFER = {
     "Cryptomatte/cornellBox_CryptoWildcard.0001.exr": ({"normal": ["normals.X", "normals.Y", "normals.Z"]}, 0, ""),
     "Cryptomatte/multichannel.exr": ({"coverage": ["A"]}, 3, "neither depth nor normals"),  # Cryptomatte only
     "OpenImageIO/rgbaz.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),
-    "OpenImageIO/tinydeep.exr": (None, 3, DEEP),
+    "OpenImageIO/tinydeep.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),  # deep: flattened
     "gaffer/channelTestMultiViewNukeCompat.exr": ({"depth": ["rgba.left:Z"], "coverage": ["rgba.left:A"]}, 0, ""),
     "gaffer/channelTestMultiViewNukeSinglePart.exr": ({"depth": ["depth.Z"]}, 0, ""),
     "gaffer/channelTestNukePartPerLayer.exr": ({"depth": ["depth.main:Z"]}, 0, ""),
     "gaffer/imitateProductionLayers2.exr": ({"depth": ["depth_main:depth.Z"]}, 0, ""),
     "gaffer/multipart.exr": ({"depth": ["customDepth:Z"]}, 0, ""),
-    "gaffer/representativeDeepImage.exr": (None, 3, DEEP),
+    "gaffer/representativeDeepImage.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),  # deep: flattened
     "openexr/sample.exr": ({"depth": ["Z"]}, 0, ""),
     "openexr/v1.7.test.1.exr": ({"depth": ["Z"]}, 0, ""),
-    "openexr-images/Balls.exr": (None, 3, DEEP),
+    "openexr-images/Balls.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),  # deep: flattened
     "openexr-images/multipart.0001.exr": ({"depth": ["depth_right:Z"]}, 0, ""),
     "openexr-images/singlepart.0001.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),
 }
@@ -158,8 +157,8 @@ GBUFFER = {
 EDGE = {
     "Cryptomatte/special_chars.exr": (0, ""),
     "OpenImageIO/bad.exr": (0, ""),  # a valid file despite its name
-    "OpenImageIO/deep-nosamples.exr": (3, DEEP),
-    "OpenImageIO/deep-onesample.exr": (3, DEEP),
+    "OpenImageIO/deep-nosamples.exr": (0, ""),  # deep, flattened: no samples, all background
+    "OpenImageIO/deep-onesample.exr": (0, ""),  # deep, flattened
     "OpenImageIO/multipart-preview.exr": (0, ""),
     "OpenImageIO/normal.exr": (0, ""),
     "OpenImageIO/rowsperstrip-zero.exr": (0, ""),
@@ -334,6 +333,12 @@ def test_real_gbuffer_files_get_their_roles_and_stylise(shared_data, batch, name
     if code == 0:
         _assert_no_error_line(stylized, name)
         assert out.is_file()
+        import cv2
+
+        image = cv2.imread(str(out), cv2.IMREAD_UNCHANGED)  # the toon picture has covered pixels
+        assert image.ndim == 3 and image.shape[2] == 4 and (image[..., 3] > 0).any(), name
+        if "deep" in name.lower() or name.endswith("Balls.exr"):
+            assert "flattened" in stylized.err, stylized.err
     else:
         assert_one_line_error(stylized.code, stylized.err, code, fragment)
         assert not out.exists()

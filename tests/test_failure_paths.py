@@ -128,7 +128,7 @@ def test_tune_writes_a_new_folder_whole(cli, tmp_path):
 def _start(tmp_path, output, *extra):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen([sys.executable, "-m", "npr_post", "render", "spot", "-o", str(output),
-                             "--size", "3000x3000", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "--size", "2000x2000", "--compression", "zips", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env=env, text=True)
 
 

@@ -3,6 +3,8 @@ follows the covered area, lines that keep their width in output pixels, data lef
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 import pytest
@@ -23,11 +25,22 @@ def sphere():
     return mesh_from_arrays(vertices, faces), orbit_camera([0, 0, 0], 1.0, size=(W, H), distance=3.0)
 
 
+@functools.lru_cache(maxsize=4)
+def _covered_area_of(matrices: bytes) -> np.ndarray:
+    world_to_camera, world_to_ndc = np.frombuffer(matrices).reshape(2, 4, 4)
+    return _covered_area(world_to_camera, world_to_ndc)
+
+
 def covered_area(camera) -> np.ndarray:
+    """See _covered_area; computed once per camera (14 M rays)."""
+    return _covered_area_of(np.stack([camera.world_to_camera, camera.world_to_ndc]).astype(np.float64).tobytes())
+
+
+def _covered_area(world_to_camera, world_to_ndc) -> np.ndarray:
     """Each pixel's covered share of the analytic unit sphere: K×K rays through the pixel, built
     from the camera's own matrices, tested against |p| = 1 (independent of the renderer)."""
-    inverse = np.linalg.inv(camera.world_to_ndc)
-    origin = np.linalg.inv(camera.world_to_camera)[:3, 3]
+    inverse = np.linalg.inv(world_to_ndc)
+    origin = np.linalg.inv(world_to_camera)[:3, 3]
     offsets = (np.arange(K) + 0.5) / K
     cols = (np.arange(W)[:, None] + offsets).ravel()
     rows = (np.arange(H)[:, None] + offsets).ravel()

@@ -24,6 +24,7 @@ def inspect_file(path: str | Path, options: ExrOptions = ExrOptions()) -> tuple[
         planes = read_pixels(layout, every_channel=True)  # decodes everything once: finds damage
     except InputError as exc:
         return report, exc
+    report["parts"] = layout.describe()["parts"]  # with deep parts' sample counts, now decoded
     if layout.problems:
         return report, InputError(f"'{path}': " + "; ".join(layout.problems))
     if "depth" not in layout.roles and "normal" not in layout.roles:
@@ -48,6 +49,10 @@ def report_lines(report: dict) -> list[str]:
         lines.append(f"  part {part['index']} '{part['name']}' {part['type']}"
                      + (f" view {part['view']}" if part["view"] else "")
                      + f"  data window {part['data_window']}  display window {part['display_window']}")
+        if "samples" in part:
+            samples = part["samples"]
+            lines.append(f"    deep samples: {samples['total']} (at most {samples['max_per_pixel']} a pixel, "
+                         f"{samples['empty_pixels']} pixels empty)")
         for channel in part["channels"]:
             sampling = "" if channel["sampling"] == [1, 1] else f" sampled {channel['sampling']}"
             lines.append(f"    {channel['name']:<28} {channel['type']}{sampling}")

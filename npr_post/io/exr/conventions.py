@@ -1,6 +1,7 @@
 """Conventions: turning named channels into npr_post's G-buffer (SPEC §2).
 
-Depth planar/Euclidean/NDC/inverse, normals camera/world/packed, the file's
+Depth planar/Euclidean/NDC/inverse, normals camera/world/packed (or reconstructed
+from the depth when a file has none), fractional alpha kept as coverage, the file's
 matrices and light: from npr_post's own attributes when present, else from the
 layout and a heuristic that says what it assumed; each can be overridden.
 """
@@ -73,8 +74,13 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
     depth = role("depth")
     coverage = role("coverage")
     if coverage is not None:
-        coverage = (np.nan_to_num(coverage, nan=0.0) > 0.5).astype(np.float32)
-        notes.append("coverage from alpha (> 0.5)")
+        # Fractional alpha (anti-aliased edges, motion blur, transparency) is kept: the pixel is
+        # on the surface where alpha > 0, and the alpha becomes the colour outputs' alpha.
+        coverage = np.clip(np.nan_to_num(coverage, nan=0.0, posinf=1.0, neginf=0.0), 0, 1).astype(np.float32)
+        fractional = bool(((coverage > 0) & (coverage < 1)).any())
+        notes.append("coverage from alpha: surface where alpha > 0"
+                     + (", fractional alpha kept as the colour outputs' alpha (depth, normals and ids read "
+                        "as stored there)" if fractional else ""))
     elif depth is not None:
         coverage = (np.isfinite(depth) & (depth > 0) & (depth < 1e9)).astype(np.float32)
         notes.append("coverage from depth: background where Z is 0, at least 1e9, Inf or NaN")
@@ -92,6 +98,10 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
     normal = role("normal")
     if normal is not None:
         normal = _normals(normal, covered, header, normal_space, world_to_camera, layout, notes)
+    elif "depth" in layout.roles:
+        half = layout.roles["depth"][0].type == "HALF"
+        normal = normals_from_depth(depth, covered, world_to_camera, world_to_ndc, notes, solid=coverage >= 0.999,
+                                    half=half)
     else:
         normal = np.zeros((height, width, 3), np.float32)
         normal[..., 2] = covered
@@ -224,4 +234,124 @@ def _normals(normal, covered, header, space, world_to_camera, layout, notes):
             notes.append("world-space normals and no worldToCamera: the light is taken in the file's space")
     length = np.linalg.norm(n, axis=-1, keepdims=True)
     n = np.where(length > 1e-12, n / np.maximum(length, 1e-12), 0)
+    return np.where(covered[..., None], n, 0).astype(np.float32)
+
+
+
+def _projection(world_to_camera, world_to_ndc):
+    """The camera-to-NDC matrix, or None when there is no usable one."""
+    if world_to_camera is None or world_to_ndc is None:
+        return None
+    try:
+        projection = world_to_ndc @ np.linalg.inv(world_to_camera)
+    except (np.linalg.LinAlgError, TypeError, ValueError):
+        return None
+    if not np.isfinite(projection).all() or projection[0, 0] == 0 or projection[1, 1] == 0:
+        return None
+    return projection
+
+
+def camera_positions(depth, covered, world_to_camera, world_to_ndc):
+    """((H, W, 3) float64 camera-space positions of the planar `depth`, the camera kind).
+
+    With a perspective camera each pixel's ray is core.gbuffer.Frame's: through NDC (x, y),
+    ((x + P02)/P00, (y + P12)/P11, −1), the point at depth Z being Z times it (pixel centres at
+    x = 2 (col + ½)/W − 1, y = 1 − 2 (row + ½)/H). An orthographic camera places x, y by its
+    matrix; without a camera, an orthographic view whose width is twice the median depth.
+    """
+    height, width = depth.shape
+    z = np.where(covered, depth.astype(np.float64), 0.0)
+    x_ndc, y_ndc = np.meshgrid((np.arange(width) + 0.5) / width * 2 - 1, 1 - (np.arange(height) + 0.5) / height * 2)
+    projection = _projection(world_to_camera, world_to_ndc)
+    if projection is not None and abs(projection[3, 2]) > 1e-12:
+        rx = (x_ndc + projection[0, 2]) / projection[0, 0]
+        ry = (y_ndc + projection[1, 2]) / projection[1, 1]
+        return np.stack([rx * z, ry * z, -z], axis=-1), "perspective"
+    if projection is not None:
+        x = (x_ndc - projection[0, 3]) / projection[0, 0]
+        y = (y_ndc - projection[1, 3]) / projection[1, 1]
+        return np.stack([x, y, -z], axis=-1), "orthographic"
+    on = z[covered]
+    half_width = float(np.median(on)) if on.size else 1.0
+    scale = half_width if half_width > 0 else 1.0
+    x, y = x_ndc * scale, y_ndc * scale * height / width
+    return np.stack([x, y, -z], axis=-1), "none"
+
+
+def _smooth_half_depth(depth, valid, radius=2):
+    """HALF depth steps by 2^-10 of its magnitude: differenced as it is, the steps turn into
+    normal noise. A (2r+1)² mean over the neighbours within 8 steps of each pixel's depth
+    (an edge-preserving filter: depth jumps larger than that are not blurred)."""
+    z = np.where(valid, depth.astype(np.float64), np.nan)
+    step = np.exp2(np.floor(np.log2(np.maximum(np.nan_to_num(z, nan=1.0), 6e-5))) - 10)
+    total = np.zeros_like(z)
+    weight = np.zeros_like(z)
+    padded = np.pad(z, radius, constant_values=np.nan)
+    height, width = z.shape
+    for dy in range(2 * radius + 1):
+        for dx in range(2 * radius + 1):
+            neighbour = padded[dy:dy + height, dx:dx + width]
+            with np.errstate(invalid="ignore"):
+                near = np.abs(neighbour - z) <= 8 * step
+            total += np.where(near, neighbour, 0)
+            weight += near
+    return np.where(valid & (weight > 0), total / np.maximum(weight, 1), depth)
+
+
+def normals_from_depth(depth, covered, world_to_camera, world_to_ndc, notes, solid=None, half=False):
+    """Camera-space normals reconstructed from planar depth.
+
+    The camera-space position per pixel (camera_positions), then the cross product of its
+    screen-space differences: per pixel, the one-sided difference (right or left, down or up)
+    whose neighbour's depth is closer to the pixel's own, so that silhouettes do not smear the
+    background or another surface into the normal; then turned to face the camera. Only `solid`
+    pixels with a depth (alpha ≥ 0.5: a fractional pixel's depth is a mixture) are differenced;
+    the other covered pixels take the normal of the nearest one that was.
+    """
+    valid = covered & (depth < 1e9) & (True if solid is None else solid)
+    if half:
+        depth = _smooth_half_depth(depth, valid)
+        notes.append("HALF depth smoothed within 8 of its steps (5x5) before reconstructing normals")
+    p, camera = camera_positions(depth, valid, world_to_camera, world_to_ndc)
+    z = np.where(valid, depth.astype(np.float64), np.inf)
+
+    def one_sided(axis):
+        ahead = (slice(1, None), slice(None)) if axis == 0 else (slice(None), slice(1, None))
+        behind = (slice(None, -1), slice(None)) if axis == 0 else (slice(None), slice(None, -1))
+        difference = np.zeros_like(p)
+        difference[behind] = p[ahead] - p[behind]  # at i: p[i+1] − p[i]
+        gap = np.full(z.shape, np.inf)
+        with np.errstate(invalid="ignore"):
+            gap[behind] = np.abs(z[ahead] - z[behind])
+        gap = np.nan_to_num(gap, nan=np.inf)
+        forward, forward_gap = difference, gap
+        backward, backward_gap = np.zeros_like(p), np.full(z.shape, np.inf)
+        backward[ahead], backward_gap[ahead] = difference[behind], gap[behind]  # at i: p[i] − p[i−1]
+        return np.where((forward_gap <= backward_gap)[..., None], forward, backward), \
+            np.isfinite(np.minimum(forward_gap, backward_gap))
+
+    dx, has_x = one_sided(1)  # toward the right
+    dy, has_y = one_sided(0)  # down the image
+    n = np.cross(dy, dx)  # down × right faces the camera for a plane facing it
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    good = (length[..., 0] > 1e-300) & has_x & has_y
+    n = np.where(good[..., None], n / np.where(length > 1e-300, length, 1.0), (0.0, 0.0, 1.0))
+    toward_camera = -p if camera == "perspective" else np.array([0.0, 0.0, 1.0])
+    n = np.where(((n * toward_camera).sum(-1) < 0)[..., None], -n, n)
+    fill = covered & ~valid
+    if fill.any() and valid.any():
+        from scipy.ndimage import distance_transform_edt
+
+        rows, cols = distance_transform_edt(~valid, return_distances=False, return_indices=True)
+        n = np.where(fill[..., None], n[rows, cols], n)
+        notes.append("normals of pixels with fractional alpha (< 1) or no depth: those of the nearest "
+                     "pixel with both")
+    elif fill.any():
+        n = np.where(fill[..., None], (0.0, 0.0, 1.0), n)
+    notes.append("normals reconstructed from depth (one-sided differences on the nearer side), "
+                 + {"perspective": "with the camera's pixel rays (worldToCamera, worldToNDC)",
+                    "orthographic": "with the file's orthographic camera (worldToNDC)",
+                    "none": "orthographic: no camera (worldToNDC), the image taken as twice the median "
+                            "depth wide"}[camera]
+                 + "; camera space, facing the camera")
     return np.where(covered[..., None], n, 0).astype(np.float32)

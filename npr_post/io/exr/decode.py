@@ -2,9 +2,10 @@
 binding's own warnings captured, every promised channel checked on arrival.
 
 The header is read first (the binding's header-only mode) and checked against the
-raw header bytes; image size against a megapixel limit; deep and sub-sampled data
-refused, before any pixel is decoded. `read_pixels` then decodes and places each
-channel in the display window.
+raw header bytes; image size (and a deep part's sample data, summed from its chunk
+headers) against a megapixel limit; sub-sampled data refused, before any pixel is
+decoded. `read_pixels` then decodes, flattens deep parts (`flatten_deep`) and places
+each channel in the display window.
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ class PartInfo:
     channels: list[ChannelInfo]
     header: dict
     stored_channels: int = 0  # channels in the file, before choosing a view
+    deep_bytes: int = 0  # a deep part's unpacked sample data, from its chunk headers (before decoding)
+    samples: dict | None = None  # a deep part's decoded sample counts: total, max, empty pixels
 
 
 @dataclass
@@ -66,7 +69,8 @@ class Layout:
             "parts": [{"index": p.index, "name": p.name, "view": p.view, "type": p.type,
                        "data_window": list(p.data_window), "display_window": list(p.display_window),
                        "channels": [{"name": c.name, "type": c.type, "sampling": list(c.sampling)}
-                                    for c in p.channels]} for p in self.parts],
+                                    for c in p.channels],
+                       **({"samples": p.samples} if p.samples is not None else {})} for p in self.parts],
             "views": self.views, "view": self.view,
             "roles": {role: [f"{self.parts[c.part].name or c.part}:{c.name}" if len(self.parts) > 1 else c.name
                              for c in chans] for role, chans in self.roles.items()},
@@ -133,6 +137,7 @@ class RawHeader:
     flags: int
     part_types: list[str | None]  # each part's `type` attribute, if any
     channel_types: list[dict[str, str]]  # each part's {channel: UINT/HALF/FLOAT}
+    end: int | None = None  # where the headers end and the offset tables begin, if parsed
 
 
 def raw_header(path: Path, limit: int = 1 << 22) -> RawHeader:
@@ -173,7 +178,11 @@ def raw_header(path: Path, limit: int = 1 << 22) -> RawHeader:
             raw.channel_types.append(types)
             offset += 1
             if not multipart:
+                raw.end = offset
                 break
+        else:
+            if multipart and offset < len(data):
+                raw.end = offset + 1  # the empty header that ends the list
     except (ValueError, IndexError):
         pass
     return raw
@@ -238,8 +247,57 @@ def read_header(path: str | Path) -> list[PartInfo]:
         parts.append(info)
     if not parts:
         raise InputError(f"'{path}' has no parts")
+    if any("deep" in p.type.lower() for p in parts):
+        _deep_sizes(path, parts, raw)
 
     return parts
+
+
+MAX_CHUNKS = 1 << 24
+
+
+def _deep_sizes(path: Path, parts: list[PartInfo], raw: RawHeader) -> None:
+    """Each deep part's unpacked sample bytes, summed from its chunks' headers, so that the
+    limits hold before the binding decodes (and allocates) anything. The offset tables follow
+    the headers; each deep chunk starts with [part number,] its y (or 4 tile numbers) and three
+    64-bit sizes, the last the unpacked sample data's."""
+    if raw.end is None:
+        raise InputError(f"'{path}' has a damaged header: its end was not found")
+    multipart = bool(raw.flags & 0x1000)
+    size = path.stat().st_size
+    with open(path, "rb") as handle:
+        table = raw.end
+        for part in parts:
+            count = part.header.get("chunkCount")
+            x0, y0, x1, y1 = part.data_window
+            if count is None:  # required of deep files; else from the scanlines a chunk holds
+                if "tile" in part.type.lower():
+                    raise InputError(f"'{path}' has a damaged header: part {part.index} has no chunkCount")
+                lines = {3: 16, 4: 32, 5: 16, 6: 32, 7: 256, 8: 256, 9: 32, 10: 256}.get(
+                    int(getattr(part.header.get("compression"), "value", part.header.get("compression") or 0)), 1)
+                count = -(-(y1 - y0 + 1) // lines)
+            count = int(count)
+            if count < 0 or count > MAX_CHUNKS or table + 8 * count > size:
+                raise InputError(f"'{path}' has a damaged header: part {part.index}'s chunk count {count} "
+                                 "does not fit the file")
+            handle.seek(table)
+            offsets = np.frombuffer(handle.read(8 * count), dtype="<u8")
+            table += 8 * count
+            if "deep" not in part.type.lower():
+                continue
+            prefix = (4 if multipart else 0) + (16 if "tile" in part.type.lower() else 4) + 24
+            total = 0
+            for offset in offsets.tolist():
+                if offset + prefix > size:
+                    raise InputError(f"'{path}' is damaged: part {part.index}'s deep chunk offset {offset} "
+                                     "lies outside the file")
+                handle.seek(offset + prefix - 8)
+                unpacked = int.from_bytes(handle.read(8), "little")
+                if unpacked > 1 << 50:
+                    raise InputError(f"'{path}' is damaged: part {part.index} declares a deep chunk of "
+                                     f"{unpacked} bytes")
+                total += unpacked
+            part.deep_bytes = total
 
 
 def _reason(exc: BaseException, said: list[str]) -> str:
@@ -252,18 +310,21 @@ def check_limits(layout: Layout, max_megapixels: float) -> None:
     used_parts = sorted({c.part for chans in layout.roles.values() for c in chans}
                         | {p.index for p in layout.parts if p.channels})
     pixels = 0
+    deep_pixels = 0
     for part in layout.parts:
         x0, y0, x1, y1 = part.data_window
         pixels += max(0, x1 - x0 + 1) * max(0, y1 - y0 + 1) * part.stored_channels
+        if "deep" in part.type.lower():
+            # Deep samples count like flat ones (2 bytes a HALF sample counts as a whole one:
+            # over-counting is safe), and the binding makes one array a pixel and channel.
+            pixels += part.deep_bytes // 2
+            deep_pixels += max(0, x1 - x0 + 1) * max(0, y1 - y0 + 1) * part.stored_channels
     for index in used_parts:
         part = layout.parts[index]
         x0, y0, x1, y1 = part.data_window
         width, height = x1 - x0 + 1, y1 - y0 + 1
         if width < 1 or height < 1:
             raise InputError(f"'{layout.path}': part {index} has an empty data window {width}x{height}")
-        if "deep" in part.type.lower():
-            raise InputError(f"'{layout.path}': part {index} holds deep data, which npr_post does not read "
-                             "(flatten it first, e.g. with oiiotool --flatten)")
         dx0, dy0, dx1, dy1 = part.display_window
         if (dx1 - dx0 + 1) * (dy1 - dy0 + 1) > max_megapixels * 1e6:
             raise InputError(f"'{layout.path}': display window {dx1 - dx0 + 1}x{dy1 - dy0 + 1} is over the "
@@ -283,7 +344,8 @@ def check_limits(layout: Layout, max_megapixels: float) -> None:
     dx0, dy0, dx1, dy1 = layout.parts[0].display_window
     display = max(0, dx1 - dx0 + 1) * max(0, dy1 - dy0 + 1)
     channels = sum(len(p.channels) for p in layout.parts)
-    require(pixels * 4 + display * (channels * 4 + 16 * 4 + 3 * 8),
+    deep_bytes = sum(p.deep_bytes for p in layout.parts)
+    require(pixels * 4 + display * (channels * 4 + 16 * 4 + 3 * 8) + deep_pixels * 128 + deep_bytes * 8,
             f"'{layout.path}' ({dx1 - dx0 + 1}x{dy1 - dy0 + 1}, {channels} channels)",
             "raise --max-memory, or read fewer channels (--map) of a smaller file", InputError)
 
@@ -296,17 +358,25 @@ def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.nda
     """
     chosen = [c for p in layout.parts for c in p.channels] if every_channel else \
         [c for chans in layout.roles.values() for c in chans]
-    wanted = {(c.part, c.name): c for c in chosen if "deep" not in layout.parts[c.part].type.lower()}
+    wanted = {(c.part, c.name): c for c in chosen}
+    deep = {c.part for c in chosen if "deep" in layout.parts[c.part].type.lower()}
     try:
         with captured_output() as said:
             with binding_path(layout.path) as name:
                 exr = OpenEXR.File(name, separate_channels=True)
             arrived = {}
+            deep_arrived: dict[int, dict] = {index: {} for index in deep}
             for index, part in enumerate(exr.parts):
                 channels = part.channels
                 for name, channel in (channels.items() if isinstance(channels, dict) else []):
-                    if (index, name) in wanted:
+                    if index in deep:
+                        deep_arrived[index][name] = channel.pixels  # every channel: A and Z composite the rest
+                    elif (index, name) in wanted:
                         arrived[(index, name)] = channel.pixels
+            for index, channels in deep_arrived.items():
+                arrived.update({(index, name): pixels for name, pixels in flatten_deep(layout, index, channels).items()})
+    except InputError:
+        raise
     except Exception as exc:
         raise InputError(f"'{layout.path}' is damaged: {_reason(exc, said)}") from None
     display = layout.parts[0].display_window
@@ -321,6 +391,84 @@ def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.nda
             raise InputError(f"'{layout.path}' is damaged: channel '{channel.name}' of part {channel.part} did not "
                              f"arrive in full" + (f" ({detail.strip()[:160]})" if detail else ""))
         out[channel.qualified] = _to_display(pixels.astype(np.float32, copy=False), part.data_window, display)
+    return out
+
+
+def flatten_deep(layout: Layout, index: int, channels: dict) -> dict[str, np.ndarray]:
+    """A deep part's per-pixel samples → one float32 value a pixel and channel.
+
+    OpenEXR's deep compositing, front to back: each pixel's samples sorted by Z (then ZBack),
+    composited "over" on their premultiplied values (out += (1 − out.A) · sample), A included.
+    Z (and ZBack) is not composited: it is the depth of the sample at which the composited
+    alpha first reaches 0.5, else of the front sample; empty pixels are background (NaN, as
+    outside the data window). Without an A channel every sample is opaque. Overlapping volume
+    samples are not split. The note goes to `layout.assumptions`, the counts to `part.samples`.
+    """
+    part = layout.parts[index]
+    x0, y0, x1, y1 = part.data_window
+    shape = (y1 - y0 + 1, x1 - x0 + 1)
+    pixels_n = shape[0] * shape[1]
+    counts = None
+    flat: dict[str, np.ndarray] = {}
+    for name, pixels in channels.items():
+        if not isinstance(pixels, np.ndarray) or pixels.shape != shape or pixels.dtype != object:
+            raise InputError(f"'{layout.path}' is damaged: deep channel '{name}' of part {index} did not "
+                             "arrive in full")
+        cells = pixels.ravel()
+        lengths = np.fromiter((0 if a is None else int(np.size(a)) for a in cells), dtype=np.int64, count=pixels_n)
+        if counts is None:
+            counts = lengths
+        elif not np.array_equal(counts, lengths):
+            raise InputError(f"'{layout.path}' is damaged: deep channel '{name}' of part {index} has other "
+                             "sample counts than the part's other channels")
+        present = [np.asarray(a, dtype=np.float32).ravel() for a in cells if a is not None and np.size(a)]
+        flat[name] = np.concatenate(present) if present else np.zeros(0, np.float32)
+    if counts is None:
+        return {}
+    total = int(counts.sum())
+    part.samples = {"total": total, "max_per_pixel": int(counts.max(initial=0)),
+                    "empty_pixels": int((counts == 0).sum())}
+    pixel = np.repeat(np.arange(pixels_n), counts)
+    names = {n.rsplit(".", 1)[-1]: n for n in flat}  # A, Z, ZBack of the part's (one) layer
+    z_name, back_name, a_name = names.get("Z"), names.get("ZBack"), names.get("A")
+    z = flat[z_name].astype(np.float64) if z_name else np.zeros(total)
+    back = flat[back_name].astype(np.float64) if back_name else z
+    order = np.lexsort((np.nan_to_num(back, nan=np.inf), np.nan_to_num(z, nan=np.inf), pixel))
+    pixel = pixel[order]
+    alpha = np.clip(np.nan_to_num(flat[a_name][order].astype(np.float64), nan=0.0), 0, 1) if a_name \
+        else np.ones(total)
+    # Transmittance in front of each sample: the segmented exclusive product of (1 − alpha), in logs.
+    logs = np.log(np.maximum(1.0 - alpha, 1e-30))
+    running = np.cumsum(logs)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    safe = np.minimum(starts, max(total - 1, 0))  # empty pixels repeat nothing
+    before = np.repeat(running[safe] - logs[safe], counts) if total else np.zeros(0)  # the sum up to each pixel's first sample
+    transmittance = np.exp(running - logs - before)
+    out: dict[str, np.ndarray] = {}
+    for name, values in flat.items():
+        if name in (z_name, back_name):
+            continue
+        composited = np.bincount(pixel, weights=np.nan_to_num(values[order].astype(np.float64)) * transmittance,
+                                 minlength=pixels_n)
+        out[name] = np.where(counts > 0, composited, np.nan).astype(np.float32).reshape(shape)
+    # The depth: the first sample at which the composited alpha reaches 0.5, else the front one.
+    reached = (1.0 - transmittance * (1.0 - alpha)) >= 0.5
+    rank = np.arange(total) - np.repeat(starts, counts)
+    first_reached = np.full(pixels_n, np.iinfo(np.int64).max)
+    np.minimum.at(first_reached, pixel[reached], rank[reached])
+    chosen_rank = np.where(first_reached == np.iinfo(np.int64).max, 0, first_reached)
+    chosen = np.where(counts > 0, starts + np.minimum(chosen_rank, np.maximum(counts - 1, 0)), 0)
+    for name, values in ((z_name, z), (back_name, back)):
+        if name is None:
+            continue
+        value = values[order][chosen] if total else np.zeros(pixels_n)
+        out[name] = np.where(counts > 0, value, np.nan).astype(np.float32).reshape(shape)
+    note = (f"deep part {index}{f' ({part.name})' if part.name else ''} flattened: {total} samples "
+            f"(at most {part.samples['max_per_pixel']} a pixel) sorted by Z and composited front to back "
+            "(over, premultiplied); Z is the depth where the composited alpha first reaches 0.5, else the "
+            "front sample's")
+    if note not in layout.assumptions:
+        layout.assumptions.append(note)
     return out
 
 
