@@ -137,7 +137,8 @@ def test_native_files_read_back_with_no_assumptions(native):
 # exit code, with a fragment of its one error line when that is 3.
 GBUFFER = {
     "Cryptomatte/cornellBox_CryptoWildcard.0001.exr": ({"normal": ["normals.X", "normals.Y", "normals.Z"]}, 0, ""),
-    "Cryptomatte/multichannel.exr": ({"coverage": ["A"]}, 3, "neither depth nor normals"),  # Cryptomatte only
+    # Cryptomatte ids and a beauty only: no depth or normals, a flat card facing the camera
+    "Cryptomatte/multichannel.exr": ({"coverage": ["A"], "beauty": ["R", "G", "B", "A"]}, 0, ""),
     "OpenImageIO/rgbaz.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),
     "OpenImageIO/tinydeep.exr": ({"depth": ["Z"], "coverage": ["A"]}, 0, ""),  # deep: flattened
     "gaffer/channelTestMultiViewNukeCompat.exr": ({"depth": ["rgba.left:Z"], "coverage": ["rgba.left:A"]}, 0, ""),

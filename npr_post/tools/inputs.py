@@ -123,14 +123,14 @@ def input_path(text: str) -> tuple[Path, bool]:
     return resolve_mesh_path(text), False
 
 
-def read_exr(path: Path, options: ExrOptions) -> GBuffer:
+def read_exr(path: Path, options: ExrOptions, relight: bool = False) -> GBuffer:
     """A G-buffer EXR with the options applied; what was assumed is logged as a warning."""
     if not path.is_file():
         raise InputError(f"G-buffer file '{path}' does not exist")
     notes: list[str] = []
     gbuffer = read_gbuffer(path, view=options.view, mapping=options.mapping,
                            depth_convention=options.depth_convention, normal_space=options.normal_space,
-                           max_megapixels=options.max_megapixels, assumptions=notes)
+                           max_megapixels=options.max_megapixels, assumptions=notes, relight=relight)
     for note in notes:
         log.warning("assumed: %s", note)
     return gbuffer
@@ -161,7 +161,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
         log.debug("pass %d: %s", index + 1, gpu_pass.label)
     if is_exr:
-        gbuffer = read_exr(source, exr)
+        gbuffer = read_exr(source, exr, relight=camera.light is not None)
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     mesh = load_mesh(source, camera.crease_angle)
     if silhouette_width is None and "silhouette" in pipeline.sources():

@@ -27,8 +27,8 @@ def inspect_file(path: str | Path, options: ExrOptions = ExrOptions()) -> tuple[
     report["parts"] = layout.describe()["parts"]  # with deep parts' sample counts, now decoded
     if layout.problems:
         return report, InputError(f"'{path}': " + "; ".join(layout.problems))
-    if "depth" not in layout.roles and "normal" not in layout.roles:
-        report["assumptions"].append("no depth or normals found: not a G-buffer npr_post can stylise")
+    if not {"depth", "normal", "coverage"} & set(layout.roles):
+        report["assumptions"].append("no depth, normals or alpha found: not a G-buffer npr_post can stylise")
         return report, None
     notes: list[str] = []
     try:

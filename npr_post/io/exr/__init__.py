@@ -43,11 +43,13 @@ def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, st
 
 def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, str] | None = None,
                  depth_convention: str | None = None, normal_space: str | None = None,
-                 max_megapixels: float = MAX_MEGAPIXELS, assumptions: list[str] | None = None) -> GBuffer:
-    """Any EXR G-buffer → GBuffer in npr_post's conventions; what was assumed goes to `assumptions`."""
+                 max_megapixels: float = MAX_MEGAPIXELS, assumptions: list[str] | None = None,
+                 relight: bool = False) -> GBuffer:
+    """Any EXR G-buffer → GBuffer in npr_post's conventions; what was assumed goes to `assumptions`.
+    relight: the caller will recompute N·L (--light), so a file must have depth or normals."""
     layout = read_layout(path, view, mapping, max_megapixels)
     try:
-        check_usable(layout)
+        check_usable(layout, relight)
     except InputError:
         # No depth or normals found: a damaged file whose parts the binding dropped says so here
         # (naming the channel that did not arrive), rather than as missing roles.

@@ -138,11 +138,17 @@ def _where(layout: Layout, channel: ChannelInfo) -> str:
     return f" (part {channel.part} '{layout.parts[channel.part].name}')" if len(layout.parts) > 1 else ""
 
 
-def check_usable(layout: Layout) -> None:
-    """Refuse a layout with ambiguous roles, or without depth or normals to stylise."""
+def check_usable(layout: Layout, relight: bool = False) -> None:
+    """Refuse a layout with ambiguous roles, or with neither depth nor normals — unless it has a
+    coverage (alpha), which then stylises as a flat card facing the camera; re-lighting such a
+    card (`relight`, --light) is refused, as there is nothing to light."""
     if layout.problems:
         raise InputError(f"'{layout.path}': " + "; ".join(layout.problems))
-    if "depth" not in layout.roles and "normal" not in layout.roles:
+    if "depth" not in layout.roles and "normal" not in layout.roles and "coverage" in layout.roles and relight:
+        raise InputError(f"'{layout.path}' has neither depth nor normals to re-light with --light (channels: "
+                         f"{', '.join(c.qualified for p in layout.parts for c in p.channels)[:160]}); drop --light "
+                         "or name them with --map")
+    if "depth" not in layout.roles and "normal" not in layout.roles and "coverage" not in layout.roles:
         raise InputError(f"'{layout.path}' has neither depth nor normals that npr_post recognises (channels: "
                          f"{', '.join(c.qualified for p in layout.parts for c in p.channels)[:200]}); "
                          "name them with --map depth=NAME or --map normal=X,Y,Z")
