@@ -45,3 +45,13 @@ def write_obj(path, vertices, faces, normals=None) -> None:
     for face in np.asarray(faces) + 1:
         lines.append("f " + " ".join(f"{i}//{i}" if normals is not None else str(i) for i in face))
     path.write_text("\n".join(lines) + "\n")
+
+
+def frustum(left, right, bottom, top, near, far):
+    """glFrustum: a perspective projection whose axis need not pass through the image centre."""
+    return np.array([
+        [2 * near / (right - left), 0, (right + left) / (right - left), 0],
+        [0, 2 * near / (top - bottom), (top + bottom) / (top - bottom), 0],
+        [0, 0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+        [0, 0, -1, 0],
+    ])

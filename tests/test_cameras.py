@@ -7,7 +7,7 @@ import numpy as np
 import OpenEXR
 import pytest
 from conftest import assert_one_line_error
-from helpers import grow, pixel_rays, sphere_mesh, write_obj
+from helpers import frustum, grow, pixel_rays, sphere_mesh, write_obj
 from node_harness import run_gpu
 
 from npr_post.core.camera import Camera, from_exr_matrices, look_at, orbit_camera, projection_of, to_exr_matrices
@@ -276,23 +276,13 @@ def test_camera_from_a_blender_file_lands_on_the_same_pixels(cli, tmp_path, flag
     assert np.mean(np.abs(coarse - original.coverage) > 0.5) < 0.01
 
 
-def _frustum(left, right, bottom, top, near, far):
-    """glFrustum: a perspective projection whose axis need not pass through the image centre."""
-    return np.array([
-        [2 * near / (right - left), 0, (right + left) / (right - left), 0],
-        [0, 2 * near / (top - bottom), (top + bottom) / (top - bottom), 0],
-        [0, 0, -(far + near) / (far - near), -2 * far * near / (far - near)],
-        [0, 0, -1, 0],
-    ])
-
-
 def test_camera_from_keeps_another_tools_shifted_lens(cli, tmp_path, sphere):
     """A camera npr_post's own flags cannot make (Blender's lens shift: the axis off the image
     centre, near and far planes far from the mesh, w scaled by 3): the re-render's disk is the
     one cast from the foreign file's own matrices, up to a pixel at the rim."""
     width, height = 80, 60
     view = look_at(CENTRE + [0.6, 0.9, 3.2], CENTRE + [0.3, -0.2, 0.0])
-    world_to_ndc = 3.0 * _frustum(-0.35, 0.45, -0.2, 0.4, 1.0, 1000.0) @ view
+    world_to_ndc = 3.0 * frustum(-0.35, 0.45, -0.2, 0.4, 1.0, 1000.0) @ view
     exr_camera, exr_ndc = to_exr_matrices(view, world_to_ndc)
     blender = tmp_path / "shifted.exr"
     OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from helpers import pixel_rays
+from helpers import frustum, pixel_rays
 from node_harness import random_gbuffer, run_cpu, run_gpu
 
 from npr_post.core.camera import look_at, orbit_camera
@@ -45,16 +45,6 @@ def test_a_png_colour_output_holds_the_standard_codes(tmp_path):
 W, H = 24, 16
 
 
-def _frustum(left, right, bottom, top, near, far):
-    """glFrustum: a perspective projection whose axis need not pass through the image centre."""
-    return np.array([
-        [2 * near / (right - left), 0, (right + left) / (right - left), 0],
-        [0, 2 * near / (top - bottom), (top + bottom) / (top - bottom), 0],
-        [0, 0, -(far + near) / (far - near), -2 * far * near / (far - near)],
-        [0, 0, -1, 0],
-    ])
-
-
 def _ortho(left, right, bottom, top, near, far):
     """glOrtho."""
     return np.array([
@@ -70,7 +60,7 @@ def _cameras():
     orbit = orbit_camera([0.2, -0.1, 0.3], 1.5, size=(W, H), azimuth=215, elevation=25)
     view = look_at(np.array([1.0, 2.0, 5.0]), np.array([0.0, 0.3, 0.0]))
     # Shifted frustum: P02 = (r + l)/(r − l) = 0.25, P12 = (t + b)/(t − b) = 0.6, a lens shift.
-    shifted = _frustum(-0.3, 0.5, -0.1, 0.4, 1.0, 50.0)
+    shifted = frustum(-0.3, 0.5, -0.1, 0.4, 1.0, 50.0)
     assert shifted[0, 2] == pytest.approx(0.25) and shifted[1, 2] == pytest.approx(0.6)
     return {
         "orbit": (orbit.world_to_camera, orbit.world_to_ndc),
