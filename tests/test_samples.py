@@ -60,11 +60,11 @@ def alpha_of(device, sphere, samples, pipeline="toon"):
         return stylizer.run(load_pipeline(pipeline), gpu, names={"color", "edges"})
 
 
-@pytest.mark.parametrize("samples,bound", [(1, 0.25), (DEFAULT_SAMPLES, 0.05), (4, 0.025)])
+@pytest.mark.parametrize("samples,bound", [(1, 0.25), (DEFAULT_SAMPLES, 0.05), (4, 0.02)])
 def test_alpha_at_the_rim_follows_the_covered_area(device, sphere, samples, bound):
-    """Mean absolute error of the output alpha against each rim pixel's covered area:
-    0.20 with one sample, 0.033 at the default N = 3, 0.022 at N = 4 (a regular N×N grid;
-    the issue's 0.02 at N = 4 would need a rotated sample pattern)."""
+    """Mean absolute error of the output alpha against each rim pixel's covered area: 0.20 with
+    one sample; with N×N supersamples each holding its 4x-multisampled covered share, 0.025 at
+    the default N = 2 and 0.009 at N = 4 (a plain N×N grid gave 0.071 and 0.022)."""
     area = covered_area(sphere[1])
     rim = (area > 0) & (area < 1)
     assert rim.sum() > 400
@@ -93,21 +93,34 @@ def test_lines_keep_their_width_in_output_pixels(device, sphere):
         assert abs(widths[samples] / widths[1] - 1) < 0.15, widths
 
 
-def test_the_box_resolve_equals_rendering_bigger_and_area_downscaling(device, sphere):
-    """The built-in path does what a user would do by hand — render N× and cv2.resize with
-    INTER_AREA — in one process, resolved on the GPU."""
+def test_the_built_in_path_beats_rendering_bigger_and_area_downscaling(device, sphere):
+    """What a user would do by hand — render N× and cv2.resize with INTER_AREA — gives the same
+    colour inside the surface; at the rim the built-in path's alpha is nearer the covered area,
+    since each supersample also knows its own covered share."""
     from dataclasses import replace
 
     mesh, camera = sphere
     stylizer = Stylizer(device)
-    pipeline = load_pipeline("comic")
+    from npr_post.nodes import parse_pipeline
+
+    # Hard bands, no lines: a rim texel's borrowed neighbour data would move a depth line or an
+    # antialiased band edge (fwidth looks across the 2×2 quad) by a texel.
+    pipeline = parse_pipeline('[pipeline]\noutputs = { color = "c.color" }\n'
+                              '[nodes.t]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n'
+                              'params = { levels = 5, antialias = false }\n'
+                              '[nodes.c]\ntype = "composite"\ninputs = { base = "t.color" }\n')
     with stylizer.render(mesh, camera, silhouette_width="2", samples=3) as gpu:
         built_in = stylizer.run(pipeline, gpu, names={"color"})["color"]
     big = replace(camera, width=W * 3, height=H * 3)
     with stylizer.render(mesh, big, silhouette_width="2") as gpu:  # relative widths scale with the height
         by_hand = cv2.resize(stylizer.run(pipeline, gpu, names={"color"})["color"], (W, H),
                              interpolation=cv2.INTER_AREA)
-    np.testing.assert_allclose(built_in, by_hand, atol=2e-6)
+    inside = (built_in[..., 3] == 1) & (by_hand[..., 3] == 1)
+    assert inside.mean() > 0.5
+    np.testing.assert_allclose(built_in[inside], by_hand[inside], atol=2e-6)
+    area = covered_area(camera)
+    rim = (area > 0) & (area < 1)
+    assert np.abs(built_in[..., 3] - area)[rim].mean() < 0.5 * np.abs(by_hand[..., 3] - area)[rim].mean()
 
 
 def test_gbuffer_outputs_are_point_sampled_not_averaged(device, sphere):
@@ -124,8 +137,11 @@ def test_gbuffer_outputs_are_point_sampled_not_averaged(device, sphere):
     with stylizer.render(mesh, camera, samples=1) as gpu:
         single = stylizer.run(pipeline, gpu)["depth"]
     assert set(np.unique(depth[depth > 1e9])) == {1e10}  # no blend with the background
-    np.testing.assert_allclose(depth[(single < 1e9) & (depth < 1e9)], single[(single < 1e9) & (depth < 1e9)],
-                               rtol=1e-3)
+    both = (single < 1e9) & (depth < 1e9)
+    # A rim texel may take its front-most covered neighbour's depth (the area pass's spread), so a
+    # handful of silhouette texels may differ; everywhere else it is the same centre sample.
+    differs = ~np.isclose(depth[both], single[both], rtol=1e-3)
+    assert differs.mean() < 1e-3
 
 
 def test_samples_on_an_exr_input_is_a_usage_error(cli, tmp_path):

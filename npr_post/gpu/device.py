@@ -13,67 +13,15 @@ context compiles its own programs, and `close()` releases all of it.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import Callable
 
 from npr_post.core.errors import GLContextError
-from npr_post.gpu.context import float_texture, get_context
+from npr_post.gpu.context import get_context
+from npr_post.gpu.pool import TexturePool
 from npr_post.gpu.gbuffer_pass import GBufferPass
 from npr_post.gpu.albedo_pass import AlbedoPass
+from npr_post.gpu.area_pass import AreaPass
 from npr_post.gpu.silhouette_pass import SilhouettePass
-
-DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
-RGBA8 = "rgba8"  # the pool's key for 8-bit RGBA textures (encoded colour outputs)
-
-
-class TexturePool:
-    """Float textures (and depth renderbuffers) keyed by (size, components); released ones
-    are handed out again. `live` counts what is checked out, `created` what was allocated."""
-
-    def __init__(self, ctx):
-        self.ctx = ctx
-        self._free: dict[tuple, list] = defaultdict(list)
-        self._key: dict[int, tuple] = {}  # id(texture) → its (size, components) key
-        self._all: list = []
-        self.live = 0
-        self.peak = 0
-        self.created = 0
-
-    def acquire(self, size: tuple[int, int], components: int | str):
-        key = (tuple(size), components)
-        free = self._free[key]
-        if free:
-            texture = free.pop()
-        else:
-            if components == DEPTH:
-                texture = self.ctx.depth_renderbuffer(key[0])
-            elif components == RGBA8:
-                texture = self.ctx.texture(key[0], 4, dtype="f1")
-                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
-            else:
-                texture = float_texture(self.ctx, key[0], components)
-            self._key[id(texture)] = key
-            self._all.append(texture)
-            self.created += 1
-        self.live += 1
-        self.peak = max(self.peak, self.live)
-        return texture
-
-    def release(self, texture) -> None:
-        free = self._free[self._key[id(texture)]]
-        assert texture not in free, "a pooled texture was released twice"  # two owners would share it
-        self.live -= 1
-        free.append(texture)
-
-    def clear(self) -> None:
-        """Release every texture the pool made (checked out or not) on the GPU."""
-        for texture in self._all:
-            texture.release()
-        self._all.clear()
-        self._key.clear()
-        self._free.clear()
-        self.live = 0
-
 
 class GpuDevice:
     """Programs, pool, framebuffers and geometry passes of one context."""
@@ -87,6 +35,7 @@ class GpuDevice:
         self._gbuffer_pass = None
         self._silhouette_pass = None
         self._albedo_pass = None
+        self._area_pass = None
         self.closed = False
 
     # --- programs -----------------------------------------------------------------
@@ -113,7 +62,8 @@ class GpuDevice:
         """A framebuffer over pooled attachments, made once per set of attachments.
 
         Pooled textures live as long as the device, so the framebuffers can too."""
-        key = tuple(t.glo for t in color) + (("depth", depth.glo) if depth is not None else ())
+        # Textures and renderbuffers have separate GL name spaces: the kind is part of the key.
+        key = tuple((type(t).__name__, t.glo) for t in color) + (("depth", depth.glo) if depth is not None else ())
         if key not in self._framebuffers:
             self._framebuffers[key] = self.ctx.framebuffer(color_attachments=color, depth_attachment=depth)
         return self._framebuffers[key]
@@ -150,6 +100,12 @@ class GpuDevice:
             self._albedo_pass = AlbedoPass(self)
         return self._albedo_pass
 
+    @property
+    def area_pass(self):
+        if self._area_pass is None:
+            self._area_pass = AreaPass(self)
+        return self._area_pass
+
     def check_error(self, what: str) -> None:
         error = self.ctx.error
         if error != "GL_NO_ERROR":
@@ -168,10 +124,10 @@ class GpuDevice:
             vao.release()
             program.release()
         self._programs.clear()
-        for gpass in (self._gbuffer_pass, self._silhouette_pass, self._albedo_pass):
+        for gpass in (self._gbuffer_pass, self._silhouette_pass, self._albedo_pass, self._area_pass):
             if gpass is not None:
                 gpass.release()
-        self._gbuffer_pass = self._silhouette_pass = self._albedo_pass = None
+        self._gbuffer_pass = self._silhouette_pass = self._albedo_pass = self._area_pass = None
         self.closed = True
 
 

@@ -26,7 +26,7 @@ from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
 from npr_post.graph.node_types import PARAM_KINDS
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.device import RGBA8
+from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.textures import GpuGBuffer, TextureValue
 
 log = logging.getLogger("npr_post")

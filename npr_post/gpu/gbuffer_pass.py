@@ -28,7 +28,7 @@ from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.textures import TARGETS, GpuGBuffer, check_size, role_values
+from npr_post.gpu.textures import TARGETS, GpuGBuffer, TextureValue, check_size, role_values
 
 if TYPE_CHECKING:  # the pass reads a mesh's arrays; it does not load files
     from npr_post.io.mesh import Mesh
@@ -67,10 +67,11 @@ class GpuMesh:
     objects: int = 2  # 1 when every vertex has the same object id
     albedo_vao: object = None
     albedo_buffers: list = field(default_factory=list)  # its colour buffer, then its textures
+    area_vao: object = None  # the area pass's, made on first use
 
     def release(self) -> None:
         self.vao.release()
-        for vao in (self.silhouette_vao, self.albedo_vao):
+        for vao in (self.silhouette_vao, self.albedo_vao, self.area_vao):
             if vao is not None:
                 vao.release()
         for buffer in (*self.buffers, self.positions, self.edges, *self.albedo_buffers):
@@ -182,13 +183,14 @@ class GBufferPass:
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None, silhouette_method: str = "adjacency",
-             albedo: bool = False) -> GpuGBuffer:
+             albedo: bool = False, area: bool = False) -> GpuGBuffer:
         """Render the G-buffer into pooled GPU textures (nothing is read back).
 
         The caller owns the result until it releases it. silhouette_width: line width in
         pixels for the silhouette pass; None skips it. silhouette_method: see
         `SilhouettePass.draw` (`brute` is the tests' reference). albedo: also run the albedo
-        pass (`gbuffer.albedo`).
+        pass (`gbuffer.albedo`). area: `gbuffer.coverage` becomes each texel's covered share
+        from 4x multisampling (`AreaPass`; for supersampled renders).
         """
         device, ctx = self.device, self.device.ctx
         size = (camera.width, camera.height)
@@ -234,6 +236,14 @@ class GBufferPass:
                 owned.append(albedo_target)
                 device.albedo_pass.draw(gpu_mesh, camera, device.framebuffer([albedo_target], depth),
                                         gpu_mesh.culls(camera))
+            covered_share = None
+            if area:
+                covered_share, spread, spread_albedo = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target)
+                for texture in [*textures.values()] + ([albedo_target] if albedo_target is not None else []):
+                    owned.remove(texture)
+                    pool.release(texture)
+                textures, albedo_target = spread, spread_albedo
+                owned += [covered_share, *spread.values()] + ([spread_albedo] if spread_albedo is not None else [])
         except BaseException:
             for texture in owned:
                 pool.release(texture)
@@ -242,6 +252,9 @@ class GBufferPass:
             restore_state(ctx)
             pool.release(depth)  # only the passes here test against it
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
-        return GpuGBuffer(frame, role_values(textures, silhouette, albedo=albedo_target), camera.world_to_camera.copy(),
+        roles = role_values(textures, silhouette, albedo=albedo_target)
+        if area:
+            roles["coverage"] = TextureValue(covered_share, "x")
+        return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects)

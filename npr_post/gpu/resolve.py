@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.device import RGBA8
+from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.textures import TextureValue
 
 BOX, POINT = 0, 1

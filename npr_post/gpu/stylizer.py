@@ -63,11 +63,12 @@ class Stylizer:
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
         if samples > 1:
             camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
+        area = samples > 1  # the covered share of each supersample too: 4N² samples a pixel
         if isinstance(mesh, GpuMesh):
-            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo)
+            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, area=area)
         else:
             with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo)
+                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, area=area)
         gpu.samples = samples
         return gpu
 

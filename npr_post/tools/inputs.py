@@ -35,9 +35,10 @@ from npr_post.io.mesh import Mesh, load_mesh, resolve_mesh_path
 log = logging.getLogger("npr_post")
 
 
-# The least N×N that makes a silhouette's alpha follow the covered area (mean absolute error
-# 0.033 on an analytic sphere's rim at N = 3, 0.071 at N = 2; tests/test_samples.py).
-DEFAULT_SAMPLES = 3
+# The least N×N that makes a silhouette's alpha follow the covered area: with each supersample's
+# share from 4x multisampling (gpu/area_pass.py), the mean absolute error on an analytic sphere's
+# rim is 0.025 at N = 2, 0.014 at N = 3, 0.009 at N = 4 (0.20 at N = 1; tests/test_samples.py).
+DEFAULT_SAMPLES = 2
 MAX_SAMPLES = 8
 
 

@@ -1,0 +1,64 @@
+"""The texture pool: float textures, 8-bit colour targets and depth or multisampled
+renderbuffers, keyed by size and kind; released ones are handed out again, so a frame after
+the first allocates nothing."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from npr_post.gpu.context import float_texture
+
+DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
+RGBA8 = "rgba8"  # the pool's key for 8-bit RGBA textures (encoded colour outputs)
+MSAA4 = "msaa4"  # the pool's key for 4x multisampled R32F renderbuffers (the area pass)
+
+
+class TexturePool:
+    """Float textures (and depth renderbuffers) keyed by (size, components); released ones
+    are handed out again. `live` counts what is checked out, `created` what was allocated."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self._free: dict[tuple, list] = defaultdict(list)
+        self._key: dict[int, tuple] = {}  # id(texture) → its (size, components) key
+        self._all: list = []
+        self.live = 0
+        self.peak = 0
+        self.created = 0
+
+    def acquire(self, size: tuple[int, int], components: int | str):
+        key = (tuple(size), components)
+        free = self._free[key]
+        if free:
+            texture = free.pop()
+        else:
+            if components == DEPTH:
+                texture = self.ctx.depth_renderbuffer(key[0])
+            elif components == MSAA4:
+                texture = self.ctx.renderbuffer(key[0], 1, samples=4, dtype="f4")
+            elif components == RGBA8:
+                texture = self.ctx.texture(key[0], 4, dtype="f1")
+                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+            else:
+                texture = float_texture(self.ctx, key[0], components)
+            self._key[id(texture)] = key
+            self._all.append(texture)
+            self.created += 1
+        self.live += 1
+        self.peak = max(self.peak, self.live)
+        return texture
+
+    def release(self, texture) -> None:
+        free = self._free[self._key[id(texture)]]
+        assert texture not in free, "a pooled texture was released twice"  # two owners would share it
+        self.live -= 1
+        free.append(texture)
+
+    def clear(self) -> None:
+        """Release every texture the pool made (checked out or not) on the GPU."""
+        for texture in self._all:
+            texture.release()
+        self._all.clear()
+        self._key.clear()
+        self._free.clear()
+        self.live = 0
