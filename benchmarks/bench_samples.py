@@ -1,6 +1,7 @@
 """The cost of --samples N at 1080p for `comic` on spot, against doing it by hand in the same
 process: render at N× the size with one sample, read the colour back and downscale it with
-cv2.resize(INTER_AREA). Both do the same rendering work; the built-in path resolves on the GPU
+cv2.resize(INTER_AREA). The built-in path does more work than the hand-made one — for N > 1 it
+also draws the mesh into a 4x-multisampled coverage target (the area pass) — resolves on the GPU
 and reads back the output size only.
 
     python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--max-samples 4]

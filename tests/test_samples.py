@@ -155,3 +155,25 @@ def test_samples_on_an_exr_input_is_a_usage_error(cli, tmp_path):
 def test_bad_samples_exit_2(cli, tmp_path, value):
     code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "x.png", f"--samples={value}")
     assert_one_line_error(code, err, 2, "samples")
+
+
+def test_a_rim_pixel_has_the_surface_colour_not_the_background_data(device, sphere):
+    """Unpremultiplied, a partly covered pixel's colour is the surface's there: gooch's colour
+    at the rim is that of the nearest fully covered pixel, whatever share of it is covered.
+    Without the rim fill, a supersample covered in part but not at its centre is shaded from
+    the background's data (normal 0, N·L 0) and pulls the colour away."""
+    from scipy import ndimage
+
+    mesh, camera = sphere
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, samples=DEFAULT_SAMPLES) as gpu:
+        color = stylizer.run(load_pipeline("gooch"), gpu, names={"color"})["color"]
+    alpha = color[..., 3]
+    rim = (alpha > 0.02) & (alpha < 0.98)
+    assert rim.sum() > 100
+    straight = color[..., :3] / np.maximum(alpha, 1e-6)[..., None]
+    _, (rows, cols) = ndimage.distance_transform_edt(alpha < 1, return_indices=True)
+    nearest_inside = straight[rows, cols]
+    error = np.abs(straight - nearest_inside).max(axis=-1)[rim]
+    # Measured 0.012 and 0.025 with the fill, 0.095 and 0.22 without it.
+    assert np.percentile(error, 90) < 0.03 and error.max() < 0.06, (np.percentile(error, 90), error.max())

@@ -2,13 +2,17 @@
 
 N×N supersampling alone estimates a pixel's covered area from a regular grid of N² points,
 which stair-steps along edges near the axes (mean error 0.022 at N = 4 on a sphere's rim).
-Here the mesh is drawn once more into a 4x multisampled R32F target — GL's rotated-grid
-sample pattern, no depth test: the union of the triangles — and resolved, so every texel of
-the supersampled G-buffer knows the share of its 4 samples the surface covers; `gbuffer.coverage`
-becomes that share, the alpha the shading nodes premultiply by, and the output resolve then
-averages 4N² well-spread samples. A texel covered in part but not at its centre would hold
-background data; a second pass (area_spread.frag) gives it its front-most covered neighbour's.
-The G-buffer's own 0/1 coverage (the data channel `A`) stays in the packed planes untouched.
+Here the mesh is drawn once more into a 4x multisampled R32F texture — GL's rotated-grid
+sample pattern, no depth test: the union of the triangles — and `area_resolve.frag` averages
+each texel's 4 samples, so every texel of the supersampled G-buffer knows the share of the
+surface it covers; `gbuffer.coverage` becomes that share, the alpha the shading nodes
+premultiply by, and the output resolve then averages 4N² well-spread samples.
+
+A texel covered in part but not at its centre holds background data; `area_spread.frag`
+gives it, in place, the data of its front-most covered neighbour. That draw writes only such
+rim texels and reads only covered ones, and the flags it tests come from the resolve's own
+target, so its reads and writes touch disjoint texels (GL 4.5 §9.3.1's first exception to
+the feedback-loop rule). The G-buffer's 0/1 coverage (the data channel `A`) stays 0 there.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from npr_post.core.camera import GL_FLIP_Y, Camera
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import gl_matrix
-from npr_post.gpu.pool import MSAA4
+from npr_post.gpu.pool import DEPTH, MSAA4
 from npr_post.gpu.textures import TARGETS
 
 
@@ -31,16 +35,16 @@ class AreaPass:
     def release(self) -> None:
         self.program.release()
 
-    def _spread(self, with_albedo: bool):
-        source = shader_source("area_spread.frag")
+    def _fullscreen(self, name: str, with_albedo: bool = False):
+        source = shader_source(name)
         if with_albedo:
             source = source.replace("#version 450 core\n", "#version 450 core\n#define NPR_ALBEDO\n", 1)
         return self.device.program(source, lambda: self.ctx.program(
             vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source))
 
     def draw(self, gpu_mesh, camera: Camera, textures: dict, albedo=None):
-        """(area texture, spread planes by TARGETS name, spread albedo or None): pooled textures
-        the caller owns; `textures` and `albedo` are left as they were."""
+        """The covered-share texture (RG32F: share, centre covered), a pooled texture the caller
+        owns. The planes in `textures` (and `albedo`) get their rim texels filled in place."""
         device, ctx, pool = self.device, self.ctx, self.device.pool
         size = (camera.width, camera.height)
         if gpu_mesh.area_vao is None:
@@ -48,8 +52,9 @@ class AreaPass:
             gpu_mesh.area_vao = ctx.vertex_array(self.program, [(vbo, "3f 36x", "in_position")],
                                                  index_buffer=ibo, index_element_size=4)
         multisampled = pool.acquire(size, MSAA4)
-        area = pool.acquire(size, 1)
-        outputs = [pool.acquire(size, 4) for _ in TARGETS] + ([pool.acquire(size, 4)] if albedo is not None else [])
+        share = pool.acquire(size, 2)
+        rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere
+        spread_target = None
         try:
             self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
             self.program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
@@ -60,23 +65,41 @@ class AreaPass:
             target.clear(0.0, 0.0, 0.0, 0.0)
             ctx.enable_only(0)
             gpu_mesh.area_vao.render()
-            ctx.copy_framebuffer(device.framebuffer([area]), target)  # the resolve: the mean of each texel's samples
-            program, vao = self._spread(albedo is not None)
-            inputs = [textures[name] for name in TARGETS] + [area] + ([albedo] if albedo is not None else [])
-            names = [*TARGETS, "area"] + (["albedo"] if albedo is not None else [])
-            for unit, (name, texture) in enumerate(zip(names, inputs)):
+
+            program, vao = self._fullscreen("area_resolve.frag")
+            program["multisampled"].value = 0
+            program["pref_coverage"].value = 1
+            multisampled.use(location=0)
+            textures["pref_coverage"].use(location=1)
+            program["clip_depth"].value = 0.0
+            resolve_target = device.framebuffer([share], rim_mask)
+            resolve_target.use()
+            ctx.enable_only(ctx.DEPTH_TEST)
+            ctx.depth_func = "1"  # always: the resolve writes the rim mask as its depth
+            vao.render(vertices=3)
+
+            program, vao = self._fullscreen("area_spread.frag", albedo is not None)
+            planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
+            names = [*TARGETS] + (["albedo"] if albedo is not None else [])
+            for unit, (name, texture) in enumerate(zip([*names, "share"], [*planes, share])):
                 program[name].value = unit
                 texture.use(location=unit)
+            # The triangle at depth 0.5 passes `<` only over the rim mask's 1s, so llvmpipe
+            # skips shading and storing the four float targets everywhere else.
             program["clip_depth"].value = 0.0
-            device.framebuffer(outputs).use()
+            spread_target = device.framebuffer(planes, rim_mask)
+            spread_target.depth_mask = False
+            spread_target.use()
+            ctx.depth_func = "<"
             vao.render(vertices=3)
             device.check_error("the area pass")
         except BaseException:
-            for texture in [area, *outputs]:
-                pool.release(texture)
+            pool.release(share)
             raise
         finally:
+            if spread_target is not None:
+                spread_target.depth_mask = True  # framebuffers are cached: put back the default
             pool.release(multisampled)
+            pool.release(rim_mask)
             restore_state(ctx)
-        planes = dict(zip(TARGETS, outputs[:len(TARGETS)]))
-        return area, planes, (outputs[len(TARGETS)] if albedo is not None else None)
+        return share

@@ -238,12 +238,8 @@ class GBufferPass:
                                         gpu_mesh.culls(camera))
             covered_share = None
             if area:
-                covered_share, spread, spread_albedo = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target)
-                for texture in [*textures.values()] + ([albedo_target] if albedo_target is not None else []):
-                    owned.remove(texture)
-                    pool.release(texture)
-                textures, albedo_target = spread, spread_albedo
-                owned += [covered_share, *spread.values()] + ([spread_albedo] if spread_albedo is not None else [])
+                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target)
+                owned.append(covered_share)
         except BaseException:
             for texture in owned:
                 pool.release(texture)
