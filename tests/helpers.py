@@ -55,3 +55,16 @@ def frustum(left, right, bottom, top, near, far):
         [0, 0, -(far + near) / (far - near), -2 * far * near / (far - near)],
         [0, 0, -1, 0],
     ])
+
+
+def instanced_gltf(path, geometry, count: int, columns: int, name: str, spacing: float = 1.0) -> None:
+    """Write a glTF scene of `count` instances of one trimesh geometry on a grid `columns`
+    wide, `spacing` apart, each its own node."""
+    import trimesh
+
+    scene = trimesh.Scene()
+    for index in range(count):
+        transform = np.eye(4)
+        transform[:3, 3] = [index % columns * spacing, index // columns * spacing, 0]
+        scene.add_geometry(geometry, node_name=f"{name}{index}", geom_name=name, transform=transform)
+    scene.export(str(path))

@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 from conftest import assert_one_line_error
+from helpers import instanced_gltf
 
 FAST = ["--size", "48x40", "--samples", "1"]
 
@@ -363,13 +364,8 @@ def test_thousands_of_instances_are_counted_before_they_are_copied(cli, tmp_path
     import trimesh
 
     spot = trimesh.load(_bundled_mesh(), force="mesh", process=False)
-    scene = trimesh.Scene()
-    for index in range(2000):
-        transform = np.eye(4)
-        transform[:3, 3] = [index % 50, index // 50, 0]
-        scene.add_geometry(spot, node_name=f"n{index}", geom_name="spot", transform=transform)
     path = tmp_path / "many.glb"
-    scene.export(str(path))
+    instanced_gltf(path, spot, 2000, 50, "spot")
     start = time.perf_counter()
     code, _, err = cli("render", path, "-o", tmp_path / "g.exr", "--size", "64x64", "--max-memory", "4G")
     assert_one_line_error(code, err, 3, "instances counted")

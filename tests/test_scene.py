@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from helpers import instanced_gltf
 
 from npr_post import Stylizer, load_mesh, orbit_camera
 
@@ -45,14 +46,8 @@ def test_obj_objects_and_groups_get_their_own_ids(device, tmp_path, keyword):
 
 
 def test_gltf_instances_each_get_an_id(device, tmp_path):
-    box = trimesh.creation.box(extents=(0.8, 0.8, 0.8))
-    scene = trimesh.Scene()
-    for index in range(50):
-        transform = np.eye(4)
-        transform[:3, 3] = [index % 10, index // 10, 0]
-        scene.add_geometry(box, node_name=f"box{index}", geom_name="box", transform=transform)
     path = tmp_path / "boxes.glb"
-    scene.export(str(path))
+    instanced_gltf(path, trimesh.creation.box(extents=(0.8, 0.8, 0.8)), 50, 10, "box")
     mesh = load_mesh(path)
     assert len(mesh.object_names) == 50
     assert len(np.unique(mesh.object_id)) == 50
@@ -80,12 +75,7 @@ def test_instances_share_one_adjacency_build_with_the_same_edges(tmp_path):
     from npr_post.gpu.gbuffer_pass import _per_object_adjacency
 
     torus = trimesh.creation.torus(major_radius=1, minor_radius=0.3, major_sections=24, minor_sections=16)
-    scene = trimesh.Scene()
-    for index in range(3):
-        transform = np.eye(4)
-        transform[:3, 3] = [index * 3, 0, 0]
-        scene.add_geometry(torus, node_name=f"t{index}", geom_name="t", transform=transform)
-    scene.export(str(tmp_path / "three.glb"))
+    instanced_gltf(tmp_path / "three.glb", torus, 3, 3, "t", spacing=3.0)
     mesh = load_mesh(tmp_path / "three.glb")
     shared, whole = _per_object_adjacency(mesh), edge_adjacency(mesh.positions, mesh.faces, mesh.object_id)
 

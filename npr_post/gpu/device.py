@@ -17,10 +17,10 @@ from typing import Callable
 
 from npr_post.core.errors import GLContextError
 from npr_post.gpu.context import get_context
-from npr_post.gpu.pool import TexturePool
-from npr_post.gpu.gbuffer_pass import GBufferPass
 from npr_post.gpu.albedo_pass import AlbedoPass
 from npr_post.gpu.area_pass import AreaPass
+from npr_post.gpu.gbuffer_pass import GBufferPass
+from npr_post.gpu.pool import TexturePool
 from npr_post.gpu.silhouette_pass import SilhouettePass
 
 class GpuDevice:
@@ -32,10 +32,7 @@ class GpuDevice:
         self._programs: dict[str, tuple] = {}
         self._framebuffers: dict[tuple, object] = {}
         self._idle = None
-        self._gbuffer_pass = None
-        self._silhouette_pass = None
-        self._albedo_pass = None
-        self._area_pass = None
+        self._passes: dict[type, object] = {}  # pass class → its one instance, made on first use
         self.closed = False
 
     # --- programs -----------------------------------------------------------------
@@ -82,29 +79,26 @@ class GpuDevice:
 
     # --- geometry passes ------------------------------------------------------------
 
-    @property
-    def gbuffer_pass(self):
-        if self._gbuffer_pass is None:
-            self._gbuffer_pass = GBufferPass(self)
-        return self._gbuffer_pass
+    def _geometry_pass(self, kind: type):
+        if kind not in self._passes:
+            self._passes[kind] = kind(self)
+        return self._passes[kind]
 
     @property
-    def silhouette_pass(self):
-        if self._silhouette_pass is None:
-            self._silhouette_pass = SilhouettePass(self)
-        return self._silhouette_pass
+    def gbuffer_pass(self) -> GBufferPass:
+        return self._geometry_pass(GBufferPass)
 
     @property
-    def albedo_pass(self):
-        if self._albedo_pass is None:
-            self._albedo_pass = AlbedoPass(self)
-        return self._albedo_pass
+    def silhouette_pass(self) -> SilhouettePass:
+        return self._geometry_pass(SilhouettePass)
 
     @property
-    def area_pass(self):
-        if self._area_pass is None:
-            self._area_pass = AreaPass(self)
-        return self._area_pass
+    def albedo_pass(self) -> AlbedoPass:
+        return self._geometry_pass(AlbedoPass)
+
+    @property
+    def area_pass(self) -> AreaPass:
+        return self._geometry_pass(AreaPass)
 
     def check_error(self, what: str) -> None:
         error = self.ctx.error
@@ -124,10 +118,9 @@ class GpuDevice:
             vao.release()
             program.release()
         self._programs.clear()
-        for gpass in (self._gbuffer_pass, self._silhouette_pass, self._albedo_pass, self._area_pass):
-            if gpass is not None:
-                gpass.release()
-        self._gbuffer_pass = self._silhouette_pass = self._albedo_pass = self._area_pass = None
+        for gpass in self._passes.values():
+            gpass.release()
+        self._passes.clear()
         self.closed = True
 
 
