@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import parse_size  # noqa: E402
 
 from npr_post.core.camera import orbit_camera  # noqa: E402
+from npr_post.core.units import line_width_pixels  # noqa: E402
 from npr_post.gpu.context import describe  # noqa: E402
 from npr_post.gpu.stylizer import Stylizer  # noqa: E402
 from npr_post.io.mesh import mesh_from_arrays  # noqa: E402
@@ -143,7 +144,7 @@ def stage_times(stylizer, mesh, camera, light, pipeline) -> dict[str, float]:
             gpu.release()
             if "silhouette" in pipeline.sources():
                 start = time.perf_counter()
-                gpu = gpass.draw(gpu_mesh, camera, light, 2 * camera.height / 480)
+                gpu = gpass.draw(gpu_mesh, camera, light, line_width_pixels("2", camera.height))
                 ctx.finish()
                 times["gbuffer + silhouette"] = (time.perf_counter() - start) * 1e3
             else:

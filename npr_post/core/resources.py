@@ -29,6 +29,13 @@ def shader_source(filename: str) -> str:
     return expand_includes(_shader_file(filename))
 
 
+def with_define(source: str, name: str, value: str = "1") -> str:
+    """GLSL `source` with `#define name value` right after its `#version 450 core` line."""
+    version = "#version 450 core\n"
+    assert version in source, "a shader without a #version 450 core line"
+    return source.replace(version, f"{version}#define {name} {value}\n", 1)
+
+
 def expand_includes(text: str) -> str:
     """Replace `#include "x.glsl"` lines by shaders/x.glsl, each file once."""
     seen: set[str] = set()

@@ -14,10 +14,10 @@ import logging
 
 import numpy as np
 
-from npr_post.core.camera import GL_FLIP_Y, Camera
+from npr_post.core.camera import Camera
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.gbuffer_pass import gl_matrix
+from npr_post.gpu.gbuffer_pass import write_camera
 
 GL_SRGB8_ALPHA8 = 0x8C43
 log = logging.getLogger("npr_post")
@@ -65,8 +65,7 @@ class AlbedoPass:
         """Draw into `framebuffer` (the albedo target over the G-buffer pass's depth)."""
         ctx = self.ctx
         vao, textures = self._resources(gpu_mesh)
-        self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
-        self.program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+        write_camera(self.program, camera)
         self.program["base_color_texture"].value = 0
         framebuffer.use()
         framebuffer.depth_mask = False

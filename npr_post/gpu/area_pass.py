@@ -17,10 +17,10 @@ the feedback-loop rule). The G-buffer's 0/1 coverage (the data channel `A`) stay
 
 from __future__ import annotations
 
-from npr_post.core.camera import GL_FLIP_Y, Camera
-from npr_post.core.resources import shader_source
+from npr_post.core.camera import Camera
+from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.gbuffer_pass import gl_matrix
+from npr_post.gpu.gbuffer_pass import write_camera
 from npr_post.gpu.pool import DEPTH, MSAA4
 from npr_post.gpu.textures import TARGETS
 
@@ -38,7 +38,7 @@ class AreaPass:
     def _fullscreen(self, name: str, with_albedo: bool = False):
         source = shader_source(name)
         if with_albedo:
-            source = source.replace("#version 450 core\n", "#version 450 core\n#define NPR_ALBEDO\n", 1)
+            source = with_define(source, "NPR_ALBEDO")
         return self.device.program(source, lambda: self.ctx.program(
             vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source))
 
@@ -56,8 +56,7 @@ class AreaPass:
         rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere
         spread_target = None
         try:
-            self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
-            self.program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+            write_camera(self.program, camera)
             target = device.framebuffer([multisampled])
             target.use()
             ctx.scissor = None

@@ -132,6 +132,13 @@ def gl_matrix(matrix: np.ndarray) -> bytes:
     return np.ascontiguousarray(matrix.T, dtype=np.float32).tobytes()
 
 
+def write_camera(program, camera: Camera) -> None:
+    """A geometry program's camera uniforms: world_to_camera, and camera_to_clip with the
+    image's y flipped (GL_FLIP_Y), as every geometry pass draws."""
+    program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
+    program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+
+
 class GBufferPass:
     """The G-buffer pass's programs on one device (made by `GpuDevice.gbuffer_pass`)."""
 
@@ -201,16 +208,16 @@ class GBufferPass:
         owned = list(textures.values())
         depth = pool.acquire(size, "depth")
         silhouette = albedo_target = None
+        culls = gpu_mesh.culls(camera)
         try:
             framebuffer = device.framebuffer([textures[n] for n in TARGETS], depth)
-            self.program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
-            self.program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+            write_camera(self.program, camera)
             self.program["light"].value = tuple(float(c) for c in light)
-            self.program["orthographic"].value = camera.projection == "orthographic"
+            self.program["orthographic"].value = camera.orthographic
             device.framebuffer([], depth).clear(depth=1.0)  # depth only: the background pass fills colour
             framebuffer.use()
             # Open meshes are two-sided; closed ones seen from outside show only front faces.
-            ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if gpu_mesh.culls(camera) else 0))
+            ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if culls else 0))
             ctx.cull_face = "back"
             ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding of counter-clockwise front faces
             ctx.depth_func = "<"
@@ -235,7 +242,7 @@ class GBufferPass:
                 albedo_target = pool.acquire(size, 4)
                 owned.append(albedo_target)
                 device.albedo_pass.draw(gpu_mesh, camera, device.framebuffer([albedo_target], depth),
-                                        gpu_mesh.culls(camera))
+                                        culls)
             covered_share = None
             if area:
                 covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target)

@@ -37,9 +37,9 @@ import logging
 import numpy as np
 
 from npr_post.core.camera import GL_FLIP_Y, Camera
-from npr_post.core.resources import shader_source
+from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.gbuffer_pass import gl_matrix
+from npr_post.gpu.gbuffer_pass import write_camera
 
 log = logging.getLogger("npr_post")
 
@@ -56,8 +56,7 @@ def _vertex_stage(define: str | None) -> str:
     """silhouette.vert as one of its three programs; the define goes right after the
     #version line, which must come first."""
     source = shader_source("silhouette.vert")
-    return source if define is None else source.replace(
-        "#version 450 core\n", f"#version 450 core\n#define {define} 1\n", 1)
+    return source if define is None else with_define(source, define)
 
 
 class SilhouettePass:
@@ -134,8 +133,7 @@ class SilhouettePass:
             framebuffer.clear(0.0, 0.0, 0.0, 0.0)
             if width_pixels > 0 and gpu_mesh.edge_count:
                 program = self.brute_program() if method == "brute" else self.program
-                program["world_to_camera"].write(gl_matrix(camera.world_to_camera))
-                program["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+                write_camera(program, camera)
                 program["viewport"].value = (float(camera.width), float(camera.height))
                 program["width"].value = float(width_pixels)
                 program["half_width"].value = float(width_pixels) + 1.0
@@ -162,8 +160,7 @@ class SilhouettePass:
             if self._drawn is not None:
                 self._drawn.release()  # GL keeps it until queued draws that read it are done
             self._drawn = ctx.buffer(reserve=capacity * _DRAWN_BYTES)
-        test["world_to_camera"].write(gl_matrix(camera.world_to_camera))
-        test["camera_to_clip"].write(gl_matrix(GL_FLIP_Y @ camera.camera_to_ndc))
+        write_camera(test, camera)
         test["viewport"].value = (float(camera.width), float(camera.height))
         test["capacity"].value = capacity
         self.command.write(_FRESH_COMMAND)
