@@ -1,5 +1,7 @@
 """`npr-post stylize X.exr -p comic -o Y.png` as a process, against the floor: a process that only
 reads the same EXR (OpenEXR, every channel) and writes a PNG of the same size (OpenCV).
+The floor's PNG is nearly constant (RGB 0, alpha from the first channel), so it compresses
+faster than a stylised frame: the floor errs low, and the ratio against it errs high.
 
 Both are started the same way (`python -c` / `python -m npr_post`), interleaved, N rounds;
 medians and the median of per-round ratios. The EXR is a 1080p G-buffer of the baselines'

@@ -1,8 +1,10 @@
 """The cost of --samples N at 1080p for `comic` on spot, against doing it by hand in the same
 process: render at N× the size with one sample, read the colour back and downscale it with
-cv2.resize(INTER_AREA). The built-in path does more work than the hand-made one — for N > 1 it
-also draws the mesh into a 4x-multisampled coverage target (the area pass) — resolves on the GPU
-and reads back the output size only.
+cv2.resize(INTER_AREA) — the issue's baseline, which skips the encoding to straight-alpha sRGB
+8-bit that the built-in path does on the GPU — and the same followed by that encoding in numpy
+(`encode_srgb8`), which does the built-in path's output work. Both skip the area pass the
+built-in path runs for N > 1 (a 4x-multisampled coverage draw); the built-in path resolves on
+the GPU and reads back the output size only.
 
     python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--max-samples 4]
 """
@@ -24,6 +26,7 @@ import cv2  # noqa: E402
 
 from npr_post import Stylizer, load_mesh, load_pipeline, orbit_camera  # noqa: E402
 from npr_post.gpu.context import describe  # noqa: E402
+from npr_post.io.images import encode_srgb8  # noqa: E402
 
 
 def main() -> None:
@@ -45,19 +48,21 @@ def main() -> None:
                 stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"})
         return run
 
-    def by_hand(n):
+    def by_hand(n, encode):
         big = replace(camera, width=width * n, height=height * n)
 
         def run():
             with stylizer.render(mesh, big, silhouette_width="2") as gpu:
                 colour = stylizer.run(pipeline, gpu, names={"color"})["color"]
-            cv2.resize(colour, (width, height), interpolation=cv2.INTER_AREA)
+            small = cv2.resize(colour, (width, height), interpolation=cv2.INTER_AREA)
+            if encode:
+                encode_srgb8(small)
         return run
 
     print(f"\n{width}x{height}, comic on spot, {args.rounds} interleaved rounds after a warm-up; median ms")
     base = None
     for n in range(1, args.max_samples + 1):
-        functions = {"built-in": built_in(n), "by hand": by_hand(n)}
+        functions = {"built-in": built_in(n), "by hand": by_hand(n, False), "+ encode": by_hand(n, True)}
         for function in functions.values():
             function()
         samples = {name: [] for name in functions}
@@ -66,11 +71,12 @@ def main() -> None:
                 start = time.perf_counter()
                 functions[name]()
                 samples[name].append((time.perf_counter() - start) * 1e3)
-        ours, hand = statistics.median(samples["built-in"]), statistics.median(samples["by hand"])
+        ours, hand, encoded = (statistics.median(samples[name]) for name in functions)
         base = base or ours
-        ratio = statistics.median(a / b for a, b in zip(samples["built-in"], samples["by hand"]))
-        print(f"  --samples {n}: built-in {ours:8.0f} ({ours / base:4.1f} x N=1)   render {n}x + INTER_AREA "
-              f"{hand:8.0f}   built-in / by hand {ratio:.2f}")
+        ratio, ratio_encoded = (statistics.median(a / b for a, b in zip(samples["built-in"], samples[name]))
+                                for name in ("by hand", "+ encode"))
+        print(f"  --samples {n}: built-in {ours:6.0f} ({ours / base:4.1f} x N=1)   render {n}x + INTER_AREA "
+              f"{hand:6.0f} (ratio {ratio:.2f})   + encode_srgb8 {encoded:6.0f} (ratio {ratio_encoded:.2f})")
 
 
 if __name__ == "__main__":

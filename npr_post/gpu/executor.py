@@ -146,7 +146,6 @@ class Executor:
         self.pool = device.pool
         self.fuse = fuse
         self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
-        self._objects = 2
 
     def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
         return plan_passes(plan, self.fuse, encoded)
@@ -162,7 +161,6 @@ class Executor:
         that makes them (an RGBA8 texture: what a PNG stores, read back at a quarter of the
         bytes)."""
         self._check_roles(plan, gbuffer)
-        self._objects = gbuffer.objects
         values: dict[str, TextureValue] = {}  # value key → texture holding it
         pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
         try:
@@ -241,7 +239,7 @@ class Executor:
             written[f"{name}#srgb8"] = TextureValue(texture, "xyzw")
         values.update(written)
         start = time.perf_counter()
-        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame)
+        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame, gbuffer.objects)
         if timings is not None:
             self.ctx.finish()
             timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
@@ -279,8 +277,9 @@ class Executor:
                     self.pool.release(value.texture)
             self._stage_cache = None
 
-    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame) -> None:
-        source = generate_source(gpu_pass, bindings, frame.height, self._objects)
+    def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
+              objects: int) -> None:
+        source = generate_source(gpu_pass, bindings, frame.height, objects)
         program, vao = self.device.program(source, lambda: self._compile(source))
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)

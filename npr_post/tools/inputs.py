@@ -159,8 +159,9 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     if is_exr and camera.samples not in (None, 1):
         raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample per pixel")
     stylizer = Stylizer(device, fuse)
-    for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
-        log.debug("pass %d: %s", index + 1, gpu_pass.label)
+    if log.isEnabledFor(logging.DEBUG):  # --debug: the passes of the whole pipeline, unencoded
+        for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
+            log.debug("pass %d: %s", index + 1, gpu_pass.label)
     if is_exr:
         gbuffer = read_exr(source, exr, relight=camera.light is not None)
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
