@@ -21,18 +21,23 @@ import moderngl
 
 from npr_post.core import budget
 from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE, PROJECTIONS
-from npr_post.core.errors import GLContextError, NprError, UsageError, first_line
+from npr_post.core.errors import BatchFailed, GLContextError, NprError, UsageError, first_line
+from npr_post.core.frames import FramePattern, Ramp
 from npr_post.core.units import DEFAULT_LINE_WIDTH
 from npr_post.core.version import __version__
 from npr_post.graph.pipeline import PipelineError, bundled_pipelines
+from npr_post.graph.writer import pipeline_hash, pipeline_toml
 from npr_post.gpu.context import describe, get_context
 from npr_post.io.exr import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
 from npr_post.io.gbuffer_file import COMPRESSIONS, read_camera
 from npr_post.nodes import REGISTRY, load_pipeline
 from npr_post.tools import check_edges as check_edges_tool
+from npr_post.tools import sequence
 from npr_post.tools import tune as tune_tool
 from npr_post.tools.inputs import DEFAULT_SAMPLES, MAX_SAMPLES, CameraOptions, ExrOptions, FileCamera, parse_mapping
+from npr_post.tools.frame_worker import BatchSpec
 from npr_post.tools.inspect import inspect_file, report_lines
+from npr_post.tools.progress import Progress
 from npr_post.tools.render import render
 from npr_post.tools.stylize import output_targets, stylize
 
@@ -83,6 +88,18 @@ def _degrees(text: str) -> float:
     if abs(value) > 1e6:
         raise argparse.ArgumentTypeError(f"must be within ±1e6 degrees, got '{text}'")
     return value
+
+
+def _ramp(parse_one):
+    """An argparse type for a value or a sequence range `A:B` (SPEC §4 turntables): a Ramp."""
+    def parse(text: str) -> Ramp:
+        halves = text.split(":")
+        if len(halves) > 2 or not all(halves):
+            raise argparse.ArgumentTypeError(f"expected a value or a range A:B, got '{text}'")
+        values = [parse_one(half) for half in halves]
+        values = [v if isinstance(v, tuple) else (v,) for v in values]
+        return Ramp(values[0], values[-1])
+    return parse
 
 
 def _positive(text: str) -> float:
@@ -182,11 +199,12 @@ def _camera_flags() -> argparse.ArgumentParser:
     group.add_argument("--size", type=_size, default=None, metavar="WxH",
                        help=f"image size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}, or the display "
                             "window of --camera-from's file)")
-    group.add_argument("--azimuth", type=_degrees, default=None, metavar="DEG",
+    group.add_argument("--azimuth", type=_ramp(_degrees), default=None, metavar="DEG",
                        help=f"orbit angle around the up axis; 0 looks at the model's +Z side (-Y for --up 0,0,1) "
-                            f"(default {DEFAULT_AZIMUTH:g})")
-    group.add_argument("--elevation", type=_degrees, default=None, metavar="DEG",
-                       help=f"orbit angle above the horizon, toward --up (default {DEFAULT_ELEVATION:g})")
+                            f"(default {DEFAULT_AZIMUTH:g}); A:B with --frames: a turntable, frame k of n at k/n")
+    group.add_argument("--elevation", type=_ramp(_degrees), default=None, metavar="DEG",
+                       help=f"orbit angle above the horizon, toward --up (default {DEFAULT_ELEVATION:g}); A:B with "
+                            "--frames: a range")
     group.add_argument("--distance", type=_distance, default=None, metavar="D",
                        help="camera distance in bounding-sphere radii (default: the mesh's bounding sphere "
                             "touches the narrower side of the image)")
@@ -211,9 +229,10 @@ def _camera_flags() -> argparse.ArgumentParser:
     group.add_argument("--silhouette-width", type=_line_width, default=DEFAULT_LINE_WIDTH, metavar="W",
                        help=f"silhouette line width: W x height / 480 pixels (Freestyle's convention), or Npx "
                             f"(default {DEFAULT_LINE_WIDTH})")
-    group.add_argument("--light", type=_light, default=None, metavar="X,Y,Z",
+    group.add_argument("--light", type=_ramp(_light), default=None, metavar="X,Y,Z",
                        help="camera-space direction toward the light (default 1,1,1: up, right, front); "
-                            "on an EXR input it re-lights: N·L is recomputed from the normals")
+                            "on an EXR input it re-lights: N·L is recomputed from the normals; "
+                            "X,Y,Z:X,Y,Z with --frames: interpolated over the frames")
     return flags
 
 
@@ -257,14 +276,27 @@ def _camera_options(args) -> CameraOptions:
         raise UsageError("--ortho-height needs --projection orthographic")
 
     def value(given, default):
+        if isinstance(given, Ramp):  # a sequence's range starts here; tools/sequence.py moves it
+            given = given.at(0, 1)
         return default if given is None else given
 
     return CameraOptions(size=args.size, azimuth=value(args.azimuth, DEFAULT_AZIMUTH),
                          elevation=value(args.elevation, DEFAULT_ELEVATION), distance=args.distance,
-                         fov=value(args.fov, DEFAULT_FOV), light=args.light, crease_angle=args.crease_angle,
+                         fov=value(args.fov, DEFAULT_FOV), light=value(args.light, None),
+                         crease_angle=args.crease_angle,
                          silhouette_width=args.silhouette_width, samples=getattr(args, "samples", 1),
                          projection=projection, ortho_height=args.ortho_height, look_at=args.look_at,
                          up=value(args.up, (0.0, 1.0, 0.0)), camera_from=file_camera)
+
+
+def _camera_ramps(args, sequence: bool) -> dict[str, Ramp]:
+    """The camera flags given as ranges (A:B); refused outside a sequence run."""
+    ramps = {name: getattr(args, name) for name in ("azimuth", "elevation", "light")
+             if isinstance(getattr(args, name, None), Ramp) and getattr(args, name).moves}
+    if ramps and not sequence:
+        raise UsageError(f"{', '.join('--' + n for n in ramps)} given as a range: a range needs a sequence "
+                         "(--frames and an output pattern such as out.####.png)")
+    return ramps
 
 
 def _exr_options(args) -> ExrOptions:
@@ -297,6 +329,27 @@ def _input_and_pipeline(parser, default_pipeline: str | None) -> None:
                              "--debug prints the passes)")
 
 
+def _sequence_flags() -> argparse.ArgumentParser:
+    flags = argparse.ArgumentParser(add_help=False)
+    group = flags.add_argument_group("frame sequences (a frame pattern ####, %04d or $F4 in INPUT and outputs)")
+    group.add_argument("--frames", default=None, metavar="LIST",
+                       help="frames to run: 1-240, 1-240x2 (every 2nd), 1,5,9 or a mix (default: the INPUT "
+                            "pattern's files on disk; a mesh INPUT with --frames renders a turntable)")
+    group.add_argument("--force", action="store_true",
+                       help="redo every frame, even those npr_post_batch.json records as up to date")
+    group.add_argument("--workers", type=_int_in(0, MAX_WORKERS), default=0, metavar="N",
+                       help="run the frames in N local worker processes, each with its own GL context "
+                            "(default 0: in this process)")
+    group.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run the frames on an existing Dask distributed cluster, e.g. tcp://10.0.0.5:8786 "
+                            "(pip install 'npr_post[dask]'; workers read and write the same paths)")
+    group.add_argument("--json", action="store_true", help="print the run's summary as JSON")
+    return flags
+
+
+MAX_WORKERS = 256
+
+
 def build_parser() -> argparse.ArgumentParser:
     common = _common_flags()
     parser = _Parser(prog="npr-post", parents=[common],
@@ -305,7 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
 
-    render = commands.add_parser("render", parents=[common, _camera_flags()],
+    render = commands.add_parser("render", parents=[common, _camera_flags(), _sequence_flags()],
                                  help="render a mesh's G-buffer to an EXR file",
                                  description="Render a mesh's G-buffer (SPEC §2) to an EXR file.")
     render.add_argument("mesh", metavar="MESH",
@@ -317,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     inputs = [common, _camera_flags(), _exr_flags()]
     stylize = commands.add_parser(
-        "stylize", parents=inputs, help="stylise a mesh or a G-buffer EXR through a pipeline",
+        "stylize", parents=inputs + [_sequence_flags()], help="stylise a mesh or a G-buffer EXR through a pipeline",
         description="Run a pipeline on a mesh (rendered in the same process) or a G-buffer EXR and write its "
                     "outputs. PNG/JPEG are 8-bit sRGB with alpha from coverage; EXR is linear float.")
     _input_and_pipeline(stylize, None)
@@ -379,6 +432,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _render(args) -> int:
+    targets = {"gbuffer": args.output}
+    if sequence.is_sequence(args.mesh, targets, args.frames):
+        if FramePattern.find(args.mesh) is not None and args.mesh.lower().endswith(".exr"):
+            raise UsageError(f"render takes a mesh; '{args.mesh}' is a G-buffer sequence (use stylize)")
+        if not args.output.lower().endswith(".exr"):
+            raise UsageError(f"render writes EXR files; '{args.output}' does not end in .exr")
+        camera = _camera_options(args)
+        jobs = sequence.plan_frames(args.mesh, targets, args.frames, camera, _camera_ramps(args, True))
+        return _run_sequence(args, "render", BatchSpec("render", compression=args.compression), jobs, None)
+    _camera_ramps(args, False)
+    _refuse_sequence_flags(args)
     _log_driver(args)
     report = render(args.mesh, args.output, _camera_options(args), args.compression)
     print(f"wrote {report.path} ({report.width}x{report.height}, {report.triangles} triangles, "
@@ -391,15 +455,63 @@ def _stylize(args) -> int:
     for name in pipeline.culled:
         log.warning("warning: node '%s' reaches no output and is skipped", name)
     targets = output_targets(pipeline, args.output, args.extra_outputs)
+    if sequence.is_sequence(args.input, targets, args.frames):
+        camera = _camera_options(args)
+        jobs = sequence.plan_frames(args.input, {k: str(v) for k, v in targets.items()}, args.frames, camera,
+                                    _camera_ramps(args, True))
+        if jobs[0].is_exr and camera.samples not in (None, 1):
+            raise UsageError(f"--samples {camera.samples} needs a mesh input: a G-buffer holds one sample per pixel")
+        spec = BatchSpec("stylize", pipeline_toml(pipeline), str(Path(pipeline.source).absolute()),
+                         _exr_options(args), args.fuse)
+        return _run_sequence(args, "stylize", spec, jobs, pipeline_hash(pipeline))
+    _camera_ramps(args, False)
+    _refuse_sequence_flags(args)
     _log_driver(args)
-    for name, path in stylize(args.input, pipeline, targets, _camera_options(args), _exr_options(args),
-                              fuse=args.fuse).items():
-        print(f"wrote {path} ({name})")
+    written = stylize(args.input, pipeline, targets, _camera_options(args), _exr_options(args), fuse=args.fuse)
+    if args.json:
+        print(json.dumps({"outputs": {name: str(path) for name, path in written.items()}}, indent=2))
+    else:
+        for name, path in written.items():
+            print(f"wrote {path} ({name})")
+    return 0
+
+
+def _refuse_sequence_flags(args) -> None:
+    given = [flag for flag, on in (("--force", args.force), ("--workers", args.workers),
+                                   ("--scheduler", args.scheduler is not None)) if on]
+    if given:
+        raise UsageError(f"{', '.join(given)} only apply to a sequence (a frame pattern such as #### in INPUT "
+                         "and the outputs, or --frames)")
+
+
+def _run_sequence(args, command: str, spec: BatchSpec, jobs, pipeline_digest: str | None) -> int:
+    """Run a sequence's frames (SPEC §4) and report; exit 1 when any frame failed."""
+    if args.workers and args.scheduler is not None:
+        raise UsageError("--workers and --scheduler both choose where the frames run; give one")
+    if args.workers == 0 and args.scheduler is None:
+        _log_driver(args)
+    runner = sequence.Runner(args.workers, args.scheduler, log.getEffectiveLevel())
+    summary = sequence.run_batch(spec, jobs, pipeline_digest, runner, args.force, Progress(sys.stderr))
+    report = summary.as_dict()
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        stages = ", ".join(f"{stage} {seconds:.3f} s" for stage, seconds in report["median_stage_seconds"].items())
+        rate = f", {report['frames_per_second']:.2f} frames/s" if report["frames_per_second"] else ""
+        print(f"{command}: {summary.frames} frames: {len(summary.done)} written, {len(summary.skipped)} up to date, "
+              f"{len(summary.failed)} failed in {summary.seconds:.2f} s{rate}"
+              + (f" (median per frame: {stages})" if stages else ""))
+        print(f"record: {', '.join(summary.records)}")
+    if summary.failed:
+        frames = ", ".join(str(frame) for frame, _ in summary.failed)
+        raise BatchFailed(f"{len(summary.failed)} of {summary.frames} frames failed: {frames} (each is named above "
+                          "and in the record; rerun to redo only those)")
     return 0
 
 
 def _check_edges(args) -> int:
     pipeline = load_pipeline(args.pipeline, args.overrides)
+    _camera_ramps(args, False)
     _log_driver(args)
     report = check_edges_tool.check_input(args.input, pipeline, _camera_options(args), _exr_options(args),
                                           args.node, args.tolerance, Path(args.save) if args.save else None,
@@ -413,6 +525,7 @@ def _check_edges(args) -> int:
 
 def _tune(args) -> int:
     pipeline = load_pipeline(args.pipeline, args.overrides)
+    _camera_ramps(args, False)
     sweeps = tune_tool.parse_sweeps(args.sweep, pipeline, args.max_settings)
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")

@@ -12,6 +12,12 @@ class NprError(Exception):
     exit_code = 1
 
 
+class BatchFailed(NprError):
+    """Some frames of a sequence failed; the others were written (exit 1)."""
+
+    exit_code = 1
+
+
 class UsageError(NprError):
     """Bad arguments, a bad output path or a bad pipeline file (exit 2)."""
 

@@ -88,10 +88,12 @@ def temporary_name(folder: Path) -> Path:
     return folder / f"{PREFIX}{_OWNER}-{next(_counter)}{SUFFIX}"
 
 
-def remove_stale_temporaries(folder: Path) -> None:
-    """Remove temporaries whose owner process is gone (a SIGKILL leaves them), once per folder."""
+def remove_stale_temporaries(folder: Path, again: bool = False) -> None:
+    """Remove temporaries whose owner process is gone (a SIGKILL leaves them), once per folder
+    and process unless `again` (a batch sweeps its folders at the end: a worker process that
+    died in the meantime may have left some)."""
     folder = folder.resolve()
-    if folder in _swept:
+    if folder in _swept and not again:
         return
     _swept.add(folder)
     try:

@@ -166,9 +166,17 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         gbuffer = read_exr(source, exr, relight=camera.light is not None)
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     mesh = load_mesh(source, camera.crease_angle)
+    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False)
+
+
+def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: CameraOptions,
+                silhouette_width: str | None = None, gpu_mesh=None) -> GpuGBuffer:
+    """The mesh's G-buffer for `pipeline`, seen through `camera`: the silhouette pass when the
+    pipeline reads it (or `silhouette_width` is given), the albedo pass when it reads that, at
+    the camera's samples (DEFAULT_SAMPLES when None). `gpu_mesh`: the mesh already uploaded
+    (a turntable draws it once per frame)."""
     if silhouette_width is None and "silhouette" in pipeline.sources():
         silhouette_width = camera.silhouette_width
     samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
-    gpu = stylizer.render(mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width, samples,
-                          albedo="albedo" in pipeline.sources())
-    return LoadedInput(stylizer, gpu, source, False)
+    return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
+                           samples, albedo="albedo" in pipeline.sources())

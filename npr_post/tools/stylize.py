@@ -56,19 +56,28 @@ def stylize(input_text: str, pipeline: Pipeline, targets: dict[str, Path], camer
     for path in targets.values():
         check_image_path(path)
         check_output(path, inputs)
-    # Colour going to PNG is encoded to 8-bit sRGB with straight alpha in the last shader (read
-    # back at a quarter of the bytes, no float conversion on the CPU); EXR and JPEG colour is
-    # read back as float (premultiplied; JPEG is flattened over white on the CPU).
-    encoded = {name for name, path in targets.items()
-               if pipeline.output_is_color(name) and path.suffix.lower() == ".png"}
+    encoded = encoded_outputs(pipeline, targets)
     loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse)
     with loaded.gpu:
         images = loaded.stylizer.run(pipeline, loaded.gpu, names=set(targets), encoded=encoded)
-    with write_batch():  # every output replaced together, or none
+    write_images(pipeline, targets, images, encoded, inputs)
+    return dict(targets)
+
+
+def encoded_outputs(pipeline: Pipeline, targets: dict[str, Path]) -> set[str]:
+    """The outputs the last shader encodes: colour going to PNG becomes 8-bit sRGB with straight
+    alpha on the GPU (read back at a quarter of the bytes, no float conversion on the CPU); EXR
+    and JPEG colour is read back as float (premultiplied; JPEG is flattened over white)."""
+    return {name for name, path in targets.items()
+            if pipeline.output_is_color(name) and Path(path).suffix.lower() == ".png"}
+
+
+def write_images(pipeline: Pipeline, targets: dict[str, Path], images: dict, encoded: set[str], inputs) -> None:
+    """Write every target from `images` (Stylizer.run's), all replaced together or none."""
+    with write_batch():
         for name, path in targets.items():
             if name in encoded:
                 write_srgb8(path, images[name], inputs)
             else:
                 write_output(path, images[name], pipeline.output_format(name), inputs=inputs,
                              color=pipeline.output_is_color(name))
-    return dict(targets)

@@ -40,6 +40,7 @@ from npr_post.gpu.textures import read_value
 from npr_post.tools.inputs import CameraOptions, ExrOptions, input_path, load_input
 from npr_post.tools.check_edges import twin_outputs, without_silhouette
 from npr_post.graph.pipeline import Issue, Pipeline, PipelineError, suggest
+from npr_post.graph.writer import pipeline_toml
 
 log = logging.getLogger("npr_post")
 
@@ -339,25 +340,6 @@ def _csv_value(value) -> str:
     if isinstance(value, tuple):
         return "[" + ", ".join(_csv_value(v) for v in value) + "]"
     return str(value)
-
-
-def pipeline_toml(pipeline: Pipeline, comment: str) -> str:
-    """A pipeline file that `npr-post stylize -p` accepts, every parameter written out."""
-    nodes = {}
-    for name in pipeline.order:
-        spec = pipeline.nodes[name]
-        node: dict = {"type": spec.type.name}
-        inputs = {k: str(r) for k, r in spec.inputs.items()
-                  if not (spec.type.input(k).default and str(r) == spec.type.input(k).default)}
-        if inputs:
-            node["inputs"] = inputs
-        params = {p.name: list(v) if isinstance(v := spec.params[p.name], tuple) else v for p in spec.type.params}
-        if params:
-            node["params"] = params
-        nodes[name] = node
-    document = {"pipeline": {"name": pipeline.name, "doc": pipeline.doc,
-                             "outputs": {k: str(r) for k, r in pipeline.outputs.items()}}, "nodes": nodes}
-    return "".join(f"# {line}\n" for line in comment.splitlines()) + tomli_w.dumps(document)
 
 
 def _toml(value) -> str:

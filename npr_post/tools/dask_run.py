@@ -1,0 +1,81 @@
+"""Frames on an existing Dask distributed cluster (`--scheduler tcp://host:8786`; the [dask] extra).
+
+Each chunk of frames is one task. A worker plugin gives every worker process one thread that
+owns its GL context, so the context and the compiled programs last from chunk to chunk and
+GL is never called from two threads, whatever the worker's `--nthreads`. Workers read the
+inputs and write the outputs themselves (paths are absolute: shared storage), and send back
+only each frame's result. A worker that dies has its chunks rerun elsewhere by the scheduler
+(up to its `distributed.scheduler.allowed-failures`); a chunk that keeps failing has its
+frames recorded as failed.
+"""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+
+from npr_post.core.errors import UsageError
+from npr_post.tools.frame_worker import BatchSpec, FrameJob, close_workers, failed_result, run_chunk
+
+log = logging.getLogger("npr_post")
+
+PLUGIN_NAME = "npr-post-gl"
+CONNECT_TIMEOUT = "10s"
+
+try:
+    from distributed import Client, WorkerPlugin, as_completed, get_worker
+except ImportError:  # the [dask] extra is not installed: run_on_dask says so
+    WorkerPlugin = object
+    Client = None
+
+
+class GLWorkerPlugin(WorkerPlugin):
+    """One GL thread per worker process, made when the plugin is registered, ended (with the
+    context's meshes released) when the worker closes."""
+
+    name = PLUGIN_NAME
+
+    def setup(self, worker) -> None:
+        self.thread = ThreadPoolExecutor(1, thread_name_prefix="npr-gl")
+
+    def teardown(self, worker) -> None:
+        self.thread.submit(close_workers).result()
+        self.thread.shutdown(wait=True)
+
+    def run(self, spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
+        return self.thread.submit(run_chunk, spec, jobs).result()
+
+
+def dask_chunk(spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
+    """The task: a chunk of frames on this worker's GL thread."""
+    return get_worker().plugins[PLUGIN_NAME].run(spec, jobs)
+
+
+def run_on_dask(address: str, spec: BatchSpec, chunks: list[list[FrameJob]]):
+    """Yield each frame's result as its chunk comes back from the cluster at `address`."""
+    if Client is None:
+        raise UsageError("--scheduler needs Dask: pip install 'npr_post[dask]' (dask and distributed)")
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UsageError(f"cannot reach the Dask scheduler at '{address}': {exc}; start one with "
+                         "'dask scheduler' and workers with 'dask worker ADDRESS'") from None
+    try:
+        if not client.scheduler_info().get("workers"):
+            log.warning("warning: the Dask cluster at '%s' has no workers yet; the frames wait for one", address)
+        client.register_plugin(GLWorkerPlugin(), name=PLUGIN_NAME)
+        batch = uuid.uuid4().hex[:8]
+        futures = {client.submit(dask_chunk, spec, chunk, key=f"npr-post-{batch}-{index}", pure=False,
+                                 retries=1): chunk for index, chunk in enumerate(chunks)}
+        for future in as_completed(futures):
+            chunk = futures[future]
+            try:
+                results = future.result()
+            except Exception as exc:  # KilledWorker after the allowed failures, or a task that raised
+                message = f"the Dask task failed: {type(exc).__name__}: {exc}"
+                results = [failed_result(job, message) for job in chunk]
+            yield from results
+            future.release()
+    finally:
+        client.close()

@@ -1,0 +1,79 @@
+"""Progress of a sequence run on stderr: a bar redrawn in place on a terminal, one plain line
+per frame otherwise (a log file, a farm's job output). A failed frame is always its own line.
+
+    progress = Progress(sys.stderr)
+    progress.start(total=24, skipped=3)
+    progress.update(result)            # after each frame
+    progress.finish()
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+BAR = 24  # characters
+
+
+class Progress:
+    def __init__(self, stream=None, quiet: bool = False):
+        self.stream = stream or sys.stderr
+        self.quiet = quiet
+        self.terminal = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.total = self.finished = self.failed = self.skipped = 0
+        self.started = 0.0
+        self._drawn = False
+
+    def start(self, total: int, skipped: int) -> None:
+        self.total, self.skipped, self.finished = total, skipped, skipped
+        self.started = time.perf_counter()
+        if skipped and not self.quiet:
+            self._line(f"{skipped} of {total} frames up to date, skipped (--force redoes them)")
+
+    def update(self, result: dict) -> None:
+        self.finished += 1
+        failed = result["status"] != "done"
+        self.failed += failed
+        if self.quiet and not failed:
+            return
+        ran = self.finished - self.skipped
+        elapsed = time.perf_counter() - self.started
+        rate = ran / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.finished) / rate if rate > 0 else 0.0
+        status = f"{self.finished}/{self.total} frames, {rate:.2f} frames/s, {_duration(left)} left" + (
+            f", {self.failed} failed" if self.failed else "")
+        if failed:
+            self._line(f"frame {result['frame']} failed: {result.get('error', '')}")
+        if self.quiet:
+            return
+        if self.terminal:
+            filled = round(BAR * self.finished / max(self.total, 1))
+            self.stream.write(f"\r[{'#' * filled}{'.' * (BAR - filled)}] {status}\x1b[K")
+            self.stream.flush()
+            self._drawn = True
+        elif not failed:
+            self._line(f"frame {result['frame']} done in {result.get('seconds', 0.0):.2f} s ({status})")
+
+    def finish(self) -> None:
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+    def _line(self, text: str) -> None:
+        if self._drawn:
+            self.stream.write("\r\x1b[K")
+            self._drawn = False
+        self.stream.write(f"npr-post: {text}\n")
+        self.stream.flush()
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    if seconds < 60:
+        return f"{seconds} s"
+    minutes, seconds = divmod(seconds, 60)
+    if minutes < 60:
+        return f"{minutes} min {seconds:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"

@@ -1,0 +1,70 @@
+"""Frame patterns, --frames lists and camera ranges (SPEC §4), against hand-written expectations."""
+
+import pytest
+
+from npr_post.core.errors import UsageError
+from npr_post.core.frames import FramePattern, Ramp, parse_frames
+
+
+@pytest.mark.parametrize("text, frame, expected", [
+    ("gb.####.exr", 7, "gb.0007.exr"),
+    ("gb.##.exr", 123, "gb.123.exr"),  # wider than the padding: written in full, as Nuke does
+    ("gb.%04d.exr", 42, "gb.0042.exr"),
+    ("gb.%d.exr", 42, "gb.42.exr"),
+    ("gb.$F4.exr", 5, "gb.0005.exr"),
+    ("gb.$F.exr", 5, "gb.5.exr"),
+    ("shot_####/gb.####.exr", 3, "shot_0003/gb.0003.exr"),
+])
+def test_pattern_writes_the_frame_number(text, frame, expected):
+    assert FramePattern.find(text).path(frame) == expected
+
+
+def test_paths_without_a_pattern_and_mixed_patterns():
+    assert FramePattern.find("plain.exr") is None
+    with pytest.raises(UsageError, match="more than one kind"):
+        FramePattern.find("a.####.%04d.exr")
+
+
+def test_frames_on_disk_are_the_exact_matches(tmp_path):
+    for name in ["gb.0001.exr", "gb.0002.exr", "gb.0010.exr", "gb.12.exr", "gb.00003.exr", "gb.abcd.exr",
+                 "other.0004.exr", "gb.0005.exr.bak"]:
+        (tmp_path / name).write_bytes(b"")
+    # 12 and 00003 are not names #### writes; the rest are not the pattern's at all.
+    assert FramePattern.find(str(tmp_path / "gb.####.exr")).on_disk() == [1, 2, 10]
+    assert FramePattern.find(str(tmp_path / "gb.%d.exr")).on_disk() == [12]
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("5", [5]),
+    ("1-5", [1, 2, 3, 4, 5]),
+    ("1-10x3", [1, 4, 7, 10]),
+    ("1,5,9", [1, 5, 9]),
+    ("9,1-3,2", [1, 2, 3, 9]),
+    ("0-4x2, 7", [0, 2, 4, 7]),
+])
+def test_frames_lists(text, expected):
+    assert parse_frames(text) == expected
+
+
+def test_frames_240_with_a_step_of_two():
+    frames = parse_frames("1-240x2")
+    assert len(frames) == 120 and frames[0] == 1 and frames[-1] == 239
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("5-1", "ends before it starts"), ("1-5x0", "at least 1"), ("-3", "not N"), ("a-b", "not N"),
+    ("", "not N"), ("1-999999999", "more than"), ("1..5", "not N"),
+])
+def test_bad_frames_lists(text, fragment):
+    with pytest.raises(UsageError, match=fragment):
+        parse_frames(text)
+
+
+def test_a_turntable_range_loops():
+    ramp = Ramp((0.0,), (360.0,))
+    values = [ramp.at(k, 24) for k in range(24)]
+    assert values[0] == 0.0 and values[6] == 90.0 and values[-1] == 345.0
+    assert ramp.at(24, 24) % 360 == values[0]  # frame n is frame 0's view
+    light = Ramp((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)).at(1, 2)
+    assert light == (0.5, 0.0, 0.5)
+    assert not Ramp((3.0,), (3.0,)).moves and Ramp((3.0,), (3.0,)).at(5, 10) == 3.0

@@ -1,0 +1,249 @@
+"""Sequence runs (SPEC §4): one process for many frames, the batch record, resuming after a
+kill, per-frame failures, local workers. Expected bytes come from single-frame runs of the
+same command, which the sequence machinery does not touch."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import assert_one_line_error
+from npr_post.cli import main
+
+FRAMES = 12
+SIZE = "160x120"
+
+
+@pytest.fixture(scope="module")
+def exr_sequence(tmp_path_factory) -> Path:
+    """A 12-frame G-buffer turntable of spot, gb.0001.exr … gb.0012.exr."""
+    folder = tmp_path_factory.mktemp("gbuffers")
+    code = main(["render", "spot", "-o", str(folder / "gb.####.exr"), "--frames", f"1-{FRAMES}",
+                 "--azimuth", "0:360", "--elevation", "10:40", "--size", SIZE])
+    assert code == 0
+    return folder
+
+
+@pytest.fixture(scope="module")
+def single_frame_outputs(exr_sequence, tmp_path_factory) -> Path:
+    """comic on each frame by itself: the reference a sequence run must match byte for byte."""
+    folder = tmp_path_factory.mktemp("single")
+    for frame in range(1, FRAMES + 1):
+        assert main(["stylize", str(exr_sequence / f"gb.{frame:04d}.exr"), "-p", "comic",
+                     "-o", str(folder / f"c.{frame:04d}.png")]) == 0
+    return folder
+
+
+def _record(folder: Path) -> dict:
+    return json.loads((folder / "npr_post_batch.json").read_text())["frames"]
+
+
+def _leftovers(*folders: Path) -> list[str]:
+    return [p.name for folder in folders for p in folder.iterdir() if p.name.startswith(".npr-")]
+
+
+def test_turntable_frames_are_distinct_views(exr_sequence):
+    from npr_post.io.gbuffer_file import read_camera
+
+    poses = [read_camera(exr_sequence / f"gb.{frame:04d}.exr")[0] for frame in (1, 2, FRAMES)]
+    assert not (poses[0] == poses[1]).all() and not (poses[1] == poses[2]).all()
+    record = _record(exr_sequence)
+    assert sorted(entry["frame"] for entry in record.values()) == list(range(1, FRAMES + 1))
+
+
+def test_sequence_gives_the_bytes_of_single_frame_runs(cli, exr_sequence, single_frame_outputs, tmp_path):
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.%04d.png")
+    assert code == 0, err
+    assert f"{FRAMES} frames: {FRAMES} written" in out
+    for frame in range(1, FRAMES + 1):
+        name = f"c.{frame:04d}.png"
+        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    record = _record(tmp_path)
+    assert len(record) == FRAMES and all(entry["status"] == "done" for entry in record.values())
+    entry = record[str(tmp_path / "c.0003.png")]
+    assert entry["input"] == str(exr_sequence / "gb.0003.exr")
+    assert entry["pipeline_hash"].startswith("sha256:") and entry["input_state"]["sha256"].startswith("sha256:")
+    assert not _leftovers(tmp_path)
+
+
+def test_rerun_skips_what_is_done_and_redoes_what_changed(cli, exr_sequence, tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    for frame in (1, 2, 3, 4):
+        (inputs / f"gb.{frame:04d}.exr").write_bytes((exr_sequence / f"gb.{frame:04d}.exr").read_bytes())
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png", "--json"]
+
+    def run(*extra):
+        code, stdout, err = cli(*args, *extra)
+        assert code == 0, err
+        return json.loads(stdout)
+
+    assert run()["done"] == [1, 2, 3, 4]
+    finished = {key: entry["finished"] for key, entry in _record(out).items()}
+    summary = run()
+    assert summary["done"] == [] and summary["skipped"] == [1, 2, 3, 4]
+    assert {key: entry["finished"] for key, entry in _record(out).items()} == finished
+
+    # A changed input frame, a changed or deleted output: only those frames again.
+    (inputs / "gb.0002.exr").write_bytes((exr_sequence / "gb.0009.exr").read_bytes())
+    (out / "c.0004.png").unlink()
+    assert run()["done"] == [2, 4]
+    # A changed parameter or camera option: every frame; --force: every frame.
+    assert run("--set", "edges.line_width=3")["done"] == [1, 2, 3, 4]
+    assert run("--set", "edges.line_width=3")["done"] == []
+    assert run("--set", "edges.line_width=3", "--force")["done"] == [1, 2, 3, 4]
+    # Only the frames asked for.
+    assert run("--frames", "2-4x2", "--force")["done"] == [2, 4]
+
+
+def test_one_damaged_frame_fails_alone(cli, exr_sequence, tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    for frame in range(1, 6):
+        data = (exr_sequence / f"gb.{frame:04d}.exr").read_bytes()
+        (inputs / f"gb.{frame:04d}.exr").write_bytes(data[:len(data) // 3] if frame == 3 else data)
+    out = tmp_path / "out"
+    out.mkdir()
+    code, stdout, err = cli("stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png",
+                            "--frames", "1-6")
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert any(line.startswith("npr-post: frame 3 failed:") for line in lines), err
+    assert any(line.startswith("npr-post: frame 6 failed:") and "does not exist" in line for line in lines), err
+    assert lines[-1].startswith("npr-post: error: 2 of 6 frames failed: 3, 6"), err
+    assert "Traceback" not in err
+    assert sorted(p.name for p in out.glob("c.*.png")) == ["c.0001.png", "c.0002.png", "c.0004.png", "c.0005.png"]
+    record = _record(out)
+    assert record[str(out / "c.0003.png")]["status"] == "failed"
+    assert "damaged" in record[str(out / "c.0003.png")]["error"]
+    assert not _leftovers(out)
+    # Mended, a rerun redoes only the failed frames.
+    (inputs / "gb.0003.exr").write_bytes((exr_sequence / "gb.0003.exr").read_bytes())
+    code, stdout, err = cli("stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png", "--json")
+    assert code == 0, err
+    assert json.loads(stdout)["done"] == [3]
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["-o", "{out}/c.png"], "frame pattern"),                                   # one file for many frames
+    (["-o", "{out}/c.####.png", "--frames", "1-3x"], "--frames"),
+    (["-o", "{out}/c.####.png", "--set", "edges.nope=1"], "nope"),              # a pipeline error
+    (["-o", "{out}/c.####.png", "--azimuth", "0:360"], "mesh INPUT"),          # a range on G-buffers
+    (["-o", "{out}/c.####.png", "--workers", "1", "--scheduler", "tcp://127.0.0.1:1"], "give one"),
+    (["-o", "{out}/missing/c.####.png"], "does not exist"),
+    (["-o", "{in}/gb.####.exr"], "over"),                                       # outputs over the inputs
+])
+def test_usage_errors_stop_before_any_frame(cli, exr_sequence, tmp_path, args, fragment):
+    args = [a.format(out=tmp_path, **{"in": exr_sequence}) for a in args]
+    before = sorted(p.name for p in exr_sequence.iterdir())
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", *args)
+    assert_one_line_error(code, err, 2, fragment)
+    assert list(tmp_path.iterdir()) == []
+    assert sorted(p.name for p in exr_sequence.iterdir()) == before
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--azimuth", "0:90"], "needs a sequence"),
+    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.####.png"], "--frames"),
+    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--workers", "2"], "only apply to a sequence"),
+    (["render", "spot", "-o", "{out}/g.####.exr", "--frames", "1-2", "--light", "1,0,0:-1,0,0"], "zero length"),
+    (["render", "spot", "-o", "{out}/g.####.exr", "--frames", "1-2", "--azimuth", "0:nan"], "finite"),
+    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.####.png", "--frames", "1-3", "--elevation", "1:2:3"],
+     "A:B"),
+])
+def test_mesh_sequence_usage_errors(cli, tmp_path, args, fragment):
+    code, out, err = cli(*[a.format(out=tmp_path) for a in args])
+    assert_one_line_error(code, err, 2, fragment)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_local_workers_give_the_same_bytes(cli, exr_sequence, single_frame_outputs, tmp_path):
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png",
+                         "--workers", "2", "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["done"] == list(range(1, FRAMES + 1))
+    for frame in range(1, FRAMES + 1):
+        name = f"c.{frame:04d}.png"
+        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    workers = {entry["worker"] for entry in _record(tmp_path).values()}
+    assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
+
+
+def test_mesh_turntable_matches_single_renders(cli, tmp_path):
+    code, out, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / "t.$F2.png", "--frames", "0-3",
+                         "--azimuth", "0:360", "--size", "96x72", "--samples", "1")
+    assert code == 0, err
+    for k, azimuth in enumerate((0, 90, 180, 270)):  # frame k of 4 at k/4 of the orbit
+        code, _, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / f"ref{k}.png", "--azimuth", azimuth,
+                           "--size", "96x72", "--samples", "1")
+        assert code == 0, err
+        assert (tmp_path / f"t.{k:02d}.png").read_bytes() == (tmp_path / f"ref{k}.png").read_bytes(), k
+
+
+def _run_until_killed(args, record: Path, frames_done: int, timeout: float = 60.0):
+    """Start `npr-post ARGS` in a child, SIGKILL it once the record lists `frames_done` frames."""
+    child = subprocess.Popen([sys.executable, "-m", "npr_post", *map(str, args)], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + timeout
+    done = 0
+    try:
+        while time.monotonic() < deadline and child.poll() is None:
+            try:
+                done = sum(e["status"] == "done" for e in json.loads(record.read_text())["frames"].values())
+            except (OSError, ValueError, KeyError):
+                done = 0
+            if done >= frames_done:
+                break
+            time.sleep(0.005)
+    finally:
+        killed = child.poll() is None
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    return killed, done
+
+
+def test_a_killed_batch_resumes(exr_sequence, single_frame_outputs, tmp_path):
+    """SIGKILL twice at different points, rerun: every frame complete and identical, the frames
+    recorded before a kill not redone, no temporary left."""
+    args = ["stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png",
+            "--no-fuse"]  # unfused: slower frames, a wider window to kill in
+    record = tmp_path / "npr_post_batch.json"
+    killed, done = _run_until_killed(args, record, 3)
+    assert killed, "the batch finished before it could be killed"
+    first = _finished(tmp_path)
+    assert 3 <= len(first) < FRAMES
+    killed, done = _run_until_killed(args, record, len(first) + 3)
+    assert killed, "the second batch finished before it could be killed"
+    second = _finished(tmp_path)
+    assert all(second[k] == v for k, v in first.items())  # not redone
+    result = subprocess.run([sys.executable, "-m", "npr_post", *map(str, args), "--json"], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert sorted(summary["skipped"]) == sorted(_record_frames(second, tmp_path))
+    assert sorted(summary["done"] + summary["skipped"]) == list(range(1, FRAMES + 1))
+    for frame in range(1, FRAMES + 1):
+        name = f"c.{frame:04d}.png"
+        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    assert not _leftovers(tmp_path)
+    final = _finished(tmp_path)
+    assert all(final[k] == v for k, v in second.items())
+    assert (tmp_path / "c.0001.png").stat().st_mtime_ns == second[str(tmp_path / "c.0001.png")][1]
+
+
+def _finished(folder: Path) -> dict:
+    """{frame key: (when it finished, its output's mtime)} of the frames recorded done."""
+    return {key: (entry["finished"], entry["outputs"]["color"]["mtime_ns"])
+            for key, entry in _record(folder).items() if entry["status"] == "done"}
+
+
+def _record_frames(entries: dict, folder: Path) -> list[int]:
+    return [int(Path(key).name.split(".")[1]) for key in entries]
