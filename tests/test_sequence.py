@@ -247,3 +247,94 @@ def _finished(folder: Path) -> dict:
 
 def _record_frames(entries: dict, folder: Path) -> list[int]:
     return [int(Path(key).name.split(".")[1]) for key in entries]
+
+
+# --- Dask (the [dask] extra; .ci/run installs it) ------------------------------------------
+
+def test_dask_local_cluster_gives_the_same_bytes(cli, exr_sequence, single_frame_outputs, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="the [dask] extra is not installed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  host="127.0.0.1") as cluster:
+        code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o",
+                             tmp_path / "c.####.png", "--scheduler", cluster.scheduler_address, "--json")
+    assert code == 0, err
+    assert json.loads(out)["done"] == list(range(1, FRAMES + 1))
+    for frame in range(1, FRAMES + 1):
+        name = f"c.{frame:04d}.png"
+        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    workers = {entry["worker"] for entry in _record(tmp_path).values()}
+    assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
+
+
+def test_dask_unreachable_scheduler_is_a_usage_error(cli, exr_sequence, tmp_path):
+    pytest.importorskip("distributed", reason="the [dask] extra is not installed")
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png",
+                         "--scheduler", "tcp://127.0.0.1:9")
+    assert_one_line_error(code, err, 2, "cannot reach the Dask scheduler")
+
+
+@pytest.fixture
+def dask_processes(tmp_path):
+    """`dask scheduler` and `dask worker --nworkers 2` as separate processes on 127.0.0.1."""
+    distributed = pytest.importorskip("distributed", reason="the [dask] extra is not installed")
+    scheduler_file = tmp_path / "scheduler.json"
+    common = ["--no-dashboard"]
+    scheduler = subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                  "--scheduler-file", str(scheduler_file), *common],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert scheduler_file.exists(), "dask scheduler did not start"
+        worker = subprocess.Popen([sys.executable, "-m", "dask", "worker", "--scheduler-file", str(scheduler_file),
+                                   "--nworkers", "2", "--nthreads", "1", *common],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        client = distributed.Client(scheduler_file=str(scheduler_file), timeout="30s")
+        client.wait_for_workers(2, timeout=60)
+        yield client
+        client.close()
+    finally:
+        for process in (worker, scheduler):
+            if process is not None:
+                process.terminate()
+                try:
+                    process.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+
+
+def test_dask_worker_killed_mid_run_has_its_frames_retried(cli, dask_processes, tmp_path):
+    """A 24-frame turntable on a scheduler and two workers in their own processes; one worker
+    is SIGKILLed while frames are in flight: the run completes, byte-identical to one process."""
+    client = dask_processes
+    args = ["stylize", "spot", "-p", "comic", "--frames", "1-24", "--azimuth", "0:360", "--size", "240x180",
+            "--no-fuse"]
+    (tmp_path / "ref").mkdir()
+    code, _, err = cli(*args, "-o", tmp_path / "ref" / "c.####.png")  # the reference: this process alone
+    assert code == 0, err
+    out = tmp_path / "out"
+    out.mkdir()
+    address = client.scheduler.address
+    child = subprocess.Popen([sys.executable, "-m", "npr_post", *args, "-o", str(out / "c.####.png"),
+                              "--scheduler", address, "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+    pids = list(client.run(os.getpid).values())
+    deadline = time.monotonic() + 120
+    done = 0
+    while time.monotonic() < deadline and child.poll() is None and done < 4:
+        try:
+            done = sum(e["status"] == "done" for e in _record(out).values())
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.01)
+    assert child.poll() is None and 4 <= done < 24, "the run ended before a worker could be killed"
+    os.kill(pids[0], signal.SIGKILL)
+    stdout, stderr = child.communicate(timeout=180)
+    assert child.returncode == 0, stderr
+    assert json.loads(stdout)["done"] == list(range(1, 25))
+    for frame in range(1, 25):
+        name = f"c.{frame:04d}.png"
+        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+    assert not _leftovers(out)
