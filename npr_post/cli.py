@@ -393,7 +393,11 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--tolerance", type=_tolerance, default=1, metavar="PX",
                        help="match tolerance in pixels (default 1)")
     check.add_argument("--json", action="store_true", help="print the report as JSON")
-    check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png")
+    check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png "
+                                                     "(a sequence: into DIR/NNNN/ per frame)")
+    check.add_argument("--frames", default=None, metavar="LIST",
+                       help="a sequence (a frame pattern such as #### in INPUT, or a mesh turntable): the frames "
+                            "to check, e.g. 1-24x2 (default: the INPUT pattern's files on disk)")
     check.set_defaults(run=_check_edges)
 
     tune = commands.add_parser(
@@ -511,6 +515,8 @@ def _run_sequence(args, command: str, spec: BatchSpec, jobs, pipeline_digest: st
 
 def _check_edges(args) -> int:
     pipeline = load_pipeline(args.pipeline, args.overrides)
+    if sequence.is_sequence(args.input, {}, args.frames):
+        return _check_edges_sequence(args, pipeline)
     _camera_ramps(args, False)
     _log_driver(args)
     report = check_edges_tool.check_input(args.input, pipeline, _camera_options(args), _exr_options(args),
@@ -521,6 +527,36 @@ def _check_edges(args) -> int:
     else:
         print("\n".join(check_edges_tool.report_lines(report)))
     return 0 if report["passed"] else 1
+
+
+def _check_edges_sequence(args, pipeline) -> int:
+    """check-edges on every frame: a report per frame, exit 1 when any frame fails or is unreadable."""
+    jobs = sequence.plan_frames(args.input, {}, args.frames, _camera_options(args), _camera_ramps(args, True))
+    save = Path(args.save) if args.save else None
+    if save is not None and save.exists() and not save.is_dir():
+        raise UsageError(f"--save '{save}' exists and is not a folder")
+    _log_driver(args)
+    reports, failed = [], []
+    for frame, report, error in check_edges_tool.check_frames(jobs, pipeline, _exr_options(args), args.node,
+                                                              args.tolerance, save, args.fuse):
+        if report is None:
+            failed.append(frame)
+            print(f"npr-post: frame {frame} failed: {_one_line(error)}", file=sys.stderr)
+            continue
+        report["frame"] = frame
+        reports.append(report)
+        if not report["passed"]:
+            failed.append(frame)
+        if not args.json:
+            print(f"frame {frame}: " + "\n".join(check_edges_tool.report_lines(report)))
+    scores = [report["f1"] for report in reports]
+    if args.json:
+        print(json.dumps({"frames": reports, "failed": failed, "passed": not failed}, indent=2))
+    else:
+        worst = f", f1 worst {min(scores):.4f} median {sorted(scores)[len(scores) // 2]:.4f}" if scores else ""
+        print(f"check-edges: {len(jobs)} frames, {len(jobs) - len(failed)} passed{worst}"
+              + (f"; failed: {', '.join(map(str, failed))}" if failed else ""))
+    return 1 if failed else 0
 
 
 def _tune(args) -> int:

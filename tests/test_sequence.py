@@ -177,6 +177,21 @@ def test_local_workers_give_the_same_bytes(cli, exr_sequence, single_frame_outpu
     assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
 
 
+def test_a_mesh_sequence(cli, tmp_path):
+    """anim/mesh.####.obj: a mesh a frame, each rendered from its own bounding sphere."""
+    from helpers import sphere_mesh, write_obj
+
+    for frame in (1, 2):
+        vertices, faces = sphere_mesh((0.0, 0.0, 0.0), 1.0, subdivisions=2)
+        vertices = vertices * [1.0, 1.0 + frame, 1.0]  # taller each frame: not the same picture twice
+        write_obj(tmp_path / f"m.{frame:04d}.obj", vertices, faces)
+    code, out, err = cli("stylize", tmp_path / "m.####.obj", "-p", "toon", "-o", tmp_path / "t.####.png",
+                         "--size", "64x48", "--json")
+    assert code == 0, err
+    assert json.loads(out)["done"] == [1, 2]
+    assert (tmp_path / "t.0001.png").read_bytes() != (tmp_path / "t.0002.png").read_bytes()
+
+
 def test_mesh_turntable_matches_single_renders(cli, tmp_path):
     code, out, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / "t.$F2.png", "--frames", "0-3",
                          "--azimuth", "0:360", "--size", "96x72", "--samples", "1")
@@ -255,13 +270,15 @@ def test_dask_local_cluster_gives_the_same_bytes(cli, exr_sequence, single_frame
     distributed = pytest.importorskip("distributed", reason="the [dask] extra is not installed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   host="127.0.0.1") as cluster:
-        code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o",
-                             tmp_path / "c.####.png", "--scheduler", cluster.scheduler_address, "--json")
-    assert code == 0, err
-    assert json.loads(out)["done"] == list(range(1, FRAMES + 1))
-    for frame in range(1, FRAMES + 1):
-        name = f"c.{frame:04d}.png"
-        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+        for batch in range(2):  # the second batch finds the workers' GL contexts already made
+            code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o",
+                                 tmp_path / "c.####.png", "--scheduler", cluster.scheduler_address, "--json",
+                                 "--force")
+            assert code == 0, err
+            assert json.loads(out)["done"] == list(range(1, FRAMES + 1))
+            for frame in range(1, FRAMES + 1):
+                name = f"c.{frame:04d}.png"
+                assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), (batch, name)
     workers = {entry["worker"] for entry in _record(tmp_path).values()}
     assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
 
@@ -338,3 +355,20 @@ def test_dask_worker_killed_mid_run_has_its_frames_retried(cli, dask_processes, 
         name = f"c.{frame:04d}.png"
         assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
     assert not _leftovers(out)
+
+
+def test_check_edges_on_a_sequence(cli, exr_sequence, tmp_path):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    for frame in (1, 2, 3):
+        data = (exr_sequence / f"gb.{frame:04d}.exr").read_bytes()
+        (inputs / f"gb.{frame:04d}.exr").write_bytes(data[:2000] if frame == 2 else data)
+    code, out, err = cli("check-edges", inputs / "gb.####.exr", "--json", "--save", tmp_path / "maps")
+    assert code == 1
+    report = json.loads(out)
+    assert [r["frame"] for r in report["frames"]] == [1, 3] and report["failed"] == [2]
+    assert all(r["f1"] >= 0.99 for r in report["frames"])
+    assert "frame 2 failed" in err
+    assert sorted(p.name for p in (tmp_path / "maps" / "0003").iterdir()) == ["cpu_edges.png", "difference.png",
+                                                                            "gpu_edges.png"]
+    assert not (tmp_path / "maps" / "0002").exists()

@@ -12,6 +12,7 @@ Environment overrides, for machines with an unusual EGL install:
 from __future__ import annotations
 
 import os
+import threading
 
 import moderngl
 import numpy as np
@@ -23,12 +24,24 @@ REQUIRED_GL_VERSION = 450
 _context = None
 
 
+_context_thread: int | None = None
+
+
 def get_context():
     """Return the process-wide moderngl context, creating it on first use."""
-    global _context
+    global _context, _context_thread
     if _context is None:
         _context = _create_context()
+        _context_thread = threading.get_ident()
     return _context
+
+
+def check_thread() -> None:
+    """Refuse GL work from a thread other than the context's: EGL keeps a context current in
+    one thread, and calls from any other draw nothing, silently (blank frames)."""
+    if _context is not None and threading.get_ident() != _context_thread:
+        raise GLContextError("the OpenGL context was made in another thread; GL work must stay on that thread "
+                             "(an npr_post bug)")
 
 
 def _create_context():

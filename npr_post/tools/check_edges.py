@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from npr_post.tools.edge_metrics import difference_clusters, edge_scores
-from npr_post.core.errors import UsageError
+from npr_post.core.errors import InputError, UsageError, first_line
 from npr_post.gpu.textures import read_value
 from npr_post.graph.pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
 from npr_post.io.atomic import check_not_input, write_batch
@@ -135,3 +135,16 @@ def report_lines(report: dict) -> list[str]:
         + (f"; largest {largest['pixels']} px at x={largest['x']} y={largest['y']}" if largest else ""),
         f"  GPU {report['gpu_ms']:.1f} ms (edge node + read-back), OpenCV twin {report['cpu_ms']:.1f} ms",
     ]
+
+
+def check_frames(jobs, pipeline: Pipeline, exr: ExrOptions = ExrOptions(), node_name: str = "edges",
+                 tolerance: int = 1, save: Path | None = None, fuse: bool = True):
+    """check_input on every frame of a sequence (tools/sequence.plan_frames) in this process,
+    yielding (frame, report, None) or (frame, None, message) for a frame that could not be
+    read; with `save`, each frame's maps go to save/NNNN/."""
+    for job in jobs:
+        folder = None if save is None else save / f"{job.frame:04d}"
+        try:
+            yield job.frame, check_input(job.input, pipeline, job.camera, exr, node_name, tolerance, folder, fuse), None
+        except (InputError, OSError) as exc:
+            yield job.frame, None, first_line(exc)

@@ -30,21 +30,30 @@ except ImportError:  # the [dask] extra is not installed: run_on_dask says so
     Client = None
 
 
+_gl_thread: ThreadPoolExecutor | None = None  # this worker process's GL thread, for its whole life
+
+
+def gl_thread() -> ThreadPoolExecutor:
+    """The one thread of this process that makes and uses the GL context. It outlives any
+    plugin instance: every batch registers the plugin again, and the context stays current
+    only in the thread that made it."""
+    global _gl_thread
+    if _gl_thread is None:
+        _gl_thread = ThreadPoolExecutor(1, thread_name_prefix="npr-gl")
+    return _gl_thread
+
+
 class GLWorkerPlugin(WorkerPlugin):
-    """One GL thread per worker process, made when the plugin is registered, ended (with the
-    context's meshes released) when the worker closes."""
+    """Runs chunks on the worker process's GL thread; when the worker closes (or the plugin is
+    replaced by the next batch's), the last batch's meshes are released there."""
 
     name = PLUGIN_NAME
 
-    def setup(self, worker) -> None:
-        self.thread = ThreadPoolExecutor(1, thread_name_prefix="npr-gl")
-
     def teardown(self, worker) -> None:
-        self.thread.submit(close_workers).result()
-        self.thread.shutdown(wait=True)
+        gl_thread().submit(close_workers).result()
 
     def run(self, spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
-        return self.thread.submit(run_chunk, spec, jobs).result()
+        return gl_thread().submit(run_chunk, spec, jobs).result()
 
 
 def dask_chunk(spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
@@ -52,8 +61,9 @@ def dask_chunk(spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
     return get_worker().plugins[PLUGIN_NAME].run(spec, jobs)
 
 
-def run_on_dask(address: str, spec: BatchSpec, chunks: list[list[FrameJob]]):
-    """Yield each frame's result as its chunk comes back from the cluster at `address`."""
+def run_on_dask(address: str, spec: BatchSpec, split):
+    """Yield each frame's result as its chunk comes back from the cluster at `address`;
+    `split(workers)` cuts the frames into chunks for that many workers."""
     if Client is None:
         raise UsageError("--scheduler needs Dask: pip install 'npr_post[dask]' (dask and distributed)")
     try:
@@ -62,9 +72,11 @@ def run_on_dask(address: str, spec: BatchSpec, chunks: list[list[FrameJob]]):
         raise UsageError(f"cannot reach the Dask scheduler at '{address}': {exc}; start one with "
                          "'dask scheduler' and workers with 'dask worker ADDRESS'") from None
     try:
-        if not client.scheduler_info().get("workers"):
+        workers = len(client.scheduler_info().get("workers", {}))
+        if not workers:
             log.warning("warning: the Dask cluster at '%s' has no workers yet; the frames wait for one", address)
         client.register_plugin(GLWorkerPlugin(), name=PLUGIN_NAME)
+        chunks = split(workers)
         batch = uuid.uuid4().hex[:8]
         futures = {client.submit(dask_chunk, spec, chunk, key=f"npr-post-{batch}-{index}", pure=False,
                                  retries=1): chunk for index, chunk in enumerate(chunks)}

@@ -32,6 +32,7 @@ import moderngl
 from npr_post.core.camera import DEFAULT_LIGHT
 from npr_post.core.errors import GLContextError, NprError, first_line
 from npr_post.graph.pipeline import parse_pipeline
+from npr_post.gpu.context import check_thread
 from npr_post.gpu.stylizer import Stylizer
 from npr_post.io.batch_record import file_state
 from npr_post.io.gbuffer_file import write_gbuffer
@@ -86,7 +87,7 @@ class FrameWorker:
         self.pipeline = (parse_pipeline(spec.pipeline_text, REGISTRY, spec.pipeline_source)
                          if spec.pipeline_text is not None else None)
         self._stylizer: Stylizer | None = None
-        self._meshes: dict[tuple, tuple] = {}  # (path, crease angle) → (Mesh, GpuMesh)
+        self._meshes: dict[tuple, tuple] = {}  # (path, crease angle) → (Mesh, GpuMesh), the last one
         self._states: dict[str, dict] = {}  # a mesh's file state, hashed once
         self.name = f"{socket.gethostname()}:{os.getpid()}"
 
@@ -157,6 +158,7 @@ class FrameWorker:
     def _mesh(self, job: FrameJob):
         key = (job.input, job.camera.crease_angle)
         if key not in self._meshes:
+            self.close()  # one mesh at a time: a turntable keeps it, a mesh sequence moves on
             mesh = load_mesh(Path(job.input), job.camera.crease_angle)
             self._meshes[key] = (mesh, self.stylizer.upload_mesh(mesh))
         return self._meshes[key]
@@ -165,6 +167,7 @@ class FrameWorker:
         """The frame's images ({name: array}) for stylize, its CPU G-buffer for render."""
         try:
             stylizer = self.stylizer
+            check_thread()
             if self.spec.command == "render":
                 mesh, gpu_mesh = self._mesh(job)
                 width = job.camera.silhouette_width

@@ -23,6 +23,8 @@ import json
 import logging
 import math
 import multiprocessing
+import os
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -42,8 +44,8 @@ from npr_post.tools.inputs import CameraOptions, input_path
 
 log = logging.getLogger("npr_post")
 
-MAX_CHUNK = 8  # frames per task: enough to overlap decode and encode, small enough to spread
-POOL_RETRIES = 2  # times a chunk is resubmitted after its worker process died
+MAX_CHUNK = 8  # frames per Dask task: enough to overlap decode and encode, small enough to spread
+POOL_RETRIES = 2  # times a frame is resubmitted after its worker process died
 
 
 def is_sequence(input_text: str, outputs: dict[str, str], frames_text: str | None) -> bool:
@@ -64,7 +66,7 @@ def plan_frames(input_text: str, outputs: dict[str, str], frames_text: str | Non
         raise UsageError(f"a sequence writes one file per frame: give {', '.join(repr(p) for p in flat)} a frame "
                          "pattern such as ####")
     if in_pattern is not None:
-        if ramps:
+        if ramps and input_text.lower().endswith(".exr"):
             raise UsageError(f"camera ranges ({', '.join('--' + n for n in ramps)}) need a mesh INPUT; "
                              f"'{input_text}' is a G-buffer sequence")
         frames = parse_frames(frames_text) if frames_text is not None else in_pattern.on_disk()
@@ -72,7 +74,9 @@ def plan_frames(input_text: str, outputs: dict[str, str], frames_text: str | Non
             raise UsageError(f"no files match '{input_text}' (frame pattern {in_pattern.token}); check the path, "
                              "or choose frames with --frames")
         inputs = {frame: str(Path(in_pattern.path(frame)).absolute()) for frame in frames}
-        is_exr = True
+        is_exr = input_text.lower().endswith(".exr")  # else a mesh a frame (anim/mesh.####.obj)
+        if exr_only and not is_exr:
+            raise UsageError(f"'{input_text}' is not a G-buffer (.exr) sequence")
     else:
         if frames_text is None:
             raise UsageError(f"'{input_text}' is one file: a sequence needs a frame pattern in INPUT (such as "
@@ -157,10 +161,9 @@ class Runner:
     scheduler: str | None = None
     log_level: int = logging.WARNING
 
-    def chunks(self, jobs: list[FrameJob]) -> list[list[FrameJob]]:
+    def chunks(self, jobs: list[FrameJob], workers: int) -> list[list[FrameJob]]:
         """Contiguous runs of frames: about four chunks a worker, at most MAX_CHUNK frames each."""
-        workers = max(self.workers, 1)
-        size = max(1, min(MAX_CHUNK, math.ceil(len(jobs) / (workers * 4))))
+        size = max(1, min(MAX_CHUNK, math.ceil(len(jobs) / (max(workers, 1) * 4))))
         return [jobs[i:i + size] for i in range(0, len(jobs), size)]
 
     def results(self, spec: BatchSpec, jobs: list[FrameJob]):
@@ -169,7 +172,7 @@ class Runner:
             return
         if self.scheduler is not None:
             from npr_post.tools.dask_run import run_on_dask  # only with the [dask] extra
-            yield from run_on_dask(self.scheduler, spec, self.chunks(jobs))
+            yield from run_on_dask(self.scheduler, spec, lambda workers: self.chunks(jobs, workers))
         elif self.workers > 0:
             yield from self._pool(spec, jobs)
         else:
@@ -181,23 +184,30 @@ class Runner:
 
     def _pool(self, spec: BatchSpec, jobs: list[FrameJob]):
         """`workers` spawned processes, each with its own GL context (NPR_POST_EGL_DEVICE picks
-        the GPU, as for one process); a chunk whose process died is resubmitted."""
-        waiting = self.chunks(jobs)
+        the GPU, as for one process) kept from frame to frame. One frame a task: each is recorded
+        as soon as it is written (the processes overlap each other's reads and writes instead of
+        their own). A frame whose process died is resubmitted."""
+        waiting = [[job] for job in jobs]
         tries = {id(chunk): 0 for chunk in waiting}
         while waiting:
             context = multiprocessing.get_context("spawn")  # a forked GL or EGL state is not safe
             broken = []
             with ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_pool_worker,
                                      initargs=(self.log_level,)) as pool:
-                futures = {pool.submit(run_chunk, spec, chunk): chunk for chunk in waiting}
+                futures = {pool.submit(_pool_chunk, spec, chunk): chunk for chunk in waiting}
                 try:
                     for future in as_completed(futures):
                         try:
                             yield from future.result()
                         except BrokenProcessPool:
                             broken.append(futures[future])
-                except BaseException:
-                    pool.shutdown(wait=True, cancel_futures=True)
+                except BaseException:  # interrupted: stop the workers now rather than after their chunks
+                    processes = list((pool._processes or {}).values())  # no public way before Python 3.14
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    for process in processes:
+                        process.terminate()  # SIGTERM: each finishes or removes the file it is writing
+                    for process in processes:
+                        process.join(timeout=30)
                     raise
             waiting = []
             for chunk in broken:
@@ -210,11 +220,37 @@ class Runner:
 
 
 def _init_pool_worker(level: int) -> None:
+    """A worker process: the parent's log level, and SIGTERM unwinding like Ctrl-C so that an
+    output being written is finished or removed, never left half-written."""
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     handler = logging.StreamHandler()
     handler.setFormatter(logging.Formatter("npr-post: %(message)s"))
     log.handlers[:] = [handler]
     log.propagate = False
     log.setLevel(level)
+
+
+_in_task = False  # a pool process: whether a frame is being worked on
+
+
+def _interrupt(signum, frame):
+    if not _in_task:
+        os._exit(128 + signum)  # idle: nothing to finish or remove
+    raise KeyboardInterrupt
+
+
+def _pool_chunk(spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
+    """run_chunk in a pool process; interrupted (SIGTERM from the parent, or Ctrl-C), the
+    process ends once the output being written is whole or removed, taking no further task."""
+    global _in_task
+    _in_task = True
+    try:
+        return run_chunk(spec, jobs)
+    except KeyboardInterrupt:
+        os._exit(130)
+    finally:
+        _in_task = False
 
 
 def up_to_date(entry: dict | None, job: FrameJob, pipeline_hash: str | None, options: str) -> bool:

@@ -1,0 +1,156 @@
+"""A shot, not a frame: a 24-frame 1080p G-buffer sequence through `comic`, four ways.
+
+  sequence   one `npr-post stylize gb.####.exr -p comic -o c.####.png --force` process
+  per-frame  one `npr-post stylize gb.NNNN.exr …` process per frame (what a shot cost before)
+  workers    the sequence with `--workers 2`
+  dask       the sequence with `--scheduler` on a 2-worker LocalCluster (started before, not timed)
+  floor      in this process: decode each EXR (OpenEXR, every channel) and encode and write the
+             PNG the sequence wrote for it (OpenCV) — no GPU work, no start-up
+
+Every way writes the same frames (checked byte for byte against the sequence's). Rounds are
+interleaved; medians over rounds and the median of per-round ratios. Then where the time of
+one frame goes (the sequence's --json stage medians) and whether OpenEXR's decode and
+OpenCV's PNG encode release the GIL (four files in one thread against two threads).
+
+The input is a 24-frame turntable of spot rendered by `npr-post render` first (not timed).
+
+    python benchmarks/bench_sequence.py [--size 1920x1080] [--frames 24] [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+NPR_POST = [sys.executable, "-m", "npr_post"]
+
+
+def run(args) -> tuple[float, str]:
+    start = time.perf_counter()
+    result = subprocess.run(args, check=True, capture_output=True, text=True)
+    return time.perf_counter() - start, result.stdout
+
+
+def decode(path: Path):
+    import OpenEXR
+
+    with OpenEXR.File(str(path), separate_channels=True) as exr:
+        return [channel.pixels for channel in exr.parts[0].channels.values()]
+
+
+def encode(image, path: Path) -> None:
+    import cv2
+
+    ok, data = cv2.imencode(".png", image)
+    path.write_bytes(data.tobytes())
+
+
+def threads_versus_one(function, items) -> tuple[float, float]:
+    """(seconds in one thread, seconds in two threads) for function over items."""
+    start = time.perf_counter()
+    for item in items:
+        function(item)
+    one = time.perf_counter() - start
+    start = time.perf_counter()
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(function, items))
+    return one, time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="1920x1080")
+    parser.add_argument("--frames", type=int, default=24)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--no-dask", action="store_true", help="skip the LocalCluster run")
+    args = parser.parse_args()
+    import cv2
+    import numpy as np
+
+    n = args.frames
+    work = Path(tempfile.mkdtemp(prefix="npr-bench-seq-"))
+    try:
+        subprocess.run(NPR_POST + ["render", "spot", "-o", str(work / "gb.####.exr"), "--frames", f"1-{n}",
+                                   "--azimuth", "0:360", "--size", args.size], check=True, capture_output=True)
+        cluster = None
+        if not args.no_dask:
+            from distributed import LocalCluster
+
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   host="127.0.0.1")
+        ways = {
+            "sequence": lambda out: NPR_POST + ["stylize", str(work / "gb.####.exr"), "-p", "comic",
+                                                "-o", str(out / "c.####.png"), "--force", "--json"],
+            "workers": lambda out: NPR_POST + ["stylize", str(work / "gb.####.exr"), "-p", "comic",
+                                               "-o", str(out / "c.####.png"), "--force", "--workers", "2"],
+        }
+        if cluster is not None:
+            ways["dask"] = lambda out: NPR_POST + ["stylize", str(work / "gb.####.exr"), "-p", "comic",
+                                                   "-o", str(out / "c.####.png"), "--force",
+                                                   "--scheduler", cluster.scheduler_address]
+        times: dict[str, list[float]] = {name: [] for name in [*ways, "per-frame", "floor"]}
+        stages = []
+        reference = work / "sequence"
+        for round_index in range(args.rounds):
+            for name, command in ways.items():
+                out = work / name
+                out.mkdir(exist_ok=True)
+                seconds, stdout = run(command(out))
+                times[name].append(seconds)
+                if name == "sequence":
+                    stages.append(json.loads(stdout)["median_stage_seconds"])
+            out = work / "per-frame"
+            out.mkdir(exist_ok=True)
+            start = time.perf_counter()
+            for frame in range(1, n + 1):
+                subprocess.run(NPR_POST + ["stylize", str(work / f"gb.{frame:04d}.exr"), "-p", "comic",
+                                           "-o", str(out / f"c.{frame:04d}.png")], check=True, capture_output=True)
+            times["per-frame"].append(time.perf_counter() - start)
+            images = [cv2.imread(str(reference / f"c.{frame:04d}.png"), cv2.IMREAD_UNCHANGED)
+                      for frame in range(1, n + 1)]
+            floor = work / "floor"
+            floor.mkdir(exist_ok=True)
+            start = time.perf_counter()
+            for frame in range(1, n + 1):
+                decode(work / f"gb.{frame:04d}.exr")
+                encode(images[frame - 1], floor / f"c.{frame:04d}.png")
+            times["floor"].append(time.perf_counter() - start)
+        for name in [*ways, "per-frame"]:
+            differ = [frame for frame in range(1, n + 1) if (work / name / f"c.{frame:04d}.png").read_bytes()
+                      != (reference / f"c.{frame:04d}.png").read_bytes()]
+            if differ:
+                worst = max(int(np.abs(cv2.imread(str(work / name / f"c.{f:04d}.png"), cv2.IMREAD_UNCHANGED).astype(int)
+                                       - cv2.imread(str(reference / f"c.{f:04d}.png"), cv2.IMREAD_UNCHANGED)).max())
+                            for f in differ)
+                print(f"WARNING: {name} frames {differ} differ from the sequence's (largest difference {worst} codes)")
+        print(f"{n} frames of {args.size} spot turntable through comic, {args.rounds} rounds "
+              "(frames/s, median; ratio: median of per-round ratios)")
+        rates = {name: [n / t for t in samples] for name, samples in times.items()}
+        for name, samples in rates.items():
+            ratio = statistics.median(r / s for r, s in zip(rates["sequence"], samples))
+            print(f"  {name:<10} {statistics.median(samples):6.2f} frames/s   sequence ÷ this {ratio:5.2f}×")
+        print("one frame in the sequence, median stage seconds (read: hash + EXR decode, gpu: upload + run + "
+              "read back, write: encode + rename + hash; read and write overlap the GPU stage):")
+        for stage in stages[0]:
+            print(f"  {stage:<6} {statistics.median(s[stage] for s in stages) * 1e3:7.1f} ms")
+        exrs = [work / f"gb.{frame:04d}.exr" for frame in range(1, 5)]
+        one, two = threads_versus_one(decode, exrs)
+        print(f"GIL: 4 EXR decodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two ({one / two:.2f}×)")
+        one, two = threads_versus_one(lambda i: encode(images[i], work / f"gil{i}.png"), range(4))
+        print(f"GIL: 4 PNG encodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two ({one / two:.2f}×)")
+        if cluster is not None:
+            cluster.close()
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
