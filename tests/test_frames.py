@@ -68,3 +68,44 @@ def test_a_turntable_range_loops():
     light = Ramp((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)).at(1, 2)
     assert light == (0.5, 0.0, 0.5)
     assert not Ramp((3.0,), (3.0,)).moves and Ramp((3.0,), (3.0,)).at(5, 10) == 3.0
+
+
+class _Terminal:
+    """A stream that says it is a terminal and keeps what was written."""
+
+    def __init__(self, tty: bool):
+        self.tty, self.text = tty, ""
+
+    def isatty(self) -> bool:
+        return self.tty
+
+    def write(self, text: str) -> None:
+        self.text += text
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere():
+    from npr_post.tools.progress import Progress
+
+    results = [{"frame": 1, "status": "done", "seconds": 0.1},
+               {"frame": 2, "status": "failed", "error": "'gb.0002.exr' is damaged"},
+               {"frame": 3, "status": "done", "seconds": 0.1}]
+    for tty in (True, False):
+        stream = _Terminal(tty)
+        progress = Progress(stream)
+        progress.start(4, 1)
+        for result in results:
+            progress.update(result)
+        progress.finish()
+        lines = stream.text.split("\n")
+        assert "npr-post: 1 of 4 frames up to date, skipped (--force redoes them)" in lines
+        assert "npr-post: frame 2 failed: 'gb.0002.exr' is damaged" in [line.split("\r\x1b[K")[-1] for line in lines]
+        if tty:  # redrawn in place: the last state ends the bar, then one newline
+            assert "\r[" in stream.text and stream.text.endswith("\n")
+            assert "[########################] 4/4 frames" in stream.text and "1 failed" in stream.text
+            assert not any(line.startswith("npr-post: frame 3 done") for line in lines)
+        else:
+            assert "\r" not in stream.text
+            assert any(line.startswith("npr-post: frame 3 done in 0.10 s (4/4 frames,") for line in lines)

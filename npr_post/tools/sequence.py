@@ -192,7 +192,7 @@ class Runner:
         while waiting:
             context = multiprocessing.get_context("spawn")  # a forked GL or EGL state is not safe
             broken = []
-            with ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_pool_worker,
+            with ProcessPoolExecutor(min(self.workers, len(waiting)), mp_context=context, initializer=_init_pool_worker,
                                      initargs=(self.log_level,)) as pool:
                 futures = {pool.submit(_pool_chunk, spec, chunk): chunk for chunk in waiting}
                 try:
