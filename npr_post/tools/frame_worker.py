@@ -145,7 +145,8 @@ class FrameWorker:
         try:
             if job.is_exr:
                 state = file_state(job.input)
-                payload = read_exr(Path(job.input), self.spec.exr, relight=job.camera.light is not None)
+                payload = read_exr(Path(job.input), self.spec.exr, relight=job.camera.light is not None,
+                                   roles=self.pipeline.sources())
             else:
                 if job.input not in self._states:
                     self._states[job.input] = file_state(job.input)

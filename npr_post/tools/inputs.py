@@ -124,14 +124,15 @@ def input_path(text: str) -> tuple[Path, bool]:
     return resolve_mesh_path(text), False
 
 
-def read_exr(path: Path, options: ExrOptions, relight: bool = False) -> GBuffer:
-    """A G-buffer EXR with the options applied; what was assumed is logged as a warning."""
+def read_exr(path: Path, options: ExrOptions, relight: bool = False, roles: set[str] | None = None) -> GBuffer:
+    """A G-buffer EXR with the options applied; what was assumed is logged as a warning.
+    roles: those the pipeline reads (the silhouette, beauty and albedo are skipped unless read)."""
     if not path.is_file():
         raise InputError(f"G-buffer file '{path}' does not exist")
     notes: list[str] = []
     gbuffer = read_gbuffer(path, view=options.view, mapping=options.mapping,
                            depth_convention=options.depth_convention, normal_space=options.normal_space,
-                           max_megapixels=options.max_megapixels, assumptions=notes, relight=relight)
+                           max_megapixels=options.max_megapixels, assumptions=notes, relight=relight, roles=roles)
     for note in notes:
         log.warning("assumed: %s", note)
     return gbuffer

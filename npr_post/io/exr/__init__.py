@@ -19,6 +19,8 @@ from npr_post.io.exr.decode import (MAX_MEGAPIXELS, Layout, check_limits, is_exr
                                     read_pixels)
 from npr_post.io.exr.roles import check_usable, find_roles, qualify, views_of
 
+EXTRA_ROLES = ("silhouette", "beauty", "albedo")  # what no G-buffer needs; every other role the nodes' defaults use
+
 __all__ = ["DEPTH_CONVENTIONS", "MAX_MEGAPIXELS", "NORMAL_SPACES", "Layout", "check_usable", "gbuffer_from",
            "is_exr_file", "load_gbuffer", "read_layout", "read_pixels"]
 
@@ -44,10 +46,15 @@ def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, st
 def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, str] | None = None,
                  depth_convention: str | None = None, normal_space: str | None = None,
                  max_megapixels: float = MAX_MEGAPIXELS, assumptions: list[str] | None = None,
-                 relight: bool = False) -> GBuffer:
+                 relight: bool = False, roles: set[str] | None = None) -> GBuffer:
     """Any EXR G-buffer → GBuffer in npr_post's conventions; what was assumed goes to `assumptions`.
-    relight: the caller will recompute N·L (--light), so a file must have depth or normals."""
+    relight: the caller will recompute N·L (--light), so a file must have depth or normals.
+    roles: the roles a pipeline reads; the extra ones it does not (silhouette, beauty, albedo)
+    are then neither copied nor stacked (None: all that the file has)."""
     layout = read_layout(path, view, mapping, max_megapixels)
+    if roles is not None:
+        layout.roles = {name: chans for name, chans in layout.roles.items()
+                        if name not in EXTRA_ROLES or name in roles}
     try:
         check_usable(layout, relight)
     except InputError:
