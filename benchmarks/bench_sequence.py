@@ -4,8 +4,9 @@
   per-frame  one `npr-post stylize gb.NNNN.exr …` process per frame (what a shot cost before)
   workers    the sequence with `--workers 2`
   dask       the sequence with `--scheduler` on a 2-worker LocalCluster (started before, not timed)
-  floor      in this process: decode each EXR (OpenEXR, every channel) and encode and write the
-             PNG the sequence wrote for it (OpenCV) — no GPU work, no start-up
+  floor      in this process: decode each EXR (OpenEXR, every channel, on its thread pool as
+             npr_post does) and encode and write the PNG the sequence wrote for it (OpenCV) —
+             no GPU work, no start-up, no copies
 
 Every way writes the same frames (checked byte for byte against the sequence's). Rounds are
 interleaved; medians over rounds and the median of per-round ratios. Then where the time of
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import statistics
 import subprocess
@@ -75,6 +77,11 @@ def main() -> None:
     import cv2
     import numpy as np
 
+    import OpenEXR
+
+    # The floor decodes as npr_post does: on OpenEXR's pool, one thread per core (io/exr/decode.py).
+    threads = min(len(os.sched_getaffinity(0)), 16)
+    OpenEXR.set_global_thread_count(threads)
     n = args.frames
     work = Path(tempfile.mkdtemp(prefix="npr-bench-seq-"))
     try:
@@ -142,8 +149,13 @@ def main() -> None:
         for stage in stages[0]:
             print(f"  {stage:<6} {statistics.median(s[stage] for s in stages) * 1e3:7.1f} ms")
         exrs = [work / f"gb.{frame:04d}.exr" for frame in range(1, 5)]
+        OpenEXR.set_global_thread_count(0)  # each decode on its caller's thread alone: does it hold the GIL?
         one, two = threads_versus_one(decode, exrs)
-        print(f"GIL: 4 EXR decodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two ({one / two:.2f}×)")
+        print(f"GIL: 4 EXR decodes (no OpenEXR pool) {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "
+              f"({one / two:.2f}×)")
+        OpenEXR.set_global_thread_count(threads)
+        single = min(threads_versus_one(decode, exrs[:1])[0] for _ in range(3))
+        print(f"one EXR decode on OpenEXR's pool of {threads} threads: {single * 1e3:.0f} ms")
         one, two = threads_versus_one(lambda i: encode(images[i], work / f"gil{i}.png"), range(4))
         print(f"GIL: 4 PNG encodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two ({one / two:.2f}×)")
         if cluster is not None:

@@ -372,3 +372,50 @@ def test_check_edges_on_a_sequence(cli, exr_sequence, tmp_path):
     assert sorted(p.name for p in (tmp_path / "maps" / "0003").iterdir()) == ["cpu_edges.png", "difference.png",
                                                                             "gpu_edges.png"]
     assert not (tmp_path / "maps" / "0002").exists()
+
+
+def _pool_processes(pid: int) -> list[int]:
+    """The spawned worker processes of `pid` (not its resource tracker)."""
+    try:
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        return []
+    found = []
+    for child in map(int, children):
+        try:
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                found.append(child)
+        except OSError:
+            pass
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc to find the worker processes")
+def test_local_worker_killed_mid_run_has_its_frame_redone(cli, tmp_path):
+    args = ["stylize", "spot", "-p", "comic", "--frames", "1-12", "--azimuth", "0:360", "--size", "320x240",
+            "--no-fuse"]
+    (tmp_path / "ref").mkdir()
+    code, _, err = cli(*args, "-o", tmp_path / "ref" / "c.####.png")
+    assert code == 0, err
+    out = tmp_path / "out"
+    out.mkdir()
+    child = subprocess.Popen([sys.executable, "-m", "npr_post", *args, "-o", str(out / "c.####.png"), "--workers",
+                              "2", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    done, workers = 0, []
+    while time.monotonic() < deadline and child.poll() is None and done < 2:
+        workers = _pool_processes(child.pid)
+        try:
+            done = sum(e["status"] == "done" for e in _record(out).values())
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.01)
+    assert child.poll() is None and 2 <= done < 12 and workers, "the run ended before a worker could be killed"
+    os.kill(workers[0], signal.SIGKILL)
+    stdout, stderr = child.communicate(timeout=180)
+    assert child.returncode == 0, stderr
+    assert json.loads(stdout)["done"] == list(range(1, 13))
+    for frame in range(1, 13):
+        name = f"c.{frame:04d}.png"
+        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+    assert not _leftovers(out)
