@@ -18,6 +18,7 @@ repeated frame.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import logging
@@ -25,6 +26,7 @@ import math
 import multiprocessing
 import os
 import signal
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -221,9 +223,15 @@ class Runner:
 
 def _init_pool_worker(level: int) -> None:
     """A worker process: the parent's log level, and SIGTERM unwinding like Ctrl-C so that an
-    output being written is finished or removed, never left half-written."""
+    output being written is finished or removed, never left half-written. On Linux the worker
+    also gets that SIGTERM when its parent dies (even by SIGKILL), so no orphan goes on writing."""
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
+    if sys.platform.startswith("linux"):
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+        if os.getppid() == 1:  # the parent died before the call
+            os._exit(128 + signal.SIGTERM)
     handler = logging.StreamHandler()
     handler.setFormatter(logging.Formatter("npr-post: %(message)s"))
     log.handlers[:] = [handler]
