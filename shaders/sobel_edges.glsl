@@ -72,18 +72,20 @@ vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_
     return vec4(max(max(e_depth, e_normal), e_id), e_depth, e_normal, e_id);
 }
 
-// The widening weight of an offset k along one axis: w(k) = clamp(R + 1 − |k|, 0, 1). The 2D
-// weight is w(i)·w(j), so the weighted maximum splits into a pass along x, then one along y.
-float npr_widen_weight(int k, float radius) { return clamp(radius + 1.0 - abs(float(k)), 0.0, 1.0); }
-float npr_widen_radius(float line_width) {
-    return max(0.0, (line_width * u_size.y / NPR_REFERENCE_HEIGHT - 2.0) * 0.5);
+// The widening weight of an offset k along one axis: w(k) = clamp(R + 1 − |k|, 0, 1), R per
+// edge_type channel (its x, the silhouette's, is unused). The 2D weight is w(i)·w(j), so the
+// weighted maximum splits into a pass along x, then one along y.
+vec4 npr_widen_weight(int k, vec4 radius) { return clamp(radius + 1.0 - abs(float(k)), 0.0, 1.0); }
+vec4 npr_widen_radius(float line_width, float depth_width, float crease_width, float id_width) {
+    vec4 widths = line_width * vec4(1.0, depth_width, crease_width, id_width);
+    return max(vec4(0.0), (widths * u_size.y / NPR_REFERENCE_HEIGHT - 2.0) * 0.5);
 }
 
 // Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
 void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool normal_edges,
                          in float normal_threshold, in bool id_edges, in float softness, in float line_width,
-                         out vec4 partial) {
-    float radius = npr_widen_radius(line_width);
+                         in float depth_width, in float crease_width, in float id_width, out vec4 partial) {
+    vec4 radius = npr_widen_radius(line_width, depth_width, crease_width, id_width);
     partial = vec4(0.0);
     for (int i = -NPR_REACH; i <= NPR_REACH; ++i) {
         vec4 core = npr_edge_core(gradient_at(ivec2(i, 0)), depth_edges, depth_threshold, normal_edges,
@@ -93,13 +95,14 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
 }
 
 // Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
-void sobel_edges(in float silhouette, in float line_width, out float edges, out vec4 edge_type) {
-    float radius = npr_widen_radius(line_width);
+void sobel_edges(in float silhouette, in float line_width, in float depth_width, in float crease_width,
+                 in float id_width, out float edges, out vec4 edge_type) {
+    vec4 radius = npr_widen_radius(line_width, depth_width, crease_width, id_width);
     vec4 widened = vec4(0.0);
     for (int j = -NPR_REACH; j <= NPR_REACH; ++j) {
         widened = max(widened, partial_at(ivec2(0, j)) * npr_widen_weight(j, radius));
     }
     float s = clamp(npr_finite(silhouette), 0.0, 1.0);
-    edges = max(widened.x, s);
+    edges = max(max(max(widened.y, widened.z), widened.w), s);
     edge_type = vec4(s, widened.yzw);
 }

@@ -167,11 +167,14 @@ def test_gpu_matches_the_opencv_twin(device, seed):
     inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
     # line_width 20 at H = 120: R = (20·120/480 − 2)/2 = 1.5, so the widening passes are compared too.
     for params in ({"line_width": 2.0}, {"line_width": 20.0, "softness": 0.5},
-                   {"normal_threshold": 20.0, "depth_threshold": 0.03}):
+                   {"normal_threshold": 20.0, "depth_threshold": 0.03},
+                   # per-type widths at H = 120 (line_width 20: 5 px): depth 2 px (R = 0), creases
+                   # 10 px (R = 4), id lines 6 px (R = 2)
+                   {"line_width": 20.0, "depth_width": 0.4, "crease_width": 2.0, "id_width": 1.2}):
         gpu, cpu = lines_of(device, g, params, inputs)
         # The input is sparse: a map of all lines (or none) must not pass the F1 check below.
         share = float((cpu["edges"] > 0.5).mean())
-        assert 0.01 < share < 0.15, (params, share)
+        assert 0.01 < share < 0.3, (params, share)
         assert edge_scores(np.ones_like(cpu["edges"]), cpu["edges"], tolerance=1).f1 < 0.5, params
         assert edge_scores(np.zeros_like(cpu["edges"]), cpu["edges"], tolerance=1).f1 < 0.5, params
         scores = edge_scores(gpu["edges"], cpu["edges"], tolerance=1)

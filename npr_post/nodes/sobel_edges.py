@@ -10,9 +10,11 @@ boundaries, widened to a resolution-independent width and merged with the silhou
     core  = max(e_depth, e_normal, e_id),   e_id = 1 where the 3×3 neighbourhood's id changes
             Passes: the 3×3 responses (g_d, θ, id change), which read no parameter (a threshold
             sweep keeps them); thresholds and widening along x; widening along y and the merge.
-    edges = max(silhouette, max over |i|, |j| ≤ R of core(x + i, y + j) · w(i) · w(j)),
-            w(k) = clamp(R + 1 − |k|, 0, 1): separable, so widened along x, then along y
-    R     = max(0, (line_width · H / 480 − 2) / 2)        Freestyle's width convention
+    wide_t = max over |i|, |j| ≤ R_t of e_t(x + i, y + j) · w_t(i) · w_t(j)   for t = depth, crease, id
+            w_t(k) = clamp(R_t + 1 − |k|, 0, 1): separable, so widened along x, then along y
+    R_t   = max(0, (line_width · scale_t · H / 480 − 2) / 2)   Freestyle's width convention, with
+            scale_t = depth_width, crease_width or id_width (1: every type at line_width)
+    edges = max(silhouette, wide_depth, wide_crease, wide_id)
 
 edge_type is (silhouette, depth, normal, id): each detector's own coverage, so each kind
 of line can get its own colour or width downstream. Defaults find a depth jump of a third
@@ -97,20 +99,29 @@ def detect(inputs, params) -> np.ndarray:
     return np.stack([np.maximum(np.maximum(e_depth, e_normal), e_id), e_depth, e_normal, e_id], axis=-1)
 
 
-def widen_radius(params, height: int) -> float:
-    return max(0.0, (params["line_width"] * height / REFERENCE_HEIGHT - 2.0) * 0.5)
+TYPE_WIDTHS = ("depth_width", "crease_width", "id_width")  # edge_type channels 1, 2, 3
+
+
+def widen_radius(params, height: int) -> np.ndarray:
+    """R per edge_type channel (silhouette, depth, crease, id), float32; the silhouette's is
+    unused here (the silhouette channel arrives drawn at its own width)."""
+    scales = [1.0] + [params[name] for name in TYPE_WIDTHS]
+    return np.array([max(0.0, (np.float32(params["line_width"]) * np.float32(scale) * np.float32(height)
+                               / np.float32(REFERENCE_HEIGHT) - 2.0) * 0.5) for scale in scales], dtype=F32)
 
 
 def widen_reach(params, height: int) -> int:
-    """How many pixels the widening reads on each side: ceil(R), capped at MAX_RADIUS."""
-    return min(int(np.ceil(np.float32(widen_radius(params, height)))), MAX_RADIUS)
+    """How many pixels the widening reads on each side: ceil(max R), capped at MAX_RADIUS."""
+    return min(int(np.ceil(widen_radius(params, height)[1:].max())), MAX_RADIUS)
 
 
-def widen(image: np.ndarray, radius: float) -> np.ndarray:
-    """max over |i|, |j| ≤ R of image(x + i, y + j) · w(i) · w(j), w(k) = clamp(R + 1 − |k|, 0, 1):
-    one pass along x, one along y (the product weight makes the maximum separable); clamped borders."""
-    reach = min(int(np.ceil(radius)), MAX_RADIUS)
-    weights = [(k, np.float32(np.clip(radius + 1.0 - abs(k), 0.0, 1.0))) for k in range(-reach, reach + 1)]
+def widen(image: np.ndarray, radius) -> np.ndarray:
+    """max over |i|, |j| ≤ R of image(x + i, y + j) · w(i) · w(j), w(k) = clamp(R + 1 − |k|, 0, 1),
+    R per channel (a scalar: the same for all): one pass along x, one along y (the product
+    weight makes the maximum separable); clamped borders."""
+    radius = np.broadcast_to(np.asarray(radius, dtype=F32), image.shape[-1:])
+    reach = min(int(np.ceil(radius.max())), MAX_RADIUS)
+    weights = [(k, np.clip(radius + F32(1) - F32(abs(k)), 0.0, 1.0).astype(F32)) for k in range(-reach, reach + 1)]
     out = image
     for axis in (1, 0):
         pad = [(0, 0)] * image.ndim
@@ -126,10 +137,10 @@ def widen(image: np.ndarray, radius: float) -> np.ndarray:
 
 
 def sobel_edges_cpu(inputs, params, frame):
-    widened = widen(detect(inputs, params), np.float32(widen_radius(params, frame.height)))
+    widened = widen(detect(inputs, params), widen_radius(params, frame.height))
     silhouette = inputs.get("silhouette")
     silhouette = np.zeros(widened.shape[:2], F32) if silhouette is None else clamp(finite(silhouette), 0.0, 1.0)
-    edges = np.maximum(widened[..., 0], silhouette)
+    edges = np.maximum(widened[..., 1:].max(axis=-1), silhouette)
     widened[..., 0] = silhouette
     return {"edges": edges.astype(F32), "edge_type": widened.astype(F32)}
 
@@ -161,6 +172,9 @@ SOBEL_EDGES = NodeType(
         Param("softness", "float", 0.25, "width of the soft threshold, as a share of each threshold", 0.0, 1.0),
         Param("line_width", "float", 2.0, "line width: line_width x height / 480 pixels (Freestyle's convention; "
               f"at most {2 + 2 * MAX_RADIUS} px)", 0.0, 100.0),
+        Param("depth_width", "float", 1.0, "width of the depth lines, times line_width", 0.0, 10.0),
+        Param("crease_width", "float", 1.0, "width of the crease (normal) lines, times line_width", 0.0, 10.0),
+        Param("id_width", "float", 1.0, "width of the object-id lines, times line_width", 0.0, 10.0),
     ),
     cpu=sobel_edges_cpu,
     tolerance={name: Tolerance(1e-3, 0.0, 0.002, "llvmpipe, seeds 0-3: 6e-4 away from line edges, 1e-3 at most: "
@@ -178,6 +192,6 @@ SOBEL_EDGES = NodeType(
               params=()),
         Stage("sobel_edges_widen_x", ("gradient",),
               (Socket("partial", "vec4", "thresholded core, widened along x", sampled=True),)),
-        Stage("sobel_edges", ("silhouette", "partial"), OUTPUTS, params=("line_width",)),
+        Stage("sobel_edges", ("silhouette", "partial"), OUTPUTS, params=("line_width",) + TYPE_WIDTHS),
     ),
 )

@@ -1,0 +1,109 @@
+"""Per-type line styling: widths per line type in sobel_edges, colours and opacities per type in
+composite. Expected widths come from geometry (a box seen edge-on), colours from hand-computed
+over operations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import write_obj
+from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
+
+TYPED = {"base": "gbuffer.beauty", "edge_type": "gbuffer.beauty"}
+
+
+def test_composite_with_edge_type_matches_its_twin(device):
+    g = random_gbuffer(53, 41, seed=3)
+    params = {"silhouette_color": (1.0, 0.0, 0.0), "depth_color": (0.0, 1.0, 0.0), "crease_color": (0.0, 0.0, 1.0),
+              "id_color": (0.5, 0.5, 0.0), "depth_opacity": 0.5, "id_opacity": 0.25}
+    assert_twins_agree(run_gpu(device, g, "composite", params, TYPED)["color"],
+                       run_cpu(g, "composite", params, TYPED)["color"], "composite")
+
+
+def test_typed_layers_by_hand():
+    """One pixel, worked out on paper: surface S = (0.2, 0.4, 0.6, 1), premultiplied; types
+    (silhouette 0.5, depth 1, crease 0, id 0); the depth line green at opacity 0.5, the
+    silhouette red. Depth layer, a = 0.5: (0, 0.5, 0, 0.5) + 0.5·S = (0.1, 0.7, 0.3, 1);
+    silhouette layer, a = 0.5: (0.5, 0, 0, 0.5) + 0.5·that = (0.55, 0.35, 0.15, 1).
+    (The twin is held to the GPU by the test above.)"""
+    from npr_post.nodes.composite import COMPOSITE, composite_cpu
+
+    params = {**COMPOSITE.defaults(), "silhouette_color": (1.0, 0.0, 0.0), "depth_color": (0.0, 1.0, 0.0),
+              "depth_opacity": 0.5}
+    inputs = {"base": np.array([[[0.2, 0.4, 0.6, 1.0]]], np.float32), "lines": np.zeros((1, 1), np.float32),
+              "edge_type": np.array([[[0.5, 1.0, 0.0, 0.0]]], np.float32)}
+    out = composite_cpu(inputs, params, None)["color"]
+    np.testing.assert_allclose(out[0, 0], [0.55, 0.35, 0.15, 1.0], atol=1e-6)
+
+
+def _box(path):
+    """A 2 × 1.5 × 2 box: seen from azimuth 45° two faces meet at a vertical crease in the
+    middle and the outline is an axis-aligned rectangle."""
+    x, y, z = 1.0, 0.75, 1.0
+    vertices = np.array([[-x, -y, -z], [x, -y, -z], [x, y, -z], [-x, y, -z],
+                         [-x, -y, z], [x, -y, z], [x, y, z], [-x, y, z]], np.float64)
+    faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                      [3, 7, 6], [3, 6, 2], [0, 4, 7], [0, 7, 3], [1, 2, 6], [1, 6, 5]])
+    write_obj(path, vertices, faces)
+
+
+PIPELINE = """
+[pipeline]
+name = "typed"
+outputs = { color = "composite.color", edge_type = "edges.edge_type" }
+
+[nodes.shade]
+type = "toon"
+inputs = { ndotl = "gbuffer.ndotl" }
+params = { levels = 1, ambient = 1.0, base_color = [1.0, 1.0, 1.0] }
+
+[nodes.edges]
+type = "sobel_edges"
+inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }
+params = { line_width = 1.0, crease_width = %(crease)s, depth_edges = false }
+
+[nodes.composite]
+type = "composite"
+inputs = { base = "shade.color", edge_type = "edges.edge_type" }
+params = { silhouette_color = [1.0, 0.0, 0.0], crease_color = [0.0, 0.0, 1.0] }
+"""
+
+
+@pytest.mark.parametrize("silhouette_px,crease_px", [(6, 2), (2, 6)])
+def test_silhouette_and_crease_widths_and_colours_apart(cli, tmp_path, silhouette_px, crease_px):
+    """Width = coverage area over line length, within 15 %: the outline's length is the
+    rectangle's perimeter, the crease's the box's height on screen."""
+    import cv2
+
+    _box(tmp_path / "box.obj")
+    height = 480
+    (tmp_path / "typed.toml").write_text(PIPELINE % {"crease": float(crease_px)})  # line_width 1: 1 px at 480
+    code, _, err = cli("stylize", tmp_path / "box.obj", "-p", tmp_path / "typed.toml", "-o", tmp_path / "c.png",
+                       "--output", f"edge_type={tmp_path / 't.exr'}", "--size", f"640x{height}", "--samples", "1",
+                       "--projection", "orthographic", "--azimuth", "45", "--elevation", "0",
+                       "--silhouette-width", f"{silhouette_px}px", "--crease-angle", "30")
+    assert code == 0, err
+    from npr_post.io.exr.decode import read_header  # noqa: F401  (our reader reads the data back)
+    import OpenEXR
+
+    with OpenEXR.File(str(tmp_path / "t.exr"), separate_channels=True) as exr:
+        channels = exr.parts[0].channels
+        types = np.stack([channels[c].pixels for c in ("R", "G", "B", "A")], axis=-1)
+    colour = cv2.imread(str(tmp_path / "c.png"), cv2.IMREAD_UNCHANGED)
+    silhouette, crease = types[..., 0], types[..., 2]
+    rows, cols = np.nonzero(silhouette > 0.5)
+    box_w, box_h = cols.max() - cols.min() + 1, rows.max() - rows.min() + 1
+    perimeter = 2 * (box_w + box_h) - 4 * silhouette_px  # the centre line of a band silhouette_px wide
+    assert silhouette.sum() / perimeter == pytest.approx(silhouette_px, rel=0.15)
+    # Away from the outline (where the normals also jump, against the background's zero):
+    margin = silhouette_px + crease_px + 2
+    inner = crease[rows.min() + margin:rows.max() - margin + 1, cols.min() + margin:cols.max() - margin + 1]
+    assert inner.sum() / inner.shape[0] == pytest.approx(crease_px, rel=0.15)
+    # Colours as set: red where only the silhouette is, blue on the crease (BGRA from OpenCV).
+    only_sil = (silhouette > 0.99) & (crease < 0.01)
+    assert (colour[only_sil][:, 2] > 240).all() and (colour[only_sil][:, :2] < 15).all()
+    middle = np.zeros_like(crease, bool)
+    middle[rows.min() + silhouette_px + 2:rows.max() - silhouette_px - 1] = True
+    on_crease = middle & (crease > 0.99) & (silhouette < 0.01)
+    assert on_crease.sum() > 0.5 * (box_h - 2 * silhouette_px) * max(crease_px - 1, 1)
+    assert (colour[on_crease][:, 0] > 240).all() and (colour[on_crease][:, 1:3] < 15).all()
