@@ -132,3 +132,44 @@ def test_bad_sweeps_exit_2_before_any_gl(tmp_path):
                      "outside [0, 180]", "at least 1", "non-whole"):
         assert fragment in text, fragment
     assert not (tmp_path / "x").exists()
+
+
+def test_warnings_for_an_idle_parameter_an_edge_of_range_best_and_a_blank_reference(cli, tmp_path):
+    synthetic_scene(tmp_path)
+    common = ["tune", tmp_path / "scene.exr", "-p", "comic", "--set", "edges.line_width=0"]
+    # softness moves the soft threshold symmetrically about it: no pixel crosses 0.5 here.
+    code, _, err = cli(*common, "--reference", tmp_path / "truth.png", "--sweep", "edges.softness=0.1,0.2,0.3",
+                       "--sweep", "edges.depth_threshold=0.2,0.3,0.4", "-o", tmp_path / "a")
+    assert code == 0, err
+    report = json.loads((tmp_path / "a" / "results.json").read_text())
+    warnings = report["warnings"]
+    assert any(w.startswith("sweeping edges.softness never changed the score") for w in warnings), warnings
+    # 0.2 still finds the 1.5x block (ln 1.5 / 2 = 0.20), 0.3 and 0.4 do not: the best is at the end.
+    assert any("edges.depth_threshold = 0.2 lies at the low end" in w for w in warnings), warnings
+    assert all(f"npr-post: warning: {w}" in err for w in warnings)
+    # A plateau at the end is no reason to widen: 0.02-0.05 all find both blocks alike.
+    code, _, err = cli(*common, "--reference", tmp_path / "truth.png", "--sweep",
+                       "edges.normal_threshold=30,40,50", "-o", tmp_path / "b")
+    warnings = json.loads((tmp_path / "b" / "results.json").read_text())["warnings"]
+    assert not any("end of the sweep" in w for w in warnings), warnings
+    # A reference with no line pixel: every score is 0, and tune says so.
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((SIZE[1], SIZE[0]), 255, np.uint8))
+    code, _, err = cli(*common, "--reference", tmp_path / "blank.png", "--sweep", "edges.depth_threshold=0.1,0.2",
+                       "-o", tmp_path / "c")
+    assert code == 0, err
+    warnings = json.loads((tmp_path / "c" / "results.json").read_text())["warnings"]
+    assert warnings and warnings[0].startswith("the reference") and "no line pixel" in warnings[0]
+    assert "no line pixel" in err
+
+
+def test_contact_sheet_tiles_show_the_subject_at_320_px(cli, tmp_path):
+    code, _, err = cli("tune", "spot", "--size", "400x300", "--azimuth", "215",
+                       "--sweep", "edges.depth_threshold=0.05,0.1", "-o", tmp_path / "m")
+    assert code == 0, err
+    sheet = cv2.imread(str(tmp_path / "m" / "contact_sheet.png"), cv2.IMREAD_GRAYSCALE)
+    assert sheet.shape[1] == 2 * (320 + 6)  # two tiles side by side, 320 px each
+    tile_height = sheet.shape[0] - (16 + 20) - 6  # one row of tiles: the caption (one sweep) and the gaps
+    tile = sheet[3:3 + tile_height, 3:3 + 320]
+    # Cropped to the subject: its lines reach close to the tile's left and right sides.
+    dark_cols = np.nonzero((tile < 128).any(axis=0))[0]
+    assert dark_cols.min() < 40 and dark_cols.max() > 280

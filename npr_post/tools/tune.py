@@ -59,7 +59,7 @@ class Sweep:
         return f"{self.node}.{self.param}"
 
 
-MAX_SETTINGS = 2_000  # default --max-settings: a sweep's Cartesian product (a 32 KB thumbnail each)
+MAX_SETTINGS = 2_000  # default --max-settings: a sweep's Cartesian product (a thumbnail of up to 200 KB each)
 
 
 def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_SETTINGS) -> list[Sweep]:
@@ -111,8 +111,8 @@ def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_S
             continue
         sweeps.append(Sweep(node_name, param_name, tuple(param.normalise(v) for v in values), scale))
     total = math.prod(len(s.values) for s in sweeps)
-    if not issues:  # a thumbnail (at most 240 x 240, 8-bit) and a table row per setting
-        require(total * (240 * 240 + 1024), f"a sweep of {total:,} settings",
+    if not issues:  # a thumbnail (at most 320 x 640, 8-bit) and a table row per setting
+        require(total * (THUMBNAIL_WIDTH * MAX_THUMBNAIL_HEIGHT + 1024), f"a sweep of {total:,} settings",
                 "sweep fewer values, or raise --max-memory", UsageError)
     if not issues and total > max_settings:
         issues.append(Issue("too-many-settings", f"the sweeps make {total:,} settings, over --max-settings "
@@ -274,21 +274,43 @@ class TuneResult:
     reference_name: str
 
 
+THUMBNAIL_WIDTH = 320  # pixels: a contact-sheet tile, the subject's bounding box scaled to it
+MAX_THUMBNAIL_HEIGHT = 640
+
+
+def subject_box(coverage: np.ndarray, margin: float = 0.05) -> tuple[int, int, int, int] | None:
+    """(x0, y0, x1, y1): the covered pixels' bounding box grown by `margin` of its size on each
+    side, within the image; None where nothing is covered."""
+    rows, cols = np.nonzero(coverage > 0)
+    if rows.size == 0:
+        return None
+    height, width = coverage.shape
+    pad_x = max(2, round(margin * (cols.max() - cols.min() + 1)))
+    pad_y = max(2, round(margin * (rows.max() - rows.min() + 1)))
+    return (max(0, int(cols.min()) - pad_x), max(0, int(rows.min()) - pad_y),
+            min(width, int(cols.max()) + 1 + pad_x), min(height, int(rows.max()) + 1 + pad_y))
+
+
 def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference: str | np.ndarray,
                reference_name: str, tolerance: int = 1, drop_silhouette: bool = False,
-               progress: Progress | None = None, thumbnail_width: int = 240) -> TuneResult:
+               progress: Progress | None = None, thumbnail_width: int = THUMBNAIL_WIDTH,
+               subject: tuple[int, int, int, int] | None = None) -> TuneResult:
     """Score every setting; `reference` is a coverage array, or 'opencv' for the CPU twin.
 
     drop_silhouette: score the edges without the silhouette merged in (when the reference
     is the silhouette, which would otherwise match by construction).
+    subject: (x0, y0, x1, y1), the part of the image the contact sheet shows (the subject's
+    bounding box); None: all of it. Thumbnails are `thumbnail_width` wide whatever its size.
     """
     import cv2
 
     scored = edges_pipeline(pipeline, drop_silhouette)
     settings = list(itertools.product(*(s.values for s in sweeps)))
     rows, thumbnails = [], []
-    scale = min(1.0, thumbnail_width / gpu.size[0])
-    thumb_size = (max(1, round(gpu.size[0] * scale)), max(1, round(gpu.size[1] * scale)))
+    x0, y0, x1, y1 = subject or (0, 0, gpu.size[0], gpu.size[1])
+    scale = thumbnail_width / (x1 - x0)
+    thumb_size = (thumbnail_width, max(1, min(round((y1 - y0) * scale), MAX_THUMBNAIL_HEIGHT)))
+    shrink = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
     start = time.perf_counter()
     with stylizer.executor.reusing_parameter_free_passes():
         for index, setting in enumerate(settings):
@@ -303,7 +325,7 @@ def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference
                          "predicted_pixels": scores.predicted, "reference_pixels": scores.reference,
                          "gpu_ms": round(gpu_ms, 3), "total_ms": round((time.perf_counter() - t0) * 1e3, 3)})
             # Kept as the contact sheet draws it, 8-bit dark lines on white: a quarter of float32.
-            small = cv2.resize(edges, thumb_size, interpolation=cv2.INTER_AREA)
+            small = cv2.resize(np.ascontiguousarray(edges[y0:y1, x0:x1]), thumb_size, interpolation=shrink)
             thumbnails.append((255 * (1 - np.clip(small, 0, 1))).astype(np.uint8))
             if progress:
                 progress.update(index + 1, " ".join(f"{s.param}={_show(v)}" for s, v in zip(sweeps, setting))
@@ -312,6 +334,44 @@ def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference
     # Best: highest F1; ties go to the earliest setting, so the choice is reproducible.
     best = max(range(len(rows)), key=lambda i: (round(rows[i]["f1"], 12), -i))
     return TuneResult(sweeps, rows, best, thumbnails, seconds, reference_name)
+
+
+def findings(result: TuneResult) -> list[str]:
+    """What a user should know about a sweep beyond its best setting, one line each: a blank
+    reference (every score 0), a swept parameter that never changed the score, and a best
+    value at the end of a swept range (the optimum may lie beyond it)."""
+    said = []
+    if all(row["reference_pixels"] == 0 for row in result.rows):
+        said.append(f"the reference ({result.reference_name}) has no line pixel: every setting scores 0; "
+                    "choose another --reference")
+        return said
+    best = result.rows[result.best]
+    for index, sweep in enumerate(result.sweeps):
+        others = [s.name for s in result.sweeps if s is not sweep]
+        groups: dict[tuple, set] = {}
+        for row in result.rows:
+            key = tuple(_hashable(row[name]) for name in others)
+            groups.setdefault(key, set()).add((row["precision"], row["recall"], row["f1"]))
+        if all(len(scores) == 1 for scores in groups.values()):
+            said.append(f"sweeping {sweep.name} never changed the score: over these values it does not move a "
+                        "scored line pixel (the score counts pixels above 0.5 coverage)")
+            continue
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in sweep.values)
+        if numeric and len(sweep.values) >= 3 and best[sweep.name] in (min(sweep.values), max(sweep.values)):
+            # Only when the score really climbs toward that end: a plateau is no reason to widen.
+            line = sorted((r for r in result.rows
+                           if all(_hashable(r[n]) == _hashable(best[n]) for n in others)), key=lambda r: r[sweep.name])
+            end = line[0] if best[sweep.name] == min(sweep.values) else line[-1]
+            inner = line[1] if end is line[0] else line[-2]
+            if end["f1"] > inner["f1"]:
+                side = "low" if end is line[0] else "high"
+                said.append(f"the best {sweep.name} = {_show(best[sweep.name])} lies at the {side} end of the sweep: "
+                            "widen it")
+    return said
+
+
+def _hashable(value):
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _twin_edges(pipeline: Pipeline, gpu) -> np.ndarray:
@@ -382,6 +442,7 @@ def score_plot(result: TuneResult) -> bytes:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     figure, axes = plt.subplots(1, len(result.sweeps), figsize=(4.2 * len(result.sweeps), 3.4), squeeze=False)
     for axis, sweep in zip(axes[0], result.sweeps):
@@ -394,6 +455,11 @@ def score_plot(result: TuneResult) -> bytes:
                       linewidth=2.2 if metric == "f1" else 1.0)
         if sweep.scale == "log":
             axis.set_xscale("log")
+            # The swept values themselves as ticks, no minor-tick labels: matplotlib's own
+            # log labels (1e-2 with minor labels between) overlap at a few values a decade.
+            axis.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+            shown = list(sweep.values)[::max(1, math.ceil(len(sweep.values) / 8))]
+            axis.set_xticks(shown, [f"{v:.3g}" for v in shown], rotation=45 if len(shown) > 4 else 0)
         if not numeric:
             axis.set_xticks(positions, [_show(v) for v in sweep.values])
         axis.set_xlabel(sweep.name)
@@ -422,7 +488,8 @@ def write_results(folder: Path, result: TuneResult, pipeline: Pipeline, meta: di
                f"{result.reference_name}\n(f1 {best_row['f1']:.6f}, precision {best_row['precision']:.6f}, "
                f"recall {best_row['recall']:.6f}): {settings}")
     payload = {**meta, "sweeps": [{"name": s.name, "scale": s.scale, "values": list(s.values)} for s in result.sweeps],
-               "settings": result.rows, "best": best_row, "seconds": round(result.seconds, 3),
+               "settings": result.rows, "best": best_row, "warnings": findings(result),
+               "seconds": round(result.seconds, 3),
                "settings_per_second": round(len(result.rows) / result.seconds, 3) if result.seconds else None}
     ok, sheet = cv2.imencode(".png", contact_sheet(result))
     files = {
@@ -503,9 +570,12 @@ def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder:
     with loaded.gpu:
         target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source)
         progress = Progress(math.prod(len(s.values) for s in sweeps))
+        subject = subject_box(read_value(loaded.gpu.roles["coverage"], "float"))
         result = run_sweeps(loaded.stylizer, pipeline, loaded.gpu, sweeps, target, name, tolerance,
-                            drop_silhouette, progress)
+                            drop_silhouette, progress, subject=subject)
         size = list(loaded.gpu.size)
+    for line in findings(result):
+        log.warning("warning: %s", line)
     meta = {"input": str(loaded.source), "pipeline": pipeline.name, "reference": name,
             "tolerance_px": tolerance, "size": size}
     inputs = [loaded.source, Path(pipeline.source)] + ([Path(name)] if name not in REFERENCES else [])
