@@ -76,9 +76,11 @@ vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_
 // edge_type channel (its x, the silhouette's, is unused). The 2D weight is w(i)·w(j), so the
 // weighted maximum splits into a pass along x, then one along y.
 vec4 npr_widen_weight(int k, vec4 radius) { return clamp(radius + 1.0 - abs(float(k)), 0.0, 1.0); }
+vec4 npr_line_widths(float line_width, float depth_width, float crease_width, float id_width) {
+    return line_width * vec4(1.0, depth_width, crease_width, id_width) * u_size.y / NPR_REFERENCE_HEIGHT;
+}
 vec4 npr_widen_radius(float line_width, float depth_width, float crease_width, float id_width) {
-    vec4 widths = line_width * vec4(1.0, depth_width, crease_width, id_width);
-    return max(vec4(0.0), (widths * u_size.y / NPR_REFERENCE_HEIGHT - 2.0) * 0.5);
+    return max(vec4(0.0), (npr_line_widths(line_width, depth_width, crease_width, id_width) - 2.0) * 0.5);
 }
 
 // Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
@@ -86,10 +88,12 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
                          in float normal_threshold, in bool id_edges, in float softness, in float line_width,
                          in float depth_width, in float crease_width, in float id_width, out vec4 partial) {
     vec4 radius = npr_widen_radius(line_width, depth_width, crease_width, id_width);
+    // Below 2 px each of the two core pixels takes its share W/2: the line covers W pixels.
+    vec4 thin = min(vec4(1.0), npr_line_widths(line_width, depth_width, crease_width, id_width) * 0.5);
     partial = vec4(0.0);
     for (int i = -NPR_REACH; i <= NPR_REACH; ++i) {
-        vec4 core = npr_edge_core(gradient_at(ivec2(i, 0)), depth_edges, depth_threshold, normal_edges,
-                                  normal_threshold, id_edges, softness);
+        vec4 core = thin * npr_edge_core(gradient_at(ivec2(i, 0)), depth_edges, depth_threshold, normal_edges,
+                                         normal_threshold, id_edges, softness);
         partial = max(partial, core * npr_widen_weight(i, radius));
     }
 }

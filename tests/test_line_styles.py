@@ -107,3 +107,40 @@ def test_silhouette_and_crease_widths_and_colours_apart(cli, tmp_path, silhouett
     on_crease = middle & (crease > 0.99) & (silhouette < 0.01)
     assert on_crease.sum() > 0.5 * (box_h - 2 * silhouette_px) * max(crease_px - 1, 1)
     assert (colour[on_crease][:, 0] > 240).all() and (colour[on_crease][:, 1:3] < 15).all()
+
+
+def _crease_scene(size: int):
+    """A size × size G-buffer: two planes meeting at a 90° crease between two middle columns."""
+    g = random_gbuffer(size, size, seed=0, background_share=0.0)
+    g.depth[:] = 3.0
+    g.id[:] = 1.0
+    half = np.radians(45.0)
+    middle = size // 2
+    g.normal[:, :middle] = (np.sin(half), 0.0, np.cos(half))
+    g.normal[:, middle:] = (-np.sin(half), 0.0, np.cos(half))
+    return g
+
+
+@pytest.mark.parametrize("size", [240, 480, 1920])
+@pytest.mark.parametrize("pixels", [1.0, 3.0])
+def test_crease_width_in_pixels_at_any_size(device, size, pixels):
+    """Width = a row's coverage (the line is vertical): 1.0 ± 0.15 px and 3.0 ± 0.45 px."""
+    g = _crease_scene(size)
+    params = {"line_width": pixels * 480 / size, "depth_edges": False}
+    inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal"}
+    maps = [run_gpu(device, g, "sobel_edges", params, inputs)["edges"]]
+    if size <= 480:  # the twin too (at 1920² it takes seconds; the twin is held to the GPU elsewhere)
+        maps.append(run_cpu(g, "sobel_edges", params, inputs)["edges"])
+    for edges in maps:
+        widths = edges[size // 4:3 * size // 4].sum(axis=1)
+        assert widths.mean() == pytest.approx(pixels, rel=0.15), (size, pixels)
+        assert widths.std() < 0.05
+
+
+@pytest.mark.parametrize("size", [240, 360, 1080, 1920])
+def test_the_default_width_scales_with_the_image(device, size):
+    """line_width 2 is 2·H/480 px at every height (the Sobel core no longer floors it at 2 px)."""
+    g = _crease_scene(size)
+    inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal"}
+    edges = run_gpu(device, g, "sobel_edges", {"depth_edges": False}, inputs)["edges"]
+    assert edges[size // 2].sum() == pytest.approx(2 * size / 480, rel=0.15)

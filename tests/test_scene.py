@@ -64,7 +64,7 @@ def test_two_touching_objects_at_one_depth_get_a_line_between_them(device, tmp_p
                          silhouette_width="2") as gpu:
         types = stylizer.run(load_pipeline("comic"), gpu, names={"edge_type"})["edge_type"]
     middle = types[16:48, 44:52, 3]  # the id detector's coverage where the quads meet
-    assert middle.max() > 0.5
+    assert middle.max() > 0.1  # lines of 2 x 64 / 480 = 0.27 px: each core pixel covers 0.13
     assert types[16:48, 10:30, 3].max() == 0  # and nowhere inside either quad
 
 

@@ -12,7 +12,7 @@ from npr_post.core.gbuffer import BACKGROUND_DEPTH
 W, H = 64, 48
 C = 31  # the step lies between columns C and C + 1
 INPUTS = {"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id"}
-THIN = {"line_width": 0.0}  # no widening: the bare 3x3 response
+THIN = {"line_width": 2 * 480 / H}  # 2 px at H: the bare 3x3 response, neither widened nor thinned
 
 
 def flat_scene(depth=3.0):
@@ -109,13 +109,13 @@ def test_silhouette_is_merged_not_widened(device):
 def test_widening_reaches_the_requested_width(device):
     g = flat_scene()
     g.depth[:, C + 1:] = 4.0
-    # line_width 6 at H = 48: 0.6 px requested, below the 2 px core: nothing to add.
-    # At 24 it is 2.4 px: R = 0.2; at 48 it is 4.8 px: R = 1.4.
-    for line_width, expected in ((6.0, 2.0), (24.0, 2.4), (48.0, 4.8)):
+    # line_width 6 at H = 48: 0.6 px requested, below the 2 px core: each of its two pixels
+    # covers 0.3. At 10 it is 1 px (0.5 each); at 24 2.4 px: R = 0.2; at 48 4.8 px: R = 1.4.
+    for line_width, expected in ((6.0, 0.6), (10.0, 1.0), (24.0, 2.4), (48.0, 4.8)):
         gpu, cpu = lines_of(device, g, {"line_width": line_width})
         for out in (gpu, cpu):
             width = out["edges"][H // 2].sum()
-            assert width == pytest.approx(expected, abs=0.35), (line_width, width)
+            assert width == pytest.approx(expected, abs=0.35 if expected > 2 else 1e-3), (line_width, width)
 
 
 def sparse_scene(seed: int, width: int = 160, height: int = 120):
@@ -166,7 +166,7 @@ def test_gpu_matches_the_opencv_twin(device, seed):
     g = sparse_scene(seed)
     inputs = {**INPUTS, "silhouette": "gbuffer.silhouette"}
     # line_width 20 at H = 120: R = (20·120/480 − 2)/2 = 1.5, so the widening passes are compared too.
-    for params in ({"line_width": 2.0}, {"line_width": 20.0, "softness": 0.5},
+    for params in ({"line_width": 8.0}, {"line_width": 20.0, "softness": 0.5},
                    {"normal_threshold": 20.0, "depth_threshold": 0.03},
                    # per-type widths at H = 120 (line_width 20: 5 px): depth 2 px (R = 0), creases
                    # 10 px (R = 4), id lines 6 px (R = 2)
@@ -182,6 +182,16 @@ def test_gpu_matches_the_opencv_twin(device, seed):
         assert_twins_agree(gpu["edges"], cpu["edges"], "sobel_edges")
         assert_twins_agree(gpu["edge_type"], cpu["edge_type"], "sobel_edges")
         assert np.isfinite(gpu["edges"]).all() and np.isfinite(gpu["edge_type"]).all()
+
+
+@pytest.mark.parametrize("line_width", [4.0, 1.0])  # 1 px and 0.25 px at H = 120
+def test_thin_lines_match_the_twin(device, line_width):
+    g = sparse_scene(0)
+    gpu, cpu = lines_of(device, g, {"line_width": line_width}, {**INPUTS, "silhouette": "gbuffer.silhouette"})
+    assert_twins_agree(gpu["edges"], cpu["edges"], "sobel_edges")
+    assert_twins_agree(gpu["edge_type"], cpu["edge_type"], "sobel_edges")
+    share = np.float32(line_width * 120 / 480 / 2)
+    assert cpu["edge_type"][..., 1:].max() == pytest.approx(share, abs=1e-6)  # each core pixel: W / 2
 
 
 def test_nan_and_inf_never_produce_nan(device):
@@ -223,9 +233,9 @@ def test_a_mesh_built_from_arrays_with_two_ids_keeps_its_id_lines(device):
     mesh = Mesh(positions=positions, rest=positions, normals=normals, uvs=np.zeros((8, 2), np.float32),
                 object_id=ids, faces=faces)
     stylizer = Stylizer(device)
-    with stylizer.render(mesh, orbit_camera([0, 0.5, 0], 1.2, size=(64, 48), azimuth=0, elevation=0)) as gpu:
+    with stylizer.render(mesh, orbit_camera([0, 0.5, 0], 1.2, size=(480, 360), azimuth=0, elevation=0)) as gpu:
         types = stylizer.run(load_pipeline("comic"), gpu, names={"edge_type"})["edge_type"]
-    assert types[..., 3].max() > 0.5  # the id line where the two objects meet
+    assert types[..., 3].max() > 0.7  # the id line where the two objects meet (1.5 px: 0.75 a pixel)
 
 
 def test_check_and_tune_from_python_with_default_camera_options(tmp_path):

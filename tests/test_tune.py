@@ -44,9 +44,10 @@ def synthetic_scene(tmp_path):
 
 
 def _tune(cli, tmp_path, folder, *extra):
+    # line_width 12 at H = 80 is 2 px: the bare 3×3 core, the two pixels either side of a border.
     return cli("tune", tmp_path / "scene.exr", "-p", "comic", "--reference", tmp_path / "truth.png",
                "--sweep", "edges.depth_threshold=0.01:0.4:9:log", "--sweep", "edges.normal_threshold=30,60",
-               "--set", "edges.line_width=0", "-o", tmp_path / folder, *extra)
+               "--set", "edges.line_width=12", "-o", tmp_path / folder, *extra)
 
 
 def test_best_setting_finds_the_known_edges_and_stylize_agrees(cli, tmp_path):
@@ -136,7 +137,7 @@ def test_bad_sweeps_exit_2_before_any_gl(tmp_path):
 
 def test_warnings_for_an_idle_parameter_an_edge_of_range_best_and_a_blank_reference(cli, tmp_path):
     synthetic_scene(tmp_path)
-    common = ["tune", tmp_path / "scene.exr", "-p", "comic", "--set", "edges.line_width=0"]
+    common = ["tune", tmp_path / "scene.exr", "-p", "comic", "--set", "edges.line_width=12"]
     # softness moves the soft threshold symmetrically about it: no pixel crosses 0.5 here.
     code, _, err = cli(*common, "--reference", tmp_path / "truth.png", "--sweep", "edges.softness=0.1,0.2,0.3",
                        "--sweep", "edges.depth_threshold=0.2,0.3,0.4", "-o", tmp_path / "a")

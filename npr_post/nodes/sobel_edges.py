@@ -12,8 +12,10 @@ boundaries, widened to a resolution-independent width and merged with the silhou
             sweep keeps them); thresholds and widening along x; widening along y and the merge.
     wide_t = max over |i|, |j| ≤ R_t of e_t(x + i, y + j) · w_t(i) · w_t(j)   for t = depth, crease, id
             w_t(k) = clamp(R_t + 1 − |k|, 0, 1): separable, so widened along x, then along y
-    R_t   = max(0, (line_width · scale_t · H / 480 − 2) / 2)   Freestyle's width convention, with
-            scale_t = depth_width, crease_width or id_width (1: every type at line_width)
+    W_t   = line_width · scale_t · H / 480 pixels      Freestyle's width convention, with scale_t =
+            depth_width, crease_width or id_width (1: every type at line_width)
+    R_t   = max(0, (W_t − 2) / 2); below 2 px e_t is scaled by W_t / 2: each of the two pixels
+            beside the edge takes its covered share, so a line covers W_t pixels at any size
     edges = max(silhouette, wide_depth, wide_crease, wide_id)
 
 edge_type is (silhouette, depth, normal, id): each detector's own coverage, so each kind
@@ -103,11 +105,8 @@ TYPE_WIDTHS = ("depth_width", "crease_width", "id_width")  # edge_type channels 
 
 
 def widen_radius(params, height: int) -> np.ndarray:
-    """R per edge_type channel (silhouette, depth, crease, id), float32; the silhouette's is
-    unused here (the silhouette channel arrives drawn at its own width)."""
-    scales = [1.0] + [params[name] for name in TYPE_WIDTHS]
-    return np.array([max(0.0, (np.float32(params["line_width"]) * np.float32(scale) * np.float32(height)
-                               / np.float32(REFERENCE_HEIGHT) - 2.0) * 0.5) for scale in scales], dtype=F32)
+    """R per edge_type channel, float32: max(0, (W − 2) / 2)."""
+    return np.maximum(F32(0), (line_widths(params, height) - F32(2)) * F32(0.5)).astype(F32)
 
 
 def widen_reach(params, height: int) -> int:
@@ -136,8 +135,33 @@ def widen(image: np.ndarray, radius) -> np.ndarray:
     return out
 
 
+def line_widths(params, height: int) -> np.ndarray:
+    """W per edge_type channel in pixels (silhouette, depth, crease, id), float32; the
+    silhouette's is unused here (the silhouette channel arrives drawn at its own width)."""
+    scales = [1.0] + [params[name] for name in TYPE_WIDTHS]
+    return np.array([np.float32(params["line_width"]) * np.float32(scale) * np.float32(height)
+                     / np.float32(REFERENCE_HEIGHT) for scale in scales], dtype=F32)
+
+
+def thin_share(params, height: int) -> np.ndarray:
+    """Per edge_type channel, the coverage of each of the two pixels the 3×3 core marks beside an
+    edge: min(1, W/2), so a line narrower than 2 px covers W pixels (a 1-px line is two
+    half-covered pixels, as an anti-aliased line on the boundary between them)."""
+    return np.minimum(F32(1), line_widths(params, height) * F32(0.5)).astype(F32)
+
+
+def scoring_threshold(params, height: int) -> float:
+    """The coverage from which a pixel counts as a line when maps are scored (tune, check-edges):
+    half the thinnest line type's core coverage, so a line narrower than 2 px (each of its two
+    pixels covering W/2) still counts; 0.5 from 2 px up."""
+    shares = thin_share(params, height)[1:]
+    shares = shares[shares > 0]
+    return 0.5 * float(shares.min()) if shares.size else 0.5
+
+
 def sobel_edges_cpu(inputs, params, frame):
-    widened = widen(detect(inputs, params), widen_radius(params, frame.height))
+    core = detect(inputs, params) * thin_share(params, frame.height)
+    widened = widen(core, widen_radius(params, frame.height))
     silhouette = inputs.get("silhouette")
     silhouette = np.zeros(widened.shape[:2], F32) if silhouette is None else clamp(finite(silhouette), 0.0, 1.0)
     edges = np.maximum(widened[..., 1:].max(axis=-1), silhouette)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from npr_post.tools.edge_metrics import difference_clusters, edge_scores
+from npr_post.tools.edge_metrics import difference_clusters, edge_scores, line_threshold
 from npr_post.core.errors import InputError, UsageError, first_line
 from npr_post.gpu.textures import read_value
 from npr_post.graph.pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
@@ -72,8 +72,10 @@ def check_edges(stylizer, pipeline: Pipeline, gpu, node_name: str = "edges",
     cpu_edges = twin_outputs(node, gpu)["edges"]
     cpu_ms = (time.perf_counter() - start) * 1e3  # includes reading the G-buffer back
 
-    scores = edge_scores(gpu_edges, cpu_edges, tolerance)
+    threshold = line_threshold(node, gpu.size[1])
+    scores = edge_scores(gpu_edges, cpu_edges, tolerance, threshold)
     report = {
+        "line_threshold": round(threshold, 6),
         **scores.as_dict(),
         "tolerance_px": tolerance,
         "min_f1": MIN_F1,

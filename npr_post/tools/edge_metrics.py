@@ -57,3 +57,13 @@ def difference_clusters(a: np.ndarray, b: np.ndarray, tolerance: float = 0.05, l
                        for s in stats[1:]), key=lambda c: -c["pixels"])
     return {"share": float(differ.mean()), "pixels": int(differ.sum()), "clusters": count - 1,
             "largest": clusters[:limit]}
+
+
+def line_threshold(node, height: int) -> float:
+    """The coverage from which an edge node's pixel is a line, for scoring (edge_scores'
+    threshold): sobel_edges says for its widths (thin lines cover W/2 a pixel); else 0.5."""
+    if node.type.name == "sobel_edges":
+        from npr_post.nodes.sobel_edges import scoring_threshold
+
+        return scoring_threshold(node.params, height)
+    return 0.5

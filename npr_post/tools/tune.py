@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from npr_post.tools.edge_metrics import edge_scores
+from npr_post.tools.edge_metrics import edge_scores, line_threshold
 from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.io.atomic import (atomic_output, check_not_input, remove_stale_temporaries, temporary_name,
@@ -319,7 +319,8 @@ def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference
             edges = stylizer.run(candidate, gpu, names={"edges"})["edges"]
             gpu_ms = (time.perf_counter() - t0) * 1e3
             target = reference if not isinstance(reference, str) else _twin_edges(candidate, gpu)
-            scores = edge_scores(edges, target, tolerance)
+            edge_node = candidate.nodes[candidate.outputs["edges"].node]
+            scores = edge_scores(edges, target, tolerance, line_threshold(edge_node, gpu.size[1]))
             rows.append({"setting": index, **{s.name: v for s, v in zip(sweeps, setting)},
                          "precision": scores.precision, "recall": scores.recall, "f1": scores.f1,
                          "predicted_pixels": scores.predicted, "reference_pixels": scores.reference,
@@ -354,7 +355,7 @@ def findings(result: TuneResult) -> list[str]:
             groups.setdefault(key, set()).add((row["precision"], row["recall"], row["f1"]))
         if all(len(scores) == 1 for scores in groups.values()):
             said.append(f"sweeping {sweep.name} never changed the score: over these values it does not move a "
-                        "scored line pixel (the score counts pixels above 0.5 coverage)")
+                        "scored line pixel (a pixel counts when covered at least half as much as its line's core)")
             continue
         numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in sweep.values)
         if numeric and len(sweep.values) >= 3 and best[sweep.name] in (min(sweep.values), max(sweep.values)):
