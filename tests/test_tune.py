@@ -174,3 +174,15 @@ def test_contact_sheet_tiles_show_the_subject_at_320_px(cli, tmp_path):
     # Cropped to the subject: its lines reach close to the tile's left and right sides.
     dark_cols = np.nonzero((tile < 128).any(axis=0))[0]
     assert dark_cols.min() < 40 and dark_cols.max() > 280
+
+
+def test_wide_lines_are_not_capped_against_the_1px_silhouette(cli, tmp_path):
+    """Before half-width matching, a 6-wide (4.5 px at 360) line scored F1 0.74 against the 1-px
+    silhouette where a 1-wide one scored 0.92: every pixel of it off the reference's centre
+    counted as wrong."""
+    code, _, err = cli("tune", "spot", "--size", "480x360", "--azimuth", "215",
+                       "--sweep", "edges.line_width=1,6", "-o", tmp_path / "w")
+    assert code == 0, err
+    rows = {r["edges.line_width"]: r for r in json.loads((tmp_path / "w" / "results.json").read_text())["settings"]}
+    assert rows[6.0]["f1"] > 0.9 and rows[6.0]["f1"] >= rows[1.0]["f1"] - 0.02
+    assert rows[6.0]["precision_tolerance_px"] == 3 and rows[1.0]["precision_tolerance_px"] == 1

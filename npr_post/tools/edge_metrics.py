@@ -8,6 +8,8 @@ without the one-to-one assignment). Maps are binarised at `threshold`.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import asdict, dataclass
 
 import cv2
@@ -33,12 +35,15 @@ def _disk(radius: int) -> np.ndarray:
 
 
 def edge_scores(predicted: np.ndarray, reference: np.ndarray, tolerance: int = 1,
-                threshold: float = 0.5) -> EdgeScores:
-    """Scores of `predicted` against `reference`, both (H, W) line coverages."""
+                threshold: float = 0.5, precision_tolerance: int | None = None) -> EdgeScores:
+    """Scores of `predicted` against `reference`, both (H, W) line coverages: a predicted line
+    pixel is right within `precision_tolerance` (default `tolerance`) of a reference one, a
+    reference pixel found within `tolerance` of a predicted one."""
     pred = np.asarray(predicted) >= threshold
     ref = np.asarray(reference) >= threshold
     kernel = _disk(max(0, int(tolerance)))
-    near_ref = cv2.dilate(ref.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    wide = kernel if precision_tolerance is None else _disk(max(0, int(precision_tolerance)))
+    near_ref = cv2.dilate(ref.astype(np.uint8), wide, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
     near_pred = cv2.dilate(pred.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
     n_pred, n_ref = int(pred.sum()), int(ref.sum())
     # Empty against empty is perfect agreement; empty against lines finds nothing.
@@ -67,3 +72,13 @@ def line_threshold(node, height: int) -> float:
 
         return scoring_threshold(node.params, height)
     return 0.5
+
+
+def half_width(node, height: int) -> int:
+    """Half the widest line an edge node draws, in whole pixels (ceil): how far a pixel of its
+    line may lie from the line's centre. 1 for nodes that do not say."""
+    if node.type.name == "sobel_edges":
+        from npr_post.nodes.sobel_edges import line_widths
+
+        return max(1, math.ceil(float(line_widths(node.params, height)[1:].max()) / 2 - 1e-6))
+    return 1

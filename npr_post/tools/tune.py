@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from npr_post.tools.edge_metrics import edge_scores, line_threshold
+from npr_post.tools.edge_metrics import edge_scores, half_width, line_threshold
 from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.io.atomic import (atomic_output, check_not_input, remove_stale_temporaries, temporary_name,
@@ -320,9 +320,17 @@ def run_sweeps(stylizer, pipeline: Pipeline, gpu, sweeps: list[Sweep], reference
             gpu_ms = (time.perf_counter() - t0) * 1e3
             target = reference if not isinstance(reference, str) else _twin_edges(candidate, gpu)
             edge_node = candidate.nodes[candidate.outputs["edges"].node]
-            scores = edge_scores(edges, target, tolerance, line_threshold(edge_node, gpu.size[1]))
+            # A pixel of a line W px wide drawn over a 1-px reference line is on it when within
+            # W/2 of its centre: precision takes that tolerance, so widening does not cap the
+            # score; recall keeps the one asked (a wide line covers its reference centre anyway,
+            # and a wider tolerance there would favour wide lines). The OpenCV twin draws the
+            # candidate's own widths, so against it both keep the tolerance asked.
+            within = tolerance if isinstance(reference, str) else max(tolerance, half_width(edge_node, gpu.size[1]))
+            scores = edge_scores(edges, target, tolerance, line_threshold(edge_node, gpu.size[1]),
+                                 precision_tolerance=within)
             rows.append({"setting": index, **{s.name: v for s, v in zip(sweeps, setting)},
                          "precision": scores.precision, "recall": scores.recall, "f1": scores.f1,
+                         "precision_tolerance_px": within,
                          "predicted_pixels": scores.predicted, "reference_pixels": scores.reference,
                          "gpu_ms": round(gpu_ms, 3), "total_ms": round((time.perf_counter() - t0) * 1e3, 3)})
             # Kept as the contact sheet draws it, 8-bit dark lines on white: a quarter of float32.
