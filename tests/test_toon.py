@@ -78,3 +78,59 @@ def test_the_albedo_input_replaces_base_color_per_pixel(device):
     with_param = run_gpu(device, g, "toon", {"levels": 3},
                          {"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage"})["color"]
     np.testing.assert_array_equal(plain, with_param)
+
+
+RAMP = [[0.0, 0.1, 0.1, 0.3], [0.4, 0.8, 0.4, 0.2], [0.6, 1.0, 0.9, 0.7]]
+
+
+@pytest.mark.parametrize("constant", [False, True])
+def test_colour_ramp_gpu_matches_twin(device, constant):
+    g = random_gbuffer(67, 43, seed=2)
+    params = {"ramp": tuple(map(tuple, RAMP)), "ramp_constant": constant, "base_color": (1.0, 1.0, 1.0)}
+    assert_twins_agree(run_gpu(device, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"], "toon")
+
+
+def test_colour_ramp_by_hand(device):
+    """N·L 0.2 lies halfway between the stops at 0 and 0.4; 0.5 halfway between 0.4 and 0.6;
+    0.9 past the last stop; −0.3 clamps to 0. Constant holds the stop below."""
+    g = _single_row([0.2, 0.5, 0.9, -0.3])
+    ramp = tuple(map(tuple, RAMP))
+    linear = [[0.45, 0.25, 0.25], [0.9, 0.65, 0.45], [1.0, 0.9, 0.7], [0.1, 0.1, 0.3]]
+    held = [[0.1, 0.1, 0.3], [0.8, 0.4, 0.2], [1.0, 0.9, 0.7], [0.1, 0.1, 0.3]]
+    for constant, expected in ((False, linear), (True, held)):
+        params = {"ramp": ramp, "ramp_constant": constant, "base_color": (1.0, 1.0, 1.0)}
+        for color in (run_gpu(device, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"]):
+            np.testing.assert_allclose(color[0, :, :3], expected, atol=1e-6)
+    # The base colour (or the albedo) multiplies the ramp.
+    color = run_gpu(device, g, "toon", {"ramp": ramp, "base_color": (0.5, 1.0, 0.0)})["color"]
+    np.testing.assert_allclose(color[0, 0, :3], [0.225, 0.25, 0.0], atol=1e-6)
+
+
+@pytest.mark.parametrize("value, fragment", [
+    ([[0.5, 0, 0, 0], [0.2, 1, 1, 1]], "must rise"),
+    ([[0.0, 0, 0, 2.0]], "out of range"),
+    ([[0.0, 0, 0]], "expected a ramp"),
+    ([[i / 10, 0, 0, 0] for i in range(9)], "expected a ramp"),
+    ("red", "expected a ramp"),
+])
+def test_bad_ramps_are_pipeline_errors(value, fragment):
+    import tomli_w
+
+    from npr_post.graph.pipeline import PipelineError
+    from npr_post.nodes import parse_pipeline
+
+    ramp = tomli_w.dumps({"v": value})[4:].strip()  # the value as TOML
+    text = ('[pipeline]\nname = "r"\noutputs = { color = "toon.color" }\n[nodes.toon]\ntype = "toon"\n'
+            f'inputs = {{ ndotl = "gbuffer.ndotl" }}\nparams = {{ ramp = {ramp} }}\n')
+    with pytest.raises(PipelineError, match=fragment):
+        parse_pipeline(text)
+
+
+def test_a_ramp_survives_the_pipeline_writer():
+    from npr_post.graph.writer import pipeline_hash, pipeline_toml
+    from npr_post.nodes import load_pipeline, parse_pipeline
+
+    pipeline = load_pipeline("toon", [f"toon.ramp={RAMP}"])
+    again = parse_pipeline(pipeline_toml(pipeline))
+    assert again.nodes["toon"].params["ramp"] == tuple(map(tuple, RAMP))
+    assert pipeline_hash(again) == pipeline_hash(pipeline)

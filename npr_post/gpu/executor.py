@@ -19,11 +19,13 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 
+import numpy as np
+
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import Frame
 from npr_post.core.resources import expand_includes, shader_source
 from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
-from npr_post.graph.node_types import PARAM_KINDS
+from npr_post.graph.node_types import PARAM_KINDS, RAMP_STOPS, ramp_uniform
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.pool import RGBA8
@@ -96,7 +98,8 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                 head.append(f"#define {name} {value}")
             head.append(f'#include "{node_type.shader_file}"')
         for param in node_type.params:
-            head.append(f"uniform {PARAM_KINDS[param.kind]} {prefix}p_{param.name};")
+            array = f"[{RAMP_STOPS}]" if param.kind == "ramp" else ""
+            head.append(f"uniform {PARAM_KINDS[param.kind]} {prefix}p_{param.name}{array};")
         for socket in stage.outputs:
             body.append(f"    {socket.format} {prefix}o_{socket.name};")
         args = [f"{prefix}i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
@@ -289,7 +292,10 @@ class Executor:
                 name = f"n{k}_p_{param.name}"
                 if name in program:
                     value = step.node.params[param.name]
-                    program[name].value = int(value) if param.kind in ("int", "bool") else value
+                    if param.kind == "ramp":
+                        program[name].write(np.asarray(ramp_uniform(value), dtype="f4").tobytes())
+                    else:
+                        program[name].value = int(value) if param.kind in ("int", "bool") else value
         for unit, texture in units.values():
             if f"tex_{unit}" in program:
                 program[f"tex_{unit}"].value = unit

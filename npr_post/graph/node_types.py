@@ -20,8 +20,20 @@ from typing import Callable
 # RGBA texture (RGB32F is not guaranteed renderable in GL 4.5).
 FORMATS = {"float": 1, "vec2": 2, "vec3": 3, "vec4": 4}
 
-# Parameter kinds → their GLSL uniform types.
-PARAM_KINDS = {"float": "float", "int": "int", "color": "vec3", "bool": "bool"}
+# Parameter kinds → their GLSL uniform types. A ramp is an array of RAMP_STOPS vec4 stops
+# (position, r, g, b): the stops given, then padding at position RAMP_PADDING; an empty ramp
+# (off) is RAMP_STOPS stops at position −1.
+PARAM_KINDS = {"float": "float", "int": "int", "color": "vec3", "bool": "bool", "ramp": "vec4"}
+RAMP_STOPS = 8
+RAMP_PADDING = 2.0
+
+
+def ramp_uniform(stops) -> list[tuple[float, float, float, float]]:
+    """A ramp parameter's stops as the RAMP_STOPS vec4 the shader reads."""
+    stops = [tuple(float(v) for v in stop) for stop in stops]
+    if not stops:
+        return [(-1.0, 0.0, 0.0, 0.0)] * RAMP_STOPS
+    return stops + [(RAMP_PADDING, *stops[-1][1:])] * (RAMP_STOPS - len(stops))
 
 
 @dataclass(frozen=True)
@@ -72,6 +84,8 @@ class Param:
     def describe_range(self) -> str:
         if self.kind == "color":
             return "each component in [0, 1]"
+        if self.kind == "ramp":
+            return f"0 to {RAMP_STOPS} stops [position, r, g, b], positions rising in [0, 1], colours in [0, 1]"
         if self.low is None and self.high is None:
             return "any"
         low = "-inf" if self.low is None else f"{self.low:g}"
@@ -82,6 +96,8 @@ class Param:
         """None if `value` is valid for this parameter, else what is wrong."""
         if self.kind == "bool":
             return None if isinstance(value, bool) else f"expected true or false, got {value!r}"
+        if self.kind == "ramp":
+            return _check_ramp(value)
         if self.kind == "color":
             ok = (isinstance(value, (list, tuple)) and len(value) == 3
                   and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in value))
@@ -107,7 +123,25 @@ class Param:
             return float(value)
         if self.kind == "color":
             return tuple(float(c) for c in value)
+        if self.kind == "ramp":
+            return tuple(tuple(float(v) for v in stop) for stop in value)
         return bool(value)
+
+
+def _check_ramp(value) -> str | None:
+    def number(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+
+    if not isinstance(value, (list, tuple)) or len(value) > RAMP_STOPS or not all(
+            isinstance(stop, (list, tuple)) and len(stop) == 4 and all(number(v) for v in stop) for stop in value):
+        return (f"expected a ramp: a list of up to {RAMP_STOPS} stops [position, r, g, b], e.g. "
+                f"[[0.0, 0.1, 0.1, 0.3], [0.5, 0.9, 0.6, 0.4]], got {value!r}")
+    positions = [stop[0] for stop in value]
+    if not all(0.0 <= p <= 1.0 for p in positions) or any(b < a for a, b in zip(positions, positions[1:])):
+        return f"ramp positions {positions} must rise from 0 to 1"
+    if not all(0.0 <= c <= 1.0 for stop in value for c in stop[1:]):
+        return "ramp colours are out of range: each component in [0, 1]"
+    return None
 
 
 @dataclass(frozen=True)
@@ -204,7 +238,8 @@ def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:
     its per-pixel reads, every parameter, then its outputs."""
     reads = [node.socket(name) for name in stage.reads]
     args = [("in", s.format, s.name) for s in reads if not s.sampled]
-    args += [("in", PARAM_KINDS[node.param(name).kind], name) for name in stage.param_names(node)]
+    args += [("in", PARAM_KINDS[node.param(name).kind], name + (f"[{RAMP_STOPS}]" if node.param(name).kind == "ramp"
+                                                                   else "")) for name in stage.param_names(node)]
     args += [("out", s.format, s.name) for s in stage.outputs]
     return args
 

@@ -9,7 +9,12 @@
 
 With feather = 0, antialias off and shadow_color = black this is the slides' formula,
 base_color · (ambient + (1 − ambient) · floor(max(N·L, 0) · levels) / levels).
-GPU: shaders/toon.glsl.
+
+With a `ramp` (Blender's ColorRamp: stops [position, r, g, b], positions rising), the ramp
+replaces the bands: color = ramp(x) · base_color (or the albedo input), with ramp(x) the stop
+colours interpolated linearly between positions, or each held until the next stop with
+`ramp_constant`; below the first stop its colour, above the last the last's. levels, ambient,
+feather, shadow_color and antialias then do not apply. GPU: shaders/toon.glsl.
 """
 
 from __future__ import annotations
@@ -28,8 +33,29 @@ def ramp(f: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.where(width > 0, t * t * (F32(3) - F32(2) * t), F32(0)).astype(F32)
 
 
+def color_ramp(x: np.ndarray, stops, constant: bool) -> np.ndarray:
+    """(H, W, 3): the ramp's colour at each x, as the shader computes it."""
+    stops = np.asarray(stops, dtype=F32)
+    out = np.broadcast_to(stops[0, 1:], x.shape + (3,)).astype(F32)
+    for previous, stop in zip(stops[:-1], stops[1:]):
+        above = (x >= stop[0])[..., None]
+        if constant:
+            between = np.broadcast_to(previous[1:], out.shape)
+        else:
+            span = max(F32(stop[0] - previous[0]), F32(1e-9))
+            t = clamp((x - previous[0]) / span, 0.0, 1.0)[..., None]
+            between = previous[1:] + (stop[1:] - previous[1:]) * t
+        inside = ((x >= previous[0]) & (x < stop[0]))[..., None]
+        out = np.where(above, stop[1:], np.where(inside, between, out)).astype(F32)
+    return out
+
+
 def toon_cpu(inputs, params, frame):
     x = clamp(finite(inputs["ndotl"]), 0.0, 1.0)
+    if params["ramp"]:
+        base = albedo_or(inputs, params, "base_color")
+        return {"color": premultiply(color_ramp(x, params["ramp"], params["ramp_constant"]) * base,
+                                     inputs["coverage"])}
     levels = F32(params["levels"])
     s = (x * levels).astype(F32)
     width = np.full_like(s, F32(params["feather"]))
@@ -58,6 +84,9 @@ TOON = NodeType(
               0.0, 1.0),
         Param("shadow_color", "color", [0.0, 0.0, 0.0], "colour the dark bands lean toward"),
         Param("antialias", "bool", False, "smooth each band edge over at least a pixel (off: the exact formula)"),
+        Param("ramp", "ramp", [], "a colour ramp over N·L replacing the bands: stops [position, r, g, b] "
+              "(empty: the bands); the colour is ramp(N·L) times base_color (or the albedo input)"),
+        Param("ramp_constant", "bool", False, "hold each ramp stop's colour until the next (off: linear)"),
     ),
     cpu=toon_cpu,
     tolerance={"color": Tolerance(1e-5, 0.0, 0.002, "llvmpipe, seeds 0-3: 0 everywhere; floor(N·L·levels) may round "

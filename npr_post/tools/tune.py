@@ -95,6 +95,10 @@ def parse_sweeps(texts: list[str], pipeline: Pipeline, max_settings: int = MAX_S
             issues.append(Issue("bad-sweep", f"{where}: {target} is swept twice", node_name, param_name))
             continue
         seen.add(target)
+        if param.kind == "ramp":
+            issues.append(Issue("bad-sweep", f"{where}: a colour ramp cannot be swept; sweep a number, a whole "
+                                "number or a switch", node_name, param_name))
+            continue
         values, scale, problem = _values(spec.strip(), param.kind)
         if problem:
             issues.append(Issue("bad-sweep", f"{where}: {problem}", node_name, param_name))
