@@ -47,6 +47,22 @@ def _leftovers(*folders: Path) -> list[str]:
     return [p.name for folder in folders for p in folder.iterdir() if p.name.startswith(".npr-")]
 
 
+def _assert_same_frames(folder: Path, reference: Path, frames, label=""):
+    """Every frame c.NNNN.png in `folder` has the bytes of the one in `reference`."""
+    for frame in frames:
+        name = f"c.{frame:04d}.png"
+        assert (folder / name).read_bytes() == (reference / name).read_bytes(), (label, name)
+
+
+def _assert_completes(child, out: Path, reference: Path, frames: int) -> None:
+    """The child run ends with exit 0, every frame done, identical and no temporary left."""
+    stdout, stderr = child.communicate(timeout=180)
+    assert child.returncode == 0, stderr
+    assert json.loads(stdout)["done"] == list(range(1, frames + 1))
+    _assert_same_frames(out, reference, range(1, frames + 1))
+    assert not _leftovers(out)
+
+
 def test_turntable_frames_are_distinct_views(exr_sequence):
     from npr_post.io.gbuffer_file import read_camera
 
@@ -60,9 +76,7 @@ def test_sequence_gives_the_bytes_of_single_frame_runs(cli, exr_sequence, single
     code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.%04d.png")
     assert code == 0, err
     assert f"{FRAMES} frames: {FRAMES} written" in out
-    for frame in range(1, FRAMES + 1):
-        name = f"c.{frame:04d}.png"
-        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    _assert_same_frames(tmp_path, single_frame_outputs, range(1, FRAMES + 1), "")
     record = _record(tmp_path)
     assert len(record) == FRAMES and all(entry["status"] == "done" for entry in record.values())
     entry = record[str(tmp_path / "c.0003.png")]
@@ -170,9 +184,7 @@ def test_local_workers_give_the_same_bytes(cli, exr_sequence, single_frame_outpu
     assert code == 0, err
     summary = json.loads(out)
     assert summary["done"] == list(range(1, FRAMES + 1))
-    for frame in range(1, FRAMES + 1):
-        name = f"c.{frame:04d}.png"
-        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    _assert_same_frames(tmp_path, single_frame_outputs, range(1, FRAMES + 1), "")
     workers = {entry["worker"] for entry in _record(tmp_path).values()}
     assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
 
@@ -245,9 +257,7 @@ def test_a_killed_batch_resumes(exr_sequence, single_frame_outputs, tmp_path):
     summary = json.loads(result.stdout)
     assert sorted(summary["skipped"]) == sorted(_record_frames(second, tmp_path))
     assert sorted(summary["done"] + summary["skipped"]) == list(range(1, FRAMES + 1))
-    for frame in range(1, FRAMES + 1):
-        name = f"c.{frame:04d}.png"
-        assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), name
+    _assert_same_frames(tmp_path, single_frame_outputs, range(1, FRAMES + 1), "")
     assert not _leftovers(tmp_path)
     final = _finished(tmp_path)
     assert all(final[k] == v for k, v in second.items())
@@ -276,9 +286,7 @@ def test_dask_local_cluster_gives_the_same_bytes(cli, exr_sequence, single_frame
                                  "--force")
             assert code == 0, err
             assert json.loads(out)["done"] == list(range(1, FRAMES + 1))
-            for frame in range(1, FRAMES + 1):
-                name = f"c.{frame:04d}.png"
-                assert (tmp_path / name).read_bytes() == (single_frame_outputs / name).read_bytes(), (batch, name)
+            _assert_same_frames(tmp_path, single_frame_outputs, range(1, FRAMES + 1), batch)
     workers = {entry["worker"] for entry in _record(tmp_path).values()}
     assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
 
@@ -348,13 +356,7 @@ def test_dask_worker_killed_mid_run_has_its_frames_retried(cli, dask_processes, 
         time.sleep(0.01)
     assert child.poll() is None and 4 <= done < 24, "the run ended before a worker could be killed"
     os.kill(pids[0], signal.SIGKILL)
-    stdout, stderr = child.communicate(timeout=180)
-    assert child.returncode == 0, stderr
-    assert json.loads(stdout)["done"] == list(range(1, 25))
-    for frame in range(1, 25):
-        name = f"c.{frame:04d}.png"
-        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
-    assert not _leftovers(out)
+    _assert_completes(child, out, tmp_path / "ref", 24)
 
 
 def test_check_edges_on_a_sequence(cli, exr_sequence, tmp_path):
@@ -412,10 +414,4 @@ def test_local_worker_killed_mid_run_has_its_frame_redone(cli, tmp_path):
         time.sleep(0.01)
     assert child.poll() is None and 2 <= done < 12 and workers, "the run ended before a worker could be killed"
     os.kill(workers[0], signal.SIGKILL)
-    stdout, stderr = child.communicate(timeout=180)
-    assert child.returncode == 0, stderr
-    assert json.loads(stdout)["done"] == list(range(1, 13))
-    for frame in range(1, 13):
-        name = f"c.{frame:04d}.png"
-        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
-    assert not _leftovers(out)
+    _assert_completes(child, out, tmp_path / "ref", 12)
