@@ -16,8 +16,10 @@ void composite(in vec4 base, in float lines, in vec4 edge_type, in vec3 line_col
     vec4 under = s + (1.0 - s.a) * vec4(background * background_alpha, background_alpha);
     color = npr_over(line_color, l, under);
     vec4 t = clamp(npr_finite(edge_type), 0.0, 1.0);
-    color = npr_over(id_color, t.w * id_opacity, color);
-    color = npr_over(crease_color, t.z * crease_opacity, color);
-    color = npr_over(depth_color, t.y * depth_opacity, color);
-    color = npr_over(silhouette_color, t.x * silhouette_opacity, color);
+    if (any(greaterThan(t, vec4(0.0)))) {  // most pixels have no line (and unconnected, none has)
+        color = npr_over(id_color, t.w * id_opacity, color);
+        color = npr_over(crease_color, t.z * crease_opacity, color);
+        color = npr_over(depth_color, t.y * depth_opacity, color);
+        color = npr_over(silhouette_color, t.x * silhouette_opacity, color);
+    }
 }

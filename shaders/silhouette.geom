@@ -25,14 +25,16 @@ uniform float front_sign;   // sign of a front face's screen-space area (GL_FLIP
 
 flat out vec2 v_a;  // the edge's ends, window pixels
 flat out vec2 v_b;
+flat out vec2 v_depth;  // and their window depths, biased (the fragment stage writes the nearest's)
 
 vec2 to_pixels(vec4 clip) { return (clip.xy / clip.w * 0.5 + 0.5) * viewport; }
 
-void emit(vec4 clip, vec2 shift_pixels, vec2 a, vec2 b) {
+void emit(vec4 clip, vec2 shift_pixels, vec2 a, vec2 b, vec2 depths) {
     vec2 shift_ndc = shift_pixels / viewport * 2.0;
     gl_Position = vec4(clip.xy + shift_ndc * clip.w, clip.z + depth_bias * clip.w, clip.w);
     v_a = a;
     v_b = b;
+    v_depth = depths;
     EmitVertex();
 }
 
@@ -50,10 +52,11 @@ void main() {
         d = len > 1e-6 ? d / len : vec2(1.0, 0.0);
         vec2 n = vec2(-d.y, d.x);
         vec2 sa = s[i], sb = s[(i + 1) % 3];
-        emit(a, (-d + n) * half_width, sa, sb);
-        emit(a, (-d - n) * half_width, sa, sb);
-        emit(b, (d + n) * half_width, sa, sb);
-        emit(b, (d - n) * half_width, sa, sb);
+        vec2 depths = vec2(a.z / a.w, b.z / b.w) * 0.5 + 0.5 + 0.5 * depth_bias;
+        emit(a, (-d + n) * half_width, sa, sb, depths);
+        emit(a, (-d - n) * half_width, sa, sb, depths);
+        emit(b, (d + n) * half_width, sa, sb, depths);
+        emit(b, (d - n) * half_width, sa, sb, depths);
         EndPrimitive();
     }
 }

@@ -91,6 +91,7 @@ layout(std430, binding = 3) readonly buffer Drawn { uvec2 drawn[]; };  // (a, b)
 
 flat out vec2 v_a;  // the edge's ends, window pixels
 flat out vec2 v_b;
+flat out vec2 v_depth;  // and their window depths, biased (the fragment stage writes the nearest's)
 
 // Corner k of the quad: which end (0 = a, 1 = b) and which side (±1); the triangles
 // (a+, a−, b+) and (b+, a−, b−) of silhouette.geom's strip.
@@ -111,6 +112,7 @@ void main() {
     gl_Position = vec4(clip.xy + shift_ndc * clip.w, clip.z + depth_bias * clip.w, clip.w);
     v_a = sa;
     v_b = sb;
+    v_depth = vec2(a.z / a.w, b.z / b.w) * 0.5 + 0.5 + 0.5 * depth_bias;
 }
 #endif
 #endif

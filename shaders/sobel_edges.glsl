@@ -99,14 +99,21 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
 }
 
 // Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
-void sobel_edges(in float silhouette, in float line_width, in float depth_width, in float crease_width,
-                 in float id_width, out float edges, out vec4 edge_type) {
+void sobel_edges(in float silhouette, in float silhouette_proximity, in float line_width, in float depth_width,
+                 in float crease_width, in float id_width, in float silhouette_width, out float edges,
+                 out vec4 edge_type) {
     vec4 radius = npr_widen_radius(line_width, depth_width, crease_width, id_width);
     vec4 widened = vec4(0.0);
     for (int j = -NPR_REACH; j <= NPR_REACH; ++j) {
         widened = max(widened, partial_at(ivec2(0, j)) * npr_widen_weight(j, radius));
     }
     float s = clamp(npr_finite(silhouette), 0.0, 1.0);
+    // A saved silhouette drawn again at silhouette_width: its distance d = 1/p − 1 to the contour.
+    float p = clamp(npr_finite(silhouette_proximity), 0.0, 1.0);
+    if (silhouette_width > 0.0 && p > 0.0) {
+        float radius = silhouette_width * u_size.y / NPR_REFERENCE_HEIGHT;
+        s = clamp(radius + 0.5 - (1.0 / p - 1.0), 0.0, 1.0);
+    }
     edges = max(max(max(widened.y, widened.z), widened.w), s);
     edge_type = vec4(s, widened.yzw);
 }

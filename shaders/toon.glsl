@@ -5,6 +5,7 @@
 //   out: premultiplied (color·coverage, coverage)
 //   a ramp (stops: position, r, g, b; padding at position 2, an empty ramp at −1) replaces the bands:
 //   color = ramp(x)·albedo, linear between stops or (ramp_constant) each held until the next
+#if NPR_TOON_RAMP
 vec3 npr_color_ramp(vec4 stops[8], float x, bool constant) {
     vec3 c = stops[0].yzw;
     for (int i = 1; i < 8; ++i) {
@@ -19,6 +20,7 @@ vec3 npr_color_ramp(vec4 stops[8], float x, bool constant) {
     }
     return c;
 }
+#endif
 
 void toon(in float ndotl, in float coverage, in vec3 albedo, in int levels, in vec3 base_color, in float ambient, in float feather,
           in vec3 shadow_color, in bool antialias, in vec4 ramp[8], in bool ramp_constant, out vec4 color) {
@@ -36,7 +38,11 @@ void toon(in float ndotl, in float coverage, in vec3 albedo, in int levels, in v
     float q = (floor(s) + blend) / n;
     float lit = ambient + (1.0 - ambient) * q;
     vec3 surface = clamp(npr_finite(albedo), 0.0, 1e30);
-    vec3 rgb = ramp[0].x >= 0.0 ? npr_color_ramp(ramp, x, ramp_constant) * surface
-                                : lit * surface + (1.0 - lit) * shadow_color;
+    vec3 rgb = lit * surface + (1.0 - lit) * shadow_color;
+#if NPR_TOON_RAMP
+    if (ramp[0].x >= 0.0) {  // this step's ramp (another toon step in the pass may have none)
+        rgb = npr_color_ramp(ramp, x, ramp_constant) * surface;
+    }
+#endif
     color = npr_premultiply(rgb, coverage);
 }

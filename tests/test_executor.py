@@ -186,7 +186,7 @@ def test_a_failing_gbuffer_pass_returns_its_targets_and_restores_state(device, m
     from npr_post import load_mesh, orbit_camera
     from npr_post.gpu.silhouette_pass import SilhouettePass
 
-    def failing(self, *args):
+    def failing(self, *args, **options):
         self.ctx.front_face = "cw"  # as if it died halfway through its own state changes
         raise RuntimeError("injected silhouette failure")
 

@@ -165,7 +165,7 @@ def test_exr_round_trip_is_bit_exact_and_follows_spec(ctx, tmp_path):
     assert np.asarray(header["worldToCamera"]).dtype == np.float32  # M44f
     names = {c.name for c in header["channels"]}
     assert names == {"A", "Z", "N.X", "N.Y", "N.Z", "NdotL", "UV.U", "UV.V", "Pref.X", "Pref.Y", "Pref.Z", "id",
-                     "silhouette", "albedo.R", "albedo.G", "albedo.B"}
+                     "silhouette", "silhouetteProximity", "albedo.R", "albedo.G", "albedo.B"}
     for channel in exr.channels().values():
         assert channel.type() == OpenEXR.FLOAT
 

@@ -144,3 +144,38 @@ def test_the_default_width_scales_with_the_image(device, size):
     inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal"}
     edges = run_gpu(device, g, "sobel_edges", {"depth_edges": False}, inputs)["edges"]
     assert edges[size // 2].sum() == pytest.approx(2 * size / 480, rel=0.15)
+
+
+@pytest.mark.parametrize("mesh", ["spot", "box"])
+def test_a_saved_silhouette_redrawn_three_times_wider_matches_a_render_at_that_width(cli, tmp_path, mesh):
+    """render at --silhouette-width 2, then stylize the EXR with edges.silhouette_width=6: the
+    silhouette is the one a render at 6 draws (F1 ≥ 0.98 within 1 px; coverages close)."""
+    from npr_post.tools.edge_metrics import edge_scores
+
+    if mesh == "box":
+        _box(tmp_path / "box.obj")
+        mesh = tmp_path / "box.obj"
+    view = ["--size", "480x360", "--azimuth", "30", "--elevation", "20"]
+    assert cli("render", mesh, "-o", tmp_path / "g.exr", "--silhouette-width", "2", *view)[0] == 0
+    import OpenEXR
+
+    def types_of(args, name):
+        (tmp_path / "typ.toml").write_text(
+            '[pipeline]\nname = "t"\noutputs = { color = "c.color", edge_type = "edges.edge_type" }\n'
+            '[nodes.edges]\ntype = "sobel_edges"\ninputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", '
+            'silhouette = "gbuffer.silhouette", silhouette_proximity = "gbuffer.silhouette_proximity" }\n'
+            '[nodes.shade]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n'
+            '[nodes.c]\ntype = "composite"\ninputs = { base = "shade.color", edge_type = "edges.edge_type" }\n')
+        code, _, err = cli("stylize", *args, "-p", tmp_path / "typ.toml", "-o", tmp_path / f"{name}.png",
+                           "--output", f"edge_type={tmp_path / name}.exr")
+        assert code == 0, err
+        with OpenEXR.File(str(tmp_path / f"{name}.exr"), separate_channels=True) as exr:
+            return exr.parts[0].channels["R"].pixels  # the silhouette channel
+
+    redrawn = types_of([tmp_path / "g.exr", "--set", "edges.silhouette_width=6"], "redrawn")
+    rendered = types_of([mesh, *view, "--silhouette-width", "6", "--samples", "1"], "rendered")
+    as_saved = types_of([tmp_path / "g.exr"], "saved")
+    scores = edge_scores(redrawn, rendered, tolerance=1)
+    assert scores.f1 >= 0.98, scores
+    assert abs(float(redrawn.sum()) - float(rendered.sum())) < 0.05 * float(rendered.sum())
+    assert rendered.sum() > 2.4 * as_saved.sum()  # three times the width: the redraw did something

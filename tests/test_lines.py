@@ -77,7 +77,7 @@ def test_stylize_writes_edges_and_the_edge_type_map(cli, tmp_path):
     import cv2
 
     edges = cv2.imread(str(tmp_path / "e.png"), cv2.IMREAD_UNCHANGED)
-    assert edges.ndim == 2 and edges.max() > 200  # an 8-bit grey map of the (thin) lines
+    assert edges.ndim == 2 and edges.max() > 0.3 * 255  # an 8-bit grey map of 0.4-px lines
 
 
 @pytest.mark.shared_data

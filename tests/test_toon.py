@@ -134,3 +134,33 @@ def test_a_ramp_survives_the_pipeline_writer():
     again = parse_pipeline(pipeline_toml(pipeline))
     assert again.nodes["toon"].params["ramp"] == tuple(map(tuple, RAMP))
     assert pipeline_hash(again) == pipeline_hash(pipeline)
+
+
+def test_two_toon_nodes_in_one_pass_one_with_a_ramp(device):
+    """The toon GLSL is compiled once per pass: with the ramp code in for one node, the other's
+    bands must stay bands (each step checks its own ramp)."""
+    from npr_post.gpu.stylizer import Stylizer
+    from npr_post.nodes import parse_pipeline
+
+    text = f"""
+[pipeline]
+name = "two"
+outputs = {{ a = "a.color", b = "b.color" }}
+[nodes.a]
+type = "toon"
+inputs = {{ ndotl = "gbuffer.ndotl" }}
+params = {{ levels = 3 }}
+[nodes.b]
+type = "toon"
+inputs = {{ ndotl = "gbuffer.ndotl" }}
+params = {{ ramp = {RAMP}, base_color = [1.0, 1.0, 1.0] }}
+"""
+    pipeline = parse_pipeline(text)
+    stylizer = Stylizer(device)
+    assert len(stylizer.executor.passes(pipeline.plan())) == 1  # fused: one shader for both
+    g = random_gbuffer(40, 30, seed=6)
+    with stylizer.upload(g) as gpu:
+        out = stylizer.run(pipeline, gpu)
+    ramp = {"ramp": tuple(map(tuple, RAMP)), "base_color": (1.0, 1.0, 1.0)}
+    assert_twins_agree(out["a"], run_cpu(g, "toon", {"levels": 3})["color"], "toon")
+    assert_twins_agree(out["b"], run_cpu(g, "toon", ramp)["color"], "toon")

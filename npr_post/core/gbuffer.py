@@ -30,6 +30,7 @@ CHANNELS: dict[str, tuple[str, int | None]] = {
     "Pref.Y": ("pref", 1),
     "Pref.Z": ("pref", 2),
     "silhouette": ("silhouette", None),
+    "silhouetteProximity": ("silhouette_proximity", None),
     "id": ("id", None),
     "albedo.R": ("albedo", 0),
     "albedo.G": ("albedo", 1),
@@ -45,6 +46,10 @@ ROLES: dict[str, tuple[int, float]] = {
     "uv": (2, 0.0),
     "pref": (3, 0.0),
     "silhouette": (1, 0.0),
+    # 1 / (1 + d), d the distance in pixels from the pixel centre to the nearest contour edge
+    # the silhouette pass drew, within its reach; 0 beyond. What lets a saved silhouette be
+    # drawn again at another width (sobel_edges' silhouette_width). npr_post's own files only.
+    "silhouette_proximity": (1, 0.0),
     "id": (1, 0.0),
     "albedo": (3, 0.0),  # linear surface colour, never premultiplied
     # A foreign file's rendered image (Blender's Combined, Nuke's rgba, plain R, G, B, A):
@@ -102,6 +107,7 @@ class GBuffer:
     light: np.ndarray  # (3,) unit, camera space, toward the light
     uv_source: str = "mesh"
     silhouette: np.ndarray | None = None  # (H, W)
+    silhouette_proximity: np.ndarray | None = None  # (H, W): 1 / (1 + distance to a contour), see ROLES
     beauty: np.ndarray | None = None  # (H, W, 4) premultiplied RGBA, from another tool's render
     albedo: np.ndarray | None = None  # (H, W, 3) linear surface colour (SPEC §2), not premultiplied
     albedo_source: str = "default"  # npr_post/albedoSource: texture, material, vertex or default

@@ -40,6 +40,10 @@ _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3"
 # G-buffer sockets computed in the shader instead of read from a texture.
 DERIVED = {"view": "npr_view_vector(uv)"}
 
+# Optional roles whose absence is normal and changes nothing a user asked for: only saved
+# G-buffers carry the silhouette's proximity (a mesh draws its silhouette at the width asked).
+QUIET_ROLES = {"silhouette_proximity"}
+
 
 @dataclass
 class _Binding:
@@ -93,7 +97,13 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
             defines = dict(node_type.defines)
             if node_type.specialize is not None:
-                defines.update(node_type.specialize(step.node.params, height, objects))
+                # The node's GLSL is included once for all its steps in the pass: each constant
+                # takes the largest value any of them asks for (a loop bound that reaches
+                # further, a feature any of them uses), which every step's result allows.
+                asked = [s.node.params for s in gpu_pass.steps if s.node.type is node_type]
+                for params in asked:
+                    for name, value in node_type.specialize(params, height, objects).items():
+                        defines[name] = max(defines.get(name, value), value)
             for name, value in defines.items():
                 head.append(f"#define {name} {value}")
             head.append(f'#include "{node_type.shader_file}"')
@@ -201,7 +211,8 @@ class Executor:
             raise InputError(f"the input has no {', '.join(roles)} (the pipeline needs "
                              f"{'them' if len(roles) > 1 else 'it'})")
         for role, where in sorted(absent_optional):
-            log.warning("warning: the input has no %s: %s reads 0", role, where)
+            if role not in QUIET_ROLES:
+                log.warning("warning: the input has no %s: %s reads 0", role, where)
 
     def _cache_key(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer):
         """A key when the pass may be reused within reusing_parameter_free_passes: one
@@ -292,8 +303,10 @@ class Executor:
                 name = f"n{k}_p_{param.name}"
                 if name in program:
                     value = step.node.params[param.name]
-                    if param.kind == "ramp":
-                        program[name].write(np.asarray(ramp_uniform(value), dtype="f4").tobytes())
+                    if param.kind == "ramp":  # the compiler may keep fewer elements than declared
+                        uniform = program[name]
+                        stops = np.asarray(ramp_uniform(value), dtype="f4")[:max(1, uniform.array_length)]
+                        uniform.write(stops.tobytes())
                     else:
                         program[name].value = int(value) if param.kind in ("int", "bool") else value
         for unit, texture in units.values():

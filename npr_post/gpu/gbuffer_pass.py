@@ -190,14 +190,16 @@ class GBufferPass:
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None, silhouette_method: str = "adjacency",
-             albedo: bool = False, area: bool = False) -> GpuGBuffer:
+             albedo: bool = False, area: bool = False, silhouette_reach: float = 0.0) -> GpuGBuffer:
         """Render the G-buffer into pooled GPU textures (nothing is read back).
 
         The caller owns the result until it releases it. silhouette_width: line width in
         pixels for the silhouette pass; None skips it. silhouette_method: see
         `SilhouettePass.draw` (`brute` is the tests' reference). albedo: also run the albedo
         pass (`gbuffer.albedo`). area: `gbuffer.coverage` becomes each texel's covered share
-        from 4x multisampling (`AreaPass`; for supersampled renders).
+        from 4x multisampling (`AreaPass`; for supersampled renders). silhouette_reach: with
+        the silhouette pass, also draw `gbuffer.silhouette_proximity` that many pixels out
+        (what a saved G-buffer needs to have its silhouette drawn again at another width).
         """
         device, ctx = self.device, self.device.ctx
         size = (camera.width, camera.height)
@@ -207,7 +209,7 @@ class GBufferPass:
         textures = {name: pool.acquire(size, 4) for name in TARGETS}
         owned = list(textures.values())
         depth = pool.acquire(size, "depth")
-        silhouette = albedo_target = None
+        silhouette = proximity = albedo_target = None
         culls = gpu_mesh.culls(camera)
         try:
             framebuffer = device.framebuffer([textures[n] for n in TARGETS], depth)
@@ -236,8 +238,14 @@ class GBufferPass:
             if silhouette_width is not None:
                 silhouette = pool.acquire(size, 1)
                 owned.append(silhouette)
-                device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer([silhouette], depth),
-                                            silhouette_width, silhouette_method)
+                targets = [silhouette]
+                if silhouette_reach > 0:
+                    proximity = pool.acquire(size, 1)
+                    owned.append(proximity)
+                    targets.append(proximity)
+                device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer(targets, depth),
+                                            silhouette_width, silhouette_method,
+                                            reach=silhouette_reach if proximity is not None else 0.0)
             if albedo:
                 albedo_target = pool.acquire(size, 4)
                 owned.append(albedo_target)
@@ -255,7 +263,7 @@ class GBufferPass:
             restore_state(ctx)
             pool.release(depth)  # only the passes here test against it
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
-        roles = role_values(textures, silhouette, albedo=albedo_target)
+        roles = role_values(textures, silhouette, albedo=albedo_target, proximity=proximity)
         if area:
             roles["coverage"] = TextureValue(covered_share, "x")
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),

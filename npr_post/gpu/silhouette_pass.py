@@ -115,10 +115,13 @@ class SilhouettePass:
         storage block (the records go in chunks)."""
         return self.edge_test is not None and 12 * gpu_mesh.vertex_count <= self.max_block
 
-    def draw(self, gpu_mesh, camera: Camera, framebuffer, width_pixels: float, method: str = "adjacency") -> None:
+    def draw(self, gpu_mesh, camera: Camera, framebuffer, width_pixels: float, method: str = "adjacency",
+             reach: float = 0.0) -> None:
         """Draw into `framebuffer` (the silhouette target over the G-buffer pass's depth),
         depth-tested against that depth and never writing it. method: `adjacency` (the
-        contour edges of the mesh's edge list) or `brute` (every edge of every back face)."""
+        contour edges of the mesh's edge list) or `brute` (every edge of every back face).
+        reach > 0: the framebuffer's second target gets the proximity 1 / (1 + distance) to the
+        nearest contour edge out to `reach` pixels (the quads grow to reach that far)."""
         if method not in METHODS:
             raise ValueError(f"unknown silhouette method {method!r} (use one of {', '.join(METHODS)})")
         if method == "adjacency" and not self.fits(gpu_mesh):
@@ -136,7 +139,8 @@ class SilhouettePass:
                 write_camera(program, camera)
                 program["viewport"].value = (float(camera.width), float(camera.height))
                 program["width"].value = float(width_pixels)
-                program["half_width"].value = float(width_pixels) + 1.0
+                program["reach"].value = float(reach)
+                program["half_width"].value = max(float(width_pixels), float(reach)) + 1.0
                 if method == "adjacency":
                     self._append_contour_edges(gpu_mesh, camera)
                 ctx.enable_only(ctx.DEPTH_TEST | ctx.BLEND)

@@ -50,7 +50,7 @@ class Stylizer:
         return self.device.gbuffer_pass.upload(mesh)
 
     def render(self, mesh: "Mesh | GpuMesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None,
-               samples: int = 1, albedo: bool = False) -> GpuGBuffer:
+               samples: int = 1, albedo: bool = False, silhouette_reach: float = 0.0) -> GpuGBuffer:
         """The mesh's G-buffer as GPU textures, owned by the caller until released.
 
         mesh: a Mesh (uploaded for this render) or a GpuMesh from upload_mesh.
@@ -58,17 +58,20 @@ class Stylizer:
         samples: N renders N×N samples per output pixel (the camera's size × N); `run` resolves
         the outputs back to the camera's size. Widths stay the same in output pixels.
         albedo: also draw `gbuffer.albedo` (a second geometry pass; pipelines that read it).
+        silhouette_reach: with the silhouette pass, also draw `gbuffer.silhouette_proximity`
+        that many output pixels out (render does, for saved files).
         """
         gpass = self.device.gbuffer_pass
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
         if samples > 1:
             camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
         area = samples > 1  # the covered share of each supersample too: 4N² samples a pixel
+        reach = float(silhouette_reach) * samples
         if isinstance(mesh, GpuMesh):
-            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, area=area)
+            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach)
         else:
             with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, area=area)
+                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach)
         gpu.samples = samples
         return gpu
 
@@ -127,13 +130,21 @@ def relight(gbuffer: GBuffer, light) -> GBuffer:
     return replace(gbuffer, ndotl=ndotl, light=direction)
 
 
-def render_gbuffer(mesh: "Mesh", camera: Camera, light=DEFAULT_LIGHT, device: GpuDevice | None = None,
+# How far a saved G-buffer's silhouette proximity reaches (pixels): its silhouette can be drawn
+# again at any width up to this (sobel_edges' silhouette_width).
+SAVED_SILHOUETTE_REACH = 32.0
+
+
+def render_gbuffer(mesh: "Mesh | GpuMesh", camera: Camera, light=DEFAULT_LIGHT, device: GpuDevice | None = None,
                    silhouette_width=DEFAULT_LINE_WIDTH) -> GBuffer:
-    """Render `mesh` seen by `camera` and return the G-buffer on the CPU.
+    """Render `mesh` (or one uploaded already) seen by `camera` and return the G-buffer on the
+    CPU, as `render` saves it: with albedo, and with the silhouette's proximity out to
+    SAVED_SILHOUETTE_REACH pixels.
 
     silhouette_width: '2' (2 × height / 480 px), '3px', or None for no silhouette pass.
     """
     stylizer = Stylizer(device)
-    with stylizer.render(mesh, camera, light, silhouette_width, albedo=True) as gpu:
+    with stylizer.render(mesh, camera, light, silhouette_width, albedo=True,
+                         silhouette_reach=SAVED_SILHOUETTE_REACH) as gpu:
         gbuffer = stylizer.read(gpu)
     return gbuffer

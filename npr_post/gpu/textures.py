@@ -19,8 +19,8 @@ from npr_post.gpu.context import max_framebuffer_size
 
 TARGETS = PLANES  # the pass's three RGBA32F render targets hold core.gbuffer's packed planes
 # Bytes per pixel a rendered G-buffer allocates: three RGBA32F targets, the silhouette's
-# R32F and a depth buffer (24-bit, stored in 32).
-BYTES_PER_PIXEL = len(TARGETS) * 16 + 4 + 4
+# R32F and its proximity's (for EXR files) and a depth buffer (24-bit, stored in 32).
+BYTES_PER_PIXEL = len(TARGETS) * 16 + 4 + 4 + 4
 
 
 @dataclass
@@ -94,12 +94,14 @@ def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
     return planes
 
 
-def role_values(textures: dict, silhouette=None, beauty=None, albedo=None) -> dict[str, TextureValue]:
-    """Each role as (target texture, swizzle), per LAYOUT; the silhouette, beauty and albedo if
-    there are."""
+def role_values(textures: dict, silhouette=None, beauty=None, albedo=None, proximity=None) -> dict[str, TextureValue]:
+    """Each role as (target texture, swizzle), per LAYOUT; the silhouette (and its proximity),
+    beauty and albedo if there are."""
     roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
     if silhouette is not None:
         roles["silhouette"] = TextureValue(silhouette, "x")
+    if proximity is not None:
+        roles["silhouette_proximity"] = TextureValue(proximity, "x")
     if beauty is not None:
         roles["beauty"] = TextureValue(beauty, "xyzw")
     if albedo is not None:
@@ -120,11 +122,15 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
             textures[name] = device.pool.acquire((width, height), 4)
             owned.append(textures[name])
             textures[name].write(plane)
-        silhouette = None
+        silhouette = proximity = None
         if gbuffer.silhouette is not None:
             silhouette = device.pool.acquire((width, height), 1)
             owned.append(silhouette)
             silhouette.write(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
+        if gbuffer.silhouette_proximity is not None:
+            proximity = device.pool.acquire((width, height), 1)
+            owned.append(proximity)
+            proximity.write(np.ascontiguousarray(gbuffer.silhouette_proximity, dtype=np.float32))
         beauty = albedo = None
         if gbuffer.beauty is not None:
             beauty = device.pool.acquire((width, height), 4)
@@ -140,7 +146,8 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
         for texture in owned:
             device.pool.release(texture)
         raise
-    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty, albedo), gbuffer.world_to_camera,
+    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty, albedo, proximity),
+                      gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
                       objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2)
@@ -169,8 +176,9 @@ def read_gbuffer_back(gpu: GpuGBuffer) -> GBuffer:
         if target not in planes:
             planes[target] = np.empty((height, width, 4), dtype=np.float32)
             gpu.roles[role].texture.read_into(planes[target])
-    extra = {role: read_value(gpu.roles[role], fmt) for role, fmt in (("silhouette", "float"), ("albedo", "vec3"),
-                                                                       ("beauty", "vec4")) if role in gpu.roles}
+    extra = {role: read_value(gpu.roles[role], fmt) for role, fmt in (
+        ("silhouette", "float"), ("silhouette_proximity", "float"), ("albedo", "vec3"), ("beauty", "vec4"))
+        if role in gpu.roles}
     return packed_gbuffer(planes, world_to_camera=np.array(gpu.world_to_camera),
                           world_to_ndc=np.array(gpu.world_to_ndc), light=np.array(gpu.light),
                           uv_source=gpu.uv_source, albedo_source=gpu.albedo_source, **extra)

@@ -17,6 +17,10 @@ boundaries, widened to a resolution-independent width and merged with the silhou
     R_t   = max(0, (W_t − 2) / 2); below 2 px e_t is scaled by W_t / 2: each of the two pixels
             beside the edge takes its covered share, so a line covers W_t pixels at any size
     edges = max(silhouette, wide_depth, wide_crease, wide_id)
+    silhouette: as rendered, or with silhouette_width > 0 drawn again from its proximity p (a saved
+            G-buffer's `silhouette_proximity`, 1 / (1 + d) within its reach) where p > 0:
+            clamp(R_s + 1/2 − (1/p − 1), 0, 1), R_s = silhouette_width · H / 480, as the silhouette
+            pass draws a line of that width
 
 edge_type is (silhouette, depth, normal, id): each detector's own coverage, so each kind
 of line can get its own colour or width downstream. Defaults find a depth jump of a third
@@ -159,11 +163,22 @@ def scoring_threshold(params, height: int) -> float:
     return 0.5 * float(shares.min()) if shares.size else 0.5
 
 
+def redrawn_silhouette(silhouette: np.ndarray, proximity, params, height: int) -> np.ndarray:
+    """The silhouette at `silhouette_width` from its proximity where there is one (see above)."""
+    if params["silhouette_width"] <= 0 or proximity is None:
+        return silhouette
+    p = clamp(finite(proximity), 0.0, 1.0)
+    distance = F32(1) / np.where(p > 0, p, F32(1)) - F32(1)
+    radius = F32(params["silhouette_width"]) * F32(height) / F32(REFERENCE_HEIGHT)
+    return np.where(p > 0, clamp(radius + F32(0.5) - distance, 0.0, 1.0), silhouette).astype(F32)
+
+
 def sobel_edges_cpu(inputs, params, frame):
     core = detect(inputs, params) * thin_share(params, frame.height)
     widened = widen(core, widen_radius(params, frame.height))
     silhouette = inputs.get("silhouette")
     silhouette = np.zeros(widened.shape[:2], F32) if silhouette is None else clamp(finite(silhouette), 0.0, 1.0)
+    silhouette = redrawn_silhouette(silhouette, inputs.get("silhouette_proximity"), params, frame.height)
     edges = np.maximum(widened[..., 1:].max(axis=-1), silhouette)
     widened[..., 0] = silhouette
     return {"edges": edges.astype(F32), "edge_type": widened.astype(F32)}
@@ -183,6 +198,8 @@ SOBEL_EDGES = NodeType(
         Socket("normal", "vec3", "unit normals (gbuffer.normal)", sampled=True),
         Socket("id", "float", "object ids (gbuffer.id); unconnected: no id lines", optional=True, sampled=True),
         Socket("silhouette", "float", "silhouette lines to merge (gbuffer.silhouette)", optional=True),
+        Socket("silhouette_proximity", "float", "how near each pixel is to the silhouette's contour "
+               "(gbuffer.silhouette_proximity, in saved G-buffers): lets silhouette_width redraw it", optional=True),
     ),
     outputs=OUTPUTS,
     params=(
@@ -199,6 +216,9 @@ SOBEL_EDGES = NodeType(
         Param("depth_width", "float", 1.0, "width of the depth lines, times line_width", 0.0, 10.0),
         Param("crease_width", "float", 1.0, "width of the crease (normal) lines, times line_width", 0.0, 10.0),
         Param("id_width", "float", 1.0, "width of the object-id lines, times line_width", 0.0, 10.0),
+        Param("silhouette_width", "float", 0.0, "draw the silhouette again at this width (x height / 480 px, "
+              "as --silhouette-width) from a saved G-buffer's silhouette_proximity, up to its reach of 32 px; "
+              "0: as rendered", 0.0, 100.0),
     ),
     cpu=sobel_edges_cpu,
     tolerance={name: Tolerance(1e-3, 0.0, 0.002, "llvmpipe, seeds 0-3: 6e-4 away from line edges, 1e-3 at most: "
@@ -215,7 +235,10 @@ SOBEL_EDGES = NodeType(
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change", sampled=True),),
               params=()),
         Stage("sobel_edges_widen_x", ("gradient",),
-              (Socket("partial", "vec4", "thresholded core, widened along x", sampled=True),)),
-        Stage("sobel_edges", ("silhouette", "partial"), OUTPUTS, params=("line_width",) + TYPE_WIDTHS),
+              (Socket("partial", "vec4", "thresholded core, widened along x", sampled=True),),
+              params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
+                      "line_width") + TYPE_WIDTHS),
+        Stage("sobel_edges", ("silhouette", "silhouette_proximity", "partial"), OUTPUTS,
+              params=("line_width",) + TYPE_WIDTHS + ("silhouette_width",)),
     ),
 )

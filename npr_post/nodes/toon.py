@@ -89,6 +89,9 @@ TOON = NodeType(
         Param("ramp_constant", "bool", False, "hold each ramp stop's colour until the next (off: linear)"),
     ),
     cpu=toon_cpu,
+    # Without a ramp its code is compiled out: llvmpipe runs the ramp's loop even when the
+    # uniform branch around it is not taken (+15 ms at 1080p).
+    specialize=lambda params, height, objects: {"NPR_TOON_RAMP": int(bool(params["ramp"]))},
     tolerance={"color": Tolerance(1e-5, 0.0, 0.002, "llvmpipe, seeds 0-3: 0 everywhere; floor(N·L·levels) may round "
                                                 "either way exactly on a band edge, hence the budget")},
     example={"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage"},

@@ -33,7 +33,7 @@ from npr_post.core.camera import DEFAULT_LIGHT
 from npr_post.core.errors import GLContextError, NprError, first_line
 from npr_post.graph.pipeline import parse_pipeline
 from npr_post.gpu.context import check_thread
-from npr_post.gpu.stylizer import Stylizer
+from npr_post.gpu.stylizer import Stylizer, render_gbuffer
 from npr_post.io.batch_record import file_state
 from npr_post.io.gbuffer_file import write_gbuffer
 from npr_post.io.mesh import load_mesh
@@ -171,10 +171,8 @@ class FrameWorker:
             check_thread()
             if self.spec.command == "render":
                 mesh, gpu_mesh = self._mesh(job)
-                width = job.camera.silhouette_width
-                with stylizer.render(gpu_mesh, job.camera.camera(mesh), job.camera.light or DEFAULT_LIGHT, width,
-                                     albedo=True) as gpu:
-                    return stylizer.read(gpu)
+                return render_gbuffer(gpu_mesh, job.camera.camera(mesh), job.camera.light or DEFAULT_LIGHT,
+                                      stylizer.device, job.camera.silhouette_width)
             pipeline = self.pipeline
             targets = {name: Path(path) for name, path in job.outputs.items()}
             encoded = encoded_outputs(pipeline, targets)

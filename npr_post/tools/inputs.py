@@ -177,7 +177,11 @@ def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: Came
     the camera's samples (DEFAULT_SAMPLES when None). `gpu_mesh`: the mesh already uploaded
     (a turntable draws it once per frame)."""
     if silhouette_width is None and "silhouette" in pipeline.sources():
-        silhouette_width = camera.silhouette_width
+        # A node that redraws the silhouette at its own width (sobel_edges' silhouette_width)
+        # gets it drawn at that width here: a mesh needs no proximity to redraw from.
+        redrawn = [spec.params["silhouette_width"] for spec in pipeline.nodes.values()
+                   if spec.params.get("silhouette_width", 0) > 0]
+        silhouette_width = f"{max(redrawn):g}" if redrawn else camera.silhouette_width
     samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
     return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
                            samples, albedo="albedo" in pipeline.sources())

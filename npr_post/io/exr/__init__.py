@@ -19,7 +19,7 @@ from npr_post.io.exr.decode import (MAX_MEGAPIXELS, Layout, check_limits, is_exr
                                     read_pixels)
 from npr_post.io.exr.roles import check_usable, find_roles, qualify, views_of
 
-EXTRA_ROLES = ("silhouette", "beauty", "albedo")  # what no G-buffer needs; every other role the nodes' defaults use
+EXTRA_ROLES = ("silhouette", "silhouette_proximity", "beauty", "albedo")  # what no G-buffer needs; every other role the nodes' defaults use
 
 __all__ = ["DEPTH_CONVENTIONS", "MAX_MEGAPIXELS", "NORMAL_SPACES", "Layout", "check_usable", "gbuffer_from",
            "is_exr_file", "load_gbuffer", "read_layout", "read_pixels"]

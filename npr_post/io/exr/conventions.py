@@ -55,15 +55,17 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
             for offset, channel in enumerate(layout.roles[name]):
                 packed[target][..., first + offset] = planes[channel.qualified]
         silhouette, beauty, albedo = role("silhouette"), role("beauty"), role("albedo")
+        proximity = role("silhouette_proximity")
         if any(part.data_window != part.display_window for part in layout.parts):
             # Pixels of the display window outside the data are background (SPEC §2: never NaN).
             for name, (target, swizzle) in LAYOUT.items():
                 first, count = "xyzw".index(swizzle[0]), len(swizzle)
                 view = packed[target][..., first:first + count]
                 view[np.isnan(view)] = ROLES[name][1]
-            silhouette, beauty, albedo = (None if a is None else np.nan_to_num(a, nan=0.0)
-                                          for a in (silhouette, beauty, albedo))
+            silhouette, beauty, albedo, proximity = (None if a is None else np.nan_to_num(a, nan=0.0)
+                                                     for a in (silhouette, beauty, albedo, proximity))
         return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
+                              silhouette_proximity=_proximity(proximity),
                               albedo_source=str(header.get("npr_post/albedoSource", "default")),
                               world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
                               world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
@@ -355,3 +357,9 @@ def normals_from_depth(depth, covered, world_to_camera, world_to_ndc, notes, sol
                             "depth wide"}[camera]
                  + "; camera space, facing the camera")
     return np.where(covered[..., None], n, 0).astype(np.float32)
+
+
+def _proximity(proximity: np.ndarray | None) -> np.ndarray | None:
+    """The silhouette proximity as stored, kept in [0, 1] (a hand-edited file cannot make the
+    re-drawn silhouette cover more than a pixel)."""
+    return None if proximity is None else np.clip(np.nan_to_num(proximity, nan=0.0), 0.0, 1.0).astype(np.float32)
