@@ -23,6 +23,10 @@
 #ifndef NPR_ID_EDGES
 #define NPR_ID_EDGES 1
 #endif
+// NPR_CONNECTED_SILHOUETTE (the executor's): whether the silhouette input holds data.
+#ifndef NPR_CONNECTED_SILHOUETTE
+#define NPR_CONNECTED_SILHOUETTE 0
+#endif
 
 float npr_log_depth(float z) {
     return log(isnan(z) ? 1e10 : clamp(z, 1e-30, 1e10));
@@ -41,13 +45,16 @@ void sobel_edges_gradient(out vec4 gradient) {
     vec2 gl = vec2(0.0);
     vec3 gnx = vec3(0.0), gny = vec3(0.0);
     float id_change = 0.0;
+    float background = 0.0;  // 1 when the neighbourhood reaches the background: an outline pixel
 #if NPR_ID_EDGES
     float id0 = id_at(ivec2(0));
 #endif
     for (int j = -1; j <= 1; ++j) {
         for (int i = -1; i <= 1; ++i) {
             vec2 w = vec2(float(i) * (j == 0 ? 2.0 : 1.0), float(j) * (i == 0 ? 2.0 : 1.0));
-            float l = npr_log_depth(depth_at(ivec2(i, j)));
+            float z = depth_at(ivec2(i, j));
+            float l = npr_log_depth(z);
+            background = max(background, clamp(npr_finite(z), 0.0, 1e30) >= NPR_OUTLINE_DEPTH ? 1.0 : 0.0);
             vec3 n = clamp(npr_finite(normal_at(ivec2(i, j))), -1.0, 1.0);
             gl += w * l;
             gnx += w.x * n;
@@ -60,16 +67,17 @@ void sobel_edges_gradient(out vec4 gradient) {
         }
     }
     float g_normal = sqrt(dot(gnx, gnx) + dot(gny, gny)) / 8.0;
-    gradient = vec4(length(gl) / 8.0, degrees(2.0 * asin(min(g_normal, 1.0))), id_change, 0.0);
+    gradient = vec4(length(gl) / 8.0, degrees(2.0 * asin(min(g_normal, 1.0))), id_change, background);
 }
 
-// (max, e_depth, e_normal, e_id) of one gradient texel.
+// (outline, e_depth, e_normal, e_id) of one gradient texel: beside the background (g.w) the
+// depth and crease lines are the outline.
 vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_edges, float normal_threshold,
                    bool id_edges, float softness) {
     float e_depth = depth_edges ? npr_soft_threshold(g.x, depth_threshold, softness) : 0.0;
     float e_normal = normal_edges ? npr_soft_threshold(g.y, normal_threshold, softness) : 0.0;
     float e_id = id_edges ? g.z : 0.0;
-    return vec4(max(max(e_depth, e_normal), e_id), e_depth, e_normal, e_id);
+    return g.w > 0.5 ? vec4(max(e_depth, e_normal), 0.0, 0.0, e_id) : vec4(0.0, e_depth, e_normal, e_id);
 }
 
 // The widening weight of an offset k along one axis: w(k) = clamp(R + 1 − |k|, 0, 1), R per
@@ -77,7 +85,8 @@ vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_
 // weighted maximum splits into a pass along x, then one along y.
 vec4 npr_widen_weight(int k, vec4 radius) { return clamp(radius + 1.0 - abs(float(k)), 0.0, 1.0); }
 vec4 npr_line_widths(float line_width, float depth_width, float crease_width, float id_width) {
-    return line_width * vec4(1.0, depth_width, crease_width, id_width) * u_size.y / NPR_REFERENCE_HEIGHT;
+    // (outline, depth, crease, id): the outline as wide as the depth lines
+    return line_width * vec4(depth_width, depth_width, crease_width, id_width) * u_size.y / NPR_REFERENCE_HEIGHT;
 }
 vec4 npr_widen_radius(float line_width, float depth_width, float crease_width, float id_width) {
     return max(vec4(0.0), (npr_line_widths(line_width, depth_width, crease_width, id_width) - 2.0) * 0.5);
@@ -100,8 +109,8 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
 
 // Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
 void sobel_edges(in float silhouette, in float silhouette_proximity, in float line_width, in float depth_width,
-                 in float crease_width, in float id_width, in float silhouette_width, out float edges,
-                 out vec4 edge_type) {
+                 in float crease_width, in float id_width, in bool merge_outline, in float silhouette_width,
+                 out float edges, out vec4 edge_type) {
     vec4 radius = npr_widen_radius(line_width, depth_width, crease_width, id_width);
     vec4 widened = vec4(0.0);
     for (int j = -NPR_REACH; j <= NPR_REACH; ++j) {
@@ -114,6 +123,12 @@ void sobel_edges(in float silhouette, in float silhouette_proximity, in float li
         float radius = silhouette_width * u_size.y / NPR_REFERENCE_HEIGHT;
         s = clamp(radius + 0.5 - (1.0 / p - 1.0), 0.0, 1.0);
     }
-    edges = max(max(max(widened.y, widened.z), widened.w), s);
-    edge_type = vec4(s, widened.yzw);
+    float outline = widened.x;
+#if NPR_CONNECTED_SILHOUETTE
+    // The silhouette draws the outline: no second line half a width inward of it.
+    if (merge_outline) outline = 0.0;
+#endif
+    float depth_lines = max(widened.y, outline);
+    edges = max(max(max(depth_lines, widened.z), widened.w), s);
+    edge_type = vec4(s, depth_lines, widened.zw);
 }

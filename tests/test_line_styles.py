@@ -179,3 +179,37 @@ def test_a_saved_silhouette_redrawn_three_times_wider_matches_a_render_at_that_w
     assert scores.f1 >= 0.98, scores
     assert abs(float(redrawn.sum()) - float(rendered.sum())) < 0.05 * float(rendered.sum())
     assert rendered.sum() > 2.4 * as_saved.sum()  # three times the width: the redraw did something
+
+
+@pytest.mark.parametrize("merge", [True, False])
+def test_the_outline_is_the_silhouette_alone_when_merged(device, tmp_path, merge):
+    """An orthographic sphere: its outline's depth line sits half a line inside the rim, beside
+    the silhouette drawn outward from it. Merged (the default) nothing is drawn inside the disc
+    more than 1 px from the rim; unmerged the depth line is there (the look that bulged where
+    silhouette and depth line were offset)."""
+    import npr_post
+    from npr_post.gpu.stylizer import Stylizer
+    from npr_post.nodes import load_pipeline
+
+    from helpers import sphere_mesh
+
+    vertices, faces = sphere_mesh((0.0, 0.0, 0.0), 1.0, subdivisions=5)
+    write_obj(tmp_path / "s.obj", vertices, faces, normals=vertices)
+    mesh = npr_post.load_mesh(tmp_path / "s.obj")
+    size = 480
+    camera = npr_post.orbit_camera((0.0, 0.0, 0.0), 1.0, size=(size, size), azimuth=0, elevation=0,
+                                   projection="orthographic", ortho_height=2.4)
+    pipeline = load_pipeline("comic", [f"edges.merge_outline={'true' if merge else 'false'}", "edges.line_width=4"])
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, silhouette_width="4") as gpu:
+        images = stylizer.run(pipeline, gpu, names={"color", "edge_type"})
+    depth_lines = images["edge_type"][..., 1]  # (the rim's grazing normals fire creases there too)
+    rows, cols = np.mgrid[0:size, 0:size]
+    centre = (size - 1) / 2
+    radius = np.sqrt(images["color"][..., 3].sum() / np.pi)
+    inside = np.hypot(rows - centre, cols - centre)
+    ring = (inside < radius - 1.5) & (inside > radius - 4)  # 1.5-4 px inside the rim
+    if merge:
+        assert depth_lines[ring].max() < 0.05
+    else:
+        assert depth_lines[ring].max() > 0.5

@@ -74,9 +74,8 @@ def test_alpha_at_the_rim_follows_the_covered_area(device, sphere, samples, boun
 
 
 def test_lines_keep_their_width_in_output_pixels(device, sphere):
-    """comic's outline (silhouette + Sobel lines), measured as area over length, at 720²: 3 px
-    wide by the default width (2 × 720 / 480), whatever N. (Below 480 px the Sobel core's
-    2-px floor at one sample makes N = 1 lines wider than asked; issue 15 lifts that floor.)"""
+    """comic's outline, measured as area over length, at 720²: 3 px wide by the default width
+    (2 × 720 / 480), whatever N: the silhouette alone (its depth line is merged into it)."""
     from dataclasses import replace
 
     mesh, camera = sphere
@@ -88,7 +87,7 @@ def test_lines_keep_their_width_in_output_pixels(device, sphere):
             images = stylizer.run(load_pipeline("comic"), gpu, names={"color", "edges"})
         covered = images["color"][..., 3].sum()  # ≈ the disc's area in output pixels
         widths[samples] = images["edges"].sum() / (2 * np.pi * np.sqrt(covered / np.pi))
-    assert 3.0 < widths[1] < 6.0, widths  # the silhouette (3 px) and the depth line beside it (4.8 px)
+    assert abs(widths[1] - 3.0) < 0.45, widths
     for samples in (2, 3):
         assert abs(widths[samples] / widths[1] - 1) < 0.15, widths
 

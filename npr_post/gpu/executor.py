@@ -96,6 +96,17 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                 if socket.sampled and not (k == 0 and socket.name in stage.reads):
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
             defines = dict(node_type.defines)
+            # NPR_CONNECTED_<INPUT>: whether an optional input the pass reads holds data (1) or
+            # reads 0 because it is unconnected or the G-buffer lacks the role (0).
+            for other_step, other_binds in zip(gpu_pass.steps, bindings):
+                if other_step.node.type is not node_type:
+                    continue
+                for name in other_step.stage.reads:
+                    socket = node_type.input(name)
+                    if socket is not None and socket.optional:
+                        held = int(other_binds[name].kind in ("texture", "derived", "local"))
+                        key = f"NPR_CONNECTED_{name.upper()}"
+                        defines[key] = max(defines.get(key, held), held)
             if node_type.specialize is not None:
                 # The node's GLSL is included once for all its steps in the pass: each constant
                 # takes the largest value any of them asks for (a loop bound that reaches

@@ -17,6 +17,10 @@ boundaries, widened to a resolution-independent width and merged with the silhou
     R_t   = max(0, (W_t − 2) / 2); below 2 px e_t is scaled by W_t / 2: each of the two pixels
             beside the edge takes its covered share, so a line covers W_t pixels at any size
     edges = max(silhouette, wide_depth, wide_crease, wide_id)
+    outline: the depth and crease lines of pixels whose 3×3 neighbourhood reaches the background
+            (Z ≥ 1e9) are the outline; with merge_outline and a silhouette input that holds one,
+            they are left to the silhouette (drawn outward from the contour, they would sit half a
+            line inward of it and bulge where the two are offset); else they join the depth lines
     silhouette: as rendered, or with silhouette_width > 0 drawn again from its proximity p (a saved
             G-buffer's `silhouette_proximity`, 1 / (1 + d) within its reach) where p > 0:
             clamp(R_s + 1/2 − (1/p − 1), 0, 1), R_s = silhouette_width · H / 480, as the silhouette
@@ -38,6 +42,7 @@ from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.nodes._math import F32, clamp, finite
 
 MAX_RADIUS = 32  # widening reach cap, pixels: lines up to 2 + 2·32 = 66 px wide
+OUTLINE_DEPTH = 1e9  # planar depth from which a pixel is background (BACKGROUND_DEPTH is 1e10)
 
 
 def log_depth(depth: np.ndarray) -> np.ndarray:
@@ -91,25 +96,33 @@ def gradient(inputs) -> np.ndarray:
                 other = padded[dy:dy + height, dx:dx + width]
                 change |= (np.abs(other - ids) > 0.5) & (other > 0.5) & (ids > 0.5)
         id_change = change.astype(F32)
-    return np.stack([g_depth, angle, id_change, np.zeros_like(g_depth)], axis=-1)
+    # Whether the 3×3 neighbourhood reaches the background: a line there is the outline.
+    background = (clamp(np.where(np.isnan(inputs["depth"]), F32(0), inputs["depth"]), 0.0, 1e30)
+                  >= F32(OUTLINE_DEPTH)).astype(np.uint8)
+    outline = _opencv().dilate(background, np.ones((3, 3), np.uint8), borderType=_opencv().BORDER_REPLICATE)
+    return np.stack([g_depth, angle, id_change, outline.astype(F32)], axis=-1)
 
 
 def detect(inputs, params) -> np.ndarray:
-    """The thresholded 3×3 core, (H, W, 4): (max of the three, e_depth, e_normal, e_id)."""
+    """The thresholded 3×3 core, (H, W, 4): (outline, e_depth, e_normal, e_id), where the depth
+    and crease lines of pixels beside the background go to the outline channel instead."""
     g = gradient(inputs)
     zero = np.zeros(g.shape[:2], F32)
     soft = params["softness"]
     e_depth = soft_threshold(g[..., 0], params["depth_threshold"], soft) if params["depth_edges"] else zero
     e_normal = soft_threshold(g[..., 1], params["normal_threshold"], soft) if params["normal_edges"] else zero
     e_id = g[..., 2] if params["id_edges"] else zero
-    return np.stack([np.maximum(np.maximum(e_depth, e_normal), e_id), e_depth, e_normal, e_id], axis=-1)
+    at_outline = g[..., 3] > 0.5
+    outline = np.where(at_outline, np.maximum(e_depth, e_normal), F32(0))
+    return np.stack([outline, np.where(at_outline, F32(0), e_depth), np.where(at_outline, F32(0), e_normal), e_id],
+                    axis=-1).astype(F32)
 
 
 TYPE_WIDTHS = ("depth_width", "crease_width", "id_width")  # edge_type channels 1, 2, 3
 
 
 def widen_radius(params, height: int) -> np.ndarray:
-    """R per edge_type channel, float32: max(0, (W − 2) / 2)."""
+    """R per core channel, float32: max(0, (W − 2) / 2); the outline's is the depth lines'."""
     return np.maximum(F32(0), (line_widths(params, height) - F32(2)) * F32(0.5)).astype(F32)
 
 
@@ -140,9 +153,9 @@ def widen(image: np.ndarray, radius) -> np.ndarray:
 
 
 def line_widths(params, height: int) -> np.ndarray:
-    """W per edge_type channel in pixels (silhouette, depth, crease, id), float32; the
-    silhouette's is unused here (the silhouette channel arrives drawn at its own width)."""
-    scales = [1.0] + [params[name] for name in TYPE_WIDTHS]
+    """W per core channel in pixels (outline, depth, crease, id), float32; the outline is drawn
+    as wide as the depth lines."""
+    scales = [params["depth_width"]] + [params[name] for name in TYPE_WIDTHS]
     return np.array([np.float32(params["line_width"]) * np.float32(scale) * np.float32(height)
                      / np.float32(REFERENCE_HEIGHT) for scale in scales], dtype=F32)
 
@@ -179,6 +192,10 @@ def sobel_edges_cpu(inputs, params, frame):
     silhouette = inputs.get("silhouette")
     silhouette = np.zeros(widened.shape[:2], F32) if silhouette is None else clamp(finite(silhouette), 0.0, 1.0)
     silhouette = redrawn_silhouette(silhouette, inputs.get("silhouette_proximity"), params, frame.height)
+    outline = widened[..., 0]
+    if params["merge_outline"] and inputs.get("silhouette") is not None:
+        outline = np.zeros_like(outline)  # the silhouette draws the outline: no second line beside it
+    widened[..., 1] = np.maximum(widened[..., 1], outline)
     edges = np.maximum(widened[..., 1:].max(axis=-1), silhouette)
     widened[..., 0] = silhouette
     return {"edges": edges.astype(F32), "edge_type": widened.astype(F32)}
@@ -216,6 +233,8 @@ SOBEL_EDGES = NodeType(
         Param("depth_width", "float", 1.0, "width of the depth lines, times line_width", 0.0, 10.0),
         Param("crease_width", "float", 1.0, "width of the crease (normal) lines, times line_width", 0.0, 10.0),
         Param("id_width", "float", 1.0, "width of the object-id lines, times line_width", 0.0, 10.0),
+        Param("merge_outline", "bool", True, "where the silhouette input holds a silhouette, leave the outline "
+              "(depth and crease lines beside the background) to it, so the two do not draw offset lines side by side"),
         Param("silhouette_width", "float", 0.0, "draw the silhouette again at this width (x height / 480 px, "
               "as --silhouette-width) from a saved G-buffer's silhouette_proximity, up to its reach of 32 px; "
               "0: as rendered", 0.0, 100.0),
@@ -226,7 +245,8 @@ SOBEL_EDGES = NodeType(
                for name in ("edges", "edge_type")},
     example={"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id",
              "silhouette": "gbuffer.silhouette"},
-    defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
+    defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}",
+             "NPR_OUTLINE_DEPTH": f"{OUTLINE_DEPTH:.1e}"},
     # One object: no id boundary can exist, so the id taps are compiled out.
     specialize=lambda params, height, objects: {"NPR_REACH": widen_reach(params, height),
                                                 "NPR_ID_EDGES": int(objects > 1)},
@@ -239,6 +259,6 @@ SOBEL_EDGES = NodeType(
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
                       "line_width") + TYPE_WIDTHS),
         Stage("sobel_edges", ("silhouette", "silhouette_proximity", "partial"), OUTPUTS,
-              params=("line_width",) + TYPE_WIDTHS + ("silhouette_width",)),
+              params=("line_width",) + TYPE_WIDTHS + ("merge_outline", "silhouette_width")),
     ),
 )
