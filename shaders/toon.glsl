@@ -5,9 +5,19 @@
 //   out: premultiplied (color·coverage, coverage)
 //   a ramp (stops: position, r, g, b; padding at position 2, an empty ramp at −1) replaces the bands:
 //   color = ramp(x)·albedo, linear between stops or (ramp_constant) each held until the next
+//   (with antialias, blended over one pixel's worth of x at each stop)
 #if NPR_TOON_RAMP
-vec3 npr_color_ramp(vec4 stops[8], float x, bool constant) {
+// `blur`: with antialias, a constant ramp's steps blend over one pixel's worth of x (fwidth).
+vec3 npr_color_ramp(vec4 stops[8], float x, bool constant, float blur) {
     vec3 c = stops[0].yzw;
+    if (constant) {
+        for (int i = 1; i < 8; ++i) {  // each stop a step, over the last; padding lies past 1
+            float e = stops[i].x;
+            float t = blur > 0.0 ? smoothstep(e - 0.5 * blur, e + 0.5 * blur, x) : step(e, x);
+            c = mix(c, stops[i].yzw, t);
+        }
+        return c;
+    }
     for (int i = 1; i < 8; ++i) {
         vec4 previous = stops[i - 1];
         vec4 stop = stops[i];
@@ -15,7 +25,7 @@ vec3 npr_color_ramp(vec4 stops[8], float x, bool constant) {
             c = stop.yzw;
         } else if (x >= previous.x) {
             float t = clamp((x - previous.x) / max(stop.x - previous.x, 1e-9), 0.0, 1.0);
-            c = constant ? previous.yzw : mix(previous.yzw, stop.yzw, t);
+            c = mix(previous.yzw, stop.yzw, t);
         }
     }
     return c;
@@ -29,6 +39,7 @@ void toon(in float ndotl, in float coverage, in vec3 albedo, in int levels, in v
     float s = x * n;
     float f = s - floor(s);
     float pixel = min(fwidthFine(s), 1.0);  // in uniform control flow
+    float ramp_blur = antialias ? min(fwidthFine(x), 1.0) : 0.0;
     float width = antialias ? max(feather, pixel) : feather;
     float blend = 0.0;  // the band edge's smoothstep (`ramp` in the CPU twin)
     if (width > 0.0) {
@@ -41,7 +52,7 @@ void toon(in float ndotl, in float coverage, in vec3 albedo, in int levels, in v
     vec3 rgb = lit * surface + (1.0 - lit) * shadow_color;
 #if NPR_TOON_RAMP
     if (ramp[0].x >= 0.0) {  // this step's ramp (another toon step in the pass may have none)
-        rgb = npr_color_ramp(ramp, x, ramp_constant) * surface;
+        rgb = npr_color_ramp(ramp, x, ramp_constant, ramp_blur) * surface;
     }
 #endif
     color = npr_premultiply(rgb, coverage);

@@ -84,9 +84,11 @@ RAMP = [[0.0, 0.1, 0.1, 0.3], [0.4, 0.8, 0.4, 0.2], [0.6, 1.0, 0.9, 0.7]]
 
 
 @pytest.mark.parametrize("constant", [False, True])
-def test_colour_ramp_gpu_matches_twin(device, constant):
+@pytest.mark.parametrize("antialias", [False, True])
+def test_colour_ramp_gpu_matches_twin(device, constant, antialias):
     g = random_gbuffer(67, 43, seed=2)
-    params = {"ramp": tuple(map(tuple, RAMP)), "ramp_constant": constant, "base_color": (1.0, 1.0, 1.0)}
+    params = {"ramp": tuple(map(tuple, RAMP)), "ramp_constant": constant, "base_color": (1.0, 1.0, 1.0),
+              "antialias": antialias}
     assert_twins_agree(run_gpu(device, g, "toon", params)["color"], run_cpu(g, "toon", params)["color"], "toon")
 
 
@@ -164,3 +166,15 @@ params = {{ ramp = {RAMP}, base_color = [1.0, 1.0, 1.0] }}
     ramp = {"ramp": tuple(map(tuple, RAMP)), "base_color": (1.0, 1.0, 1.0)}
     assert_twins_agree(out["a"], run_cpu(g, "toon", {"levels": 3})["color"], "toon")
     assert_twins_agree(out["b"], run_cpu(g, "toon", ramp)["color"], "toon")
+
+
+def test_an_antialiased_constant_ramp_blends_its_steps_over_about_a_pixel(device):
+    g = random_gbuffer(128, 4, seed=1, background_share=0.0)
+    g.ndotl[:] = np.linspace(0.05, 0.95, 128, dtype=np.float32)
+    params = {"ramp": tuple(map(tuple, RAMP)), "ramp_constant": True, "base_color": (1.0, 1.0, 1.0)}
+    hard = run_gpu(device, g, "toon", params)["color"][1, :, 0]
+    soft = run_gpu(device, g, "toon", {**params, "antialias": True})["color"][1, :, 0]
+    levels = np.unique(hard)
+    assert len(levels) == 3  # three flat steps
+    between = np.abs(soft[:, None] - levels[None]).min(axis=1) > 1e-3
+    assert 2 <= between.sum() <= 8  # a pixel or so at each of the two steps

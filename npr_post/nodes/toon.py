@@ -13,8 +13,9 @@ base_color · (ambient + (1 − ambient) · floor(max(N·L, 0) · levels) / leve
 With a `ramp` (Blender's ColorRamp: stops [position, r, g, b], positions rising), the ramp
 replaces the bands: color = ramp(x) · base_color (or the albedo input), with ramp(x) the stop
 colours interpolated linearly between positions, or each held until the next stop with
-`ramp_constant`; below the first stop its colour, above the last the last's. levels, ambient,
-feather, shadow_color and antialias then do not apply. GPU: shaders/toon.glsl.
+`ramp_constant` (with antialias, each step blended over one pixel's worth of x); below the
+first stop its colour, above the last the last's. levels, ambient, feather and shadow_color
+then do not apply. GPU: shaders/toon.glsl.
 """
 
 from __future__ import annotations
@@ -33,18 +34,24 @@ def ramp(f: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.where(width > 0, t * t * (F32(3) - F32(2) * t), F32(0)).astype(F32)
 
 
-def color_ramp(x: np.ndarray, stops, constant: bool) -> np.ndarray:
-    """(H, W, 3): the ramp's colour at each x, as the shader computes it."""
+def color_ramp(x: np.ndarray, stops, constant: bool, blur: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3): the ramp's colour at each x, as the shader computes it. blur: a constant
+    ramp's steps blend over that much x (smoothstep; None or 0: hard steps)."""
     stops = np.asarray(stops, dtype=F32)
     out = np.broadcast_to(stops[0, 1:], x.shape + (3,)).astype(F32)
+    if constant:
+        blur = np.zeros_like(x) if blur is None else blur
+        safe = np.where(blur > 0, blur, F32(1))
+        for stop in stops[1:]:
+            u = clamp((x - (stop[0] - F32(0.5) * blur)) / safe, 0.0, 1.0)
+            t = np.where(blur > 0, u * u * (F32(3) - F32(2) * u), (x >= stop[0]).astype(F32))[..., None]
+            out = (out * (F32(1) - t) + stop[1:] * t).astype(F32)
+        return out
     for previous, stop in zip(stops[:-1], stops[1:]):
         above = (x >= stop[0])[..., None]
-        if constant:
-            between = np.broadcast_to(previous[1:], out.shape)
-        else:
-            span = max(F32(stop[0] - previous[0]), F32(1e-9))
-            t = clamp((x - previous[0]) / span, 0.0, 1.0)[..., None]
-            between = previous[1:] + (stop[1:] - previous[1:]) * t
+        span = max(F32(stop[0] - previous[0]), F32(1e-9))
+        t = clamp((x - previous[0]) / span, 0.0, 1.0)[..., None]
+        between = previous[1:] + (stop[1:] - previous[1:]) * t
         inside = ((x >= previous[0]) & (x < stop[0]))[..., None]
         out = np.where(above, stop[1:], np.where(inside, between, out)).astype(F32)
     return out
@@ -54,7 +61,8 @@ def toon_cpu(inputs, params, frame):
     x = clamp(finite(inputs["ndotl"]), 0.0, 1.0)
     if params["ramp"]:
         base = albedo_or(inputs, params, "base_color")
-        return {"color": premultiply(color_ramp(x, params["ramp"], params["ramp_constant"]) * base,
+        blur = np.minimum(fwidth(x), F32(1)) if params["antialias"] else None
+        return {"color": premultiply(color_ramp(x, params["ramp"], params["ramp_constant"], blur) * base,
                                      inputs["coverage"])}
     levels = F32(params["levels"])
     s = (x * levels).astype(F32)
