@@ -1,5 +1,5 @@
 """The README's scene pictures: spot on a box beside a torus (three objects, three ids), through
-`comic` and `technical`, perspective and orthographic. Run from the repository root:
+`comic`, `technical` and `inked`, perspective and orthographic. Run from the repository root:
 
     python docs/scene_pictures.py        # writes docs/scene_<pipeline>_<projection>.png
 """
@@ -39,7 +39,7 @@ def scene_file(folder: Path) -> Path:
 def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = scene_file(Path(folder))
-        for pipeline in ("comic", "technical"):
+        for pipeline in ("comic", "technical", "inked"):
             for projection in ("perspective", "orthographic"):
                 out = HERE / f"scene_{pipeline}_{projection}.png"
                 subprocess.run([sys.executable, "-m", "npr_post", "stylize", str(path), "-p", pipeline, "-o", str(out),
