@@ -186,3 +186,31 @@ def test_wide_lines_are_not_capped_against_the_1px_silhouette(cli, tmp_path):
     rows = {r["edges.line_width"]: r for r in json.loads((tmp_path / "w" / "results.json").read_text())["settings"]}
     assert rows[6.0]["f1"] > 0.9 and rows[6.0]["f1"] >= rows[1.0]["f1"] - 0.02
     assert rows[6.0]["precision_tolerance_px"] == 3 and rows[1.0]["precision_tolerance_px"] == 1
+
+
+def test_a_step_and_a_crease_against_a_drawing_of_both_keep_the_crease(cli, tmp_path):
+    """The synthetic blocks plus a 70° crease along a row: scored against a line drawing with
+    both, the best setting keeps the crease (normal_threshold below 70°) at F1 ≥ 0.95."""
+    width, height = SIZE
+    g = random_gbuffer(width, height, seed=0, background_share=0.0)
+    g.ndotl[:] = 0.5
+    g.id[:] = 1.0
+    g.depth[:] = 3.0
+    blocks = np.zeros((height, width), np.uint8)
+    blocks[10:40, 8:30] = 1
+    g.depth[blocks > 0] *= 1.5
+    half = np.radians(35.0)
+    g.normal[:] = (0.0, np.sin(half), np.cos(half))
+    g.normal[60:] = (0.0, -np.sin(half), np.cos(half))  # a crease between rows 59 and 60
+    kernel = np.ones((3, 3), np.uint8)
+    truth = cv2.dilate(blocks, kernel, borderType=cv2.BORDER_REPLICATE) != cv2.erode(blocks, kernel,
+                                                                                      borderType=cv2.BORDER_REPLICATE)
+    truth[59:61, :] = True
+    write_gbuffer(g, tmp_path / "crease.exr")
+    cv2.imwrite(str(tmp_path / "both.png"), np.where(truth, 0, 255).astype(np.uint8))
+    code, out, err = cli("tune", tmp_path / "crease.exr", "-p", "comic", "--reference", tmp_path / "both.png",
+                         "--set", "edges.line_width=12", "--sweep", "edges.depth_threshold=0.05,0.1,0.4",
+                         "--sweep", "edges.normal_threshold=30,60,90", "-o", tmp_path / "t")
+    assert code == 0, err
+    best = json.loads((tmp_path / "t" / "results.json").read_text())["best"]
+    assert best["f1"] >= 0.95 and best["edges.normal_threshold"] < 70, best
