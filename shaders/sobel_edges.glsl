@@ -6,11 +6,13 @@
 //   g_n = |Sobel(N)| / 8,  θ = 2 asin(min(g_n, 1))   the angle between the normals across a crease
 //   id change = 1 where a neighbour belongs to another object (both ids non-zero)
 //   e = soft threshold of g_d at depth_threshold, of θ at normal_threshold (degrees)
-//   pass 1 stores (g_d, θ, id change): no parameter touches it, so a threshold sweep keeps it
-//   core = (max(e_depth, e_normal, e_id), e_depth, e_normal, e_id)
-//   widened = max over |i|, |j| ≤ R of core(x + i, y + j)·w(i)·w(j), w(k) = clamp(R + 1 − |k|, 0, 1):
-//   pass 2 thresholds and widens along x, pass 3 along y
-//   R = max(0, (line_width·H/480 − 2)/2): the 3×3 core is about 2 pixels wide already.
+//   pass 1 stores (g_d, θ, id change, background nearby): no parameter touches it, so a
+//   threshold sweep keeps it
+//   core = (outline, e_depth, e_normal, e_id), the depth and crease lines beside the background
+//   being the outline; each scaled by min(1, W/2) (a line under 2 px: two pixels covering W/2)
+//   widened = max over |i|, |j| ≤ R of core(x + i, y + j)·w(i)·w(j), w(k) = clamp(R + 1 − |k|, 0, 1),
+//   R per channel: pass 2 thresholds and widens along x, pass 3 along y and merges
+//   W = line_width·scale·H/480 px, R = max(0, (W − 2)/2): the 3×3 core is about 2 pixels wide already.
 
 // NPR_MAX_RADIUS and NPR_REFERENCE_HEIGHT come from npr_post/nodes/sobel_edges.py (defines);
 // NPR_REACH = min(ceil(R), NPR_MAX_RADIUS) too (specialize), so the widening loops have

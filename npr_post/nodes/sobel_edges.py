@@ -7,10 +7,13 @@ boundaries, widened to a resolution-independent width and merged with the silhou
     g_n   = |Sobel(N)| / 8,  θ = 2·asin(min(g_n, 1))     a crease of angle θ between normals
     e     = soft threshold of g_d at depth_threshold and of θ at normal_threshold (degrees),
             from threshold·(1 − softness) to threshold·(1 + softness): anti-aliased lines
-    core  = max(e_depth, e_normal, e_id),   e_id = 1 where the 3×3 neighbourhood's id changes
-            Passes: the 3×3 responses (g_d, θ, id change), which read no parameter (a threshold
-            sweep keeps them); thresholds and widening along x; widening along y and the merge.
-    wide_t = max over |i|, |j| ≤ R_t of e_t(x + i, y + j) · w_t(i) · w_t(j)   for t = depth, crease, id
+    core  = (outline, e_depth, e_normal, e_id),   e_id = 1 where the 3×3 neighbourhood's id changes;
+            beside the background the depth and crease lines go to `outline` instead (below)
+            Passes: the 3×3 responses (g_d, θ, id change, background nearby), which read no
+            parameter (a threshold sweep keeps them); thresholds and widening along x; widening
+            along y and the merge.
+    wide_t = max over |i|, |j| ≤ R_t of e_t(x + i, y + j) · w_t(i) · w_t(j)   for t = outline, depth,
+            crease, id (the outline as wide as the depth lines)
             w_t(k) = clamp(R_t + 1 − |k|, 0, 1): separable, so widened along x, then along y
     W_t   = line_width · scale_t · H / 480 pixels      Freestyle's width convention, with scale_t =
             depth_width, crease_width or id_width (1: every type at line_width)
