@@ -201,7 +201,8 @@ def _camera_flags() -> argparse.ArgumentParser:
                             "window of --camera-from's file)")
     group.add_argument("--azimuth", type=_ramp(_degrees), default=None, metavar="DEG",
                        help=f"orbit angle around the up axis; 0 looks at the model's +Z side (-Y for --up 0,0,1) "
-                            f"(default {DEFAULT_AZIMUTH:g}); A:B with --frames: a turntable, frame k of n at k/n")
+                            f"(default {DEFAULT_AZIMUTH:g}); A:B with --frames: a turntable, frame k of n at k/n "
+                            "(a range starting below 0 needs the = form: --azimuth=-180:180)")
     group.add_argument("--elevation", type=_ramp(_degrees), default=None, metavar="DEG",
                        help=f"orbit angle above the horizon, toward --up (default {DEFAULT_ELEVATION:g}); A:B with "
                             "--frames: a range")

@@ -21,6 +21,8 @@ def test_pattern_writes_the_frame_number(text, frame, expected):
 
 def test_paths_without_a_pattern_and_mixed_patterns():
     assert FramePattern.find("plain.exr") is None
+    assert FramePattern.find("my%20drawing.png") is None  # a URL-style escape, not printf padding
+    assert parse_frames("1-60000,1-60000") == list(range(1, 60001))  # counted once
     with pytest.raises(UsageError, match="more than one kind"):
         FramePattern.find("a.####.%04d.exr")
 
@@ -54,6 +56,8 @@ def test_frames_240_with_a_step_of_two():
 @pytest.mark.parametrize("text, fragment", [
     ("5-1", "ends before it starts"), ("1-5x0", "at least 1"), ("-3", "not N"), ("a-b", "not N"),
     ("", "not N"), ("1-999999999", "more than"), ("1..5", "not N"),
+    ("1 2 3", "not N"),  # not frame 123
+    ("1" * 11, "not N"), ("9" * 5000, "not N"),  # bounded digits: a usage error, not a crash
 ])
 def test_bad_frames_lists(text, fragment):
     with pytest.raises(UsageError, match=fragment):

@@ -415,3 +415,29 @@ def test_local_worker_killed_mid_run_has_its_frame_redone(cli, tmp_path):
     assert child.poll() is None and 2 <= done < 12 and workers, "the run ended before a worker could be killed"
     os.kill(workers[0], signal.SIGKILL)
     _assert_completes(child, out, tmp_path / "ref", 12)
+
+
+def test_an_existing_file_whose_name_has_a_hash_is_one_input(cli, exr_sequence, tmp_path):
+    source = tmp_path / "take #2.exr"
+    source.write_bytes((exr_sequence / "gb.0001.exr").read_bytes())
+    code, out, err = cli("stylize", source, "-p", "comic", "-o", tmp_path / "out.png")
+    assert code == 0, err
+    assert (tmp_path / "out.png").exists() and not (tmp_path / "npr_post_batch.json").exists()
+
+
+def test_a_record_that_cannot_be_saved_is_said_once_and_the_frames_go_on(cli, exr_sequence, tmp_path, monkeypatch):
+    import errno
+
+    from npr_post.io.batch_record import BatchRecord
+
+    def full_disk(self):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+
+    monkeypatch.setattr(BatchRecord, "save", full_disk)
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png",
+                         "--frames", "1-3", "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["done"] == [1, 2, 3] and summary["unsaved_records"] == [str(tmp_path / "npr_post_batch.json")]
+    assert err.count("cannot save the batch record") == 1
+    assert not _leftovers(tmp_path)

@@ -25,7 +25,7 @@ from npr_post.core.errors import UsageError
 MAX_FRAMES = 100_000  # a --frames selection longer than this is a typing mistake, not a shot
 MAX_FRAME_NUMBER = 10**9
 
-_TOKEN = re.compile(r"#+|%0?(\d*)d|\$F(\d?)")
+_TOKEN = re.compile(r"#+|%0\dd|%d|\$F\d?")  # %04d zero-padded (so "my%20drawing" holds no token)
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ class FramePattern:
         if token.startswith("#"):
             width = len(token)
         elif token.startswith("%"):
-            width = int(token[1:-1] or 0)
+            width = int(token[2:-1] or 0)
         else:
             width = int(token[2:] or 0)
         if width > 9:
@@ -80,8 +80,8 @@ def parse_frames(text: str) -> list[int]:
     """`--frames`: `N`, `A-B`, `A-BxS` (every S-th from A) and commas between them, e.g.
     `1-240x2,300`. Sorted, each frame once."""
     frames: set[int] = set()
-    for item in text.replace(" ", "").split(","):
-        match = re.fullmatch(r"(\d+)(?:-(\d+)(?:x(\d+))?)?", item)
+    for item in (part.strip() for part in text.split(",")):
+        match = re.fullmatch(r"(\d{1,10})(?:-(\d{1,10})(?:x(\d{1,10}))?)?", item)
         if not match:
             raise UsageError(f"--frames '{text}': '{item}' is not N, A-B or A-BxSTEP (whole numbers, not negative)")
         first = int(match.group(1))
@@ -93,9 +93,11 @@ def parse_frames(text: str) -> list[int]:
             raise UsageError(f"--frames '{text}': the step in '{item}' must be at least 1")
         if last > MAX_FRAME_NUMBER:
             raise UsageError(f"--frames '{text}': frame numbers go up to {MAX_FRAME_NUMBER:,}")
-        if (last - first) // step + 1 + len(frames) > MAX_FRAMES:
+        if (last - first) // step + 1 > MAX_FRAMES:
             raise UsageError(f"--frames '{text}' chooses more than {MAX_FRAMES:,} frames")
         frames.update(range(first, last + 1, step))
+        if len(frames) > MAX_FRAMES:
+            raise UsageError(f"--frames '{text}' chooses more than {MAX_FRAMES:,} frames")
     return sorted(frames)
 
 

@@ -67,8 +67,8 @@ class BatchRecord:
 
     @staticmethod
     def load(folder: str | Path) -> "BatchRecord":
-        """The folder's record; an unreadable or foreign one is set aside with a warning (its
-        frames are then redone), never a reason to stop."""
+        """The folder's record; an unreadable or foreign one is ignored with a warning (its
+        frames are then redone, and it is replaced when the batch saves), never a reason to stop."""
         path = Path(folder) / RECORD_NAME
         if not path.exists():
             return BatchRecord(path)
@@ -85,4 +85,7 @@ class BatchRecord:
     def save(self) -> None:
         text = json.dumps({"format": FORMAT, "frames": dict(sorted(self.frames.items()))}, indent=1)
         with atomic_output(self.path) as temp:
-            temp.write_text(text + "\n")
+            with open(temp, "w") as handle:
+                handle.write(text + "\n")
+                handle.flush()
+                os.fsync(handle.fileno())  # the new record is on disk before it replaces the old

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from npr_post.tools.edge_metrics import difference_clusters, edge_scores, line_threshold
-from npr_post.core.errors import InputError, UsageError, first_line
+from npr_post.core.errors import GLContextError, NprError, UsageError, first_line
 from npr_post.gpu.textures import read_value
 from npr_post.graph.pipeline import GBUFFER_SOCKETS, SOURCE, NodeSpec, Pipeline, Ref
 from npr_post.io.atomic import check_not_input, write_batch
@@ -148,5 +148,7 @@ def check_frames(jobs, pipeline: Pipeline, exr: ExrOptions = ExrOptions(), node_
         folder = None if save is None else save / f"{job.frame:04d}"
         try:
             yield job.frame, check_input(job.input, pipeline, job.camera, exr, node_name, tolerance, folder, fuse), None
-        except (InputError, OSError) as exc:
-            yield job.frame, None, first_line(exc)
+        except GLContextError:
+            raise  # no frame after this one can run
+        except (NprError, OSError, MemoryError) as exc:  # this frame's file or size: the others go on
+            yield job.frame, None, "out of memory" if isinstance(exc, MemoryError) else first_line(exc)

@@ -50,7 +50,7 @@ class GLWorkerPlugin(WorkerPlugin):
     name = PLUGIN_NAME
 
     def teardown(self, worker) -> None:
-        gl_thread().submit(close_workers).result()
+        gl_thread().submit(close_workers)  # after the chunk in hand; the event loop does not wait
 
     def run(self, spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
         return gl_thread().submit(run_chunk, spec, jobs).result()

@@ -152,7 +152,7 @@ class FrameWorker:
                     self._states[job.input] = file_state(job.input)
                 state = self._states[job.input]
                 payload = None  # the mesh is loaded and uploaded on the GPU thread, once
-        except (NprError, OSError, MemoryError, ValueError) as exc:
+        except Exception as exc:  # a bad frame, or a bug it meets: that frame fails, the others go on
             raise _FrameFailed(_message(exc)) from exc
         return payload, state, time.perf_counter() - started
 
@@ -185,7 +185,7 @@ class FrameWorker:
                 return stylizer.run(pipeline, gpu, names=set(targets), encoded=encoded)
         except (GLContextError, moderngl.Error):
             raise  # the context is gone or the GPU failed: no frame after this one can run
-        except (NprError, OSError, MemoryError, ValueError) as exc:
+        except Exception as exc:
             raise _FrameFailed(_message(exc)) from exc
 
     def _write(self, job: FrameJob, images) -> tuple[dict, float]:
@@ -199,7 +199,7 @@ class FrameWorker:
             else:
                 write_images(self.pipeline, targets, images, encoded_outputs(self.pipeline, targets), inputs)
             states = {name: dict(path=str(path), **file_state(path)) for name, path in targets.items()}
-        except (NprError, OSError, MemoryError, ValueError) as exc:
+        except Exception as exc:
             raise _FrameFailed(_message(exc)) from exc
         return states, time.perf_counter() - started
 
@@ -227,6 +227,8 @@ def _message(exc: BaseException) -> str:
     if isinstance(exc, OSError) and not isinstance(exc, NprError):
         where = f" '{exc.filename}'" if exc.filename else ""
         return f"cannot read or write{where}: {exc.strerror or exc}"
+    if not isinstance(exc, (NprError, ValueError)):
+        return f"internal error: {type(exc).__name__}: {first_line(exc)}"
     return first_line(exc)
 
 

@@ -64,6 +64,7 @@ class Progress:
         if self._drawn:
             self.stream.write("\r\x1b[K")
             self._drawn = False
+        text = "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)  # one line
         self.stream.write(f"npr-post: {text}\n")
         self.stream.flush()
 

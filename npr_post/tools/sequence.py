@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from npr_post.core.errors import UsageError
+from npr_post.core.errors import NprError, UsageError, first_line
 from npr_post.core.frames import FramePattern, Ramp, parse_frames
 from npr_post.core.version import __version__
 from npr_post.io.atomic import check_output, remove_stale_temporaries
@@ -51,8 +51,11 @@ POOL_RETRIES = 2  # times a frame is resubmitted after its worker process died
 
 
 def is_sequence(input_text: str, outputs: dict[str, str], frames_text: str | None) -> bool:
-    return (frames_text is not None or FramePattern.find(input_text) is not None
-            or any(FramePattern.find(str(path)) is not None for path in outputs.values()))
+    """A sequence run: --frames, a frame pattern in an output, or one in INPUT that is not
+    simply the name of an existing file ("take #2.exr" is that file)."""
+    if frames_text is not None or any(FramePattern.find(str(path)) is not None for path in outputs.values()):
+        return True
+    return FramePattern.find(input_text) is not None and not Path(input_text).exists()
 
 
 def plan_frames(input_text: str, outputs: dict[str, str], frames_text: str | None, camera: CameraOptions,
@@ -142,6 +145,7 @@ class Summary:
     seconds: float = 0.0
     stages: dict[str, list[float]] = field(default_factory=dict)  # stage → seconds per frame
     records: list[str] = field(default_factory=list)
+    unsaved: set[str] = field(default_factory=set)  # records that could not be written
 
     def as_dict(self) -> dict:
         ran = len(self.done) + len(self.failed)
@@ -151,7 +155,7 @@ class Summary:
                 "frames_per_second": round(ran / self.seconds, 3) if self.seconds > 0 and ran else None,
                 "median_stage_seconds": {stage: round(float(np.median(times)), 4)
                                          for stage, times in self.stages.items() if times},
-                "records": self.records}
+                "records": self.records, "unsaved_records": sorted(self.unsaved)}
 
 
 @dataclass(frozen=True)
@@ -192,12 +196,24 @@ class Runner:
         waiting = [[job] for job in jobs]
         tries = {id(chunk): 0 for chunk in waiting}
         while waiting:
+            # Frames in flight when a process died run again one at a time, first: the one that
+            # kills its process is then the only one charged for it.
+            suspects = [chunk for chunk in waiting if tries[id(chunk)] > 0]
+            this_round = suspects or waiting
+            later = [chunk for chunk in waiting if tries[id(chunk)] == 0] if suspects else []
+            workers = 1 if suspects else min(self.workers, len(waiting))
             context = multiprocessing.get_context("spawn")  # a forked GL or EGL state is not safe
+            started = context.SimpleQueue()  # each worker names the frame it takes on
             broken = []
-            with ProcessPoolExecutor(min(self.workers, len(waiting)), mp_context=context, initializer=_init_pool_worker,
-                                     initargs=(self.log_level,)) as pool:
-                futures = {pool.submit(_pool_chunk, spec, chunk): chunk for chunk in waiting}
+            with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_pool_worker,
+                                     initargs=(self.log_level, started)) as pool:
                 try:
+                    futures = {}
+                    for chunk in this_round:
+                        try:
+                            futures[pool.submit(_pool_chunk, spec, chunk)] = chunk
+                        except BrokenProcessPool:  # broken while the frames were being queued
+                            broken.append(chunk)
                     for future in as_completed(futures):
                         try:
                             yield from future.result()
@@ -211,9 +227,16 @@ class Runner:
                     for process in processes:
                         process.join(timeout=30)
                     raise
-            waiting = []
+            # A dead process fails every frame still pending in the pool: only those it had
+            # begun count as a try (one frame that kills its process must not fail the shot).
+            begun = set()
+            while not started.empty():
+                begun.add(started.get())
+            if broken and not begun & {job.key for chunk in broken for job in chunk}:
+                begun = {job.key for chunk in broken for job in chunk}  # died before any frame: all count
+            waiting = later
             for chunk in broken:
-                tries[id(chunk)] += 1
+                tries[id(chunk)] += any(job.key in begun for job in chunk)
                 if tries[id(chunk)] > POOL_RETRIES:
                     for job in chunk:
                         yield failed_result(job, f"its worker process died {tries[id(chunk)]} times")
@@ -221,10 +244,15 @@ class Runner:
                     waiting.append(chunk)
 
 
-def _init_pool_worker(level: int) -> None:
+_started = None  # a pool process: the queue it names each frame on before working on it
+
+
+def _init_pool_worker(level: int, started=None) -> None:
     """A worker process: the parent's log level, and SIGTERM unwinding like Ctrl-C so that an
     output being written is finished or removed, never left half-written. On Linux the worker
     also gets that SIGTERM when its parent dies (even by SIGKILL), so no orphan goes on writing."""
+    global _started
+    _started = started
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
     if sys.platform.startswith("linux"):
@@ -245,6 +273,8 @@ _in_task = False  # a pool process: whether a frame is being worked on
 def _interrupt(signum, frame):
     if not _in_task:
         os._exit(128 + signum)  # idle: nothing to finish or remove
+    for other in (signal.SIGINT, signal.SIGTERM):  # one unwinding: a second signal (Ctrl-C reaches
+        signal.signal(other, signal.SIG_IGN)       # the whole group, then the parent's SIGTERM) waits
     raise KeyboardInterrupt
 
 
@@ -254,6 +284,9 @@ def _pool_chunk(spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
     global _in_task
     _in_task = True
     try:
+        if _started is not None:
+            for job in jobs:
+                _started.put(job.key)
         return run_chunk(spec, jobs)
     except KeyboardInterrupt:
         os._exit(130)
@@ -262,6 +295,13 @@ def _pool_chunk(spec: BatchSpec, jobs: list[FrameJob]) -> list[dict]:
 
 
 def up_to_date(entry: dict | None, job: FrameJob, pipeline_hash: str | None, options: str) -> bool:
+    try:
+        return _matches(entry, job, pipeline_hash, options)
+    except (AttributeError, KeyError, TypeError, ValueError):  # a hand-edited record: redo the frame
+        return False
+
+
+def _matches(entry, job: FrameJob, pipeline_hash: str | None, options: str) -> bool:
     if not entry or entry.get("status") != "done" or entry.get("version") != __version__:
         return False
     if entry.get("pipeline_hash") != pipeline_hash or entry.get("options_hash") != options:
@@ -301,7 +341,7 @@ def run_batch(spec: BatchSpec, jobs: list[FrameJob], pipeline_hash: str | None, 
             job = by_key[result["key"]]
             record = records[Path(job.key).parent]
             record.frames[job.key] = _entry(result, pipeline_hash, options[job.key])
-            record.save()
+            _save(record, summary)
             if result["status"] == "done":
                 summary.done.append(job.frame)
             else:
@@ -311,6 +351,9 @@ def run_batch(spec: BatchSpec, jobs: list[FrameJob], pipeline_hash: str | None, 
             if progress is not None:
                 progress.update(result)
     finally:
+        for record in records.values():
+            if str(record.path) in summary.unsaved:
+                _save(record, summary)  # one more try at the end (the disk may have room now)
         for folder in {Path(path).parent for job in jobs for path in job.outputs.values()} | set(records):
             remove_stale_temporaries(folder, again=True)  # what a killed worker left behind
         if progress is not None:
@@ -319,6 +362,19 @@ def run_batch(spec: BatchSpec, jobs: list[FrameJob], pipeline_hash: str | None, 
     summary.failed.sort()
     summary.seconds = time.perf_counter() - started
     return summary
+
+
+def _save(record: BatchRecord, summary: "Summary") -> None:
+    """Save the record; a record that cannot be written (a full disk) is said once and tried
+    again later, and the frames go on: their outputs are whole, a rerun would redo them."""
+    try:
+        record.save()
+        summary.unsaved.discard(str(record.path))
+    except (NprError, OSError) as exc:
+        if str(record.path) not in summary.unsaved:
+            log.warning("warning: cannot save the batch record: %s (the frames go on; a rerun redoes those it "
+                        "does not list)", first_line(exc))
+        summary.unsaved.add(str(record.path))
 
 
 def _entry(result: dict, pipeline_hash: str | None, options: str) -> dict:
