@@ -496,7 +496,18 @@ def _run_sequence(args, command: str, spec: BatchSpec, jobs, pipeline_digest: st
     if args.workers == 0 and args.scheduler is None:
         _log_driver(args)
     runner = sequence.Runner(args.workers, args.scheduler, log.getEffectiveLevel())
-    summary = sequence.run_batch(spec, jobs, pipeline_digest, runner, args.force, Progress(sys.stderr))
+    progress = Progress(sys.stderr)
+
+    def clear_bar(record) -> bool:  # a logging filter: a warning never lands on the bar's line
+        return progress.clear()
+
+    for handler in log.handlers:
+        handler.addFilter(clear_bar)
+    try:
+        summary = sequence.run_batch(spec, jobs, pipeline_digest, runner, args.force, progress)
+    finally:
+        for handler in log.handlers:
+            handler.removeFilter(clear_bar)
     report = summary.as_dict()
     if args.json:
         print(json.dumps(report, indent=2))

@@ -113,3 +113,16 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere():
         else:
             assert "\r" not in stream.text
             assert any(line.startswith("npr-post: frame 3 done in 0.10 s (4/4 frames,") for line in lines)
+
+
+def test_a_warning_takes_the_bar_off_its_line_first():
+    from npr_post.tools.progress import Progress
+
+    stream = _Terminal(True)
+    progress = Progress(stream)
+    progress.start(2, 0)
+    progress.update({"frame": 1, "status": "done", "seconds": 0.1})
+    assert progress.clear() is True and stream.text.endswith("\r\x1b[K")
+    stream.write("npr-post: warning: assumed: something\n")
+    progress.update({"frame": 2, "status": "done", "seconds": 0.1})
+    assert "\x1b[K" + "npr-post: warning" in stream.text.replace("\r", "")

@@ -54,6 +54,15 @@ class Progress:
         elif not failed:
             self._line(f"frame {result['frame']} done in {result.get('seconds', 0.0):.2f} s ({status})")
 
+    def clear(self) -> bool:
+        """Take the bar off its line (before another message is written there); True, so that
+        it can serve as a logging filter."""
+        if self._drawn:
+            self.stream.write("\r\x1b[K")
+            self.stream.flush()
+            self._drawn = False
+        return True
+
     def finish(self) -> None:
         if self._drawn:
             self.stream.write("\n")
