@@ -577,9 +577,7 @@ def _tune(args) -> int:
     sweeps = tune_tool.parse_sweeps(args.sweep, pipeline, args.max_settings)
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")
-    folder = Path(args.output)
-    if folder.exists() and not folder.is_dir():
-        raise UsageError(f"-o '{folder}' exists and is not a folder")
+    folder = Path(args.output)  # tune_input checks it (check_results_folder) before any GL work
     tune_tool.check_reference(args.reference)
     _log_driver(args)
     outcome = tune_tool.tune_input(args.input, pipeline, sweeps, folder, _camera_options(args), _exr_options(args),
