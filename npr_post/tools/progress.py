@@ -16,9 +16,8 @@ BAR = 24  # characters
 
 
 class Progress:
-    def __init__(self, stream=None, quiet: bool = False):
+    def __init__(self, stream=None):
         self.stream = stream or sys.stderr
-        self.quiet = quiet
         self.terminal = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.total = self.finished = self.failed = self.skipped = 0
         self.started = 0.0
@@ -27,15 +26,13 @@ class Progress:
     def start(self, total: int, skipped: int) -> None:
         self.total, self.skipped, self.finished = total, skipped, skipped
         self.started = time.perf_counter()
-        if skipped and not self.quiet:
+        if skipped:
             self._line(f"{skipped} of {total} frames up to date, skipped (--force redoes them)")
 
     def update(self, result: dict) -> None:
         self.finished += 1
         failed = result["status"] != "done"
         self.failed += failed
-        if self.quiet and not failed:
-            return
         ran = self.finished - self.skipped
         elapsed = time.perf_counter() - self.started
         rate = ran / elapsed if elapsed > 0 else 0.0
@@ -44,8 +41,6 @@ class Progress:
             f", {self.failed} failed" if self.failed else "")
         if failed:
             self._line(f"frame {result['frame']} failed: {result.get('error', '')}")
-        if self.quiet:
-            return
         if self.terminal:
             filled = round(BAR * self.finished / max(self.total, 1))
             self.stream.write(f"\r[{'#' * filled}{'.' * (BAR - filled)}] {status}\x1b[K")
