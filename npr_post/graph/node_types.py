@@ -180,6 +180,9 @@ class NodeType:
     # `objects` the number of objects the G-buffer holds (1, or 2 for more). A loop bound
     # known when the shader compiles is unrolled; each distinct value compiles once.
     specialize: Callable | None = field(default=None, compare=False)
+    # For a line-drawing node: `line_widths(params, height)` → the widths in pixels of the kinds of
+    # line it draws (sobel_edges: depth, crease, id), which scoring needs (tools/edge_metrics.py).
+    line_widths: Callable | None = field(default=None, compare=False)
     # GPU against twin, by output name: what the tests allow (see Tolerance).
     tolerance: dict = field(default_factory=dict, compare=False)
     # A wiring of every input to G-buffer roles (`{"ndotl": "gbuffer.ndotl"}`): what the

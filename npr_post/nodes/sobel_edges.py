@@ -170,15 +170,6 @@ def thin_share(params, height: int) -> np.ndarray:
     return np.minimum(F32(1), line_widths(params, height) * F32(0.5)).astype(F32)
 
 
-def scoring_threshold(params, height: int) -> float:
-    """The coverage from which a pixel counts as a line when maps are scored (tune, check-edges):
-    half the thinnest line type's core coverage, so a line narrower than 2 px (each of its two
-    pixels covering W/2) still counts; 0.5 from 2 px up."""
-    shares = thin_share(params, height)[1:]
-    shares = shares[shares > 0]
-    return 0.5 * float(shares.min()) if shares.size else 0.5
-
-
 def redrawn_silhouette(silhouette: np.ndarray, proximity, params, height: int) -> np.ndarray:
     """The silhouette at `silhouette_width` from its proximity where there is one (see above)."""
     if params["silhouette_width"] <= 0 or proximity is None:
@@ -251,6 +242,7 @@ SOBEL_EDGES = NodeType(
     defines={"NPR_MAX_RADIUS": MAX_RADIUS, "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}",
              "NPR_OUTLINE_DEPTH": f"{OUTLINE_DEPTH:.1e}"},
     # One object: no id boundary can exist, so the id taps are compiled out.
+    line_widths=lambda params, height: line_widths(params, height)[1:],  # the outline's is the depth's
     specialize=lambda params, height, objects: {"NPR_REACH": widen_reach(params, height),
                                                 "NPR_ID_EDGES": int(objects > 1)},
     stages=(

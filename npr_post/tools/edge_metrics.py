@@ -66,19 +66,23 @@ def difference_clusters(a: np.ndarray, b: np.ndarray, tolerance: float = 0.05, l
 
 def line_threshold(node, height: int) -> float:
     """The coverage from which an edge node's pixel is a line, for scoring (edge_scores'
-    threshold): sobel_edges says for its widths (thin lines cover W/2 a pixel); else 0.5."""
-    if node.type.name == "sobel_edges":
-        from npr_post.nodes.sobel_edges import scoring_threshold
-
-        return scoring_threshold(node.params, height)
-    return 0.5
+    threshold): half its thinnest line's core coverage, as the node declares its widths
+    (NodeType.line_widths). A line narrower than 2 px marks the two pixels beside its edge
+    with W/2 each, so it still counts; from 2 px up, and for nodes that say nothing, 0.5."""
+    widths = _widths(node, height)
+    shares = np.minimum(1.0, widths[widths > 0] / 2.0) if widths is not None else np.array([])
+    return 0.5 * float(shares.min()) if shares.size else 0.5
 
 
 def half_width(node, height: int) -> int:
     """Half the widest line an edge node draws, in whole pixels (ceil): how far a pixel of its
     line may lie from the line's centre. 1 for nodes that do not say."""
-    if node.type.name == "sobel_edges":
-        from npr_post.nodes.sobel_edges import line_widths
+    widths = _widths(node, height)
+    if widths is None or not widths.size:
+        return 1
+    return max(1, math.ceil(float(widths.max()) / 2 - 1e-6))
 
-        return max(1, math.ceil(float(line_widths(node.params, height)[1:].max()) / 2 - 1e-6))
-    return 1
+
+def _widths(node, height: int) -> np.ndarray | None:
+    declared = node.type.line_widths
+    return None if declared is None else np.asarray(declared(node.params, height), dtype=np.float64)
