@@ -213,3 +213,21 @@ def test_the_outline_is_the_silhouette_alone_when_merged(device, tmp_path, merge
         assert depth_lines[ring].max() < 0.05
     else:
         assert depth_lines[ring].max() > 0.5
+
+
+def test_a_file_without_the_proximity_is_no_reason_to_warn(cli, tmp_path):
+    """Older files and other tools' have no silhouetteProximity: comic reads 0 there, silently,
+    and keeps the silhouette as stored; a missing silhouette is still said."""
+    from npr_post.io.gbuffer_file import write_gbuffer
+
+    g = random_gbuffer(64, 48, seed=1)
+    assert g.silhouette_proximity is None
+    g.silhouette = np.zeros((48, 64), np.float32)
+    write_gbuffer(g, tmp_path / "old.exr")
+    code, _, err = cli("stylize", tmp_path / "old.exr", "-p", "comic", "-o", tmp_path / "c.png")
+    assert code == 0, err
+    assert "proximity" not in err
+    g.silhouette = None
+    write_gbuffer(g, tmp_path / "bare.exr")
+    code, _, err = cli("stylize", tmp_path / "bare.exr", "-p", "comic", "-o", tmp_path / "d.png")
+    assert code == 0 and "no silhouette" in err and "proximity" not in err

@@ -57,6 +57,11 @@ ROLES: dict[str, tuple[int, float]] = {
     "beauty": (4, 0.0),
 }
 
+# Roles whose absence is normal and changes nothing a user asked for, so a pipeline reading
+# one is not warned about it: only saved G-buffers carry the silhouette's proximity (a mesh
+# input draws its silhouette at the width asked).
+ROLES_OFTEN_ABSENT = {"silhouette_proximity"}
+
 
 # The packing of the roles into three RGBA32F planes: the GPU pass's render targets
 # (shaders/gbuffer.frag), upload and read-back, and the EXR reader, which decodes our own

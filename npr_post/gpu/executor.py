@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from npr_post.core.errors import InputError
-from npr_post.core.gbuffer import Frame
+from npr_post.core.gbuffer import ROLES_OFTEN_ABSENT, Frame
 from npr_post.core.resources import expand_includes, shader_source
 from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
 from npr_post.graph.node_types import PARAM_KINDS, RAMP_STOPS, ramp_uniform
@@ -39,10 +39,6 @@ _SWIZZLE = {"float": "x", "vec2": "xy", "vec3": "xyz", "vec4": "xyzw"}
 _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3": "vec4({}, 1.0)", "vec4": "{}"}
 # G-buffer sockets computed in the shader instead of read from a texture.
 DERIVED = {"view": "npr_view_vector(uv)"}
-
-# Optional roles whose absence is normal and changes nothing a user asked for: only saved
-# G-buffers carry the silhouette's proximity (a mesh draws its silhouette at the width asked).
-QUIET_ROLES = {"silhouette_proximity"}
 
 
 @dataclass
@@ -222,7 +218,7 @@ class Executor:
             raise InputError(f"the input has no {', '.join(roles)} (the pipeline needs "
                              f"{'them' if len(roles) > 1 else 'it'})")
         for role, where in sorted(absent_optional):
-            if role not in QUIET_ROLES:
+            if role not in ROLES_OFTEN_ABSENT:
                 log.warning("warning: the input has no %s: %s reads 0", role, where)
 
     def _cache_key(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer):
