@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -35,10 +36,14 @@ from pathlib import Path
 NPR_POST = [sys.executable, "-m", "npr_post"]
 
 
-def run(args) -> tuple[float, str]:
+def run(args) -> tuple[float, str, float]:
+    """(wall seconds, stdout, CPU seconds: user + sys of the child and everything it started)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     result = subprocess.run(args, check=True, capture_output=True, text=True)
-    return time.perf_counter() - start, result.stdout
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, result.stdout, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def decode(path: Path):
@@ -104,16 +109,17 @@ def main() -> None:
                                                    "-o", str(out / "c.####.png"), "--force",
                                                    "--scheduler", cluster.scheduler_address]
         times: dict[str, list[float]] = {name: [] for name in [*ways, "per-frame", "floor"]}
-        stages = []
+        stages, cpu = [], []
         reference = work / "sequence"
         for round_index in range(args.rounds):
             for name, command in ways.items():
                 out = work / name
                 out.mkdir(exist_ok=True)
-                seconds, stdout = run(command(out))
+                seconds, stdout, cpu_seconds = run(command(out))
                 times[name].append(seconds)
                 if name == "sequence":
                     stages.append(json.loads(stdout)["median_stage_seconds"])
+                    cpu.append(cpu_seconds)
             out = work / "per-frame"
             out.mkdir(exist_ok=True)
             start = time.perf_counter()
@@ -148,6 +154,11 @@ def main() -> None:
               "read back, write: encode + rename + hash; read and write overlap the GPU stage):")
         for stage in stages[0]:
             print(f"  {stage:<6} {statistics.median(s[stage] for s in stages) * 1e3:7.1f} ms")
+        cores = len(os.sched_getaffinity(0))
+        per_frame = statistics.median(cpu) / n
+        print(f"CPU of the sequence process (user + sys, start-up included): {per_frame * 1e3:.0f} ms a frame, "
+              f"{statistics.median(c / t for c, t in zip(cpu, times['sequence'])):.0%} of one core over the run; "
+              f"on {cores} cores a frame cannot take less than {per_frame / cores * 1e3:.0f} ms")
         exrs = [work / f"gb.{frame:04d}.exr" for frame in range(1, 5)]
         OpenEXR.set_global_thread_count(0)  # each decode on its caller's thread alone: does it hold the GIL?
         one, two = threads_versus_one(decode, exrs)
