@@ -9,6 +9,11 @@ COVERAGE_INPUT = Socket("coverage", "float", "surface coverage, the colour's alp
                         optional=True, default="gbuffer.coverage")
 
 
+# The shading inputs of the nodes that light by the view: gooch's highlight, highlights' rim and band.
+NORMAL_INPUT = Socket("normal", "vec3", "unit camera-space normal (gbuffer.normal)")
+VIEW_INPUT = Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)")
+
+
 def albedo_or(inputs: dict, params: dict, fallback: str) -> np.ndarray:
     """The CPU twins' side of an `albedo` input with a fallback parameter: the per-pixel colour
     (H, W, 3) when connected, else the parameter's colour; finite and at least 0, like the GLSL."""

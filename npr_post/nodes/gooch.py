@@ -16,7 +16,7 @@ import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, premultiply
-from npr_post.nodes._sockets import COVERAGE_INPUT, albedo_or
+from npr_post.nodes._sockets import COVERAGE_INPUT, NORMAL_INPUT, VIEW_INPUT, albedo_or
 
 
 def gooch_cpu(inputs, params, frame):
@@ -42,9 +42,9 @@ GOOCH = NodeType(
     name="gooch",
     doc="Gooch warm/cool shading: lit side warm, dark side cool, with an optional Phong highlight.",
     inputs=(
-        Socket("normal", "vec3", "unit camera-space normal"),
+        NORMAL_INPUT,
         Socket("ndotl", "float", "signed N·L"),
-        Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)"),
+        VIEW_INPUT,
         COVERAGE_INPUT,
         Socket("albedo", "vec3", "surface colour per pixel, e.g. gbuffer.albedo (unconnected: diffuse_color)",
                optional=True, fallback="diffuse_color"),

@@ -19,6 +19,7 @@ import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, fwidth
+from npr_post.nodes._sockets import NORMAL_INPUT, VIEW_INPUT
 
 
 def band(x: np.ndarray, edge: float, softness: np.ndarray) -> np.ndarray:
@@ -83,8 +84,8 @@ HIGHLIGHTS = NodeType(
     doc="Toon highlights over a shaded colour: a rim light from N·V and a hard-edged specular band from N·H.",
     inputs=(
         Socket("base", "vec4", "shaded surface, premultiplied linear RGBA (e.g. toon.color)"),
-        Socket("normal", "vec3", "unit camera-space normal (gbuffer.normal)"),
-        Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)"),
+        NORMAL_INPUT,
+        VIEW_INPUT,
     ),
     outputs=(Socket("color", "vec4", "linear RGB (the rim may exceed 1), premultiplied by the base's alpha",
                     color=True),),
