@@ -1,9 +1,11 @@
 // Helpers every generated node shader includes. Frame uniforms (npr_post/gbuffer.py Frame):
 //   u_light      camera-space unit vector toward the light
+//   u_object_light the same light in world (rest-position) space
 //   u_ndc_to_ray (1/P00, 1/P11, P02, P12): camera ray through NDC (x, y) = ((x+P02)/P00, (y+P12)/P11, −1);
 //                (0, 0, 0, 0) for an orthographic camera: every ray is the axis (0, 0, −1)
 //   u_size       image size in pixels
 uniform vec3 u_light;
+uniform vec3 u_object_light;
 uniform vec4 u_ndc_to_ray;
 uniform vec2 u_size;
 

@@ -135,7 +135,7 @@ def test_nodes_and_pipelines_listings(cli):
     levels = next(p for p in nodes["toon"]["params"] if p["name"] == "levels")
     assert levels["default"] == 5 and levels["range"] == "[1, 64]"
     code, out, _ = cli("nodes")
-    assert code == 0 and "hatching" in out and "param  frequency" in out
+    assert code == 0 and "hatching" in out and "param  spacing" in out
     code, out, _ = cli("pipelines", "--json")
     assert {p["name"] for p in json.loads(out)} >= {"toon", "gooch", "hatching"}
     assert all(p["doc"] for p in json.loads(out))

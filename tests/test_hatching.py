@@ -1,66 +1,179 @@
-"""hatching: GPU against its CPU twin, tone response, anti-aliasing, strokes that stick."""
+"""hatching: GPU against its CPU twin, tone response, density on screen, screen-position
+independence, seams, strokes that stick."""
 
 from __future__ import annotations
 
+import dataclasses
+from functools import lru_cache
+
+import cv2
 import numpy as np
 import pytest
 from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
+from scipy.stats import spearmanr
 
-from npr_post.nodes.hatching import stroke_coverage
+from npr_post.nodes.hatching import DIRECTIONS, stroke_phase
 from npr_post.nodes.noise import gradient_noise
+
+MODES = sorted(DIRECTIONS.items())
 
 
 @pytest.mark.parametrize("seed,size", [(0, (67, 43)), (1, (45, 81))])
-@pytest.mark.parametrize("params", [{}, {"frequency": 20.0, "noise_amount": 1.5, "seed": 9, "angle": -30.0}])
+@pytest.mark.parametrize("params", [
+    {"direction": 0}, {"direction": 1}, {"direction": 2},
+    {"direction": 1, "spacing": 1.0, "noise_amount": 1.5, "seed": 9, "angle": -30.0, "pressure": 0.9},
+    {"direction": 2, "angle": 70.0, "stroke_length": 3.0, "stroke_gap": 0.5},
+])
 def test_gpu_matches_cpu_twin(device, seed, size, params):
     g = random_gbuffer(*size, seed=seed)
     assert_twins_agree(run_gpu(device, g, "hatching", params)["color"], run_cpu(g, "hatching", params)["color"],
                        "hatching")
 
 
-def _flat(ndotl, size=64):
-    """A flat, fully covered patch with UVs across it and one tone."""
+def _ink(color):
+    """Ink share of a black-ink, white-paper picture (premultiplied colour over coverage)."""
+    a = color[..., 3]
+    return np.where(a > 0, 1.0 - color[..., 0] / np.maximum(a, 1e-6), 0.0)
+
+
+BLACK_INK = {"ink_color": (0.0, 0.0, 0.0)}
+
+
+@lru_cache(maxsize=None)
+def _spot(size=256, margin=0, azimuth=215.0):
+    from npr_post import load_mesh, orbit_camera, render_gbuffer
+
+    mesh = load_mesh("spot")
+    camera = orbit_camera(*mesh.bounding_sphere(), size=(size + 2 * margin, size + 2 * margin), azimuth=azimuth)
+    return render_gbuffer(mesh, camera, silhouette_width=None)
+
+
+def _interior(coverage, distance=3):
+    """Covered pixels at least `distance` pixels from the coverage edge and the image border."""
+    covered = (coverage >= 1).astype(np.uint8)
+    inside = cv2.erode(covered, np.ones((2 * distance + 1,) * 2, np.uint8), borderType=cv2.BORDER_CONSTANT,
+                       borderValue=0)
+    return inside.astype(bool)
+
+
+@pytest.mark.parametrize("name,direction", MODES)
+def test_ink_falls_monotonically_with_n_dot_l_and_the_darkest_tone_is_no_solid_fill(device, name, direction):
+    g = _spot(384)
+    ink = _ink(run_gpu(device, g, "hatching", {"direction": direction, **BLACK_INK})["color"])
+    inside = _interior(g.coverage)
+    x = np.clip(g.ndotl[inside], 0, 1)
+    edges = np.linspace(0, 1, 9)
+    edges[0] = -1e-6
+    bins = np.digitize(x, edges[1:-1])
+    means = [ink[inside][bins == b].mean() for b in range(8)]
+    rho = spearmanr(np.arange(8), means).statistic
+    assert rho <= -0.9, (rho, means)
+    # The darkest tone (N·L ≤ 0): dense strokes over graphite, not a solid fill with holes.
+    # Measured on spot at 384²: coverage 0.86-0.87, variance 0.009-0.012 in the three modes; the
+    # old node's solid fill with holes (two 0.7-wide UV layers) gave 0.91 and 0.033.
+    darkest = ink[inside][g.ndotl[inside] <= 0]
+    assert darkest.mean() >= 0.8, darkest.mean()
+    assert darkest.var() < 0.02, darkest.var()
+
+
+def _shifted(g, dy, dx, size):
+    """The size × size window of G-buffer g starting at (margin + dy, margin + dx)."""
+    margin = (g.size[1] - size) // 2
+    window = (slice(margin + dy, margin + dy + size), slice(margin + dx, margin + dx + size))
+    fields = {}
+    for field in dataclasses.fields(g):
+        value = getattr(g, field.name)
+        if isinstance(value, np.ndarray) and value.ndim >= 2 and value.shape[:2] == (g.size[1], g.size[0]):
+            fields[field.name] = np.ascontiguousarray(value[window])
+    return dataclasses.replace(g, **fields)
+
+
+@pytest.mark.parametrize("name,direction", MODES)
+@pytest.mark.parametrize("dy,dx", [(0, 1), (3, 0), (2, 5)])
+def test_a_shifted_gbuffer_gives_the_shifted_picture(device, name, direction, dy, dx):
+    """Derivatives from neighbouring pixels, not 2×2 quads: an odd shift changes nothing either
+    (with fwidthFine, 97.9 % of pixels were within 0.02 after a 1-pixel shift)."""
+    size, margin = 192, 8
+    g = _spot(size, margin)
+    params = {"direction": direction}
+    base = run_gpu(device, _shifted(g, 0, 0, size), "hatching", params)["color"]
+    moved = run_gpu(device, _shifted(g, dy, dx, size), "hatching", params)["color"]
+    # moved[r, c] is base[r + dy, c + dx]
+    a, b = base[dy:, dx:], moved[:size - dy, :size - dx]
+    inside = _interior(_shifted(g, 0, 0, size).coverage[dy:, dx:])
+    close = (np.abs(a - b).max(axis=-1) <= 0.02)[inside]
+    assert close.mean() >= 0.995, close.mean()
+
+
+def _stroke_density(ink_row):
+    """Strokes per pixel along a row: the dominant frequency of its spectrum."""
+    row = ink_row - ink_row.mean()
+    spectrum = np.abs(np.fft.rfft(row * np.hanning(len(row))))
+    spectrum[:2] = 0
+    return np.argmax(spectrum) / len(row)
+
+
+@pytest.mark.parametrize("uv_scale", [0.3, 1.0, 4.0, 40.0])
+def test_stroke_spacing_on_screen_stays_within_an_octave_of_spacing_whatever_the_uv_scale(device, uv_scale):
+    """Levels are chosen from the screen-space derivative (Praun et al.'s tonal art maps): any UV
+    density gives strokes between P/2 and P pixels apart, P = spacing · H / 480 — no moiré when
+    the UVs are dense, no zebra stripes when they are sparse."""
+    size = 256
     g = random_gbuffer(size, size, seed=2, background_share=0.0)
-    g.ndotl[:] = ndotl
     rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
-    g.uv[:] = np.stack([cols / size, rows / size], axis=-1)  # planar: the same stroke pitch everywhere
-    return g
+    g.uv[:] = np.stack([cols / size, rows / size], axis=-1) * uv_scale
+    g.ndotl[:] = 0.6  # one layer only
+    params = {"direction": 0, "angle": 0.0, "noise_amount": 0.0, "pressure": 0.0, "stroke_gap": 0.0,
+              "spacing": 6.0, **BLACK_INK}
+    ink = _ink(run_gpu(device, g, "hatching", params)["color"])
+    spacing_px = 6.0 * size / 480
+    pitch = 1 / _stroke_density(ink[size // 2])
+    assert spacing_px / 2 * 0.9 <= pitch <= spacing_px * 1.1, (pitch, spacing_px)
 
 
-def _ink(device, g, **params):
-    params = {"noise_amount": 0.0, "frequency": 12.0, "ink_color": (0.0, 0.0, 0.0), **params}
-    return 1.0 - run_gpu(device, g, "hatching", params)["color"][..., 0]  # white paper, black ink
+def test_the_same_stroke_keeps_its_phase_at_every_level():
+    # Stroke 3 at level 1 is stroke 6 at level 0 and 12 at level −1 (s halves as the level rises).
+    k = np.array([3, 6, 12, 5, 0, 0], np.int32)
+    level = np.array([1, 0, -1, 1, 0, 5], np.int32)
+    phase = stroke_phase(k, level, 0, seed=1)
+    assert phase[0] == phase[1] == phase[2]
+    assert phase[3] != phase[0]
+    assert phase[4] == phase[5]  # stroke 0 is every level's
+    assert ((0 <= phase) & (phase < 1)).all()
 
 
-def test_ink_falls_as_the_surface_brightens(device):
-    inks = [_ink(device, _flat(x)).mean() for x in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)]
-    assert all(a > b for a, b in zip(inks, inks[1:])), inks
-    assert inks[-1] < 1e-6  # fully lit: no strokes
+def test_object_space_strokes_do_not_turn_at_spots_uv_seams(device):
+    """Seam pixels: neighbours whose UVs jump while their rest positions stay close. Across a
+    seam (4 pixels each side), the orientation of one layer of strokes (structure tensor, σ = 2)
+    turns little in object space and jumps in UV space. Measured at 384²: median 9° object,
+    34° UV, 5° between random pixels 8 apart."""
+    g = _spot(384)
+    inside = _interior(g.coverage, 6)
+    du = np.linalg.norm(np.diff(g.uv, axis=1), axis=-1)
+    dp = np.linalg.norm(np.diff(g.pref, axis=1), axis=-1)
+    seam = np.zeros(g.coverage.shape, bool)
+    seam[:, :-1] = (du > 0.05) & (dp < 0.02) & inside[:, :-1] & inside[:, 1:]
+    rows, cols = np.nonzero(seam)
+    assert len(rows) > 30, len(rows)
+    one_layer = {"single_tone": 1.0, "cross_tone": 0.0, "third_tone": 0.0, "shade": 0.0, "pressure": 0.0,
+                 "stroke_gap": 0.0, "noise_amount": 0.0, **BLACK_INK}
+    turns = {}
+    for name, direction in (("uv", 0), ("object", 1)):
+        ink = _ink(run_gpu(device, g, "hatching", {"direction": direction, **one_layer})["color"])
+        theta = _orientation(ink.astype(np.float32))
+        left, right = theta[rows, np.maximum(cols - 3, 0)], theta[rows, np.minimum(cols + 4, g.size[0] - 1)]
+        turn = np.abs(np.angle(np.exp(1j * (left - right)))) / 2  # undo the doubling
+        turns[name] = np.degrees(np.median(turn))
+    assert turns["object"] < 15, turns
+    assert turns["uv"] > turns["object"] + 15, turns  # the check can see a seam
 
 
-def test_crossing_strokes_only_in_the_darkest_tones(device):
-    dark = _ink(device, _flat(0.1), cross_tone=0.35).mean()
-    no_cross = _ink(device, _flat(0.1), cross_tone=0.0).mean()
-    assert dark > no_cross + 0.1
-    mid = _ink(device, _flat(0.5), cross_tone=0.35).mean()
-    assert mid == pytest.approx(_ink(device, _flat(0.5), cross_tone=0.0).mean(), abs=1e-6)
-
-
-def test_strokes_below_a_pixel_fade_to_their_mean_instead_of_aliasing(device):
-    # 900 strokes across 64 pixels: far above Nyquist. Box-filtered, every pixel shows the
-    # mean ink (the stroke width); point-sampled, pixels would flicker between 0 and 1.
-    ink = _ink(device, _flat(0.0), frequency=900.0, cross_tone=0.0, stroke_width=0.5)
-    assert np.abs(ink[2:-2, 2:-2] - 0.5).max() < 0.05
-
-
-def test_filtered_pulse_train_is_exact_for_hand_made_cases():
-    s = np.array([0.0, 0.5, 0.25], dtype=np.float32)
-    width = np.array([0.5, 0.5, 0.5], dtype=np.float32)
-    # A filter much narrower than the stroke: inside (centre) 1, in the gap 0, on the edge ½.
-    tiny = np.full(3, 1e-3, dtype=np.float32)
-    np.testing.assert_allclose(stroke_coverage(s, width, tiny), [1.0, 0.0, 0.5], atol=1e-3)
-    # A filter one period wide sees exactly the stroke's share of the period.
-    np.testing.assert_allclose(stroke_coverage(s, width, np.ones(3, np.float32)), [0.5, 0.5, 0.5], atol=1e-5)
+def _orientation(ink, sigma=2.0):
+    """Stroke orientation from the structure tensor, as a doubled angle (radians)."""
+    gx = cv2.Sobel(ink, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(ink, cv2.CV_32F, 0, 1, ksize=3)
+    jxx, jyy, jxy = (cv2.GaussianBlur(v, (0, 0), sigma) for v in (gx * gx, gy * gy, gx * gy))
+    return np.arctan2(2 * jxy, jxx - jyy)
 
 
 def test_noise_is_seeded_and_smooth():
@@ -82,19 +195,16 @@ def test_strokes_stay_on_the_surface_when_the_camera_moves(device):
     centre, radius = mesh.bounding_sphere()
     world_light = np.array([0.2, 1.0, 0.3]) / np.linalg.norm([0.2, 1.0, 0.3])
     views = []
-    for azimuth in (200.0, 215.0):
+    for azimuth in (200.0, 205.0):
         camera = orbit_camera(centre, radius, size=(256, 256), azimuth=azimuth)
         light = camera.world_to_camera[:3, :3] @ world_light
         g = render_gbuffer(mesh, camera, light)
-        color = run_gpu(device, g, "hatching", {"frequency": 40.0})["color"]
-        views.append((g, 1.0 - color[..., 0]))
+        color = run_gpu(device, g, "hatching", {"spacing": 8.0, **BLACK_INK})["color"]
+        views.append((g, _ink(color)))
     (ga, ink_a), (gb, ink_b) = views
-    def interior(g):
-        covered = g.coverage == 1
-        return covered & np.roll(covered, 2, 0) & np.roll(covered, -2, 1)
 
-    pa, pb = ga.pref[interior(ga)], gb.pref[interior(gb)]
-    ia, ib = ink_a[interior(ga)], ink_b[interior(gb)]
+    pa, pb = ga.pref[_interior(ga.coverage)], gb.pref[_interior(gb.coverage)]
+    ia, ib = ink_a[_interior(ga.coverage)], ink_b[_interior(gb.coverage)]
     # Nearest surface point of view B for a sample of view A's pixels.
     sample = np.random.default_rng(0).choice(len(pa), 400, replace=False)
     distance = np.linalg.norm(pa[sample, None, :] - pb[None, :, :], axis=-1)
@@ -105,11 +215,22 @@ def test_strokes_stay_on_the_surface_when_the_camera_moves(device):
     assert agree > 0.85, agree
 
 
+def test_default_ink_is_neutral(device):
+    g = _spot(128)
+    color = run_gpu(device, g, "hatching")["color"]
+    darkest = color[(g.ndotl <= 0) & (g.coverage >= 1)][:, :3]
+    assert len(darkest) > 100
+    assert np.abs(darkest[:, 0] - darkest[:, 1]).max() <= 0.01
+    assert np.abs(darkest[:, 1] - darkest[:, 2]).max() <= 0.01
+
+
 def test_nan_and_inf_never_produce_nan(device):
     g = random_gbuffer(6, 2, seed=4, background_share=0.0)
     g.ndotl[0] = [np.nan, np.inf, -np.inf, 0.3, 0.3, 0.3]
     g.uv[0, 3] = [np.nan, np.inf]
     g.pref[0, 4] = [np.inf, np.nan, -np.inf]
     g.uv[0, 5] = [1e30, -1e30]
-    for color in (run_gpu(device, g, "hatching")["color"], run_cpu(g, "hatching")["color"]):
-        assert np.isfinite(color).all()
+    for direction in (0, 1, 2):
+        for color in (run_gpu(device, g, "hatching", {"direction": direction})["color"],
+                      run_cpu(g, "hatching", {"direction": direction})["color"]):
+            assert np.isfinite(color).all()

@@ -171,6 +171,9 @@ class Frame:
     light: tuple[float, float, float]
     ndc_to_ray: tuple[float, float, float, float]
     orthographic: bool = False
+    # The light in the rest position's space (u_object_light), taken as world space: R⁻¹·L with
+    # R the rotation of world_to_camera. Hatching across the light slices Pref along it.
+    object_light: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     @classmethod
     def of(cls, gbuffer: "GBuffer") -> "Frame":
@@ -190,7 +193,21 @@ class Frame:
             ndc_to_ray = (1.0 / projection[0, 0], 1.0 / projection[1, 1], projection[0, 2], projection[1, 2])
         orthographic = ndc_to_ray[0] == 0.0
         return cls(int(width), int(height), tuple(float(c) for c in light), tuple(float(c) for c in ndc_to_ray),
-                   orthographic)
+                   orthographic, object_light(light, world_to_camera))
+
+
+def object_light(light: np.ndarray, world_to_camera) -> tuple[float, float, float]:
+    """The camera-space light in world space, R⁻¹·L (R: world_to_camera's 3×3, scale allowed);
+    the camera-space light itself when R is singular or not finite."""
+    rotation = np.asarray(world_to_camera, dtype=np.float64)[:3, :3]
+    try:
+        world = np.linalg.solve(rotation, light)
+    except np.linalg.LinAlgError:
+        world = light
+    norm = float(np.linalg.norm(world))
+    if not (np.isfinite(norm) and norm > 0):
+        world, norm = light, max(float(np.linalg.norm(light)), 1e-30)
+    return tuple(float(c) for c in world / norm)
 
 
 def view_vectors(frame: Frame) -> np.ndarray:

@@ -335,7 +335,8 @@ def _absent(ref: Ref, gbuffer: GpuGBuffer) -> bool:
 
 
 def _set_frame_uniforms(program, frame: Frame) -> None:
-    for name, value in (("u_light", frame.light), ("u_ndc_to_ray", frame.ndc_to_ray),
+    for name, value in (("u_light", frame.light), ("u_object_light", frame.object_light),
+                        ("u_ndc_to_ray", frame.ndc_to_ray),
                         ("u_size", (float(frame.width), float(frame.height)))):
         if name in program:
             program[name].value = value

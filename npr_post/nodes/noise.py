@@ -15,13 +15,14 @@ GRADIENTS = np.array([
 def hash3(cell: np.ndarray, seed: int) -> np.ndarray:
     """uint32 hash of integer lattice points (..., 3): wrapping multiplies, as in GLSL."""
     u = cell.astype(np.int32).view(np.uint32)
-    h = (np.uint32(seed) * np.uint32(0x9E3779B9)) ^ (u[..., 0] * np.uint32(0x85EBCA6B)) \
-        ^ (u[..., 1] * np.uint32(0xC2B2AE35)) ^ (u[..., 2] * np.uint32(0x27D4EB2F))
-    h ^= h >> np.uint32(16)
-    h *= np.uint32(0x7FEB352D)
-    h ^= h >> np.uint32(15)
-    h *= np.uint32(0x846CA68B)
-    h ^= h >> np.uint32(16)
+    with np.errstate(over="ignore"):  # uint32 arithmetic wraps, as in GLSL
+        h = (np.uint32(seed) * np.uint32(0x9E3779B9)) ^ (u[..., 0] * np.uint32(0x85EBCA6B)) \
+            ^ (u[..., 1] * np.uint32(0xC2B2AE35)) ^ (u[..., 2] * np.uint32(0x27D4EB2F))
+        h ^= h >> np.uint32(16)
+        h *= np.uint32(0x7FEB352D)
+        h ^= h >> np.uint32(15)
+        h *= np.uint32(0x846CA68B)
+        h ^= h >> np.uint32(16)
     return h
 
 
