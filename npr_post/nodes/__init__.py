@@ -12,10 +12,11 @@ from npr_post.nodes.composite import COMPOSITE
 from npr_post.nodes.gooch import GOOCH
 from npr_post.nodes.hatching import HATCHING
 from npr_post.nodes.highlights import HIGHLIGHTS
+from npr_post.nodes.paper import PAPER
 from npr_post.nodes.sobel_edges import SOBEL_EDGES
 from npr_post.nodes.toon import TOON
 
-REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES)}
+REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, PAPER)}
 
 
 def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:
