@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import parse_size, spot_on_gpu, summary, timed  # noqa: E402
 
+from npr_post.core.errors import InputError  # noqa: E402
 from npr_post.io.gbuffer_file import read_gbuffer, write_gbuffer  # noqa: E402
 from npr_post.gpu.stylizer import render_gbuffer  # noqa: E402
 from npr_post.io.images import write_output  # noqa: E402
@@ -81,10 +82,20 @@ def main() -> None:
                 ctx.finish()
         return run
 
+    def skipped(pipeline) -> str | None:
+        """Why a pipeline cannot run on the rendered G-buffer (a role only a foreign file has)."""
+        try:
+            gpu_only(pipeline)()
+        except InputError as error:
+            return str(error)
+        return None
+
     for type_name in REGISTRY:
         pipeline = single_node(type_name)
         start = time.perf_counter()
-        gpu_only(pipeline)()
+        if (reason := skipped(pipeline)) is not None:
+            print(f"{'node ' + type_name:<44}skipped: {reason}")
+            continue
         first = (time.perf_counter() - start) * 1e3
         samples = timed(gpu_only(pipeline), args.runs)
         print(f"{'node ' + type_name:<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}"
@@ -92,6 +103,9 @@ def main() -> None:
 
     for name in bundled_pipelines():
         pipeline = load_pipeline(name)
+        if (reason := skipped(pipeline)) is not None:
+            print(f"{'pipeline ' + name:<44}skipped: {reason}")
+            continue
         samples = timed(gpu_only(pipeline), args.runs)
         readback = timed(lambda: stylizer.run(pipeline, gpu, names={"color"}), args.runs)
         print(f"{'pipeline ' + name + ' (GPU only)':<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}")
@@ -112,6 +126,8 @@ def main() -> None:
         write_gbuffer(render_gbuffer(mesh, camera, device=stylizer.device), exr)
         for name in bundled_pipelines():
             pipeline = load_pipeline(name)
+            if skipped(pipeline) is not None:
+                continue
 
             def end_to_end():
                 gbuffer = read_gbuffer(exr)

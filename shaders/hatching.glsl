@@ -46,18 +46,10 @@ void npr_hatch_direction(int layer, int axis, float angle, float cross_angle, ou
     float a = radians(angle + (layer == 0 ? 0.0 : (layer == 1 ? cross_angle : 0.5 * cross_angle)));
     float c = cos(a);
     float s = sin(a);
-#if NPR_HATCH_DIRECTION == 0
-    d = vec3(c, s, 0.0);
-    e = vec3(-s, c, 0.0);
-#else
-    // The plane across axis 0 holds (y, z), across 1 (z, x), across 2 (x, y).
-    d = vec3(0.0);
-    e = vec3(0.0);
-    int u = axis == 0 ? 1 : (axis == 1 ? 2 : 0);
-    int v = axis == 0 ? 2 : (axis == 1 ? 0 : 1);
-    d[u] = c; d[v] = s;
-    e[u] = -s; e[v] = c;
-#endif
+    // UVs and the plane across axis 2 hold (x, y); across axis 0 (y, z); across axis 1 (z, x).
+    if (axis == 0) { d = vec3(0.0, c, s); e = vec3(0.0, -s, c); }
+    else if (axis == 1) { d = vec3(s, 0.0, c); e = vec3(c, 0.0, -s); }
+    else { d = vec3(c, s, 0.0); e = vec3(-s, c, 0.0); }
 #endif
 }
 
@@ -100,8 +92,12 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
         float f = max(footprint * scale, 1e-4);
         float k0 = floor(s + 0.5);
         float level_ink = 0.0;
+        // Stroke k reaches the footprint only if |k − s| < half width + f/2 ≤ width·press/2 + f/2
+        // (τ ≤ 1): the others ink nothing, and skipping them is exact.
+        float reach = 0.5 * width * press + 0.5 * f;
         for (int o = -1; o <= 1; ++o) {
             float k = k0 + float(o);
+            if (abs(k - s) >= reach) continue;
             float phase = npr_hatch_phase(int(k), int(level), layer, seed);
             float half_width = 0.5 * width * npr_hatch_taper(u_base + phase, gap) * press;
             float overlap = min(k + half_width, s + 0.5 * f) - max(k - half_width, s - 0.5 * f);
@@ -132,9 +128,9 @@ void hatching(in float ndotl, in int direction, in float spacing, in float angle
     uint s = uint(seed);
     vec3 q = pref * noise_scale;
     float wobble = npr_noise(q, s);
-    float press = max(1.0 + pressure * npr_noise(q * NPR_HATCH_PRESSURE_SCALE, s + NPR_HATCH_SEED_PRESSURE), 0.0);
-    float dark = clamp(1.0 - pressure * 0.5 * (1.0 + npr_noise(q * NPR_HATCH_PRESSURE_SCALE,
-                                                                 s + NPR_HATCH_SEED_DARKNESS)), 0.0, 1.0);
+    float push = npr_noise(q * NPR_HATCH_PRESSURE_SCALE, s + NPR_HATCH_SEED_PRESSURE);
+    float press = max(1.0 + pressure * push, 0.0);
+    float dark = clamp(1.0 - pressure * 0.5 * (1.0 - push), 0.0, 1.0);
     float spacing_px = spacing * u_size.y / 480.0;
     float length_px = max(stroke_length * u_size.y / 480.0, 1e-3);
 #if NPR_HATCH_DIRECTION == 1
@@ -145,23 +141,40 @@ void hatching(in float ndotl, in int direction, in float spacing, in float angle
     vec3 n4 = n2 * n2;
     float n4_sum = n4.x + n4.y + n4.z;
     vec3 weights = n4_sum > 0.0 ? n4 / max(n4_sum, 1e-30) : vec3(1.0 / 3.0);
-    const int projections = 3;
-#else
-    vec3 weights = vec3(1.0);
-    const int projections = 1;
+    // Projections that weigh under NPR_HATCH_MIN_WEIGHT are dropped (the rest renormalised), so most
+    // pixels draw one or two of the three.
+    weights *= vec3(greaterThanEqual(weights, vec3(NPR_HATCH_MIN_WEIGHT)));
+    weights /= weights.x + weights.y + weights.z;
 #endif
-    float tones[3] = float[3](single_tone, cross_tone, third_tone);
     float blank = 1.0;
     for (int layer = 0; layer < 3; ++layer) {
-        float width = npr_hatch_width(x, tones[layer], stroke_width);
+        float tone = layer == 0 ? single_tone : (layer == 1 ? cross_tone : third_tone);
+        float width = npr_hatch_width(x, tone, stroke_width);
         if (width <= 0.0) continue;  // a zero-width layer inks nothing: skipping it is exact
         float ink = 0.0;
-        for (int axis = 0; axis < projections; ++axis) {
-            vec3 d, e;
-            npr_hatch_direction(layer, axis, angle, cross_angle, d, e);
-            ink += weights[axis] * npr_hatch_layer_ink(field, dx, dy, d, e, layer, width, spacing_px, length_px,
-                                                       noise_amount, wobble, press, dark, stroke_gap, s);
+        vec3 d, e;
+#if NPR_HATCH_DIRECTION == 1
+        // The three projections written out: no dynamic indexing, which llvmpipe spills to memory.
+        if (weights.x > 0.0) {
+            npr_hatch_direction(layer, 0, angle, cross_angle, d, e);
+            ink += weights.x * npr_hatch_layer_ink(field, dx, dy, d, e, layer, width, spacing_px, length_px,
+                                                   noise_amount, wobble, press, dark, stroke_gap, s);
         }
+        if (weights.y > 0.0) {
+            npr_hatch_direction(layer, 1, angle, cross_angle, d, e);
+            ink += weights.y * npr_hatch_layer_ink(field, dx, dy, d, e, layer, width, spacing_px, length_px,
+                                                   noise_amount, wobble, press, dark, stroke_gap, s);
+        }
+        if (weights.z > 0.0) {
+            npr_hatch_direction(layer, 2, angle, cross_angle, d, e);
+            ink += weights.z * npr_hatch_layer_ink(field, dx, dy, d, e, layer, width, spacing_px, length_px,
+                                                   noise_amount, wobble, press, dark, stroke_gap, s);
+        }
+#else
+        npr_hatch_direction(layer, 2, angle, cross_angle, d, e);
+        ink = npr_hatch_layer_ink(field, dx, dy, d, e, layer, width, spacing_px, length_px, noise_amount, wobble,
+                                  press, dark, stroke_gap, s);
+#endif
         blank *= 1.0 - clamp(ink, 0.0, 1.0);
     }
     float graphite = npr_hatch_width(x, third_tone, 1.0);

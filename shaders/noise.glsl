@@ -31,3 +31,25 @@ float npr_noise(vec3 p, uint seed) {
     float x11 = mix(npr_corner(c, ivec3(0, 1, 1), f, seed), npr_corner(c, ivec3(1, 1, 1), f, seed), u.x);
     return mix(mix(x00, x10, u.y), mix(x01, x11, u.y), u.z);
 }
+
+// 2D gradient noise, about [−1, 1]: the four axes and the four diagonals; `plane` picks one of
+// many independent fields (the hash's third coordinate). CPU twin: noise.py gradient_noise_2d.
+const vec2 NPR_GRADIENTS_2D[8] = vec2[8](
+    vec2(1, 0), vec2(-1, 0), vec2(0, 1), vec2(0, -1), vec2(0.70710678, 0.70710678),
+    vec2(-0.70710678, 0.70710678), vec2(0.70710678, -0.70710678), vec2(-0.70710678, -0.70710678));
+
+float npr_corner_2d(ivec2 cell, ivec2 corner, vec2 f, int plane, uint seed) {
+    ivec2 at = cell + corner;
+    return dot(NPR_GRADIENTS_2D[npr_hash(ivec3(at, plane), seed) % 8u], f - vec2(corner));
+}
+
+float npr_noise_2d(vec2 p, int plane, uint seed) {
+    p = clamp(p, -1.0e6, 1.0e6);
+    vec2 i = floor(p);
+    vec2 f = p - i;
+    ivec2 c = ivec2(i);
+    vec2 u = f * f * f * (f * (f * 6.0 - 15.0) + 10.0);
+    float bottom = mix(npr_corner_2d(c, ivec2(0, 0), f, plane, seed), npr_corner_2d(c, ivec2(1, 0), f, plane, seed), u.x);
+    float top = mix(npr_corner_2d(c, ivec2(0, 1), f, plane, seed), npr_corner_2d(c, ivec2(1, 1), f, plane, seed), u.x);
+    return 1.41421356 * mix(bottom, top, u.y);
+}

@@ -4,18 +4,14 @@
 // (premultiplied, over white) is multiplied onto the sheet, catching on the grain's ridges.
 #include "noise.glsl"
 
-float npr_paper_noise2(vec2 q, float plane, uint seed) {
-    return npr_noise(vec3(q, plane), seed);
-}
-
 void paper(in vec4 drawing, in vec3 paper_color, in float grain_size, in float grain_amount, in float fibre_size,
            in float fibres, in float tooth, in int seed, out vec4 color) {
     uint s = uint(seed);
     float scale = 480.0 / u_size.y;
     vec2 q = vec2((floor(uv.x * u_size.x) + 0.5) * scale, (floor(uv.y * u_size.y) + 0.5) * scale);
     float g = max(grain_size, 1e-3);
-    float grain = clamp(0.5 + 0.35 * (npr_paper_noise2(q / g, NPR_PAPER_GRAIN_PLANE_0, s)
-                                      + 0.5 * npr_paper_noise2(2.0 * q / g, NPR_PAPER_GRAIN_PLANE_1, s)), 0.0, 1.0);
+    float grain = clamp(0.5 + 0.35 * (npr_noise_2d(q / g, NPR_PAPER_GRAIN_PLANE_0, s)
+                                      + 0.5 * npr_noise_2d(2.0 * q / g, NPR_PAPER_GRAIN_PLANE_1, s)), 0.0, 1.0);
     float f = max(fibre_size, 1e-3);
     float fibre = 0.0;
     for (int j = 0; j < 3; ++j) {
@@ -23,7 +19,7 @@ void paper(in vec4 drawing, in vec3 paper_color, in float grain_size, in float g
         float c = cos(a);
         float sn = sin(a);
         vec2 r = vec2((c * q.x + sn * q.y) * NPR_PAPER_FIBRE_STRETCH, -sn * q.x + c * q.y) / f;
-        float streak = 1.0 - abs(npr_paper_noise2(r, NPR_PAPER_FIBRE_PLANE + float(j), s));
+        float streak = 1.0 - abs(npr_noise_2d(r, NPR_PAPER_FIBRE_PLANE + j, s));
         fibre = max(fibre, pow(max(streak, 0.0), NPR_PAPER_FIBRE_SHARPNESS));
     }
     float tone = 1.0 - grain_amount * (1.0 - grain) - fibres * fibre;

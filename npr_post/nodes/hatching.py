@@ -7,7 +7,8 @@ from the light (2), and D a direction per tone layer.
     direction 0, uv:      F = (u, v, 0),  D = (cos a, sin a, 0)
     direction 1, object:  F = Pref, three projections: D in the plane across each axis at angle a,
                           blended by w_j = |n_j|⁴ / Σ|n|⁴, n = dPref/dx × dPref/dy (object space,
-                          from the G-buffer alone): no UV seams, no visible seam between axes
+                          from the G-buffer alone): no UV seams, no visible seam between axes;
+                          w_j < MIN_WEIGHT is dropped and the rest renormalised
     direction 2, light:   F = Pref, D_1 = L, D_2,3 = normalize(L ± e) (e ⟂ L, turned by `angle`
                           about L): strokes are the surface's slices across the light, iso-tone
                           lines on round forms; each family's rings sit where N ∥ D, in light its
@@ -31,8 +32,8 @@ With g = (dF/dx·D, dF/dy·D) the strokes per pixel at unit spacing:
 Each stroke k = round(s) (and k ± 1) is box-filtered over the pixel's footprint f = (|g_x| + |g_y|)/2^m:
 
     coverage = Σ_k δ · |[k − h_k, k + h_k] ∩ [s − f/2, s + f/2]| / f,   h_k = width_k / 2
-    width_k  = w_i · τ(u) · (1 + pressure · noise₁)     pressure from surface noise
-    δ        = 1 − pressure · (1 + noise₂) / 2           darkness along the stroke
+    width_k  = w_i · τ(u) · (1 + pressure · ν)          pressure ν, a surface noise: where the pencil
+    δ        = 1 − pressure · (1 − ν) / 2                presses, strokes are wider and darker
     u        = B·|∇B| / L_px + φ_k,  B = F·E, E ⟂ D       along the stroke, in stroke lengths
                                                        L_px = stroke_length · H / 480
     τ(u)     = smoothstep over `taper` at both ends of [0, 1 − stroke_gap] in fract(u): tapered
@@ -63,9 +64,10 @@ DIRECTIONS = {"uv": 0, "object": 1, "light": 2}
 LEVEL_RANGE = 16.0  # |λ| cap: a degenerate (constant) F gives finite, arbitrary strokes
 STROKE_RANGE = 2.0 ** 23  # |s| cap, where float32 still holds whole numbers
 TOP_LEVEL = 64  # the level of stroke 0, which is every level's stroke
+MIN_WEIGHT = 0.02  # triplanar projections lighter than this are dropped, the rest renormalised
 TAPER = 0.2  # share of a stroke's length over which each end tapers
 PRESSURE_SCALE = 2.3  # pressure noise, relative to the wobble's noise_scale
-SEED_PRESSURE, SEED_DARKNESS = 1, 2  # added to `seed` for the two pressure noises
+SEED_PRESSURE = 1  # added to `seed` for the pressure noise
 
 
 def field_derivatives(field: np.ndarray, valid: np.ndarray):
@@ -199,10 +201,9 @@ def hatching_cpu(inputs, params, frame):
     noise_at = (pref * F32(params["noise_scale"])).astype(F32)
     wobble = gradient_noise(noise_at, seed)
     pressure = F32(params["pressure"])
-    press = np.maximum(F32(1) + pressure * gradient_noise(noise_at * F32(PRESSURE_SCALE), seed + SEED_PRESSURE),
-                       F32(0)).astype(F32)
-    dark = clamp(F32(1) - pressure * F32(0.5) * (F32(1) + gradient_noise(
-        noise_at * F32(PRESSURE_SCALE), seed + SEED_DARKNESS)), 0.0, 1.0)
+    push = gradient_noise(noise_at * F32(PRESSURE_SCALE), seed + SEED_PRESSURE)
+    press = np.maximum(F32(1) + pressure * push, F32(0)).astype(F32)
+    dark = clamp(F32(1) - pressure * F32(0.5) * (F32(1) - push), 0.0, 1.0)
     weights = None
     if direction == 1:
         normal = np.cross(dx, dy).astype(F32)
@@ -211,6 +212,8 @@ def hatching_cpu(inputs, params, frame):
         n4 = (normal * normal) ** 2
         weights = (n4 / np.maximum(n4.sum(axis=-1, keepdims=True), F32(1e-30))).astype(F32)
         weights = np.where((n4.sum(axis=-1) > 0)[..., None], weights, F32(1.0 / 3.0)).astype(F32)
+        weights = np.where(weights >= F32(MIN_WEIGHT), weights, F32(0))
+        weights = (weights / weights.sum(axis=-1, keepdims=True)).astype(F32)
     layers = layer_directions(direction, params["angle"], params["cross_angle"], frame.object_light)
     tones = (params["single_tone"], params["cross_tone"], params["third_tone"])
     blank = np.ones_like(x)
@@ -276,8 +279,8 @@ HATCHING = NodeType(
     cpu=hatching_cpu,
     specialize=lambda params, height, objects: {"NPR_HATCH_DIRECTION": int(params["direction"])},
     defines={"NPR_HATCH_LEVEL_RANGE": f"{LEVEL_RANGE:.1f}", "NPR_HATCH_STROKE_RANGE": f"{STROKE_RANGE:.1f}",
-             "NPR_HATCH_TOP_LEVEL": TOP_LEVEL, "NPR_HATCH_TAPER": TAPER, "NPR_HATCH_PRESSURE_SCALE": PRESSURE_SCALE,
-             "NPR_HATCH_SEED_PRESSURE": f"{SEED_PRESSURE}u", "NPR_HATCH_SEED_DARKNESS": f"{SEED_DARKNESS}u"},
+             "NPR_HATCH_TOP_LEVEL": TOP_LEVEL, "NPR_HATCH_MIN_WEIGHT": MIN_WEIGHT, "NPR_HATCH_TAPER": TAPER,
+             "NPR_HATCH_PRESSURE_SCALE": PRESSURE_SCALE, "NPR_HATCH_SEED_PRESSURE": f"{SEED_PRESSURE}u"},
     tolerance={"color": Tolerance(2e-3, 0.0, 0.02, "llvmpipe, seeds 0-1, all three directions: measured below")},
     example={"uv": "gbuffer.uv", "ndotl": "gbuffer.ndotl", "pref": "gbuffer.pref", "coverage": "gbuffer.coverage"},
 )

@@ -48,3 +48,35 @@ def gradient_noise(p: np.ndarray, seed: int) -> np.ndarray:
         x01 = lerp(corner(0, 0, 1), corner(1, 0, 1), u[..., 0])
         x11 = lerp(corner(0, 1, 1), corner(1, 1, 1), u[..., 0])
         return lerp(lerp(x00, x10, u[..., 1]), lerp(x01, x11, u[..., 1]), u[..., 2]).astype(F32)
+
+
+# 2D gradients: the four axes and the four diagonals, unit length.
+DIAGONAL = F32(0.70710678)
+GRADIENTS_2D = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [DIAGONAL, DIAGONAL], [-DIAGONAL, DIAGONAL],
+                         [DIAGONAL, -DIAGONAL], [-DIAGONAL, -DIAGONAL]], dtype=F32)
+SCALE_2D = F32(1.41421356)  # unit gradients reach about ±1/√2 in 2D: scaled to about [−1, 1]
+
+
+def gradient_noise_2d(p: np.ndarray, plane: int, seed: int) -> np.ndarray:
+    """2D noise at points p (..., 2), about [−1, 1]; `plane` picks one of many independent
+    fields (it is the hash's third coordinate). Half the cost of the 3D noise."""
+    with np.errstate(over="ignore"):
+        p = np.clip(np.asarray(p, dtype=F32), F32(-1e6), F32(1e6))
+        i = np.floor(p)
+        f = (p - i).astype(F32)
+        cell = i.astype(np.int32)
+        u = f * f * f * (f * (f * F32(6) - F32(15)) + F32(10))
+
+        def corner(dx, dy):
+            offset = np.array([dx, dy], dtype=np.int32)
+            at = cell + offset
+            lattice = np.stack([at[..., 0], at[..., 1], np.full_like(at[..., 0], plane)], axis=-1)
+            g = GRADIENTS_2D[hash3(lattice, seed) % np.uint32(8)]
+            return np.sum(g * (f - offset.astype(F32)), axis=-1)
+
+        def lerp(a, b, t):
+            return a * (F32(1) - t) + b * t
+
+        bottom = lerp(corner(0, 0), corner(1, 0), u[..., 0])
+        top = lerp(corner(0, 1), corner(1, 1), u[..., 0])
+        return (SCALE_2D * lerp(bottom, top, u[..., 1])).astype(F32)

@@ -25,14 +25,14 @@ import numpy as np
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite
-from npr_post.nodes.noise import gradient_noise
+from npr_post.nodes.noise import gradient_noise_2d
 
 FIBRE_STRETCH = 0.2  # along-fibre scale: fibres 5× longer than wide
 FIBRE_SHARPNESS = 12.0  # exponent that narrows the noise's zero lines to streaks
 FIBRE_TURN, FIBRE_STEP = 17.0, 60.0  # fibre directions, degrees
-# The noise is 3D; each layer reads its own z plane.
-GRAIN_PLANES = (0.5, 7.5)
-FIBRE_PLANE = 20.5
+# Each noise layer reads its own plane of the 2D noise.
+GRAIN_PLANES = (0, 1)
+FIBRE_PLANE = 2  # and 3, 4
 
 
 def sheet_position(height: int, width: int) -> np.ndarray:
@@ -42,16 +42,12 @@ def sheet_position(height: int, width: int) -> np.ndarray:
     return np.stack([(cols + F32(0.5)) * scale, (rows + F32(0.5)) * scale], axis=-1).astype(F32)
 
 
-def _noise2(q: np.ndarray, plane: float, seed: int) -> np.ndarray:
-    return gradient_noise(np.concatenate([q, np.full_like(q[..., :1], F32(plane))], axis=-1), seed)
-
-
 def paper_layers(q: np.ndarray, params) -> tuple[np.ndarray, np.ndarray]:
     """(grain, fibre), each (H, W), for sheet positions q."""
     seed = int(params["seed"])
     g = F32(max(params["grain_size"], 1e-3))
-    grain = clamp(F32(0.5) + F32(0.35) * (_noise2(q / g, GRAIN_PLANES[0], seed)
-                                          + F32(0.5) * _noise2(F32(2) * q / g, GRAIN_PLANES[1], seed)), 0.0, 1.0)
+    grain = clamp(F32(0.5) + F32(0.35) * (gradient_noise_2d(q / g, GRAIN_PLANES[0], seed)
+                                          + F32(0.5) * gradient_noise_2d(F32(2) * q / g, GRAIN_PLANES[1], seed)), 0.0, 1.0)
     f = F32(max(params["fibre_size"], 1e-3))
     fibre = np.zeros_like(grain)
     for j in range(3):
@@ -59,7 +55,7 @@ def paper_layers(q: np.ndarray, params) -> tuple[np.ndarray, np.ndarray]:
         c, s = np.cos(a).astype(F32), np.sin(a).astype(F32)
         r = np.stack([(c * q[..., 0] + s * q[..., 1]) * F32(FIBRE_STRETCH), -s * q[..., 0] + c * q[..., 1]],
                      axis=-1).astype(F32) / f
-        streak = (F32(1) - np.abs(_noise2(r, FIBRE_PLANE + j, seed))).astype(F32)
+        streak = (F32(1) - np.abs(gradient_noise_2d(r, FIBRE_PLANE + j, seed))).astype(F32)
         fibre = np.maximum(fibre, np.power(np.maximum(streak, F32(0)), F32(FIBRE_SHARPNESS)))
     return grain.astype(F32), fibre.astype(F32)
 
