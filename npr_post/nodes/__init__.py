@@ -12,11 +12,12 @@ from npr_post.nodes.composite import COMPOSITE
 from npr_post.nodes.gooch import GOOCH
 from npr_post.nodes.hatching import HATCHING
 from npr_post.nodes.highlights import HIGHLIGHTS
+from npr_post.nodes.ink_lines import INK_LINES
 from npr_post.nodes.paper import PAPER
 from npr_post.nodes.sobel_edges import SOBEL_EDGES
 from npr_post.nodes.toon import TOON
 
-REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, PAPER)}
+REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, PAPER, INK_LINES)}
 
 
 def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:
