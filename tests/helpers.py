@@ -68,3 +68,28 @@ def instanced_gltf(path, geometry, count: int, columns: int, name: str, spacing:
         transform[:3, 3] = [index % columns * spacing, index // columns * spacing, 0]
         scene.add_geometry(geometry, node_name=f"{name}{index}", geom_name=name, transform=transform)
     scene.export(str(path))
+
+
+def readme_scene(folder) -> "Path":
+    """The README's three-object scene as a GLB in `folder`: spot on a box beside a torus (three
+    ids; the box has flat faces and hard edges)."""
+    from pathlib import Path
+
+    import trimesh
+
+    from npr_post.core.resources import bundled_mesh
+
+    spot = trimesh.load(bundled_mesh("spot"), force="mesh", process=False)
+    box = trimesh.creation.box(extents=(1.4, 0.6, 1.4))
+    box.unmerge_vertices()  # a vertex per face corner: flat faces, hard edges (normal lines)
+    torus = trimesh.creation.torus(major_radius=0.55, minor_radius=0.2, major_sections=96, minor_sections=48)
+    scene = trimesh.Scene()
+    scene.add_geometry(box, node_name="box", transform=trimesh.transformations.translation_matrix([0, -0.3, 0]))
+    lift = trimesh.transformations.translation_matrix([0, 0.73, 0])  # spot's feet at y = -0.73
+    scene.add_geometry(spot, node_name="spot", transform=lift)
+    stand = trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0])
+    stand[:3, 3] = [1.6, 0.15, 0.2]
+    scene.add_geometry(torus, node_name="torus", transform=stand)
+    path = Path(folder) / "scene.glb"
+    scene.export(str(path))
+    return path
