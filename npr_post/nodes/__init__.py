@@ -14,8 +14,9 @@ from npr_post.nodes.hatching import HATCHING
 from npr_post.nodes.highlights import HIGHLIGHTS
 from npr_post.nodes.sobel_edges import SOBEL_EDGES
 from npr_post.nodes.toon import TOON
+from npr_post.nodes.xdog import XDOG
 
-REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES)}
+REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, XDOG)}
 
 
 def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:
