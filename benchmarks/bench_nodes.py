@@ -43,8 +43,14 @@ void main() { color = texture(source, uv) * 0.5; }
 
 
 def single_node(type_name: str):
-    """The node alone on its declared example wiring (NodeType.example)."""
-    return parse_pipeline(REGISTRY[type_name].example_toml())
+    """The node alone on its declared example wiring (NodeType.example). spot's render has no
+    beauty (a foreign file's role): a colour input wired to it reads a toon node's colour instead,
+    timed as its own pass before the node's (a sampled input starts a new pass)."""
+    text = REGISTRY[type_name].example_toml()
+    if '"gbuffer.beauty"' not in text:
+        return parse_pipeline(text)
+    return parse_pipeline(text.replace('"gbuffer.beauty"', '"shade.color"')
+                          + '\n[nodes.shade]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n')
 
 
 def main() -> None:
@@ -87,7 +93,8 @@ def main() -> None:
         gpu_only(pipeline)()
         first = (time.perf_counter() - start) * 1e3
         samples = timed(gpu_only(pipeline), args.runs)
-        print(f"{'node ' + type_name:<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}"
+        label = 'node ' + type_name + (' (after toon)' if 'shade' in pipeline.nodes else '')
+        print(f"{label:<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}"
               f"  (first run with compilation {first:.0f} ms)")
 
     for name in bundled_pipelines():

@@ -8,50 +8,34 @@
 //   T_s = G_s(Y) + 1 − G_s(A) (outline: over white paper), or G_s(Y) / G_s(A) (the surface alone)
 //   D = (1 + τ)·T_σ − τ·T_kσ;  ink = D ≥ ε ? 0 : tanh(φ·(ε − D));  wash = ink
 //   color = mix(paper_color, ink_color, ink), premultiplied by the coverage
-// σ_px = sigma·H/480; NPR_XDOG_REACH = R = min(ceil(3kσ_px), 32) comes from specialize, so the
-// loops have compile-time bounds and unroll.
+// σ_px = sigma·H/480. From specialize: NPR_XDOG_REACH = R = min(ceil(3kσ_px), 32) and
+// NPR_XDOG_WEIGHTS, the R + 1 normalised weights (w_σ, w_kσ) at offsets 0…R (nodes/xdog.py
+// kernel()), so the loops have compile-time bounds and constant weights: they unroll, and no
+// fragment evaluates an exp. `sigma` and `k` reach the passes only through them.
 #ifndef NPR_XDOG_REACH
-#define NPR_XDOG_REACH 32
+#define NPR_XDOG_REACH 0
+#define NPR_XDOG_WEIGHTS vec2[](vec2(1.0))
 #endif
+const vec2 npr_xdog_w[NPR_XDOG_REACH + 1] = NPR_XDOG_WEIGHTS;
 
-// 1 / the sums of the 1D weights exp(−i²/2s²) over |i| ≤ R, for s = (σ_px, kσ_px).
-vec2 npr_xdog_norm(float sigma_px, float k) {
-    vec2 s = vec2(sigma_px, sigma_px * k);
-    vec2 total = vec2(0.0);
-    for (int j = -NPR_XDOG_REACH; j <= NPR_XDOG_REACH; ++j) {
-        total += exp(-float(j * j) / (2.0 * s * s));
-    }
-    return 1.0 / total;
-}
-
-// The normalised weights of G_σ and G_kσ at offset i, as (w_σ, w_σ, w_kσ, w_kσ) for the
-// (Y, A, Y, A) lanes.
-vec4 npr_xdog_weight(int i, float sigma_px, float k, vec2 norm) {
-    vec2 s = vec2(sigma_px, sigma_px * k);
-    return (exp(-float(i * i) / (2.0 * s * s)) * norm).xxyy;
-}
-
-float npr_xdog_sigma(float sigma) { return sigma * u_size.y / NPR_REFERENCE_HEIGHT; }
+// (w_σ, w_σ, w_kσ, w_kσ) at offset i, for the (Y, A, Y, A) lanes.
+vec4 npr_xdog_weight(int i) { return npr_xdog_w[abs(i)].xxyy; }
 
 void xdog_blur_x(in float sigma, in float k, out vec4 partial) {
-    float s = npr_xdog_sigma(sigma);
-    vec2 norm = npr_xdog_norm(s, k);
     partial = vec4(0.0);
     for (int i = -NPR_XDOG_REACH; i <= NPR_XDOG_REACH; ++i) {
         vec4 c = npr_finite(color_at(ivec2(i, 0)));
-        float y = dot(clamp(c.rgb, 0.0, 1e30), vec3(0.2126, 0.7152, 0.0722));
+        float y = dot(clamp(c.rgb, 0.0, 1e30), NPR_XDOG_LUMA);
         float a = clamp(c.a, 0.0, 1.0);
-        partial += npr_xdog_weight(i, s, k, norm) * vec4(y, a, y, a);
+        partial += npr_xdog_weight(i) * vec4(y, a, y, a);
     }
 }
 
 void xdog(in float coverage, in float sigma, in float k, in float tau, in float epsilon, in float phi,
           in bool outline, in vec3 ink_color, in vec3 paper_color, out vec4 color, out float wash) {
-    float s = npr_xdog_sigma(sigma);
-    vec2 norm = npr_xdog_norm(s, k);
     vec4 b = vec4(0.0);
     for (int j = -NPR_XDOG_REACH; j <= NPR_XDOG_REACH; ++j) {
-        b += npr_xdog_weight(j, s, k, norm) * partial_at(ivec2(0, j));
+        b += npr_xdog_weight(j) * partial_at(ivec2(0, j));
     }
     vec2 tone;
     if (outline) {

@@ -146,6 +146,18 @@ def test_gpu_matches_the_opencv_twin(device, seed, kind):
     assert np.abs(gpu["wash"] - cpu["wash"]).max() < 5e-5
 
 
+def test_the_shader_weights_are_opencvs_gaussian_kernel():
+    """The constants the shader gets (kernel()) are cv2.getGaussianKernel's for the twin's ksize."""
+    from npr_post.nodes.xdog import kernel, reach
+
+    for params, height in (({"sigma": 1.2, "k": 1.6}, 1080), ({"sigma": 0.3, "k": 3.0}, 480),
+                           ({"sigma": 20.0, "k": 10.0}, 480)):
+        r, weights = reach(params, height), kernel(params, height)
+        for column, s in enumerate((params["sigma"] * height / 480, params["sigma"] * params["k"] * height / 480)):
+            opencv = cv2.getGaussianKernel(2 * r + 1, s, cv2.CV_64F)[r:, 0]
+            np.testing.assert_allclose(weights[:, column], opencv, rtol=1e-12, atol=1e-15)
+
+
 def test_the_reach_is_capped(device):
     """sigma 20 at H = 480 with k 10: k·σ = 200 px; the kernel stops at 32 px on both sides."""
     from npr_post.nodes.xdog import MAX_RADIUS, reach

@@ -18,8 +18,9 @@ Olsen 2012, "XDoG: An eXtended difference-of-Gaussians compendium"), on the lumi
              half of an outline that lies off the surface)
 
 σ is in image-height units like line widths, σ_px = sigma · H / 480, so a look keeps its
-proportions at any resolution; R = min(ceil(3·k·σ_px), MAX_RADIUS) (specialize: a compile-time
-loop bound). At the cap (k·σ_px above 32/3 ≈ 10.7 px, e.g. sigma 3 at 1080p with k 1.6) the wider
+proportions at any resolution; R = min(ceil(3·k·σ_px), MAX_RADIUS). R and the weights are
+compile-time constants (specialize): the loops unroll and no pixel evaluates an exp (that halved
+the node's time at 1080p), at the price of one program per (sigma, k, height). At the cap (k·σ_px above 32/3 ≈ 10.7 px, e.g. sigma 3 at 1080p with k 1.6) the wider
 Gaussian is truncated at 32 px and renormalised, so its reach stops growing. The tanh argument is
 capped at 10 (tanh(10) is 1 in float32), so Inf tones never make NaN.
 
@@ -57,6 +58,23 @@ def sigma_pixels(params, height: int) -> float:
 def reach(params, height: int) -> int:
     """R: ceil(3·k·σ_px) taps each side, at most MAX_RADIUS."""
     return min(int(math.ceil(3.0 * float(params["k"]) * sigma_pixels(params, height) - 1e-6)), MAX_RADIUS)
+
+
+def kernel(params, height: int) -> np.ndarray:
+    """(R + 1, 2) float64: the normalised 1D weights of G_σ and G_kσ at offsets 0…R, the closed
+    form cv2.getGaussianKernel computes, exp(−i²/2s²) / Σ_{|j|≤R} exp(−j²/2s²). The shader gets
+    them as constants (specialize), so no fragment evaluates an exp."""
+    r = reach(params, height)
+    offsets = np.arange(-r, r + 1, dtype=np.float64)
+    columns = []
+    for s in (sigma_pixels(params, height), sigma_pixels(params, height) * float(params["k"])):
+        w = np.exp(-offsets * offsets / (2.0 * s * s))
+        columns.append((w / w.sum())[r:])
+    return np.stack(columns, axis=-1)
+
+
+def glsl_kernel(params, height: int) -> str:
+    return "vec2[](" + ", ".join(f"vec2({a:.9e}, {b:.9e})" for a, b in kernel(params, height)) + ")"
 
 
 def _opencv():
@@ -136,13 +154,14 @@ XDOG = NodeType(
     cpu=xdog_cpu,
     # The ink's slope in the tones is φ·(1 + 2τ) at most: float32 rounding of the blurred tones
     # (about 1.3e-7, the GPU and OpenCV sum in different orders) grows by that much.
-    tolerance={output: Tolerance(5e-4, 0.0, 0.0, "llvmpipe, seeds 0-3, smooth and stepped inputs: 2.6e-4 at "
-                                                 "phi 50, tau 20 (slope 2050); 2.2e-5 at the defaults (slope 84)")
+    tolerance={output: Tolerance(5e-4, 0.0, 0.0, "llvmpipe, seeds 0-3, smooth and stepped inputs: 2.2e-4 at "
+                                                 "phi 50, tau 20 (slope 2050); 2.1e-5 at the defaults (slope 84)")
                for output in ("color", "wash")},
     example={"color": "gbuffer.beauty", "coverage": "gbuffer.coverage"},
-    defines={"NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}", "NPR_XDOG_EMPTY": f"{EMPTY:.1e}",
+    defines={"NPR_XDOG_LUMA": f"vec3({LUMA[0]}, {LUMA[1]}, {LUMA[2]})", "NPR_XDOG_EMPTY": f"{EMPTY:.1e}",
              "NPR_XDOG_TANH_CAP": f"{TANH_CAP:.1f}"},
-    specialize=lambda params, height, objects: {"NPR_XDOG_REACH": reach(params, height)},
+    specialize=lambda params, height, objects: {"NPR_XDOG_REACH": reach(params, height),
+                                                "NPR_XDOG_WEIGHTS": glsl_kernel(params, height)},
     stages=(
         Stage("xdog_blur_x", ("color",),
               (Socket("partial", "vec4", "(Y, A) blurred along x by G_sigma, then by G_k.sigma", sampled=True),),
