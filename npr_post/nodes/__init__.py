@@ -12,11 +12,12 @@ from npr_post.nodes.composite import COMPOSITE
 from npr_post.nodes.gooch import GOOCH
 from npr_post.nodes.hatching import HATCHING
 from npr_post.nodes.highlights import HIGHLIGHTS
+from npr_post.nodes.kuwahara import KUWAHARA
 from npr_post.nodes.sobel_edges import SOBEL_EDGES
 from npr_post.nodes.toon import TOON
 from npr_post.nodes.xdog import XDOG
 
-REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, XDOG)}
+REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, XDOG, KUWAHARA)}
 
 
 def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:
