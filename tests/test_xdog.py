@@ -214,6 +214,20 @@ def test_the_default_ink_of_the_darkest_band_is_neutral(device):
     assert np.abs(rgb[:, 0] - rgb[:, 1]).max() <= 0.01 and np.abs(rgb[:, 1] - rgb[:, 2]).max() <= 0.01
 
 
+def test_the_albedo_luminance_through_a_flat_toon(device):
+    """The albedo (vec3, straight) reaches xdog as a toon node's colour with ambient 1: albedo times
+    the coverage, whose XDoG is the twin's on that premultiplied albedo."""
+    g = spot_gbuffer(device, (96, 80))
+    text = TOON_INK.replace('inputs = { ndotl = "gbuffer.ndotl" }', 'inputs = { ndotl = "gbuffer.ndotl", albedo = "gbuffer.albedo" }')
+    text = text.replace("params = { levels = 4 }", "params = { levels = 4, ambient = 1.0 }")
+    out = run_pipeline(device, g, text)
+    albedo = np.concatenate([g.albedo * g.coverage[..., None], g.coverage[..., None]], axis=-1)
+    from npr_post.core.gbuffer import Frame
+
+    cpu = XDOG.cpu({"color": albedo.astype(np.float32), "coverage": g.coverage}, XDOG.defaults(), Frame.of(g))
+    assert_twins_agree(out["wash"], cpu["wash"], "xdog", "wash")
+
+
 def test_fused_and_unfused_runs_agree(device):
     g = spot_gbuffer(device)
     text = TOON_INK + '[nodes.over]\ntype = "composite"\ninputs = { base = "ink.color", lines = "ink.wash" }\n'

@@ -132,7 +132,8 @@ XDOG = NodeType(
         "luminance: paper where the sharpened tone is above epsilon, ink deepening below it.",
     inputs=(
         Socket("color", "vec4", "premultiplied linear colour whose Rec. 709 luminance is the tone "
-               "(toon.color, gbuffer.beauty, gbuffer.albedo)", sampled=True),
+               "(toon.color, gbuffer.beauty; the albedo: a toon node with ambient 1 and the albedo input)",
+               sampled=True),
         COVERAGE_INPUT,
     ),
     outputs=OUTPUTS,
