@@ -218,7 +218,8 @@ def test_the_albedo_luminance_through_a_flat_toon(device):
     """The albedo (vec3, straight) reaches xdog as a toon node's colour with ambient 1: albedo times
     the coverage, whose XDoG is the twin's on that premultiplied albedo."""
     g = spot_gbuffer(device, (96, 80))
-    text = TOON_INK.replace('inputs = { ndotl = "gbuffer.ndotl" }', 'inputs = { ndotl = "gbuffer.ndotl", albedo = "gbuffer.albedo" }')
+    text = TOON_INK.replace('inputs = { ndotl = "gbuffer.ndotl" }',
+                            'inputs = { ndotl = "gbuffer.ndotl", albedo = "gbuffer.albedo" }')
     text = text.replace("params = { levels = 4 }", "params = { levels = 4, ambient = 1.0 }")
     out = run_pipeline(device, g, text)
     albedo = np.concatenate([g.albedo * g.coverage[..., None], g.coverage[..., None]], axis=-1)
