@@ -8,6 +8,7 @@ graph's functions bound to it.
 from __future__ import annotations
 
 from npr_post.graph import pipeline as _graph
+from npr_post.nodes.anisotropic_kuwahara import ANISOTROPIC_KUWAHARA
 from npr_post.nodes.composite import COMPOSITE
 from npr_post.nodes.gooch import GOOCH
 from npr_post.nodes.hatching import HATCHING
@@ -17,7 +18,8 @@ from npr_post.nodes.sobel_edges import SOBEL_EDGES
 from npr_post.nodes.toon import TOON
 from npr_post.nodes.xdog import XDOG
 
-REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, XDOG, KUWAHARA)}
+REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, XDOG, KUWAHARA,
+                                         ANISOTROPIC_KUWAHARA)}
 
 
 def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:

@@ -1,0 +1,181 @@
+"""anisotropic_kuwahara: flat images, the orientation of a straight structure, thin noisy stripes
+against the isotropic filter, the rim, GPU against the twin on smooth and stepped inputs, NaN/Inf,
+resolution independence, fused and unfused runs."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
+from test_kuwahara import painting, stepped_gbuffer
+
+from npr_post.gpu.stylizer import Stylizer
+from npr_post.nodes import parse_pipeline
+from npr_post.nodes.anisotropic_kuwahara import MAX_RADIUS, clamped, orientation, radius_pixels, reach
+
+W, H = 64, 48
+INPUTS = {"color": "gbuffer.beauty"}
+R4 = {"radius": 40.0, "tensor_sigma": 10.0}  # R = 4 px, σ_t = 1 px at H = 48
+
+
+def scene(rgba):
+    g = random_gbuffer(W, H, seed=0, background_share=0.0)
+    g.beauty = np.ascontiguousarray(np.broadcast_to(rgba, (H, W, 4)), dtype=np.float32)
+    return g
+
+
+def both(device, g, params=None):
+    return (("gpu", run_gpu(device, g, "anisotropic_kuwahara", params, INPUTS)["color"]),
+            ("cpu", run_cpu(g, "anisotropic_kuwahara", params, INPUTS)["color"]))
+
+
+def test_smoke_output_is_finite_premultiplied_colour(device):
+    g = random_gbuffer(seed=1)
+    for side, out in both(device, g, R4):
+        assert out.shape == (43, 67, 4) and np.isfinite(out).all(), side
+        assert 0 <= out[..., 3].min() and out[..., 3].max() <= 1, side
+
+
+def test_reach_and_cap():
+    assert reach({"radius": 40.0, "alpha": 1.0}, 48) == 8  # the semi-axis along an edge reaches 2R
+    assert reach({"radius": 40.0, "alpha": 3.0}, 48) == 6  # R (3 + 1) / 3 = 5.33
+    assert radius_pixels({"radius": 100.0}, 1080) == MAX_RADIUS
+
+
+@pytest.mark.parametrize("params", [R4, {**R4, "q": 0.0}, {"radius": 0.0}])
+def test_a_flat_image_stays_flat(device, params):
+    rgba = (0.3, 0.5, 0.2, 0.8)
+    for side, out in both(device, scene(rgba), params):
+        np.testing.assert_allclose(out, np.broadcast_to(rgba, out.shape), atol=2e-7, err_msg=side)
+
+
+def test_radius_zero_is_the_identity(device):
+    g = random_gbuffer(seed=2)
+    for side, out in both(device, g, {"radius": 0.0}):
+        np.testing.assert_allclose(out, g.beauty, atol=1e-7, err_msg=side)
+
+
+def stripes(period, noise=0.08, angle=30.0, seed=3):
+    """Grey stripes along the direction `angle` degrees (x right, y down), `period` px apart,
+    with Gaussian noise; and the clean picture."""
+    rows, cols = np.mgrid[0:H, 0:W] + 0.5
+    a = np.radians(angle)
+    clean = 0.5 + 0.3 * np.sign(np.sin(2 * np.pi * (-np.sin(a) * cols + np.cos(a) * rows) / period))
+    grey = clean + np.random.default_rng(seed).normal(0, noise, clean.shape)
+    return scene(np.stack([grey] * 3 + [np.ones_like(grey)], -1)), clean
+
+
+INNER = (slice(8, -8), slice(8, -8))
+
+
+def test_the_ellipses_follow_the_stripes():
+    """The structure tensor's edge direction on stripes at 30° is 30° (measured 28.7°, the
+    stripes being pixel-sampled), and they are strongly anisotropic."""
+    g, _ = stripes(6, noise=0.0)
+    psi, anisotropy = orientation(clamped(g.beauty), {"tensor_sigma": 20.0}, H)
+    assert abs(np.degrees(np.median(psi[INNER])) % 180 - 30) < 2.5
+    assert np.median(anisotropy[INNER]) > 0.8
+
+
+def test_thin_noisy_stripes_survive_where_the_isotropic_filter_breaks_them(device):
+    """Stripes 3 px wide at 30° under noise of deviation 0.08, R = 4 px. Measured mean error
+    against the clean stripes: input 0.064, kuwahara (a disk wider than a stripe) 0.10,
+    anisotropic_kuwahara (ellipses 8 px along, 2 px across) 0.022."""
+    g, clean = stripes(6)
+    params = {"radius": 40.0, "tensor_sigma": 20.0}
+    iso = run_gpu(device, g, "kuwahara", {"radius": 40.0}, INPUTS)["color"][..., 0]
+    error_input = np.abs(g.beauty[..., 0] - clean)[INNER].mean()
+    error_iso = np.abs(iso - clean)[INNER].mean()
+    for side, out in both(device, g, params):
+        error = np.abs(out[..., 0] - clean)[INNER].mean()
+        assert error < 0.035 and error < 0.5 * error_input and error < 0.4 * error_iso, (side, error, error_iso)
+
+
+def test_the_rim_neither_darkens_nor_halos(device):
+    """As for kuwahara: an anti-aliased disk of straight colour keeps that colour wherever the
+    output has alpha, and the alpha edge stays put."""
+    rows, cols = np.mgrid[0:H, 0:W] + 0.5
+    distance = np.hypot(rows - H / 2, cols - W / 2) - 15.0
+    alpha = np.clip(0.5 - distance, 0, 1)
+    straight = np.array([0.6, 0.4, 0.2])
+    g = scene(np.concatenate([straight * alpha[..., None], alpha[..., None]], axis=-1))
+    for side, out in both(device, g, R4):
+        a = out[..., 3]
+        seen = a > 0.01
+        np.testing.assert_allclose(out[..., :3][seen] / a[seen][:, None], np.broadcast_to(straight, (seen.sum(), 3)),
+                                   atol=1e-4, err_msg=side)
+        assert np.abs(a - alpha)[np.abs(distance) > 1.5].max() < 0.02, side
+
+
+# At H = 43: R = 4, 6.3 and 8 (the cap) px; σ_t = 1 to 2.7 px, as the defaults give at 1080p.
+SETTINGS = [{"radius": 40.0, "tensor_sigma": 11.0}, {"radius": 60.0, "q": 16.0, "tensor_sigma": 25.0},
+            {"radius": 40.0, "alpha": 3.0, "tensor_sigma": 11.0}, {"radius": 200.0, "tensor_sigma": 11.0}]
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("kind", ["smooth", "stepped"])
+def test_gpu_matches_the_twin(device, seed, kind):
+    g = random_gbuffer(seed=seed) if kind == "smooth" else stepped_gbuffer(seed)
+    for params in SETTINGS:
+        gpu = run_gpu(device, g, "anisotropic_kuwahara", params)["color"]
+        cpu = run_cpu(g, "anisotropic_kuwahara", params)["color"]
+        assert np.abs(cpu - g.beauty).mean() > 1e-3, params  # the filter did something
+        assert_twins_agree(gpu, cpu, "anisotropic_kuwahara")
+
+
+def test_nan_and_inf_never_produce_nan(device):
+    g = scene((0.5, 0.5, 0.5, 1.0))
+    g.beauty[5, 5] = np.nan
+    g.beauty[6, 6] = np.inf
+    g.beauty[7, 7] = -np.inf
+    g.beauty[8, 8] = (np.inf, np.nan, -np.inf, np.inf)
+    for params in (R4, {**R4, "q": 32.0}, {**R4, "alpha": 0.1}):
+        for side, out in both(device, g, params):
+            assert np.isfinite(out).all(), (side, params)
+
+
+PAINT = """
+[pipeline]
+outputs = { color = "paint.color", over = "over.color" }
+[nodes.toon]
+type = "toon"
+inputs = { ndotl = "gbuffer.ndotl", albedo = "gbuffer.albedo" }
+params = { levels = 6, feather = 0.5 }
+[nodes.paint]
+type = "anisotropic_kuwahara"
+inputs = { color = "toon.color" }
+params = { radius = 20.0, tensor_sigma = 6.0 }
+[nodes.over]
+type = "composite"
+inputs = { base = "paint.color", lines = "gbuffer.silhouette" }
+"""
+
+
+def test_fused_and_unfused_runs_agree(device):
+    g = spot_gbuffer(device)
+    runs = []
+    for fuse in (True, False):
+        stylizer = Stylizer(device, fuse=fuse)
+        with stylizer.upload(g) as gpu:
+            runs.append(stylizer.run(parse_pipeline(PAINT), gpu))
+    for name in ("color", "over"):
+        np.testing.assert_allclose(runs[0][name], runs[1][name], atol=1e-6, err_msg=name)
+
+
+def test_the_same_scene_at_two_sizes_gives_the_same_picture(device):
+    """radius and tensor_sigma are in image-height units: the filter's change to kuwahara's
+    `painting` at 96×72 (R = 3.9 px) and at 192×144 (R = 7.8 px) shrunk agree; with both in pixels
+    they do not. Measured on llvmpipe: mean |difference| 0.0011 against 0.0047 in pixels, the change
+    itself being 0.0064 on average."""
+    small, large = painting(96, 72), painting(192, 144)
+    params = {"radius": 26.0, "tensor_sigma": 10.0}
+    change_small = run_gpu(device, small, "anisotropic_kuwahara", params, INPUTS)["color"] - small.beauty
+
+    def difference(p):
+        change = run_gpu(device, large, "anisotropic_kuwahara", p, INPUTS)["color"] - large.beauty
+        return float(np.abs(cv2.resize(change, (96, 72), interpolation=cv2.INTER_AREA) - change_small).mean())
+
+    same, in_pixels = difference(params), difference({"radius": 13.0, "tensor_sigma": 5.0})
+    assert np.abs(change_small).mean() > 0.005
+    assert same < 0.0016 and in_pixels > 3 * same, (same, in_pixels)
