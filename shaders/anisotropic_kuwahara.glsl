@@ -75,12 +75,18 @@ void anisotropic_kuwahara(in float radius, in float q, in float alpha, in float 
         m[i] = vec4(0.0);
         s[i] = vec4(0.0);
     }
-    // The ellipse's bounding box: semi-axes a = r/scale.x along (cs, sn), b = r/scale.y across.
-    float a = r / scale.x, b = r / scale.y;
-    int ex = min(int(ceil(sqrt(a * a * cs * cs + b * b * sn * sn))), NPR_AK_REACH);
-    int ey = min(int(ceil(sqrt(a * a * sn * sn + b * b * cs * cs))), NPR_AK_REACH);
+    // Only the taps inside the ellipse |p|² = oᵀMo < r², M = Rot(ψ)·diag(sx², sy²)·Rot(−ψ), det M = 1:
+    // rows |y| < r·sqrt(M11), and in row y the chord x_c ± h, x_c = −M12·y/M11,
+    // h = sqrt(M11·r² − y²)/M11 (the twin walks the whole square; the taps left out weigh 0).
+    float m11 = cs * cs * scale.x * scale.x + sn * sn * scale.y * scale.y;
+    float m12 = cs * sn * (scale.x * scale.x - scale.y * scale.y);
+    int ey = min(int(ceil(r * sqrt(m11))), NPR_AK_REACH);
     for (int y = -ey; y <= ey; ++y) {
-        for (int x = -ex; x <= ex; ++x) {
+        float centre_x = -m12 * float(y) / m11;
+        float half_chord = sqrt(max(m11 * r * r - float(y * y), 0.0)) / m11;
+        int x0 = max(int(ceil(centre_x - half_chord)), -NPR_AK_REACH);
+        int x1 = min(int(floor(centre_x + half_chord)), NPR_AK_REACH);
+        for (int x = x0; x <= x1; ++x) {
             if (x == 0 && y == 0) continue;
             vec2 o = vec2(x, y);
             vec2 p = vec2(cs * o.x + sn * o.y, -sn * o.x + cs * o.y) * scale;

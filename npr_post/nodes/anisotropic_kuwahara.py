@@ -28,7 +28,8 @@ direction, so strokes follow the shapes instead of forming round blobs.
 at A = 1; a large alpha gives kuwahara's disk. R = radius·H/480 px, at most MAX_RADIUS = 8 px, and
 the taps are those of the square of half-size K = ceil(R(α + 1)/α) ≤ MAX_REACH = 16 px (the
 largest semi-axis; specialize makes K and the tensor weights compile-time constants); the GPU
-walks only the bounding box of each pixel's ellipse, which holds every tap of non-zero weight.
+walks only each pixel's ellipse, row by row along its chords, which hold every tap of non-zero
+weight (half the taps of its bounding box at 45°: 1.9 s instead of 3.6 s at 1080p here).
 
 The weights change per pixel, so no OpenCV filter forms the sector sums: the CPU twin computes
 the tensor with cv2.Sobel and cv2.GaussianBlur (BORDER_REPLICATE, GL's clamp-to-edge) and the
