@@ -418,6 +418,26 @@ def build_parser() -> argparse.ArgumentParser:
                        help="match tolerance in pixels (default 1)")
     tune.set_defaults(run=_tune)
 
+    serve = commands.add_parser(
+        "serve", parents=inputs, help="a local page to tune a pipeline's parameters by eye",
+        description="Serve a local web page that shows INPUT through the pipeline with a control for every "
+                    "parameter, re-rendered on the GPU as the controls move; 'Save pipeline' writes a file "
+                    "stylize -p accepts. Binds 127.0.0.1 only (unless --host) and prints a URL with a random "
+                    "token that every request must carry. Ctrl-C stops it. Needs pip install 'npr_post[serve]'.")
+    _input_and_pipeline(serve, None)
+    serve.add_argument("--samples", type=_samples, default=None, metavar="N",
+                       help=f"as stylize's (mesh inputs; default {DEFAULT_SAMPLES}): the full image is what "
+                            "stylize writes; the preview takes one sample")
+    serve.add_argument("--frames", default=None, metavar="LIST",
+                       help="a sequence INPUT (a frame pattern such as gb.####.exr): the frames the page's frame "
+                            "slider offers (default: the pattern's files on disk)")
+    serve.add_argument("--host", default=None, metavar="ADDRESS",
+                       help="the address to listen on (default 127.0.0.1: this machine only); another address "
+                            "lets others reach the page (the token still guards it)")
+    serve.add_argument("--port", type=_int_in(0, 65535), default=8765, metavar="N",
+                       help="the port (default 8765; 0 picks a free one)")
+    serve.set_defaults(run=_serve)
+
     inspect = commands.add_parser("inspect", parents=[common, _exr_flags()],
                                   help="list an EXR's parts, channels, windows and the roles found",
                                   description="Describe an EXR file: parts, views, channels with types and "
@@ -591,6 +611,27 @@ def _tune(args) -> int:
     print(f"best: {values}  f1 {best['f1']:.4f}  precision {best['precision']:.4f}  recall {best['recall']:.4f}")
     print(f"wrote {', '.join(str(p) for p in outcome.written.values())}")
     return 0
+
+
+def _serve(args) -> int:
+    from npr_post.tools import serve as serve_tool  # its server libraries load only for this command
+
+    serve_tool.require_server_libraries()
+    pipeline = load_pipeline(args.pipeline, args.overrides)
+    for name in pipeline.culled:
+        log.warning("warning: node '%s' reaches no output and is skipped", name)
+    is_sequence = sequence.is_sequence(args.input, {}, args.frames)
+    camera = _camera_options(args)
+    ramps = _camera_ramps(args, is_sequence)
+    sock = serve_tool.open_socket(args.host or "127.0.0.1", args.port)  # a port in use fails before any GL work
+    try:
+        session = serve_tool.Session(args.input, pipeline, camera, _exr_options(args), args.fuse, args.frames, ramps)
+        try:
+            return serve_tool.serve(session, sock, host_given=args.host is not None)
+        finally:
+            session.close()
+    finally:
+        sock.close()
 
 
 def _inspect(args) -> int:

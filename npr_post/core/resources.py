@@ -13,7 +13,7 @@ _PACKAGE = Path(__file__).resolve().parent.parent  # npr_post/
 
 
 def resource_dir(name: str) -> Path:
-    """Folder of a shipped resource kind: 'shaders', 'pipelines' or 'data'."""
+    """Folder of a shipped resource kind: 'shaders', 'pipelines', 'data' or 'web'."""
     installed = _PACKAGE / name
     return installed if installed.is_dir() else _PACKAGE.parent / name
 

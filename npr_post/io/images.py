@@ -74,14 +74,21 @@ def flatten_over_white(rgba: np.ndarray) -> np.ndarray:
 
 def write_srgb8(path: str | Path, rgba8: np.ndarray, inputs=()) -> Path:
     """Write 8-bit sRGB RGBA (top row first) as PNG with alpha, or JPEG without."""
-    import cv2
-
     path = Path(path)
     check_image_path(path)
-    jpeg = path.suffix.lower() in (".jpg", ".jpeg")
-    pixels = cv2.cvtColor(np.ascontiguousarray(rgba8), cv2.COLOR_RGBA2BGR if jpeg else cv2.COLOR_RGBA2BGRA)
-    _encode(path, pixels, jpeg, inputs)
+    data = srgb8_bytes(rgba8, jpeg=path.suffix.lower() in (".jpg", ".jpeg"))
+    with atomic_output(path, inputs) as temp:
+        temp.write_bytes(data)
     return path
+
+
+def srgb8_bytes(rgba8: np.ndarray, jpeg: bool = False) -> bytes:
+    """The bytes write_srgb8 writes, in memory: a PNG with alpha (or a JPEG without) of 8-bit
+    sRGB RGBA, top row first (`serve` sends these, so its image is the file `stylize` writes)."""
+    import cv2
+
+    pixels = cv2.cvtColor(np.ascontiguousarray(rgba8), cv2.COLOR_RGBA2BGR if jpeg else cv2.COLOR_RGBA2BGRA)
+    return _encoded(pixels, jpeg, "the image")
 
 
 def _write_8bit(path: Path, array: np.ndarray, fmt: str, color: bool, inputs) -> None:
@@ -100,13 +107,18 @@ def _write_8bit(path: Path, array: np.ndarray, fmt: str, color: bool, inputs) ->
 
 
 def _encode(path: Path, pixels: np.ndarray, jpeg: bool, inputs) -> None:
+    data = _encoded(pixels, jpeg, f"'{path}'")
+    with atomic_output(path, inputs) as temp:
+        temp.write_bytes(data)
+
+
+def _encoded(pixels: np.ndarray, jpeg: bool, what: str) -> bytes:
     import cv2
 
     ok, encoded = cv2.imencode(".jpg" if jpeg else ".png", np.ascontiguousarray(pixels))
     if not ok:
-        raise UsageError(f"could not encode '{path}'")
-    with atomic_output(path, inputs) as temp:
-        temp.write_bytes(encoded.tobytes())
+        raise UsageError(f"could not encode {what}")
+    return encoded.tobytes()
 
 
 def _write_exr(path: Path, array: np.ndarray, fmt: str, inputs) -> None:

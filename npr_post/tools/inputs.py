@@ -176,12 +176,20 @@ def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: Came
     pipeline reads it (or `silhouette_width` is given), the albedo pass when it reads that, at
     the camera's samples (DEFAULT_SAMPLES when None). `gpu_mesh`: the mesh already uploaded
     (a turntable draws it once per frame)."""
+    silhouette_width = mesh_silhouette_width(pipeline, camera, silhouette_width)
+    samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
+    return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
+                           samples, albedo="albedo" in pipeline.sources())
+
+
+def mesh_silhouette_width(pipeline: Pipeline, camera: CameraOptions, silhouette_width: str | None = None) -> str | None:
+    """The width render_mesh draws a mesh's silhouette at for `pipeline` (None: no silhouette
+    pass). It depends on a parameter, so a caller that changes parameters on one G-buffer
+    (serve) asks again to know when the G-buffer must be drawn anew."""
     if silhouette_width is None and "silhouette" in pipeline.sources():
         # A node that redraws the silhouette at its own width (sobel_edges' silhouette_width)
         # gets it drawn at that width here: a mesh needs no proximity to redraw from.
         redrawn = [spec.params["silhouette_width"] for spec in pipeline.nodes.values()
                    if spec.params.get("silhouette_width", 0) > 0]
         silhouette_width = f"{max(redrawn):g}" if redrawn else camera.silhouette_width
-    samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
-    return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
-                           samples, albedo="albedo" in pipeline.sources())
+    return silhouette_width

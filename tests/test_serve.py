@@ -1,0 +1,408 @@
+"""`npr-post serve`: the page's schema and settings (no GPU), the guard in front of every
+route (Starlette's TestClient and a stand-in session), and the real server in a child
+process driven by Playwright on the system's Chromium: a slider changes the image, the
+image is the PNG `stylize` writes with the saved pipeline, byte for byte in its pixels.
+
+One server per module (spot at 256x192); the browser tests skip with a reason when
+Playwright or /usr/bin/chromium is missing (.ci/run installs both)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import assert_one_line_error, run_subprocess
+from npr_post.nodes import REGISTRY, load_pipeline, parse_pipeline
+from npr_post.tools.serve_schema import SettingError, apply_settings, pipeline_schema, settings_of, slider
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+SIZE = "256x192"
+SCREENSHOT_COPY = Path("/tmp/serve_screenshot.png")
+
+starlette = pytest.importorskip("starlette", reason="the serve extra is not installed: pip install '.[serve]'")
+
+
+# ---------------------------------------------------------------- schema and settings (plain Python)
+
+
+def test_schema_has_a_control_for_every_declared_parameter():
+    pipeline = load_pipeline("comic")
+    schema = pipeline_schema(pipeline, ["color", "edges", "edge_type", "depth"])
+    assert [n["name"] for n in schema["nodes"]] == pipeline.order
+    for node in schema["nodes"]:
+        declared = REGISTRY[node["type"]].params
+        assert [p["name"] for p in node["params"]] == [p.name for p in declared]
+        for entry, param in zip(node["params"], declared):
+            assert entry["doc"] == param.doc and entry["kind"] == param.kind
+            if param.kind in ("float", "int"):
+                assert entry["min"] == param.low and entry["max"] == param.high
+    toon = next(n for n in schema["nodes"] if n["name"] == "toon")
+    levels = next(p for p in toon["params"] if p["name"] == "levels")
+    assert levels["value"] == 4 and levels["type_default"] == 5  # the file's value, and the node's own
+
+
+def test_sliders_are_log_scaled_where_the_range_spans_decades():
+    edges = REGISTRY["sobel_edges"]
+    assert slider(edges.param("depth_threshold"), 0.1)["log"]  # 0.1 of [0, 100]
+    assert not slider(edges.param("normal_threshold"), 40.0)["log"]  # 40 of [0, 180]
+    shininess = slider(REGISTRY["gooch"].param("shininess"), 32.0)
+    assert shininess["log"] and shininess["floor"] == 1.0
+    assert slider(REGISTRY["hatching"].param("noise_scale"), 4.0)["log"]
+    assert not slider(REGISTRY["toon"].param("ambient"), 0.2)["log"]
+
+
+def test_settings_are_checked_like_a_pipeline_file():
+    base = load_pipeline("comic")
+    tuned = apply_settings(base, {"toon.levels": 3.0, "composite.line_color": [0.2, 0.1, 0.0],
+                                  "edges.merge_outline": False})
+    assert tuned.nodes["toon"].params["levels"] == 3 and isinstance(tuned.nodes["toon"].params["levels"], int)
+    assert base.nodes["toon"].params["levels"] == 4  # the base is not changed
+    assert settings_of(tuned, base) == {"toon.levels": 3, "composite.line_color": [0.2, 0.1, 0.0],
+                                        "edges.merge_outline": False}
+    refused = {
+        "[]": "must be an object",
+        '{"toon": 3}': "no node 'toon'",  # no dot
+        '{"tone.levels": 3}': "did you mean 'toon'",
+        '{"toon.levelz": 3}': "did you mean 'levels'",
+        '{"toon.levels": 300}': "out of range",
+        '{"toon.levels": 2.5}': "whole number",
+        '{"toon.ambient": "high"}': "expected a number",
+        '{"toon.ambient": NaN}': "out of range",
+        '{"edges.line_width": Infinity}': "out of range",
+        '{"composite.line_color": [2, 0, 0]}': "out of range",
+        '{"toon.antialias": 1}': "true or false",
+        '{"toon.ramp": [[0.5, 0, 0, 0], [0.2, 1, 1, 1]]}': "must rise",
+    }
+    for text, fragment in refused.items():
+        with pytest.raises(SettingError, match=fragment):
+            apply_settings(base, json.loads(text))
+
+
+def test_saved_settings_round_trip_through_the_writer():
+    from npr_post.graph.writer import pipeline_toml
+
+    base = load_pipeline("comic")
+    tuned = apply_settings(base, {"edges.depth_threshold": 0.05, "toon.ramp": [[0.0, 0.1, 0.1, 0.3], [1.0, 1, 1, 1]]})
+    again = parse_pipeline(pipeline_toml(tuned, "from serve"))
+    assert settings_of(again, base) == settings_of(tuned, base)
+
+
+# ---------------------------------------------------------------- the guard and the API (no GPU)
+
+
+class StandIn:
+    """Session's interface for create_app, without GL: renders a 1x1 PNG and records requests."""
+
+    def __init__(self):
+        self.gl = ThreadPoolExecutor(1)
+        self.base = load_pipeline("comic")
+        self.views = ["color", "edges", "edge_type", "depth"]
+        self.frames = []
+        self.size = (4, 3)
+        self._frame = None
+        self.requests = []
+
+    def render(self, pipeline, view, frame, stage):
+        from npr_post.tools.serve import Rendered
+        from npr_post.tools.serve_schema import view_pipeline
+
+        view_pipeline(pipeline, view, ["depth"])
+        self.requests.append((pipeline, view, stage))
+        return Rendered(b"\x89PNG stand-in", 1, 1, 0.5)
+
+
+@pytest.fixture
+def client():
+    from starlette.testclient import TestClient
+
+    from npr_post.tools.serve import create_app
+
+    stand_in = StandIn()
+    app = create_app(stand_in, "secret", {"testserver"})
+    with TestClient(app) as test_client:
+        test_client.stand_in = stand_in
+        yield test_client
+    stand_in.gl.shutdown()
+
+
+def test_every_route_needs_the_token(client):
+    for path in ("/", "/app.js", "/style.css", "/api/schema"):
+        assert client.get(path).status_code == 403, path
+        assert client.get(path, params={"token": "wrong"}).status_code == 403, path
+        assert client.get(path, params={"token": "secret"}).status_code == 200, path
+    assert client.post("/api/render", json={}).status_code == 403
+    assert client.post("/api/render", json={}, headers={"X-NPR-Token": "secret"}).status_code == 200
+    page = client.get("/", params={"token": "secret"})
+    assert 'src="app.js?token=secret"' in page.text and "__TOKEN__" not in page.text
+    assert "frame-ancestors 'none'" in page.headers["content-security-policy"]
+
+
+def test_cross_origin_and_foreign_hosts_are_refused(client):
+    from starlette.websockets import WebSocketDisconnect
+
+    ok = {"token": "secret"}
+    evil = client.post("/api/render", params=ok, json={}, headers={"Origin": "http://evil.example"})
+    assert evil.status_code == 403 and "cross-origin" in evil.text
+    same = client.post("/api/render", params=ok, json={}, headers={"Origin": "http://testserver"})
+    assert same.status_code == 200
+    assert client.get("/api/schema", params=ok, headers={"Host": "rebound.example"}).status_code == 403
+    assert client.get("/api/schema", params=ok, headers={"Sec-Fetch-Site": "cross-site"}).status_code == 403
+    for headers, query in (({"Origin": "http://evil.example"}, "?token=secret"), ({}, ""), ({}, "?token=nope")):
+        with pytest.raises(WebSocketDisconnect) as refused:
+            with client.websocket_connect("/ws" + query, headers=headers):
+                pass
+        assert refused.value.code == 1008
+    with client.websocket_connect("/ws?token=secret", headers={"Origin": "http://testserver"}) as ws:
+        ws.send_text(json.dumps({"id": 1, "settings": {"toon.levels": 3}}))
+        message = ws.receive_bytes()
+        length = int.from_bytes(message[:4], "big")
+        assert json.loads(message[4:4 + length]) == {"id": 1, "stage": "preview", "render_ms": 0.5, "width": 1,
+                                                     "height": 1}
+        assert message[4 + length:] == b"\x89PNG stand-in"
+        ws.send_text("{broken")
+        assert "not valid JSON" in json.loads(ws.receive_text())["error"]  # and the socket stays open
+        ws.send_text(json.dumps({"id": 3, "settings": {"toon.levels": 99}}))
+        assert json.loads(ws.receive_text()) == {"id": 3, "error": "'toon.levels': 99 is out of range [1, 64]"}
+
+
+def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
+    ok = {"token": "secret"}
+    cases = {
+        b"{not json": "not valid JSON",
+        b"[1, 2]": "JSON object",
+        b'{"settings": {"toon.levelz": 3}}': "did you mean 'levels'",
+        b'{"settings": {"toon.levels": 0}}': "out of range",
+        b'{"view": "nothing"}': "no view 'nothing'",
+        b'{"frame": "one"}': "whole number",
+        b'{"path": "/etc/passwd"}': "unknown request keys: path",
+        b"\xff\xfe": "not valid JSON",
+    }
+    for body, fragment in cases.items():
+        answer = client.post("/api/render", params=ok, content=body)
+        assert answer.status_code == 400 and fragment in answer.text, (body, answer.text)
+        assert answer.text.count("\n") == 1
+        assert client.get("/api/schema", params=ok).status_code == 200  # still up
+    too_big = client.post("/api/render", params=ok, content=b"{" + b" " * (2 << 20) + b"}")
+    assert too_big.status_code == 400
+    assert client.get("/no/such/file", params=ok).status_code == 404
+    assert client.get("/api/render", params=ok).status_code == 405
+    saved = client.post("/api/pipeline.toml", params=ok, json={"settings": {"toon.levels": 3}})
+    assert saved.status_code == 200 and "attachment" in saved.headers["content-disposition"]
+    assert parse_pipeline(saved.text).nodes["toon"].params["levels"] == 3
+    assert client.post("/api/pipeline.toml", params=ok, json={"settings": {"toon.x": 1}}).status_code == 400
+
+
+def test_missing_server_libraries_are_one_line(monkeypatch, capfd):
+    from npr_post.cli import main
+
+    monkeypatch.setitem(sys.modules, "uvicorn", None)
+    code = main(["serve", "spot", "-p", "comic"])
+    assert_one_line_error(code, capfd.readouterr().err, 2, "pip install 'npr_post[serve]'")
+
+
+def test_bad_input_and_a_port_in_use_are_one_line(tmp_path):
+    missing = run_subprocess("serve", tmp_path / "none.obj", "-p", "comic", "--port", "0", timeout=60)
+    assert_one_line_error(missing.returncode, missing.stderr, 3)
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        busy = run_subprocess("serve", "spot", "-p", "comic", "--port", port, timeout=60)
+    assert_one_line_error(busy.returncode, busy.stderr, 2, f"port {port} on 127.0.0.1 is in use")
+
+
+# ---------------------------------------------------------------- the real server, in a child process
+
+
+class Server:
+    """`npr-post serve ARGS` in a child process; `url` is the printed URL with the token."""
+
+    def __init__(self, *args, cwd=None):
+        self.process = subprocess.Popen([sys.executable, "-m", "npr_post", "serve", *map(str, args), "--port", "0"],
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+        line = self.process.stdout.readline()
+        if not line.startswith("serving "):
+            self.process.kill()
+            raise AssertionError(f"serve did not start: {line}{self.process.stderr.read()}")
+        self.url = line.split()[1]
+        self.base = self.url.split("/?")[0]
+        self.token = self.url.split("token=")[1]
+
+    def stop(self, sig=signal.SIGINT) -> tuple[int, str]:
+        self.process.send_signal(sig)
+        try:
+            code = self.process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            raise
+        return code, self.process.stderr.read()
+
+
+@pytest.fixture(scope="module")
+def server():
+    started = Server("spot", "-p", "comic", "--size", SIZE)
+    yield started
+    if started.process.poll() is None:
+        started.stop()
+
+
+def test_the_real_server_refuses_and_survives(server):
+    import httpx
+
+    with httpx.Client(base_url=server.base, timeout=30) as http:
+        assert http.get("/api/schema").status_code == 403
+        assert http.post("/api/render", json={}).status_code == 403
+        ok = {"token": server.token}
+        assert http.post("/api/render", params=ok, json={}, headers={"Origin": "http://evil.example"}).status_code == 403
+        bad = http.post("/api/render", params=ok, content=b"{oops")
+        assert bad.status_code == 400 and "not valid JSON" in bad.text
+        image = http.post("/api/render", params=ok, json={"settings": {"toon.levels": 2}, "view": "edge_type"})
+        assert image.status_code == 200 and image.content.startswith(b"\x89PNG")
+        assert float(image.headers["x-render-ms"]) > 0
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    ws_url = server.base.replace("http://", "ws://") + f"/ws?token={server.token}"
+    with pytest.raises(InvalidStatus) as refused:
+        connect(ws_url, origin="http://evil.example", open_timeout=20)
+    assert refused.value.response.status_code == 403
+    with pytest.raises(InvalidStatus) as refused:
+        connect(ws_url.split("?")[0], open_timeout=20)
+    assert refused.value.response.status_code == 403
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not CHROMIUM.exists():
+        pytest.skip(f"no browser: {CHROMIUM} is missing (Debian: apt-get install chromium; .ci/run does)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install '.[test]')")
+    with sync_api.sync_playwright() as playwright:
+        launched = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield launched
+        launched.close()
+
+
+def shown_png(page) -> bytes:
+    """The bytes of the PNG the page shows."""
+    text = page.evaluate("""async () => {
+        const blob = window.__npr.shownPng;
+        return await new Promise((done) => { const r = new FileReader(); r.onload = () => done(r.result);
+                                             r.readAsDataURL(blob); });
+    }""")
+    return base64.b64decode(text.split(",", 1)[1])
+
+
+def wait_for_full(page, timeout=30000) -> None:
+    page.wait_for_function("() => window.__npr.fullShown > 0 && window.__npr.fullShown === window.__npr.lastRequest",
+                           timeout=timeout)
+
+
+def decoded(png: bytes) -> np.ndarray:
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def test_a_slider_changes_the_image_and_it_matches_stylize(server, browser, tmp_path):
+    page = browser.new_page(viewport={"width": 1000, "height": 640}, accept_downloads=True)
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url)
+    wait_for_full(page)
+    first = shown_png(page)
+    slider = page.locator('[data-key="edges.line_width"] input[type=range]')
+    slider.focus()
+    for _ in range(40):  # a drag: many input events, of which only the latest must render
+        page.keyboard.press("ArrowRight")
+    page.locator('[data-key="toon.levels"] input[type=number]').fill("2")
+    page.locator('[data-key="toon.levels"] input[type=number]').dispatch_event("change")
+    wait_for_full(page)
+    moved = shown_png(page)
+    assert decoded(moved).shape == (192, 256, 4)
+    assert not np.array_equal(decoded(moved), decoded(first)), "the image did not change"
+    state = page.evaluate("() => ({settings: location.hash, npr: window.__npr})")
+    assert "toon.levels" in state["settings"] and "edges.line_width" in state["settings"]
+    assert state["npr"]["latencies"] and not state["npr"]["errors"]
+    with page.expect_download() as download:
+        page.click("#save")
+    saved = tmp_path / "saved.toml"
+    download.value.save_as(saved)
+    assert load_pipeline(str(saved)).nodes["toon"].params["levels"] == 2
+    out = tmp_path / "stylized.png"
+    result = run_subprocess("stylize", "spot", "-p", saved, "--size", SIZE, "-o", out, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert np.array_equal(decoded(out.read_bytes()), decoded(moved)), "the page's image is not stylize's"
+
+    page.click("#split")  # before/after with the pipeline as loaded, and the edge-type view
+    page.select_option("#view", "edge_type")
+    page.wait_for_function("() => window.__npr.beforeShown >= 2", timeout=30000)
+    wait_for_full(page)
+    assert not page.locator("#legend").is_hidden()
+    shot = tmp_path / "serve.png"
+    page.screenshot(path=str(shot))
+    shutil.copyfile(shot, SCREENSHOT_COPY)
+    assert not errors, errors
+    # A setting in the URL is the look: a fresh page opened on it shows the same image.
+    shared = page.url
+    other = browser.new_page()
+    other.goto(shared)
+    wait_for_full(other)
+    assert other.locator("#view").input_value() == "edge_type"
+    assert other.locator('[data-key="toon.levels"] input[type=number]').input_value() == "2"
+    other.close()
+    page.close()
+
+
+def test_a_tune_folder_gives_a_table_to_jump_through(server, browser, tmp_path):
+    folder = tmp_path / "tuned"
+    folder.mkdir()
+    rows = [{"setting": 0, "edges.depth_threshold": 0.02, "f1": 0.5, "precision": 0.4, "recall": 0.7},
+            {"setting": 1, "edges.depth_threshold": 0.5, "f1": 0.8, "precision": 0.9, "recall": 0.7}]
+    (folder / "results.json").write_text(json.dumps({"sweeps": [{"name": "edges.depth_threshold"}],
+                                                     "settings": rows, "best": rows[1]}))
+    page = browser.new_page()
+    page.goto(server.url)
+    wait_for_full(page)
+    page.set_input_files("#tune-file", str(folder / "results.json"))
+    page.locator("#tune-table tr").nth(2).click()
+    wait_for_full(page)
+    assert page.locator('[data-key="edges.depth_threshold"] input[type=number]').input_value() == "0.5"
+    assert "depth_threshold" in page.url
+    page.close()
+
+
+def test_a_sequence_has_a_frame_slider_and_ctrl_c_ends_cleanly(tmp_path, browser):
+    rendered = run_subprocess("render", "spot", "-o", tmp_path / "gb.####.exr", "--frames", "1-2",
+                              "--azimuth", "0:180", "--size", "96x64", timeout=120)
+    assert rendered.returncode == 0, rendered.stderr
+    started = Server(tmp_path / "gb.####.exr", "-p", "toon")
+    try:
+        page = browser.new_page()
+        page.goto(started.url)
+        wait_for_full(page)
+        first = shown_png(page)
+        assert not page.locator("#frame-row").is_hidden()
+        page.locator("#frame").fill("1")
+        wait_for_full(page)
+        assert "frame=2" in page.url
+        assert not np.array_equal(decoded(shown_png(page)), decoded(first))
+        page.close()
+    finally:
+        code, err = started.stop(signal.SIGINT)
+    assert code == 0, err
+    assert "Traceback" not in err
