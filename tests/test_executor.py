@@ -201,3 +201,41 @@ def test_a_failing_gbuffer_pass_returns_its_targets_and_restores_state(device, m
         raise AssertionError("the injected failure did not surface")
     assert device.pool.live == held
     assert device.ctx.front_face == "ccw"
+
+
+def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(device, monkeypatch):
+    """reusing_unchanged_passes (serve): a toon change redraws only the last pass of comic, a
+    threshold change the widening passes too; every image equals a run without the cache, and
+    the cache keeps one result per pass, all returned when the block ends."""
+    from npr_post.tools.serve_schema import apply_settings
+
+    stylizer = Stylizer(device)
+    executor = stylizer.executor
+    gpu = stylizer.upload(random_gbuffer(40, 30, seed=7))
+    base = load_pipeline("comic")
+    drawn = []
+    draw = executor._draw
+    monkeypatch.setattr(executor, "_draw", lambda gpu_pass, *a: (drawn.append(gpu_pass.label), draw(gpu_pass, *a)))
+    changes = [({}, 3), ({"toon.ambient": 0.5}, 1), ({"toon.ambient": 0.5}, 1), ({"edges.depth_threshold": 0.02}, 2),
+               ({"edges.line_width": 4.0, "toon.levels": 2}, 2), ({}, 2), ({"composite.line_color": [1, 0, 0]}, 1)]
+    live = device.pool.live
+    try:
+        settings = {}
+        fresh = []
+        for change, _ in changes:
+            settings = {**settings, **change} if change else {}
+            fresh.append(stylizer.run(apply_settings(base, settings), gpu, names={"color", "edges"}))
+        settings = {}
+        with executor.reusing_unchanged_passes():
+            for (change, passes), expected in zip(changes, fresh):
+                settings = {**settings, **change} if change else {}
+                drawn.clear()
+                images = stylizer.run(apply_settings(base, settings), gpu, names={"color", "edges"})
+                assert len(drawn) == passes, (change, drawn)
+                for name in expected:
+                    np.testing.assert_array_equal(images[name], expected[name])
+                assert device.pool.live <= live + 2  # the gradient and the widened partial, once each
+        assert device.pool.live == live
+    finally:
+        gpu.release()
+        stylizer.close()

@@ -166,6 +166,8 @@ class Executor:
         self.pool = device.pool
         self.fuse = fuse
         self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
+        self._unchanged = False  # see reusing_unchanged_passes
+        self._slots: dict = {}  # reusing_unchanged_passes: a pass's slot → the key it holds now
 
     def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
         return plan_passes(plan, self.fuse, encoded)
@@ -183,9 +185,11 @@ class Executor:
         self._check_roles(plan, gbuffer)
         values: dict[str, TextureValue] = {}  # value key → texture holding it
         pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
+        origins: dict[str, object] = {}  # value key → what made it (reusing_unchanged_passes)
+        finals = {str(ref) for ref in plan.outputs.values()}
         try:
             for gpu_pass in self.passes(plan, encoded):
-                self._run_pass(gpu_pass, gbuffer, values, pooled, timings)
+                self._run_pass(gpu_pass, gbuffer, values, pooled, timings, origins, finals)
                 for key in gpu_pass.release:
                     value = values.pop(key, None)
                     if value is not None and id(value.texture) in pooled:
@@ -221,11 +225,23 @@ class Executor:
             if role not in ROLES_OFTEN_ABSENT:
                 log.warning("warning: the input has no %s: %s reads 0", role, where)
 
-    def _cache_key(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer):
+    def _cache_key(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer, origins: dict, finals: set[str]):
         """A key when the pass may be reused within reusing_parameter_free_passes: one
         intermediate step that reads no parameter and only the G-buffer (a pooled texture
-        may hold another setting's result next time under the same id)."""
-        if self._stage_cache is None or len(gpu_pass.steps) != 1:
+        may hold another setting's result next time under the same id). Within
+        reusing_unchanged_passes, any pass that writes no output of the run: its key is its
+        steps' parameters and what made each texture it reads."""
+        if self._stage_cache is None:
+            return None
+        if self._unchanged:
+            identity = self._identity(gpu_pass, gbuffer, origins)
+            # What this pass writes is known by what made it, cached or not, so that the
+            # passes reading it are reused only when it is unchanged too.
+            origins.update({value_key: (identity, value_key) for value_key, _ in gpu_pass.writes})
+            if gpu_pass.encodes or any(key in finals for key, _ in gpu_pass.writes):
+                return None  # the caller owns the outputs' textures, so no cache may
+            return identity
+        if len(gpu_pass.steps) != 1:
             return None
         step = gpu_pass.steps[0]
         refs = [step.node.inputs.get(n) for n in step.stage.reads]
@@ -235,8 +251,26 @@ class Executor:
                       else str(r) for r in refs)
         return step.node.name, step.stage.function, roles
 
-    def _run_pass(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer, values: dict, pooled: dict, timings) -> None:
-        key = self._cache_key(gpu_pass, gbuffer)
+    @staticmethod
+    def _identity(gpu_pass: GpuPass, gbuffer: GpuGBuffer, origins: dict) -> tuple:
+        """(G-buffer, (node, function, parameters read) per step, what made each texture read)."""
+        steps, reads = [], []
+        for step in gpu_pass.steps:
+            node = step.node
+            steps.append((node.name, step.stage.function,
+                          tuple((n, node.params[n]) for n in step.stage.param_names(node.type))))
+            for name in step.stage.reads:
+                ref = node.inputs.get(name)
+                if ref is not None and ref.node == SOURCE:
+                    role = gbuffer.roles.get(ref.socket)
+                    reads.append((str(ref), None if role is None else id(role.texture)))
+                elif step.read_key(name) in origins:
+                    reads.append(origins[step.read_key(name)])
+        return id(gbuffer), tuple(steps), tuple(reads)
+
+    def _run_pass(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer, values: dict, pooled: dict, timings,
+                  origins: dict, finals: set[str]) -> None:
+        key = self._cache_key(gpu_pass, gbuffer, origins, finals)
         if key is not None and key in self._stage_cache:
             values.update(self._stage_cache[key])
             return
@@ -268,6 +302,13 @@ class Executor:
             for value in written.values():
                 del pooled[id(value.texture)]
             self._stage_cache[key] = written
+            if self._unchanged:  # one setting kept per pass and G-buffer: the one just drawn
+                slot = key[0], tuple(step[:2] for step in key[1])
+                previous = self._slots.get(slot)
+                self._slots[slot] = key
+                if previous is not None and previous != key:
+                    for value in self._stage_cache.pop(previous).values():
+                        self.pool.release(value.texture)
 
     def _binding(self, step: NodeStep, name: str, gbuffer, values: dict, local: dict, units: dict) -> _Binding:
         ref = step.node.inputs.get(name)
@@ -283,6 +324,21 @@ class Executor:
         value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
         unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
         return _Binding("texture", value.swizzle, f"tex_{unit}")
+
+    @contextmanager
+    def reusing_unchanged_passes(self):
+        """Within the block, a pass that writes no output of its run and whose parameters and
+        inputs are those of the last run is not drawn again: a parameter change re-runs only
+        the passes downstream of it (serve). One result is kept per pass and G-buffer (the
+        latest), so memory stays that of one run. The G-buffers must not change inside the
+        block."""
+        with self.reusing_parameter_free_passes():
+            self._unchanged = True
+            try:
+                yield
+            finally:
+                self._unchanged = False
+                self._slots = {}
 
     @contextmanager
     def reusing_parameter_free_passes(self):

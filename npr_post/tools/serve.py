@@ -127,7 +127,7 @@ class Session:
             self._gpu_mesh = self.stylizer.upload_mesh(self._mesh)
             self._draw(job.camera, pipeline)
         self._frame = frame
-        self._cache.enter_context(self.stylizer.executor.reusing_parameter_free_passes())
+        self._cache.enter_context(self.stylizer.executor.reusing_unchanged_passes())
 
     def _draw(self, camera: CameraOptions, pipeline: Pipeline) -> None:
         self._silhouette = mesh_silhouette_width(pipeline, camera)
@@ -154,7 +154,7 @@ class Session:
         elif self._mesh is not None and mesh_silhouette_width(pipeline, self.jobs[frame].camera) != self._silhouette:
             self._release(keep_mesh=True)
             self._draw(self.jobs[frame].camera, pipeline)
-            self._cache.enter_context(self.stylizer.executor.reusing_parameter_free_passes())
+            self._cache.enter_context(self.stylizer.executor.reusing_unchanged_passes())
 
     @property
     def views(self) -> list[str]:
