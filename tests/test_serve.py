@@ -33,6 +33,8 @@ SIZE = "256x192"
 SCREENSHOT_COPY = Path("/tmp/serve_screenshot.png")
 
 starlette = pytest.importorskip("starlette", reason="the serve extra is not installed: pip install '.[serve]'")
+# Starlette's TestClient asks for httpx2 in its newest releases; httpx still works.
+pytestmark = pytest.mark.filterwarnings("ignore:Using `httpx`:DeprecationWarning")
 
 
 # ---------------------------------------------------------------- schema and settings (plain Python)
@@ -112,7 +114,7 @@ class StandIn:
         self.views = ["color", "edges", "edge_type", "depth"]
         self.frames = []
         self.size = (4, 3)
-        self._frame = None
+        self.frame = None
         self.requests = []
 
     def render(self, pipeline, view, frame, stage):

@@ -72,9 +72,16 @@ function valueToSlider(p, value) {
 
 function same(a, b) { return JSON.stringify(a) === JSON.stringify(b); }
 
+function markChanged() {
+  for (const row of document.querySelectorAll(".param")) {
+    row.classList.toggle("changed", row.dataset.key in state.settings);
+  }
+}
+
 function setValue(key, value, eventTime) {
   if (same(value, state.base[key])) delete state.settings[key];
   else state.settings[key] = value;
+  markChanged();
   saveUrl();
   requestImage(eventTime);
 }
@@ -207,6 +214,7 @@ function showSettings() {
   for (const [key, c] of Object.entries(state.controls)) {
     c.set(key in state.settings ? state.settings[key] : state.base[key]);
   }
+  markChanged();
 }
 
 // --- the URL holds the settings, the view and the frame (the #fragment never reaches the server)

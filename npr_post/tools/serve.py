@@ -157,6 +157,11 @@ class Session:
             self._cache.enter_context(self.stylizer.executor.reusing_unchanged_passes())
 
     @property
+    def frame(self):
+        """The frame on the GPU now (None for one file)."""
+        return self._frame
+
+    @property
     def views(self) -> list[str]:
         roles = [] if self._full is None else [r for r in self._full.roles if r not in self.base.outputs]
         return [*self.base.outputs, *roles]
@@ -436,7 +441,7 @@ def render_request(session: Session, wanted: dict) -> Rendered:
     pipeline = apply_settings(session.base, wanted.get("settings", {}))
     frame = wanted.get("frame")
     if frame is None and session.frames:
-        frame = session._frame
+        frame = session.frame
     return session.render(pipeline, wanted.get("view", "color"), frame, wanted.get("stage", "full"))
 
 
