@@ -408,3 +408,40 @@ def test_a_sequence_has_a_frame_slider_and_ctrl_c_ends_cleanly(tmp_path, browser
         code, err = started.stop(signal.SIGINT)
     assert code == 0, err
     assert "Traceback" not in err
+
+
+def test_pickers_checkboxes_the_ramp_editor_views_and_zoom(server, browser):
+    page = browser.new_page(viewport={"width": 1000, "height": 640})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url)
+    wait_for_full(page)
+    first = shown_png(page)
+    page.locator('[data-key="composite.line_color"] input[type=color]').fill("#ff0000")
+    page.locator('[data-key="edges.merge_outline"] input[type=checkbox]').uncheck()
+    page.locator('[data-key="toon.ramp"] button', has_text="+ stop").click()
+    page.locator('[data-key="toon.ramp"] button', has_text="+ stop").click()
+    wait_for_full(page)
+    settings = json.loads(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('settings')"))
+    assert settings["composite.line_color"] == [1.0, 0.0, 0.0]  # sRGB #ff0000 is linear 1, 0, 0
+    assert settings["edges.merge_outline"] is False
+    assert len(settings["toon.ramp"]) == 2
+    assert not np.array_equal(decoded(shown_png(page)), decoded(first))
+    page.locator('[data-key="toon.ramp"] button.reset').click()  # reset: the ramp is off again
+    wait_for_full(page)
+    assert "toon.ramp" not in page.url.replace("%22", '"').split("settings=")[-1]
+    for view in ("depth", "normal", "edges"):
+        page.select_option("#view", view)
+        wait_for_full(page)
+        assert decoded(shown_png(page)).shape == (192, 256, 4), view
+    page.click("#one")
+    at_one = page.locator("#stage").get_attribute("style")
+    assert "scale(1)" in at_one
+    page.mouse.move(700, 300)
+    page.mouse.down()
+    page.mouse.move(650, 250)
+    page.mouse.up()
+    panned = page.locator("#stage").get_attribute("style")
+    assert panned != at_one and "scale(1)" in panned
+    assert not errors and not page.evaluate("() => window.__npr.errors"), errors
+    page.close()
