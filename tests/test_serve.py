@@ -34,7 +34,7 @@ SCREENSHOT_COPY = Path("/tmp/serve_screenshot.png")
 
 starlette = pytest.importorskip("starlette", reason="the serve extra is not installed: pip install '.[serve]'")
 # Starlette's TestClient asks for httpx2 in its newest releases; httpx still works.
-pytestmark = pytest.mark.filterwarnings("ignore:Using `httpx`:DeprecationWarning")
+pytestmark = pytest.mark.filterwarnings("ignore:Using `httpx`")
 
 
 # ---------------------------------------------------------------- schema and settings (plain Python)
@@ -178,6 +178,21 @@ def test_cross_origin_and_foreign_hosts_are_refused(client):
         assert "not valid JSON" in json.loads(ws.receive_text())["error"]  # and the socket stays open
         ws.send_text(json.dumps({"id": 3, "settings": {"toon.levels": 99}}))
         assert json.loads(ws.receive_text()) == {"id": 3, "error": "'toon.levels': 99 is out of range [1, 64]"}
+
+
+def test_with_host_any_name_may_reach_it_but_only_from_its_own_origin():
+    from starlette.testclient import TestClient
+
+    from npr_post.tools.serve import create_app
+
+    stand_in = StandIn()
+    with TestClient(create_app(stand_in, "secret", None), base_url="http://render-box:8765") as other:
+        ok = {"token": "secret"}
+        assert other.get("/api/schema", params=ok).status_code == 200
+        assert other.post("/api/render", params=ok, json={}, headers={"Origin": "http://render-box:8765"}).status_code == 200
+        assert other.post("/api/render", params=ok, json={}, headers={"Origin": "http://evil.example"}).status_code == 403
+        assert other.get("/api/schema").status_code == 403
+    stand_in.gl.shutdown()
 
 
 def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
@@ -372,19 +387,25 @@ def test_a_slider_changes_the_image_and_it_matches_stylize(server, browser, tmp_
 
 def test_a_tune_folder_gives_a_table_to_jump_through(server, browser, tmp_path):
     folder = tmp_path / "tuned"
-    folder.mkdir()
-    rows = [{"setting": 0, "edges.depth_threshold": 0.02, "f1": 0.5, "precision": 0.4, "recall": 0.7},
-            {"setting": 1, "edges.depth_threshold": 0.5, "f1": 0.8, "precision": 0.9, "recall": 0.7}]
-    (folder / "results.json").write_text(json.dumps({"sweeps": [{"name": "edges.depth_threshold"}],
-                                                     "settings": rows, "best": rows[1]}))
+    tuned = run_subprocess("tune", "spot", "-p", "comic", "--size", SIZE, "-o", folder,
+                           "--sweep", "edges.depth_threshold=0.02,0.5", "--sweep", "edges.line_width=1,3", timeout=120)
+    assert tuned.returncode == 0, tuned.stderr
+    rows = json.loads((folder / "results.json").read_text())["settings"]
     page = browser.new_page()
     page.goto(server.url)
     wait_for_full(page)
-    page.set_input_files("#tune-file", str(folder / "results.json"))
-    page.locator("#tune-table tr").nth(2).click()
+    page.set_input_files("#tune-folder", str(folder))  # the folder, as a person picks it
+    table = page.locator("#tune-table tr")
+    assert table.count() == 1 + len(rows)
+    before = shown_png(page)
+    table.nth(1 + 3).click()  # the fourth setting: depth_threshold 0.5, line_width 3
     wait_for_full(page)
     assert page.locator('[data-key="edges.depth_threshold"] input[type=number]').input_value() == "0.5"
-    assert "depth_threshold" in page.url
+    assert page.locator('[data-key="edges.line_width"] input[type=number]').input_value() == "3"
+    assert "depth_threshold" in page.url and not np.array_equal(decoded(shown_png(page)), decoded(before))
+    page.set_input_files("#tune-file", str(folder / "results.json"))  # or its results.json alone
+    assert page.locator("#tune-table tr").count() == 1 + len(rows)
+    assert not page.evaluate("() => window.__npr.errors")
     page.close()
 
 
