@@ -395,16 +395,18 @@ def test_a_tune_folder_gives_a_table_to_jump_through(server, browser, tmp_path):
     page.goto(server.url)
     wait_for_full(page)
     page.set_input_files("#tune-folder", str(folder))  # the folder, as a person picks it
+    rows_shown = "n => document.querySelectorAll('#tune-table tr').length === n"
+    page.wait_for_function(rows_shown, arg=1 + len(rows), timeout=10000)  # the page reads the file async
     table = page.locator("#tune-table tr")
-    assert table.count() == 1 + len(rows)
     before = shown_png(page)
     table.nth(1 + 3).click()  # the fourth setting: depth_threshold 0.5, line_width 3
     wait_for_full(page)
     assert page.locator('[data-key="edges.depth_threshold"] input[type=number]').input_value() == "0.5"
     assert page.locator('[data-key="edges.line_width"] input[type=number]').input_value() == "3"
     assert "depth_threshold" in page.url and not np.array_equal(decoded(shown_png(page)), decoded(before))
+    page.evaluate("() => { document.getElementById('tune-table').textContent = ''; }")
     page.set_input_files("#tune-file", str(folder / "results.json"))  # or its results.json alone
-    assert page.locator("#tune-table tr").count() == 1 + len(rows)
+    page.wait_for_function(rows_shown, arg=1 + len(rows), timeout=10000)
     assert not page.evaluate("() => window.__npr.errors")
     page.close()
 
