@@ -102,6 +102,22 @@ def test_saved_settings_round_trip_through_the_writer():
     assert settings_of(again, base) == settings_of(tuned, base)
 
 
+def test_data_views_are_drawn_for_the_eye():
+    from npr_post.tools.serve import EDGE_TYPE_COLOURS, display_pixels
+
+    kinds = np.zeros((1, 5, 4), np.float32)
+    for channel in range(4):
+        kinds[0, channel, channel] = 1.0  # one pixel per detector, the last none
+    shown = display_pixels(kinds, "edge_type", "vec4", {})
+    assert [tuple(shown[0, k, :3]) for k in range(4)] == [c for _, c in EDGE_TYPE_COLOURS]
+    assert tuple(shown[0, 4]) == (255, 255, 255, 255)
+    depth = np.array([[1.0, 2.0, 3.0, 1e10]], np.float32)
+    assert display_pixels(depth, "depth", "float", {})[0, :, 0].tolist() == [255, 128, 0, 0]  # near is white
+    normal = np.array([[[0.0, 0.0, 1.0], [-1.0, 1.0, 0.0]]], np.float32)
+    assert display_pixels(normal, "normal", "vec3", {})[0, :, :3].tolist() == [[128, 128, 255], [0, 255, 128]]
+    assert display_pixels(np.array([[0.25, 2.0]], np.float32), "edges", "float", {})[0, :, 0].tolist() == [64, 255]
+
+
 # ---------------------------------------------------------------- the guard and the API (no GPU)
 
 
