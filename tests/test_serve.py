@@ -108,14 +108,14 @@ def test_data_views_are_drawn_for_the_eye():
     kinds = np.zeros((1, 5, 4), np.float32)
     for channel in range(4):
         kinds[0, channel, channel] = 1.0  # one pixel per detector, the last none
-    shown = display_pixels(kinds, "edge_type", "vec4", {})
+    shown = display_pixels(kinds, "edge_type")
     assert [tuple(shown[0, k, :3]) for k in range(4)] == [c for _, c in EDGE_TYPE_COLOURS]
     assert tuple(shown[0, 4]) == (255, 255, 255, 255)
     depth = np.array([[1.0, 2.0, 3.0, 1e10]], np.float32)
-    assert display_pixels(depth, "depth", "float", {})[0, :, 0].tolist() == [255, 128, 0, 0]  # near is white
+    assert display_pixels(depth, "depth")[0, :, 0].tolist() == [255, 128, 0, 0]  # near is white
     normal = np.array([[[0.0, 0.0, 1.0], [-1.0, 1.0, 0.0]]], np.float32)
-    assert display_pixels(normal, "normal", "vec3", {})[0, :, :3].tolist() == [[128, 128, 255], [0, 255, 128]]
-    assert display_pixels(np.array([[0.25, 2.0]], np.float32), "edges", "float", {})[0, :, 0].tolist() == [64, 255]
+    assert display_pixels(normal, "normal")[0, :, :3].tolist() == [[128, 128, 255], [0, 255, 128]]
+    assert display_pixels(np.array([[0.25, 2.0]], np.float32), "edges")[0, :, 0].tolist() == [64, 255]
 
 
 # ---------------------------------------------------------------- the guard and the API (no GPU)
@@ -431,8 +431,18 @@ def test_a_sequence_has_a_frame_slider_and_ctrl_c_ends_cleanly(tmp_path, browser
     rendered = run_subprocess("render", "spot", "-o", tmp_path / "gb.####.exr", "--frames", "1-2",
                               "--azimuth", "0:180", "--size", "96x64", timeout=120)
     assert rendered.returncode == 0, rendered.stderr
+    (tmp_path / "gb.0003.exr").write_bytes(b"v/1\x01 not really an EXR")  # a damaged frame on disk
     started = Server(tmp_path / "gb.####.exr", "-p", "toon")
     try:
+        import httpx
+
+        with httpx.Client(base_url=started.base, params={"token": started.token}, timeout=30) as http:
+            assert http.get("/api/schema").json()["frames"] == [1, 2, 3]
+            damaged = http.post("/api/render", json={"frame": 3})
+            assert damaged.status_code == 400 and damaged.text.count("\n") == 1, damaged.text
+            assert http.post("/api/render", json={"frame": 1}).status_code == 200  # the next request is served
+            assert http.post("/api/render", json={"frame": 3}).status_code == 400  # tried again, refused again
+            assert http.post("/api/render", json={}).status_code == 200
         page = browser.new_page()
         page.goto(started.url)
         wait_for_full(page)
@@ -440,7 +450,7 @@ def test_a_sequence_has_a_frame_slider_and_ctrl_c_ends_cleanly(tmp_path, browser
         assert not page.locator("#frame-row").is_hidden()
         page.locator("#frame").fill("1")
         wait_for_full(page)
-        assert "frame=2" in page.url
+        assert "frame=2" in page.url and not page.evaluate("() => window.__npr.errors")
         assert not np.array_equal(decoded(shown_png(page)), decoded(first))
         page.close()
     finally:

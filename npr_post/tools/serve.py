@@ -66,6 +66,9 @@ EDGE_TYPE_COLOURS = (("silhouette", (220, 30, 30)), ("depth", (30, 90, 230)),
                      ("crease", (20, 160, 60)), ("id", (240, 150, 0)))
 
 
+_UNLOADED = object()  # Session._frame while no frame's G-buffer is on the GPU
+
+
 @dataclass(frozen=True)
 class Rendered:
     png: bytes
@@ -92,10 +95,16 @@ class Session:
                 raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample "
                                  "per pixel")
         self.gl = ThreadPoolExecutor(1, thread_name_prefix="npr-serve-gl")
-        self._frame = self._full = self._preview = self._mesh = self._gpu_mesh = None
-        self._silhouette = None
+        self._frame = _UNLOADED
+        self._full = self._preview = self._mesh = self._gpu_mesh = self._silhouette = None
         self._cache = contextlib.ExitStack()
-        self.call(self._open)
+        try:
+            self.call(self._open)
+        except BaseException:
+            self.gl.shutdown(wait=True)
+            raise
+        self.size = self._full.size[0] // self._full.samples, self._full.size[1] // self._full.samples
+        self.views = [*self.base.outputs, *(r for r in self._full.roles if r not in self.base.outputs)]
 
     def call(self, function, *args):
         """Run `function(*args)` on the GL thread and return its result (raising its error)."""
@@ -117,6 +126,7 @@ class Session:
         """Make `frame`'s G-buffer the one on the GPU (drawn for `pipeline`'s silhouette width)."""
         job = self.jobs[frame]
         self._release()
+        self._frame = _UNLOADED  # until it has loaded: a frame that failed is tried again next time
         source = Path(job.input)
         if job.is_exr:
             gbuffer = read_exr(source, self.exr, relight=job.camera.light is not None)
@@ -153,23 +163,15 @@ class Session:
             self._load(frame, pipeline)
         elif self._mesh is not None and mesh_silhouette_width(pipeline, self.jobs[frame].camera) != self._silhouette:
             self._release(keep_mesh=True)
+            self._frame = _UNLOADED
             self._draw(self.jobs[frame].camera, pipeline)
+            self._frame = frame
             self._cache.enter_context(self.stylizer.executor.reusing_unchanged_passes())
 
     @property
     def frame(self):
-        """The frame on the GPU now (None for one file)."""
-        return self._frame
-
-    @property
-    def views(self) -> list[str]:
-        roles = [] if self._full is None else [r for r in self._full.roles if r not in self.base.outputs]
-        return [*self.base.outputs, *roles]
-
-    @property
-    def size(self) -> tuple[int, int]:
-        width, height = self._full.size
-        return width // self._full.samples, height // self._full.samples
+        """The frame on the GPU now (None for one file, or while none has loaded)."""
+        return None if self._frame is _UNLOADED else self._frame
 
     def render(self, pipeline: Pipeline, view: str, frame, stage: str) -> Rendered:
         """One view of `pipeline` as a PNG: stage 'full' the image stylize writes, 'preview'
@@ -180,7 +182,7 @@ class Session:
         cut = view_pipeline(pipeline, view, gpu.roles)
         color = cut.output_is_color(view)
         image = self.stylizer.run(cut, gpu, names={view}, encoded={view} if color else set())[view]
-        rgba8 = image if color else display_pixels(image, view, cut.output_format(view), gpu.roles)
+        rgba8 = image if color else display_pixels(image, view)
         if stage != "full":
             import cv2
 
@@ -196,7 +198,7 @@ class Session:
         self.gl.shutdown(wait=True)
 
 
-def display_pixels(image: np.ndarray, view: str, fmt: str, roles) -> np.ndarray:
+def display_pixels(image: np.ndarray, view: str) -> np.ndarray:
     """A data output or G-buffer role as 8-bit RGBA for the page. Data outputs are what
     `stylize --output` writes (clamp(x, 0, 1)·255), except: edge_type in false colour (one
     colour per detector, EDGE_TYPE_COLOURS), depth from near (white) to far (black) over
@@ -440,8 +442,8 @@ def render_request(session: Session, wanted: dict) -> Rendered:
     """On the GL thread: a parsed request's image."""
     pipeline = apply_settings(session.base, wanted.get("settings", {}))
     frame = wanted.get("frame")
-    if frame is None and session.frames:
-        frame = session.frame
+    if frame is None and session.frames:  # the frame shown, or the first when none could load
+        frame = session.frames[0] if session.frame is None else session.frame
     return session.render(pipeline, wanted.get("view", "color"), frame, wanted.get("stage", "full"))
 
 
