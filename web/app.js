@@ -300,13 +300,16 @@ async function show(header, png) {
     npr.latencies.push(latency);
     npr.renderMs.push(header.render_ms);
     npr.previewShown = header.id;
+    state.previewText = `preview ${header.width}×${header.height} on screen ${latency.toFixed(0)} ms after the ` +
+      `change (${header.render_ms.toFixed(1)} ms on the GPU thread)`;
+    $("timing").textContent = state.previewText;
   } else {
     npr.fullShown = header.id;
+    $("timing").textContent = `${npr.previewShown === header.id ? state.previewText + "; " : ""}full ` +
+      `${header.width}×${header.height} ${header.render_ms.toFixed(1)} ms on the GPU thread, once the controls rested`;
   }
   npr.lastShown = header;
   npr.shownPng = png;  // the bytes on screen, for tests (the CSP keeps fetch() off blob: URLs)
-  $("timing").textContent = `${header.stage} ${header.width}×${header.height}: ` +
-    `${latency.toFixed(0)} ms from the change, ${header.render_ms.toFixed(1)} ms on the GPU thread`;
 }
 
 async function loadBefore() {
@@ -458,11 +461,10 @@ async function loadTune(file) {
   const names = results.sweeps.map((s) => s.name);
   const unknown = names.filter((n) => !(n in state.base));
   if (unknown.length) showError(`this pipeline has no ${unknown.join(", ")}: those columns are shown, not applied`);
-  const scores = ["f1", "precision", "recall"];
   const table = $("tune-table");
   table.textContent = "";
   const head = table.insertRow();
-  for (const name of ["#", ...names, ...scores]) {
+  for (const name of ["#", "f1", ...names, "precision", "recall"]) {
     const cell = document.createElement("th");
     cell.textContent = name;
     head.append(cell);
@@ -472,9 +474,12 @@ async function loadTune(file) {
     const line = table.insertRow();
     line.className = row.setting === best ? "best" : "";
     line.title = "click to apply this setting";
+    const score = (name) => { line.insertCell().textContent = typeof row[name] === "number" ? row[name].toFixed(4) : ""; };
     line.insertCell().textContent = row.setting;
+    score("f1");
     for (const name of names) line.insertCell().textContent = JSON.stringify(row[name]);
-    for (const name of scores) line.insertCell().textContent = typeof row[name] === "number" ? row[name].toFixed(4) : "";
+    score("precision");
+    score("recall");
     line.addEventListener("click", (event) => {
       for (const name of names) {
         if (!(name in state.base)) continue;

@@ -57,7 +57,9 @@ ASSETS = {"/": ("index.html", "text/html; charset=utf-8"),
           "/app.js": ("app.js", "text/javascript; charset=utf-8"),
           "/style.css": ("style.css", "text/css; charset=utf-8")}
 MAX_BODY = 1 << 20  # a request is a few hundred bytes of settings; more is malformed
-REST_SECONDS = 0.15  # the full image is drawn once the slider has rested this long
+REST_SECONDS = 0.25  # the full image is drawn once the slider has rested this long (a full
+# render cannot be stopped once begun, so the next preview waits for it: a hand that pauses
+# less than this between moves never waits behind one)
 PREVIEW_SCALE = 2  # the preview is 1/PREVIEW_SCALE of the image's width and height
 TOKEN_HEADER = "x-npr-token"
 # Each edge_type channel's colour in its false-colour view, as 8-bit sRGB over white (the page's
