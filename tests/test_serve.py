@@ -383,7 +383,7 @@ def test_a_slider_changes_the_image_and_it_matches_stylize(server, browser, tmp_
 
     page.click("#split")  # before/after with the pipeline as loaded, and the edge-type view
     page.select_option("#view", "edge_type")
-    page.wait_for_function("() => window.__npr.beforeShown >= 2", timeout=30000)
+    page.wait_for_function("() => window.__npr.beforeShown === 'edge_type@null'", timeout=30000)
     wait_for_full(page)
     assert not page.locator("#legend").is_hidden()
     shot = tmp_path / "serve.png"

@@ -25,7 +25,7 @@ const state = {
 
 // What tests and benchmarks read: every preview's latency, the last image shown.
 window.__npr = { latencies: [], renderMs: [], lastShown: null, fullShown: 0, previewShown: 0, lastRequest: 0,
-                 beforeShown: 0, errors: [] };
+                 beforeShown: null, errors: [] };
 
 function api(path, body) {
   const options = body === undefined ? {} : {
@@ -164,7 +164,7 @@ function control(key, p) {
     row.append(picker);
   } else if (p.kind === "ramp") {
     const editor = document.createElement("div");
-    editor.className = "ramp";
+    editor.className = "ramp-editor";
     let stops = [];
     const changed = (event) => {
       stops.sort((a, b) => a[0] - b[0]);
@@ -193,8 +193,11 @@ function control(key, p) {
       add.textContent = stops.length ? "+ stop" : "+ stop (the ramp is off)";
       add.disabled = stops.length >= p.max_stops;
       add.addEventListener("click", (event) => {
-        const last = stops.length ? stops[stops.length - 1] : [0, 0.2, 0.2, 0.2];
-        stops.push([Math.min(1, round(last[0] + 0.25, 2)), ...last.slice(1)]);
+        // A first stop at 0, dark; each next one a quarter further and halfway to white, so
+        // that a new ramp is visible at once and each stop can then be coloured.
+        const last = stops[stops.length - 1];
+        stops.push(last ? [Math.min(1, round(last[0] + 0.25, 2)), ...last.slice(1).map((c) => round(c + (1 - c) / 2))]
+          : [0, 0.1, 0.1, 0.1]);
         changed(event); set(stops);
       });
       editor.append(add);
@@ -313,16 +316,19 @@ async function show(header, png) {
 }
 
 async function loadBefore() {
-  const img = $("before");
   if (!$("split").checked) return;
+  const asked = { view: state.view, frame: state.frame, id: (state.beforeId = (state.beforeId || 0) + 1) };
   try {
-    const response = await api("/api/render", { settings: {}, view: state.view, frame: state.frame });
+    const response = await api("/api/render", { settings: {}, view: asked.view, frame: asked.frame });
     const url = URL.createObjectURL(await response.blob());
+    const loaded = new Image();
+    loaded.src = url;
+    await loaded.decode();
+    if (asked.id !== state.beforeId) { URL.revokeObjectURL(url); return; }  // a newer view or frame was asked for
     if (state.beforeUrl) URL.revokeObjectURL(state.beforeUrl);
     state.beforeUrl = url;
-    img.src = url;
-    await img.decode();
-    window.__npr.beforeShown += 1;
+    $("before").src = url;
+    window.__npr.beforeShown = `${asked.view}@${asked.frame}`;
   } catch (error) { showError(error.message); }
 }
 
