@@ -627,7 +627,7 @@ def _serve(args) -> int:
     try:
         session = serve_tool.Session(args.input, pipeline, camera, _exr_options(args), args.fuse, args.frames, ramps)
         try:
-            return serve_tool.serve(session, sock, host_given=args.host is not None)
+            return serve_tool.serve(session, sock)
         finally:
             session.close()
     finally:

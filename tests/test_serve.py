@@ -307,6 +307,16 @@ def test_the_real_server_refuses_and_survives(server):
         image = http.post("/api/render", params=ok, json={"settings": {"toon.levels": 2}, "view": "edge_type"})
         assert image.status_code == 200 and image.content.startswith(b"\x89PNG")
         assert float(image.headers["x-render-ms"]) > 0
+    import socket
+
+    host, port = server.base.split("//")[1].split(":")
+    for garbage in (b"GARBAGE\r\n\r\n", b"GET /" + b"x" * 100_000 + b" HTTP/1.1\r\n\r\n", b"\x16\x03\x01\x02\x00"):
+        with socket.create_connection((host, int(port)), timeout=20) as raw:  # not even HTTP
+            raw.sendall(garbage)
+            answer = raw.recv(200)
+        assert answer == b"" or answer.startswith(b"HTTP/1.1 4"), answer
+    with httpx.Client(base_url=server.base, timeout=30) as http:
+        assert http.get("/api/schema", params={"token": server.token}).status_code == 200  # still up
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ipaddress
 import json
 import logging
 import secrets
@@ -248,7 +249,7 @@ class Guard:
     def __init__(self, app, token: str, hosts: set[str] | None):
         self.app = app
         self.token = token
-        self.hosts = hosts  # None: any Host (--host given: the names it is reached by are unknown)
+        self.hosts = hosts  # None: any Host (a --host that is not loopback: the names it is reached by are unknown)
 
     async def __call__(self, scope, receive, send):
         if scope["type"] not in ("http", "websocket"):
@@ -484,7 +485,7 @@ def require_server_libraries() -> None:
         raise UsageError(f"npr-post serve needs {exc.name}: pip install 'npr_post[serve]'") from None
 
 
-def serve(session: Session, sock: socket.socket, host_given: bool = False, stream=sys.stdout) -> int:
+def serve(session: Session, sock: socket.socket, stream=sys.stdout) -> int:
     """Serve `session` on `sock` (open_socket's) until Ctrl-C or SIGTERM, which end it cleanly;
     prints the URL with the token. Returns 0."""
     require_server_libraries()
@@ -493,7 +494,10 @@ def serve(session: Session, sock: socket.socket, host_given: bool = False, strea
     host, port = sock.getsockname()[:2]
     token = secrets.token_urlsafe(24)
     shown = f"[{host}]" if ":" in host else host
-    hosts = None if host_given else {f"{name}:{port}" for name in ("127.0.0.1", "localhost", shown)}
+    # On a loopback address the page is reached by these names only; anything else in Host is a
+    # rebinding attack. On another address (--host) the names it is reached by are not known.
+    loopback = ipaddress.ip_address(host).is_loopback
+    hosts = {f"{name}:{port}" for name in ("127.0.0.1", "localhost", "[::1]", shown)} if loopback else None
     url = f"http://{shown}:{port}/?token={token}"
 
     def ready():
