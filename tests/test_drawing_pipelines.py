@@ -17,7 +17,7 @@ SIZE, MARGIN = 192, 8
 # The sheet stays put while the drawing moves, as a real sheet does (paper.py): for the shift
 # test its grain is turned off, so only what is drawn on it can move.
 FLAT_PAPER = ["paper.grain_amount=0", "paper.fibres=0", "paper.tooth=0"]
-SHIFTED = {"hatching": [], "pencil": FLAT_PAPER, "ink": FLAT_PAPER}
+SHIFTED = {"hatching": [], "pencil": FLAT_PAPER, "ink": FLAT_PAPER, "watercolor": FLAT_PAPER}
 
 
 @lru_cache(maxsize=None)
