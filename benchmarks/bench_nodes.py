@@ -1,6 +1,6 @@
 """Node and pipeline timings at 1080p, from a G-buffer already on the GPU, and end to end.
 
-    python benchmarks/bench_nodes.py [--size 1920x1080] [--runs 15]
+    python benchmarks/bench_nodes.py [--size 1920x1080] [--runs 15] [--only ink,paper,...]
 
 Reported as medians with the interquartile range, after warm-up (so program
 compilation is excluded and reported apart):
@@ -58,7 +58,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--runs", type=int, default=15)
+    parser.add_argument("--only", default="", help="comma-separated node types and pipelines to time (the "
+                        "trivial pass too; check-edges only when comic is named)")
     args = parser.parse_args()
+    only = {name for name in args.only.split(",") if name}
+
+    def wanted(name: str) -> bool:
+        return not only or name in only
     width, height = parse_size(args.size)
     ctx, stylizer, gpu, mesh, camera = spot_on_gpu((width, height), "2")
 
@@ -96,7 +102,7 @@ def main() -> None:
             return str(error)
         return None
 
-    for type_name in REGISTRY:
+    for type_name in filter(wanted, REGISTRY):
         pipeline = single_node(type_name)
         start = time.perf_counter()
         if (reason := skipped(pipeline)) is not None:
@@ -108,7 +114,7 @@ def main() -> None:
         print(f"{label:<44}{summary(samples)}  x{statistics.median(samples) / floor:.1f}"
               f"  (first run with compilation {first:.0f} ms)")
 
-    for name in bundled_pipelines():
+    for name in filter(wanted, bundled_pipelines()):
         pipeline = load_pipeline(name)
         if (reason := skipped(pipeline)) is not None:
             print(f"{'pipeline ' + name:<44}skipped: {reason}")
@@ -121,17 +127,18 @@ def main() -> None:
     from npr_post.tools.check_edges import check_edges
 
     samples_gpu, samples_cpu = [], []
-    for _ in range(max(3, args.runs // 3)):
+    for _ in range(max(3, args.runs // 3) if wanted("comic") else 0):
         report, _, _ = check_edges(stylizer, load_pipeline("comic"), gpu)
         samples_gpu.append(report["gpu_ms"])
         samples_cpu.append(report["cpu_ms"])
-    print(f"{'check-edges: GPU edge node + read-back':<44}{summary(samples_gpu)}")
-    print(f"{'check-edges: OpenCV twin (cv2.Sobel + widen)':<44}{summary(samples_cpu)}  f1 {report['f1']:.4f}")
+    if samples_gpu:
+        print(f"{'check-edges: GPU edge node + read-back':<44}{summary(samples_gpu)}")
+        print(f"{'check-edges: OpenCV twin (cv2.Sobel + widen)':<44}{summary(samples_cpu)}  f1 {report['f1']:.4f}")
 
     with tempfile.TemporaryDirectory() as folder:
         exr = Path(folder) / "spot.exr"
         write_gbuffer(render_gbuffer(mesh, camera, device=stylizer.device), exr)
-        for name in bundled_pipelines():
+        for name in filter(wanted, bundled_pipelines()):
             pipeline = load_pipeline(name)
             if skipped(pipeline) is not None:
                 continue
