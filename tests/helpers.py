@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
+import cv2
 import numpy as np
 
 
@@ -70,11 +74,9 @@ def instanced_gltf(path, geometry, count: int, columns: int, name: str, spacing:
     scene.export(str(path))
 
 
-def readme_scene(folder) -> "Path":
+def readme_scene(folder) -> Path:
     """The README's three-object scene as a GLB in `folder`: spot on a box beside a torus (three
     ids; the box has flat faces and hard edges)."""
-    from pathlib import Path
-
     import trimesh
 
     from npr_post.core.resources import bundled_mesh
@@ -93,3 +95,23 @@ def readme_scene(folder) -> "Path":
     path = Path(folder) / "scene.glb"
     scene.export(str(path))
     return path
+
+
+def gbuffer_window(g, top: int, left: int, size: int):
+    """The size × size window of G-buffer g whose corner is pixel (top, left): every per-pixel
+    array cut, the camera and the rest kept (the shift tests' picture moved on screen)."""
+    window = (slice(top, top + size), slice(left, left + size))
+    fields = {}
+    for field in dataclasses.fields(g):
+        value = getattr(g, field.name)
+        if isinstance(value, np.ndarray) and value.ndim >= 2 and value.shape[:2] == (g.size[1], g.size[0]):
+            fields[field.name] = np.ascontiguousarray(value[window])
+    return dataclasses.replace(g, **fields)
+
+
+def interior(coverage: np.ndarray, distance: int = 3) -> np.ndarray:
+    """Covered pixels at least `distance` pixels from the coverage edge and the image border."""
+    covered = (coverage >= 1).astype(np.uint8)
+    inside = cv2.erode(covered, np.ones((2 * distance + 1,) * 2, np.uint8), borderType=cv2.BORDER_CONSTANT,
+                       borderValue=0)
+    return inside.astype(bool)

@@ -100,6 +100,20 @@ def run_cpu(gbuffer: GBuffer, type_name: str, params=None, inputs=None) -> dict[
     return node.type.cpu(arrays, node.params, frame)
 
 
+def both_sides(device, gbuffer: GBuffer, type_name: str, params=None, inputs=None):
+    """(("gpu", outputs), ("cpu", outputs)) of one node: for checks both sides must pass."""
+    return (("gpu", run_gpu(device, gbuffer, type_name, params, inputs)),
+            ("cpu", run_cpu(gbuffer, type_name, params, inputs)))
+
+
+def beauty_gbuffer(rgba, width: int, height: int) -> GBuffer:
+    """random_gbuffer's surface, fully covered, with `rgba` (one colour or an (H, W, 4) image) as
+    its beauty: the input of the nodes that filter a colour."""
+    g = random_gbuffer(width, height, seed=0, background_share=0.0)
+    g.beauty = np.ascontiguousarray(np.broadcast_to(rgba, (height, width, 4)), dtype=np.float32)
+    return g
+
+
 def boundary_pixels(cpu: np.ndarray, jump: float) -> np.ndarray:
     """Pixels beside a decision boundary: where the twin's output changes by more than `jump`
     (any component) between the pixel and one of its 8 neighbours (clamped borders)."""

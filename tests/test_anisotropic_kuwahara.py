@@ -7,7 +7,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
+from node_harness import assert_twins_agree, beauty_gbuffer, both_sides, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
 from test_kuwahara import painting, stepped_gbuffer
 
 from npr_post.gpu.stylizer import Stylizer
@@ -20,14 +20,11 @@ R4 = {"radius": 40.0, "tensor_sigma": 10.0}  # R = 4 px, σ_t = 1 px at H = 48
 
 
 def scene(rgba):
-    g = random_gbuffer(W, H, seed=0, background_share=0.0)
-    g.beauty = np.ascontiguousarray(np.broadcast_to(rgba, (H, W, 4)), dtype=np.float32)
-    return g
+    return beauty_gbuffer(rgba, W, H)
 
 
 def both(device, g, params=None):
-    return (("gpu", run_gpu(device, g, "anisotropic_kuwahara", params, INPUTS)["color"]),
-            ("cpu", run_cpu(g, "anisotropic_kuwahara", params, INPUTS)["color"]))
+    return tuple((side, out["color"]) for side, out in both_sides(device, g, "anisotropic_kuwahara", params, INPUTS))
 
 
 def test_smoke_output_is_finite_premultiplied_colour(device):

@@ -3,12 +3,11 @@ G-buffer gives the shifted picture, and the default ink and paper are neutral.""
 
 from __future__ import annotations
 
-import dataclasses
 from functools import lru_cache
 
-import cv2
 import numpy as np
 import pytest
+from helpers import gbuffer_window, interior
 
 from npr_post.gpu.stylizer import Stylizer
 from npr_post.nodes import load_pipeline
@@ -30,25 +29,13 @@ def _spot(size):
 
 def _window(g, dy, dx):
     """The SIZE × SIZE window of g starting at (MARGIN + dy, MARGIN + dx)."""
-    window = (slice(MARGIN + dy, MARGIN + dy + SIZE), slice(MARGIN + dx, MARGIN + dx + SIZE))
-    fields = {}
-    for field in dataclasses.fields(g):
-        value = getattr(g, field.name)
-        if isinstance(value, np.ndarray) and value.ndim >= 2 and value.shape[:2] == (g.size[1], g.size[0]):
-            fields[field.name] = np.ascontiguousarray(value[window])
-    return dataclasses.replace(g, **fields)
+    return gbuffer_window(g, MARGIN + dy, MARGIN + dx, SIZE)
 
 
 def _colour(device, pipeline, g):
     stylizer = Stylizer(device)
     with stylizer.upload(g) as gpu:
         return stylizer.run(pipeline, gpu, names={"color"})["color"]
-
-
-def _interior(coverage, distance=3):
-    covered = (coverage >= 1).astype(np.uint8)
-    return cv2.erode(covered, np.ones((2 * distance + 1,) * 2, np.uint8), borderType=cv2.BORDER_CONSTANT,
-                     borderValue=0).astype(bool)
 
 
 @pytest.mark.parametrize("name", sorted(SHIFTED))
@@ -60,7 +47,7 @@ def test_a_shifted_gbuffer_gives_the_shifted_picture(device, name, dy, dx):
     base = _colour(device, pipeline, _window(g, 0, 0))
     moved = _colour(device, pipeline, _window(g, dy, dx))
     a, b = base[dy:, dx:], moved[:SIZE - dy, :SIZE - dx]  # moved[r, c] is base[r + dy, c + dx]
-    inside = _interior(_window(g, 0, 0).coverage[dy:, dx:])
+    inside = interior(_window(g, 0, 0).coverage[dy:, dx:])
     close = (np.abs(a - b).max(axis=-1) <= 0.02)[inside]
     assert close.mean() >= 0.995, close.mean()
 

@@ -3,12 +3,12 @@ independence, seams, strokes that stick."""
 
 from __future__ import annotations
 
-import dataclasses
 from functools import lru_cache
 
 import cv2
 import numpy as np
 import pytest
+from helpers import gbuffer_window, interior
 from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
 from scipy.stats import spearmanr
 
@@ -48,19 +48,11 @@ def _spot(size=256, margin=0, azimuth=215.0):
     return render_gbuffer(mesh, camera, silhouette_width=None)
 
 
-def _interior(coverage, distance=3):
-    """Covered pixels at least `distance` pixels from the coverage edge and the image border."""
-    covered = (coverage >= 1).astype(np.uint8)
-    inside = cv2.erode(covered, np.ones((2 * distance + 1,) * 2, np.uint8), borderType=cv2.BORDER_CONSTANT,
-                       borderValue=0)
-    return inside.astype(bool)
-
-
 @pytest.mark.parametrize("name,direction", MODES)
 def test_ink_falls_monotonically_with_n_dot_l_and_the_darkest_tone_is_no_solid_fill(device, name, direction):
     g = _spot(384)
     ink = _ink(run_gpu(device, g, "hatching", {"direction": direction, **BLACK_INK})["color"])
-    inside = _interior(g.coverage)
+    inside = interior(g.coverage)
     x = np.clip(g.ndotl[inside], 0, 1)
     edges = np.linspace(0, 1, 9)
     edges[0] = -1e-6
@@ -77,15 +69,9 @@ def test_ink_falls_monotonically_with_n_dot_l_and_the_darkest_tone_is_no_solid_f
 
 
 def _shifted(g, dy, dx, size):
-    """The size × size window of G-buffer g starting at (margin + dy, margin + dx)."""
+    """The size × size window of g starting (dy, dx) from the centred one."""
     margin = (g.size[1] - size) // 2
-    window = (slice(margin + dy, margin + dy + size), slice(margin + dx, margin + dx + size))
-    fields = {}
-    for field in dataclasses.fields(g):
-        value = getattr(g, field.name)
-        if isinstance(value, np.ndarray) and value.ndim >= 2 and value.shape[:2] == (g.size[1], g.size[0]):
-            fields[field.name] = np.ascontiguousarray(value[window])
-    return dataclasses.replace(g, **fields)
+    return gbuffer_window(g, margin + dy, margin + dx, size)
 
 
 @pytest.mark.parametrize("name,direction", MODES)
@@ -100,7 +86,7 @@ def test_a_shifted_gbuffer_gives_the_shifted_picture(device, name, direction, dy
     moved = run_gpu(device, _shifted(g, dy, dx, size), "hatching", params)["color"]
     # moved[r, c] is base[r + dy, c + dx]
     a, b = base[dy:, dx:], moved[:size - dy, :size - dx]
-    inside = _interior(_shifted(g, 0, 0, size).coverage[dy:, dx:])
+    inside = interior(_shifted(g, 0, 0, size).coverage[dy:, dx:])
     close = (np.abs(a - b).max(axis=-1) <= 0.02)[inside]
     assert close.mean() >= 0.995, close.mean()
 
@@ -148,7 +134,7 @@ def test_object_space_strokes_do_not_turn_at_spots_uv_seams(device):
     turns little in object space and jumps in UV space. Measured at 384²: median 9° object,
     34° UV, 5° between random pixels 8 apart."""
     g = _spot(384)
-    inside = _interior(g.coverage, 6)
+    inside = interior(g.coverage, 6)
     du = np.linalg.norm(np.diff(g.uv, axis=1), axis=-1)
     dp = np.linalg.norm(np.diff(g.pref, axis=1), axis=-1)
     seam = np.zeros(g.coverage.shape, bool)
@@ -203,8 +189,8 @@ def test_strokes_stay_on_the_surface_when_the_camera_moves(device):
         views.append((g, _ink(color)))
     (ga, ink_a), (gb, ink_b) = views
 
-    pa, pb = ga.pref[_interior(ga.coverage)], gb.pref[_interior(gb.coverage)]
-    ia, ib = ink_a[_interior(ga.coverage)], ink_b[_interior(gb.coverage)]
+    pa, pb = ga.pref[interior(ga.coverage)], gb.pref[interior(gb.coverage)]
+    ia, ib = ink_a[interior(ga.coverage)], ink_b[interior(gb.coverage)]
     # Nearest surface point of view B for a sample of view A's pixels.
     sample = np.random.default_rng(0).choice(len(pa), 400, replace=False)
     distance = np.linalg.norm(pa[sample, None, :] - pb[None, :, :], axis=-1)

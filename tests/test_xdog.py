@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
+from node_harness import assert_twins_agree, both_sides, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
 
 from npr_post.graph.pipeline import PipelineError
 from npr_post.gpu.stylizer import Stylizer
@@ -28,7 +28,7 @@ def flat_scene(tone=0.5, coverage=1.0):
 
 
 def both(device, g, params=None, inputs=INPUTS):
-    return (("gpu", run_gpu(device, g, "xdog", params, inputs)), ("cpu", run_cpu(g, "xdog", params, inputs)))
+    return both_sides(device, g, "xdog", params, inputs)
 
 
 def test_smoke_outputs_are_finite_and_in_range(device):
