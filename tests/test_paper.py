@@ -11,7 +11,8 @@ from npr_post.nodes.paper import paper_layers, sheet_position
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-@pytest.mark.parametrize("params", [{}, {"grain_size": 1.0, "fibre_size": 3.0, "tooth": 1.0, "seed": 11}])
+@pytest.mark.parametrize("params", [{}, {"grain_size": 1.0, "fibre_size": 3.0, "tooth": 1.0, "seed": 11},
+                                    {"sheet": False}])
 def test_gpu_matches_cpu_twin(device, seed, params):
     g = random_gbuffer(67, 43, seed=seed)
     assert_twins_agree(run_gpu(device, g, "paper", params)["color"], run_cpu(g, "paper", params)["color"], "paper")
@@ -71,9 +72,32 @@ def test_pencil_catches_on_the_ridges_and_skips_the_valleys(device):
     np.testing.assert_allclose(even, 0.5, atol=1e-6)
 
 
+def test_without_the_sheet_ink_skips_to_white_on_the_surface_and_to_the_plate_beside_it(device):
+    size = 128
+    g = random_gbuffer(size, size, seed=2, background_share=0.3)
+    straight = np.array([0.2, 0.5, 0.1], np.float32)
+    s = g.coverage[..., None]
+    line = 0.6 * (s == 0)  # a black line at 0.6 beside the surface (the outline's outer half)
+    g.beauty = np.concatenate([straight * s, s + line], axis=-1).astype(np.float32)
+    flat_white = {"paper_color": (1.0, 1.0, 1.0), "grain_amount": 0.0, "fibres": 0.0, "tooth": 0.8}
+    alone = run_gpu(device, g, "paper", {**flat_white, "sheet": False})["color"]
+    on_sheet = run_gpu(device, g, "paper", flat_white)["color"]
+    grain, _ = paper_layers(sheet_position(size, size), {"seed": 7, "grain_size": 4.0, "fibre_size": 16.0})
+    c = (1 - 0.8 * (1 - grain))[..., None]
+    # By hand: on the surface the alpha stays and the colour moves toward white, 1 − c·(1 − colour)
+    # of it; beside it the line keeps its black and loses alpha, 0.6·c.
+    expected = np.where(s > 0, np.concatenate([s - c * (s - straight * s), s], axis=-1),
+                        np.concatenate([np.zeros_like(straight * s), line * c], axis=-1))
+    np.testing.assert_allclose(alone, expected, atol=1e-5)
+    # Over a white plate it is the drawing on a white, flat sheet.
+    np.testing.assert_allclose(alone[..., :3] + 1 - alone[..., 3:], on_sheet[..., :3], atol=1e-5)
+
+
 def test_nan_and_inf_never_produce_nan(device):
     g = random_gbuffer(6, 2, seed=4, background_share=0.0)
     g.beauty[0] = [[np.nan, 0, 0, 1], [np.inf, 0, 0, 1], [0, -np.inf, 0, 1], [0, 0, 0, np.nan],
                    [0, 0, 0, np.inf], [1e30, 1e30, 1e30, 1]]
-    for color in (run_gpu(device, g, "paper")["color"], run_cpu(g, "paper")["color"]):
-        assert np.isfinite(color).all()
+    for sheet in (True, False):
+        for color in (run_gpu(device, g, "paper", {"sheet": sheet})["color"],
+                      run_cpu(g, "paper", {"sheet": sheet})["color"]):
+            assert np.isfinite(color).all()

@@ -13,6 +13,12 @@
     catch    = 1 − tooth · (1 − grain)                  pencil and ink catch on the ridges and
                                                         skip the valleys
     color    = (sheet · (1 − k · catch), 1)             the drawing multiplied onto the sheet: opaque
+    without the sheet (`sheet` off, to composite over a plate), s = min(coverage, a) the share
+    of the pixel the surface covers (white paper lies under the surface, the plate beside it):
+    alpha    = s + (a − s) · catch                      ink beside the surface skips to the plate
+    color    = (alpha − catch · (a − rgb), alpha)       on the surface it skips to white; over a
+                                                        white plate: 1 − catch · (a − rgb), the
+                                                        sheet's formula on a white, flat sheet
 
 The sheet stays where it is when the drawing moves (as a real one does): it depends on the pixel,
 not on the G-buffer. GPU: shaders/paper.glsl.
@@ -25,6 +31,7 @@ import numpy as np
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
 from npr_post.nodes._math import F32, clamp, finite
+from npr_post.nodes._sockets import COVERAGE_INPUT
 from npr_post.nodes.noise import gradient_noise_2d
 
 FIBRE_STRETCH = 0.2  # along-fibre scale: fibres 5× longer than wide
@@ -68,6 +75,11 @@ def paper_cpu(inputs, params, frame):
     alpha = clamp(drawing[..., 3:], 0.0, 1.0)
     taken = clamp(F32(1) - (clamp(drawing[..., :3], -1e30, 1e30) + (F32(1) - alpha)), 0.0, 1.0)
     catch = (F32(1) - F32(params["tooth"]) * (F32(1) - grain))[..., None]
+    if not params["sheet"]:
+        surface = np.minimum(clamp(finite(inputs["coverage"]), 0.0, 1.0)[..., None], alpha)
+        kept = surface + (alpha - surface) * catch
+        rgb = kept - catch * (alpha - clamp(drawing[..., :3], -1e30, 1e30))
+        return {"color": np.concatenate([rgb, kept], axis=-1).astype(F32)}
     rgb = sheet * (F32(1) - taken * catch)
     return {"color": np.concatenate([rgb, np.ones_like(alpha)], axis=-1).astype(F32)}
 
@@ -76,8 +88,11 @@ PAPER = NodeType(
     name="paper",
     doc="A seeded procedural paper sheet (grain and fibres, sized in image-height units) under the drawing; "
         "pencil and ink catch on its ridges.",
-    inputs=(Socket("drawing", "vec4", "premultiplied colour drawn on the sheet (over white)"),),
-    outputs=(Socket("color", "vec4", "the sheet with the drawing, opaque", color=True),),
+    inputs=(Socket("drawing", "vec4", "premultiplied colour drawn on the sheet (over white)"),
+            Socket(COVERAGE_INPUT.name, "float", "surface coverage: without the sheet, where the ink lies on "
+                   "white paper (unconnected: gbuffer.coverage)", optional=True, default=COVERAGE_INPUT.default)),
+    outputs=(Socket("color", "vec4", "the sheet with the drawing, opaque (without the sheet: the drawing, "
+                    "premultiplied, its ink broken by the tooth)", color=True),),
     params=(
         Param("paper_color", "color", [0.95, 0.95, 0.95], "paper colour"),
         Param("grain_size", "float", 4.0, "grain size, × image height / 480 pixels", 0.01, 1000.0),
@@ -86,6 +101,8 @@ PAPER = NodeType(
         Param("fibres", "float", 0.035, "how dark the fibres are", 0.0, 1.0),
         Param("tooth", "float", 0.45, "how much pencil and ink skip the grain's valleys (0: not at all)", 0.0, 1.0),
         Param("seed", "int", 7, "paper seed", 0, 2**31 - 1),
+        Param("sheet", "bool", True, "draw the sheet (off: the drawing alone with its alpha, the tooth still "
+              "breaking its strokes, to composite over a plate)"),
     ),
     cpu=paper_cpu,
     defines={"NPR_PAPER_FIBRE_STRETCH": FIBRE_STRETCH, "NPR_PAPER_FIBRE_SHARPNESS": FIBRE_SHARPNESS,
@@ -93,5 +110,5 @@ PAPER = NodeType(
              "NPR_PAPER_GRAIN_PLANE_0": GRAIN_PLANES[0], "NPR_PAPER_GRAIN_PLANE_1": GRAIN_PLANES[1],
              "NPR_PAPER_FIBRE_PLANE": FIBRE_PLANE},
     tolerance={"color": Tolerance(2e-5, 0.0, 0.0, "llvmpipe, seeds 0-3: 1.8e-6 (the noise and pow)")},
-    example={"drawing": "gbuffer.beauty"},
+    example={"drawing": "gbuffer.beauty", "coverage": "gbuffer.coverage"},
 )
