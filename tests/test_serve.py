@@ -365,6 +365,8 @@ def test_a_slider_changes_the_image_and_it_matches_stylize(server, browser, tmp_
     page = browser.new_page(viewport={"width": 1000, "height": 640}, accept_downloads=True)
     errors = []
     page.on("pageerror", lambda error: errors.append(str(error)))
+    # The console too: a request the page makes without its token (a favicon, say) logs a 403.
+    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
     page.goto(server.url)
     wait_for_full(page)
     first = shown_png(page)
@@ -473,6 +475,8 @@ def test_pickers_checkboxes_the_ramp_editor_views_and_zoom(server, browser):
     page = browser.new_page(viewport={"width": 1000, "height": 640})
     errors = []
     page.on("pageerror", lambda error: errors.append(str(error)))
+    # The console too: a request the page makes without its token (a favicon, say) logs a 403.
+    page.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
     page.goto(server.url)
     wait_for_full(page)
     first = shown_png(page)
