@@ -4,7 +4,9 @@ cv2.resize(INTER_AREA) — the issue's baseline, which skips the encoding to str
 8-bit that the built-in path does on the GPU — and the same followed by that encoding in numpy
 (`encode_srgb8`), which does the built-in path's output work. Both skip the area pass the
 built-in path runs for N > 1 (a 4x-multisampled coverage draw); the built-in path resolves on
-the GPU and reads back the output size only.
+the GPU and reads back the output size only. For N > 1 the built-in path runs a second time with
+its area pass drawn over the whole image instead of the mesh's screen box (the lever that box
+is). The mesh is uploaded once and shared by every variant.
 
     python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--max-samples 4]
 """
@@ -41,10 +43,13 @@ def main() -> None:
     mesh = load_mesh("spot")
     camera = orbit_camera(*mesh.bounding_sphere(), size=(width, height), azimuth=215)
     pipeline = load_pipeline("comic")
+    gpu_mesh = stylizer.upload_mesh(mesh)
+    unboxed = stylizer.upload_mesh(mesh)
+    unboxed.points = None  # no screen box: the area pass draws over the whole image
 
-    def built_in(n):
+    def built_in(n, uploaded=gpu_mesh):
         def run():
-            with stylizer.render(mesh, camera, silhouette_width="2", samples=n) as gpu:
+            with stylizer.render(uploaded, camera, silhouette_width="2", samples=n) as gpu:
                 stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"})
         return run
 
@@ -52,7 +57,7 @@ def main() -> None:
         big = replace(camera, width=width * n, height=height * n)
 
         def run():
-            with stylizer.render(mesh, big, silhouette_width="2") as gpu:
+            with stylizer.render(gpu_mesh, big, silhouette_width="2") as gpu:
                 colour = stylizer.run(pipeline, gpu, names={"color"})["color"]
             small = cv2.resize(colour, (width, height), interpolation=cv2.INTER_AREA)
             if encode:
@@ -63,6 +68,8 @@ def main() -> None:
     base = None
     for n in range(1, args.max_samples + 1):
         functions = {"built-in": built_in(n), "by hand": by_hand(n, False), "+ encode": by_hand(n, True)}
+        if n > 1:
+            functions["unboxed"] = built_in(n, unboxed)
         for function in functions.values():
             function()
         samples = {name: [] for name in functions}
@@ -71,12 +78,18 @@ def main() -> None:
                 start = time.perf_counter()
                 functions[name]()
                 samples[name].append((time.perf_counter() - start) * 1e3)
-        ours, hand, encoded = (statistics.median(samples[name]) for name in functions)
+        ours, hand, encoded = (statistics.median(samples[name]) for name in ("built-in", "by hand", "+ encode"))
         base = base or ours
         ratio, ratio_encoded = (statistics.median(a / b for a, b in zip(samples["built-in"], samples[name]))
                                 for name in ("by hand", "+ encode"))
         print(f"  --samples {n}: built-in {ours:6.0f} ({ours / base:4.1f} x N=1)   render {n}x + INTER_AREA "
               f"{hand:6.0f} (ratio {ratio:.2f})   + encode_srgb8 {encoded:6.0f} (ratio {ratio_encoded:.2f})")
+        if "unboxed" in samples:
+            boxed = statistics.median(a / b for a, b in zip(samples["built-in"], samples["unboxed"]))
+            print(f"               area pass over the whole image {statistics.median(samples['unboxed']):6.0f}"
+                  f" (the box's time / this: {boxed:.2f})")
+    gpu_mesh.release()
+    unboxed.release()
 
 
 if __name__ == "__main__":

@@ -176,3 +176,44 @@ def test_a_rim_pixel_has_the_surface_colour_not_the_background_data(device, sphe
     error = np.abs(straight - nearest_inside).max(axis=-1)[rim]
     # Measured 0.012 and 0.025 with the fill, 0.095 and 0.22 without it.
     assert np.percentile(error, 90) < 0.03 and error.max() < 0.06, (np.percentile(error, 90), error.max())
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.9])  # centred, and half off the right edge
+def test_the_area_pass_scissored_to_the_mesh_box_changes_nothing(device, sphere, shift):
+    """The area pass draws only inside the mesh's screen box (area_pass.screen_box); the result
+    is bit for bit that of drawing the whole image, and the box holds every covered pixel."""
+    from dataclasses import replace
+
+    from npr_post.gpu.area_pass import screen_box
+
+    mesh, camera = sphere
+    small = mesh_from_arrays(mesh.positions * 0.4 + np.array([shift, 0.2, 0.0], np.float32), mesh.faces)
+    camera = replace(camera, width=200, height=150)
+    stylizer = Stylizer(device)
+    outputs = []
+    for keep_box in (True, False):
+        gpu_mesh = stylizer.upload_mesh(small)
+        if not keep_box:
+            gpu_mesh.points = None  # the whole image, as before the box
+        with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=2) as gpu:
+            outputs.append(stylizer.run(load_pipeline("comic"), gpu, names={"color", "edges"}))
+        gpu_mesh.release()
+    for name in ("color", "edges"):
+        np.testing.assert_array_equal(outputs[0][name], outputs[1][name])
+    supersampled = replace(camera, width=400, height=300)
+    x, y, w, h = screen_box(small.positions, supersampled)
+    assert 0 < w * h < 0.5 * 400 * 300
+    # Rows of the read-back image are window y (the geometry passes flip y into the matrix).
+    with stylizer.render(small, supersampled) as gpu:
+        rows, cols = np.nonzero(stylizer.read(gpu).coverage > 0)
+    assert x <= cols.min() and cols.max() < x + w and y <= rows.min() and rows.max() < y + h
+
+
+def test_the_screen_box_is_the_whole_image_when_a_point_is_behind_the_eye(sphere):
+    from npr_post.gpu.area_pass import screen_box
+
+    _, camera = sphere
+    eye = np.linalg.inv(camera.world_to_camera)[:3, 3]
+    behind = eye + (eye - 0.0) * 0.5  # further out, behind the camera looking at the origin
+    assert screen_box(np.array([[0, 0, 0], behind], np.float32), camera) is None
+    assert screen_box(np.zeros((0, 3), np.float32), camera) == (0, 0, 0, 0)

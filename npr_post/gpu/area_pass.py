@@ -2,7 +2,7 @@
 
 N×N supersampling alone estimates a pixel's covered area from a regular grid of N² points,
 which stair-steps along edges near the axes (mean error 0.022 at N = 4 on a sphere's rim).
-Here the mesh is drawn once more into a 4x multisampled R32F texture — GL's rotated-grid
+Here the mesh is drawn once more into a 4x multisampled R8 texture — GL's rotated-grid
 sample pattern, no depth test: the union of the triangles — and `area_resolve.frag` averages
 each texel's 4 samples, so every texel of the supersampled G-buffer knows the share of the
 surface it covers; `gbuffer.coverage` becomes that share, the alpha the shading nodes
@@ -13,16 +13,47 @@ gives it, in place, the data of its front-most covered neighbour. That draw writ
 rim texels and reads only covered ones, and the flags it tests come from the resolve's own
 target, so its reads and writes touch disjoint texels (GL 4.5 §9.3.1's first exception to
 the feedback-loop rule). The G-buffer's 0/1 coverage (the data channel `A`) stays 0 there.
+
+All three draws are scissored to the mesh's box on screen (`screen_box`): outside it no
+triangle reaches, the share is 0 and there is no rim. On llvmpipe a full-screen draw pays for
+every tile of its targets even where the depth test rejects each fragment, so this matters most
+to the rim fill, whose targets are the four float planes.
 """
 
 from __future__ import annotations
 
-from npr_post.core.camera import Camera
+import math
+
+import numpy as np
+
+from npr_post.core.camera import GL_FLIP_Y, Camera
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import write_camera
 from npr_post.gpu.pool import DEPTH, MSAA4
 from npr_post.gpu.textures import TARGETS
+
+
+def screen_box(points: np.ndarray, camera: Camera) -> tuple[int, int, int, int] | None:
+    """The window rectangle (x, y, width, height) that holds every fragment of triangles with
+    corners among `points`, as the geometry passes draw them (y flipped): the bounding box of
+    the projected points, a pixel wider each side for rounding; None (the whole image) when a
+    point is at or behind the eye plane (w ≤ 0), where the projection of a triangle is no
+    longer inside that of its corners. Width or height 0: nothing is on screen."""
+    width, height = camera.width, camera.height
+    if len(points) == 0:
+        return 0, 0, 0, 0
+    m = GL_FLIP_Y @ camera.camera_to_ndc @ camera.world_to_camera
+    clip = points.astype(np.float64) @ m[[0, 1, 3], :3].T + m[[0, 1, 3], 3]
+    w = clip[:, 2]
+    if not np.isfinite(clip).all() or w.min() <= 1e-9:
+        return None
+    x, y = clip[:, 0] / w, clip[:, 1] / w  # NDC; window = (ndc · ½ + ½) · size
+    left = max(math.floor((x.min() * 0.5 + 0.5) * width) - 1, 0)
+    right = min(math.ceil((x.max() * 0.5 + 0.5) * width) + 1, width)
+    bottom = max(math.floor((y.min() * 0.5 + 0.5) * height) - 1, 0)
+    top = min(math.ceil((y.max() * 0.5 + 0.5) * height) + 1, height)
+    return left, bottom, max(right - left, 0), max(top - bottom, 0)
 
 
 class AreaPass:
@@ -51,17 +82,24 @@ class AreaPass:
             vbo, ibo = gpu_mesh.buffers
             gpu_mesh.area_vao = ctx.vertex_array(self.program, [(vbo, "3f 36x", "in_position")],
                                                  index_buffer=ibo, index_element_size=4)
+        box = screen_box(gpu_mesh.points, camera) if gpu_mesh.points is not None else None
         multisampled = pool.acquire(size, MSAA4)
         share = pool.acquire(size, 2)
         rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere
+        scissored = []  # framebuffers are cached: each gets its scissor back in `finally`
+
+        def use(framebuffer, scissor):
+            framebuffer.scissor = scissor
+            scissored.append(framebuffer)
+            framebuffer.use()
+
         spread_target = None
         try:
             write_camera(self.program, camera)
             target = device.framebuffer([multisampled])
-            target.use()
-            ctx.scissor = None
+            use(target, box)
             ctx.viewport = (0, 0, *size)
-            target.clear(0.0, 0.0, 0.0, 0.0)
+            target.clear(0.0, 0.0, 0.0, 0.0)  # the box only: nothing is drawn outside it
             ctx.enable_only(0)
             gpu_mesh.area_vao.render()
 
@@ -72,7 +110,10 @@ class AreaPass:
             textures["pref_coverage"].use(location=1)
             program["clip_depth"].value = 0.0
             resolve_target = device.framebuffer([share], rim_mask)
-            resolve_target.use()
+            use(resolve_target, None)
+            if box is not None:
+                resolve_target.clear(0.0, 0.0, 0.0, 0.0, depth=0.0)  # no share, no rim outside the box
+                use(resolve_target, box)
             ctx.enable_only(ctx.DEPTH_TEST)
             ctx.depth_func = "1"  # always: the resolve writes the rim mask as its depth
             vao.render(vertices=3)
@@ -88,7 +129,7 @@ class AreaPass:
             program["clip_depth"].value = 0.0
             spread_target = device.framebuffer(planes, rim_mask)
             spread_target.depth_mask = False
-            spread_target.use()
+            use(spread_target, box)
             ctx.depth_func = "<"
             vao.render(vertices=3)
             device.check_error("the area pass")
@@ -97,7 +138,9 @@ class AreaPass:
             raise
         finally:
             if spread_target is not None:
-                spread_target.depth_mask = True  # framebuffers are cached: put back the default
+                spread_target.depth_mask = True
+            for framebuffer in scissored:
+                framebuffer.scissor = None
             pool.release(multisampled)
             pool.release(rim_mask)
             restore_state(ctx)

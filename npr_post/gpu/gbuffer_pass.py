@@ -68,6 +68,7 @@ class GpuMesh:
     albedo_vao: object = None
     albedo_buffers: list = field(default_factory=list)  # its colour buffer, then its textures
     area_vao: object = None  # the area pass's, made on first use
+    points: object = None  # (V, 3) float32 vertex positions on the CPU: the area pass's screen box
 
     def release(self) -> None:
         self.vao.release()
@@ -175,7 +176,8 @@ class GBufferPass:
                        edges, len(records), adjacency.closed, adjacency.bounds, albedo=mesh.albedo,
                        textures=list(mesh.textures), object_texture=list(mesh.object_texture),
                        object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source,
-                       objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2)
+                       objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2,
+                       points=np.ascontiguousarray(mesh.positions, dtype=np.float32))
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
         """The mesh's edge adjacency, built once per mesh content: a caller that uploads the
