@@ -1,6 +1,7 @@
 // ink_lines: lines that swell and thin with pressure from the surface noise, wobble, and darken
 // where they cross (CPU twin and the formulas: npr_post/nodes/ink_lines.py). Passes: the nearest
-// covered Pref along x; along y, then the noise field (ν, wobble); each line type grown by
+// covered Pref along x; along y, then the noise field (ν, wobble); whether a line is near (along
+// x here, along y in the next pass, which skips the brush where none is); each line type grown by
 // ρ = clamp(½W(1 + pressure·ν), 0, ρ_max) with a round brush; the wobbled, bilinear read and
 // lines = 1 − Π(1 − opacity·c_f) over the line families.
 #include "noise.glsl"
@@ -41,11 +42,29 @@ void ink_lines_field(in float noise_scale, in float wobble, in float wobble_scal
     }
 }
 
+// The strongest line of any type within the brush's reach along x. The dilate takes its
+// maximum along y: where that is 0 every tap of the brush reads 0 and the dilate's result is 0
+// exactly, so it skips them (most of an image is far from any line; the taps are the cost).
+void ink_lines_near(out float near) {
+    near = 0.0;
+    for (int i = -NPR_INK_REACH; i <= NPR_INK_REACH; ++i) {
+        vec4 e = clamp(npr_finite(edge_type_at(ivec2(i, 0))), 0.0, 1.0);
+        near = max(near, max(max(e.x, e.y), max(e.z, e.w)));
+    }
+}
+
 void ink_lines_dilate(in float width, in float pressure, out vec4 grown) {
+    grown = vec4(0.0);
+    float near = 0.0;
+    for (int j = -NPR_INK_REACH; j <= NPR_INK_REACH; ++j) {
+        near = max(near, near_at(ivec2(0, j)));
+    }
+    if (near == 0.0) {
+        return;
+    }
     float width_px = width * u_size.y / 480.0;
     float limit = 0.5 * width_px * (1.0 + pressure);
     float rho = clamp(0.5 * width_px * (1.0 + pressure * noise_field_at(ivec2(0)).x), 0.0, limit);
-    grown = vec4(0.0);
     for (int j = -NPR_INK_REACH; j <= NPR_INK_REACH; ++j) {
         for (int i = -NPR_INK_REACH; i <= NPR_INK_REACH; ++i) {
             float weight = clamp(rho + 1.0 - sqrt(float(i * i + j * j)), 0.0, 1.0);

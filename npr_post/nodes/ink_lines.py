@@ -11,7 +11,9 @@ with pressure from the surface noise, an optional wobble, and darker ink where l
     dilate   ρ = clamp(½ · W · (1 + pressure · ν), 0, ρ_max),  W = width · H / 480,  ρ_max = ½ · W · (1 + pressure)
              d_t(x) = max over |i|, |j| ≤ ceil(ρ_max) of e_t(x + (i, j)) · clamp(ρ + 1 − √(i² + j²), 0, 1)
              for each line type t of edge_type (silhouette, depth, crease, id): each line grows by ρ
-             on each side, a round brush
+             on each side, a round brush. (The GPU first takes, in a pass of its own, the strongest
+             line within the reach along x, and skips the brush where its maximum along y is 0:
+             every tap would read 0 there. Lines are sparse, so that halves the node's time.)
     ink      c_t = d_t(x + w), bilinear (the wobble)
              lines = 1 − Π_f (1 − opacity · c_f)   one line is `opacity` dark; where two cross, darker;
              over the families f: contours (max of silhouette and depth, which run along each other
@@ -181,7 +183,11 @@ INK_LINES = NodeType(
         Stage("ink_lines_field", ("filled",),
               (Socket("noise_field", "vec4", "pressure noise, wobble offset, found", sampled=True),),
               params=("noise_scale", "wobble", "wobble_scale", "seed")),
-        Stage("ink_lines_dilate", ("edge_type", "noise_field"),
+        Stage("ink_lines_near", ("edge_type",),
+              (Socket("near", "float", "the strongest line within the brush's reach along x (the GPU's "
+                      "shortcut: where none is near, the brush reads only zeros)", sampled=True),),
+              params=()),
+        Stage("ink_lines_dilate", ("edge_type", "noise_field", "near"),
               (Socket("grown", "vec4", "each line type grown by its pressure", sampled=True),),
               params=("width", "pressure")),
         Stage("ink_lines", ("noise_field", "grown"), (OUTPUT,), params=("opacity",)),
