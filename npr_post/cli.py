@@ -413,7 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--max-settings", type=_count, default=tune_tool.MAX_SETTINGS, metavar="N",
                       help=f"refuse sweeps of more settings than this (default {tune_tool.MAX_SETTINGS:,})")
     tune.add_argument("--reference", default=None, metavar="REF",
-                      help="'silhouette' (default when the input has one), 'opencv', or a PNG line drawing")
+                      help="'silhouette' (default when the input has one), 'silhouette+creases' (a mesh input: "
+                           "its visible edges between faces more than --crease-angle, default 40, degrees apart "
+                           "too), 'opencv', or a PNG line drawing")
     tune.add_argument("--tolerance", type=_tolerance, default=1, metavar="PX",
                        help="match tolerance in pixels (default 1)")
     tune.set_defaults(run=_tune)

@@ -147,6 +147,7 @@ class LoadedInput:
     gpu: GpuGBuffer
     source: Path
     is_exr: bool
+    mesh: Mesh | None = None  # a mesh input, as loaded
 
 
 def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
@@ -167,7 +168,8 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         gbuffer = read_exr(source, exr, relight=camera.light is not None)
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     mesh = load_mesh(source, camera.crease_angle)
-    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False)
+    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
+                       mesh)
 
 
 def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: CameraOptions,

@@ -216,28 +216,44 @@ def load_reference_mask(path: Path, size: tuple[int, int]) -> np.ndarray:
     return mask
 
 
-REFERENCES = ("silhouette", "opencv")  # or the path of a PNG line drawing
+REFERENCES = ("silhouette", "silhouette+creases", "opencv")  # or the path of a PNG line drawing
+SILHOUETTES = ("silhouette", "silhouette+creases")  # drawn 1 px wide by the silhouette pass
 
 
 def check_reference(requested: str | None) -> None:
     """Before any work: a named reference must be one of REFERENCES or an existing file."""
     if requested not in (None, *REFERENCES) and not Path(requested).is_file():
-        raise InputError(f"reference '{requested}' does not exist (use silhouette, opencv or a PNG file)")
+        raise InputError(f"reference '{requested}' does not exist (use silhouette, silhouette+creases, opencv or "
+                         "a PNG file)")
 
 
 def reference_silhouette_width(requested: str | None) -> str | None:
-    """The silhouette reference is the geometric silhouette drawn 1 px wide (a mesh input
+    """The silhouette references are the geometric silhouette drawn 1 px wide (a mesh input
     renders it so); other references leave the width to the pipeline."""
-    return "1px" if (requested or "silhouette") == "silhouette" else None
+    return "1px" if (requested or "silhouette") in SILHOUETTES else None
 
 
-def choose_reference(requested: str | None, gpu, source: Path) -> tuple[str | np.ndarray, str, bool]:
+def choose_reference(requested: str | None, gpu, source: Path, mesh=None,
+                     crease_angle: float | None = None) -> tuple[str | np.ndarray, str, bool]:
     """(target, name, drop_silhouette) for run_sweeps.
 
     Default: the input's silhouette channel; without one, the OpenCV twin with a warning
     (an explicit `silhouette` is then an error). The silhouette is left out of the scored
-    edges when it is the reference, which they would otherwise match by construction."""
+    edges when it is the reference, which they would otherwise match by construction.
+    `silhouette+creases` adds the mesh's visible crease edges (tools/crease_reference.py),
+    faces more than `crease_angle` degrees apart: it needs the mesh."""
     reference = requested or "silhouette"
+    if reference == "silhouette+creases":
+        if mesh is None or "silhouette" not in gpu.roles:
+            raise InputError(f"--reference silhouette+creases needs a mesh input: '{source}' holds no dihedral "
+                             "angles (use silhouette, opencv or a PNG line drawing)")
+        from npr_post.tools.crease_reference import DEFAULT_ANGLE, crease_segments, draw_visible_creases
+
+        segments = crease_segments(mesh.positions, mesh.faces, DEFAULT_ANGLE if crease_angle is None else crease_angle)
+        creases = draw_visible_creases(segments, gpu.world_to_camera, gpu.world_to_ndc,
+                                       read_value(gpu.roles["depth"], "float"),
+                                       read_value(gpu.roles["coverage"], "float"))
+        return np.maximum(read_value(gpu.roles["silhouette"], "float"), creases), reference, True
     if reference == "silhouette":
         if "silhouette" in gpu.roles:
             return read_value(gpu.roles["silhouette"], "float"), "silhouette", True
@@ -581,7 +597,8 @@ def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder:
                         silhouette_width=reference_silhouette_width(reference),
                         fuse=fuse)
     with loaded.gpu:
-        target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source)
+        target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source, loaded.mesh,
+                                                         camera.crease_angle)
         progress = Progress(math.prod(len(s.values) for s in sweeps))
         subject = subject_box(read_value(loaded.gpu.roles["coverage"], "float"))
         result = run_sweeps(loaded.stylizer, pipeline, loaded.gpu, sweeps, target, name, tolerance,
