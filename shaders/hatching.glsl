@@ -80,7 +80,13 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
     float b = dot(field, e);
     float bx = dot(dx, e);
     float by = dot(dy, e);
-    float u_base = b * sqrt(bx * bx + by * by) / length_px;
+    // Along the stroke, levels as across: a stroke is 2^n_b long in F, L/2 … L pixels on screen.
+    float lam_b = clamp(log2(max(length_px * sqrt(bx * bx + by * by), 1e-30)), -NPR_HATCH_LEVEL_RANGE,
+                        NPR_HATCH_LEVEL_RANGE);
+    float n_b = floor(lam_b);
+    float t_b = lam_b - n_b;
+    float u_fine = clamp(b * exp2(-n_b), -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
+    float u_coarse = clamp(b * exp2(-n_b - 1.0), -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
     float shifted = a + noise_amount * exp2(lam) * wobble;
     float footprint = abs(gx) + abs(gy);
     float total = 0.0;
@@ -99,7 +105,8 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
             float k = k0 + float(o);
             if (abs(k - s) >= reach) continue;
             float phase = npr_hatch_phase(int(k), int(level), layer, seed);
-            float half_width = 0.5 * width * npr_hatch_taper(u_base + phase, gap) * press;
+            float along = (1.0 - t_b) * npr_hatch_taper(u_fine + phase, gap) + t_b * npr_hatch_taper(u_coarse + phase, gap);
+            float half_width = 0.5 * width * along * press;
             float overlap = min(k + half_width, s + 0.5 * f) - max(k - half_width, s - 0.5 * f);
             level_ink += max(overlap, 0.0) / f;
         }
@@ -131,7 +138,7 @@ void hatching(in float ndotl, in int direction, in float spacing, in float angle
     float push = npr_noise(q * NPR_HATCH_PRESSURE_SCALE, s + NPR_HATCH_SEED_PRESSURE);
     float press = max(1.0 + pressure * push, 0.0);
     float dark = clamp(1.0 - pressure * 0.5 * (1.0 - push), 0.0, 1.0);
-    float spacing_px = spacing * u_size.y / 480.0;
+    float spacing_px = max(spacing * u_size.y / 480.0, NPR_HATCH_MIN_SPACING);
     float length_px = max(stroke_length * u_size.y / 480.0, 1e-3);
 #if NPR_HATCH_DIRECTION == 1
     vec3 normal = cross(dx, dy);

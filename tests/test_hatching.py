@@ -61,7 +61,7 @@ def test_ink_falls_monotonically_with_n_dot_l_and_the_darkest_tone_is_no_solid_f
     rho = spearmanr(np.arange(8), means).statistic
     assert rho <= -0.9, (rho, means)
     # The darkest tone (N·L ≤ 0): dense strokes over graphite, not a solid fill with holes.
-    # Measured on spot at 384²: coverage 0.86-0.87, variance 0.009-0.012 in the three modes; the
+    # Measured on spot at 384²: coverage 0.85-0.87, variance 0.009 in the three modes (Spearman −1); the
     # old node's solid fill with holes (two 0.7-wide UV layers) gave 0.91 and 0.033.
     darkest = ink[inside][g.ndotl[inside] <= 0]
     assert darkest.mean() >= 0.8, darkest.mean()
@@ -115,6 +115,32 @@ def test_stroke_spacing_on_screen_stays_within_an_octave_of_spacing_whatever_the
     spacing_px = 6.0 * size / 480
     pitch = 1 / _stroke_density(ink[size // 2])
     assert spacing_px / 2 * 0.9 <= pitch <= spacing_px * 1.1, (pitch, spacing_px)
+
+
+@pytest.mark.parametrize("uv_scale", [0.3, 1.0, 4.0, 40.0])
+def test_stroke_breaks_on_screen_stay_within_an_octave_of_stroke_length_whatever_the_uv_scale(device, uv_scale):
+    """Along a stroke the same levels as across it: strokes 2^n long in the field, so on screen
+    between L/2 and L pixels, L = stroke_length · H / 480, at any UV density. (With the length
+    taken as B·|∇B| / L, a stroke 480 px long had 0 breaks at 1/480 UV per pixel and 32 only at
+    one UV unit per pixel.)"""
+    size = 256
+    g = random_gbuffer(size, size, seed=2, background_share=0.0)
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
+    g.uv[:] = np.stack([cols / size, rows / size], axis=-1) * uv_scale
+    g.ndotl[:] = 0.6  # one layer only
+    params = {"direction": 0, "angle": 0.0, "noise_amount": 0.0, "pressure": 0.0, "stroke_gap": 0.5,
+              "spacing": 6.0, "stroke_length": 30.0, **BLACK_INK}
+    length_px = 30.0 * size / 480
+    inked = {}
+    for gap in (0.5, 0.0):
+        ink = _ink(run_gpu(device, g, "hatching", {**params, "stroke_gap": gap})["color"])
+        column = int(np.argmax(ink[:, 64:192].mean(axis=0))) + 64  # a stroke's centre: strokes run down columns
+        inked[gap] = (ink[:, column] > 0.2 * ink[:, column].max()).mean()
+        if gap:
+            period = 1 / _stroke_density(ink[:, column])
+            assert length_px / 2 * 0.9 <= period <= length_px * 1.1, (period, length_px)
+    # Measured: 0.44-0.69 of a stroke's column is inked with half of each stroke a break, 0.94-1 without.
+    assert inked[0.5] < 0.75 and inked[0.0] > 0.9, inked
 
 
 def test_the_same_stroke_keeps_its_phase_at_every_level():

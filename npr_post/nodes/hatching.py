@@ -9,8 +9,8 @@ from the light (2), and D a direction per tone layer.
                           blended by w_j = |n_j|⁴ / Σ|n|⁴, n = dPref/dx × dPref/dy (object space,
                           from the G-buffer alone): no UV seams, no visible seam between axes;
                           w_j < MIN_WEIGHT is dropped and the rest renormalised
-    direction 2, light:   F = Pref, D_1 = L, D_2,3 = normalize(L ± e) (e ⟂ L, turned by `angle`
-                          about L): strokes are the surface's slices across the light, iso-tone
+    direction 2, light:   F = Pref, D_1 = L, D_2 = normalize(L + e), D_3 = normalize(L − L × e)
+                          (e ⟂ L, turned by `angle` about L; `cross_angle` unused): strokes are the surface's slices across the light, iso-tone
                           lines on round forms; each family's rings sit where N ∥ D, in light its
                           tone leaves blank (N·L = 1 and 0.71)
     angles a: layer 1 `angle`, layer 2 angle + cross_angle, layer 3 angle + cross_angle / 2
@@ -21,7 +21,9 @@ central where both one-sided differences are within a factor 2 of each other, el
 (the other crosses an occlusion); a neighbour off the image or off the surface is not used.
 With g = (dF/dx·D, dF/dy·D) the strokes per pixel at unit spacing:
 
-    P      = spacing · H / 480 pixels                   target stroke spacing, image-height units
+    P      = max(spacing · H / 480, 1.5) pixels         target stroke spacing, image-height units
+                                                       (strokes closer than 0.75 px would slip
+                                                       between the three filtered below)
     λ      = log2(P·|g|),  n = floor(λ),  t = λ − n      level: spacing 2ⁿ in F, P/2 … P pixels
     W      = noise_amount · 2^λ · noise(Pref · noise_scale)   wobble, in target spacings
     s_m    = (A + W) / 2^m  for m = n, n + 1           two nested octaves: s_{n+1} = s_n / 2, so the
@@ -32,10 +34,13 @@ With g = (dF/dx·D, dF/dy·D) the strokes per pixel at unit spacing:
 Each stroke k = round(s) (and k ± 1) is box-filtered over the pixel's footprint f = (|g_x| + |g_y|)/2^m:
 
     coverage = Σ_k δ · |[k − h_k, k + h_k] ∩ [s − f/2, s + f/2]| / f,   h_k = width_k / 2
-    width_k  = w_i · τ(u) · (1 + pressure · ν)          pressure ν, a surface noise: where the pencil
+    width_k  = w_i · τ̄ · (1 + pressure · ν)             pressure ν, a surface noise: where the pencil
     δ        = 1 − pressure · (1 − ν) / 2                presses, strokes are wider and darker
-    u        = B·|∇B| / L_px + φ_k,  B = F·E, E ⟂ D       along the stroke, in stroke lengths
+    λ_b      = log2(L_px·|∇B|),  B = F·E, E ⟂ D      along the stroke, as the strokes' level:
                                                        L_px = stroke_length · H / 480
+    u_j      = B / 2^(floor(λ_b) + j) + φ_k, j = 0, 1  the stroke's length in F is a power of two,
+                                                       between L_px/2 and L_px on screen
+    τ̄        = (1 − fract(λ_b)) · τ(u_0) + fract(λ_b) · τ(u_1)     blended like the octaves
     τ(u)     = smoothstep over `taper` at both ends of [0, 1 − stroke_gap] in fract(u): tapered
                strokes with gaps; φ_k a hash of the stroke, the same at every level (k reduced to
                its odd part and the level raised to match, so a stroke keeps its breaks as it fades)
@@ -63,6 +68,7 @@ from npr_post.nodes.noise import gradient_noise, hash3
 DIRECTIONS = {"uv": 0, "object": 1, "light": 2}
 LEVEL_RANGE = 16.0  # |λ| cap: a degenerate (constant) F gives finite, arbitrary strokes
 STROKE_RANGE = 2.0 ** 23  # |s| cap, where float32 still holds whole numbers
+MIN_SPACING = 1.5  # pixels: P's floor
 TOP_LEVEL = 64  # the level of stroke 0, which is every level's stroke
 MIN_WEIGHT = 0.02  # triplanar projections lighter than this are dropped, the rest renormalised
 TAPER = 0.2  # share of a stroke's length over which each end tapers
@@ -151,7 +157,7 @@ def layer_ink(field, dx, dy, d, along, layer, params, height, wobble, press, dar
     """One tone layer's ink in one projection, before its width scale: returns a function of the
     layer width w (H, W) → ink (H, W)."""
     d, along = np.asarray(d, F32), np.asarray(along, F32)
-    spacing = F32(params["spacing"]) * F32(height) / F32(REFERENCE_HEIGHT)
+    spacing = np.maximum(F32(params["spacing"]) * F32(height) / F32(REFERENCE_HEIGHT), F32(MIN_SPACING))
     length = np.maximum(F32(params["stroke_length"]) * F32(height) / F32(REFERENCE_HEIGHT), F32(1e-3))
     a = (field @ d).astype(F32)
     gx, gy = (dx @ d).astype(F32), (dy @ d).astype(F32)
@@ -161,7 +167,12 @@ def layer_ink(field, dx, dy, d, along, layer, params, height, wobble, press, dar
     t = (lam - n).astype(F32)
     b = (field @ along).astype(F32)
     bx, by = (dx @ along).astype(F32), (dy @ along).astype(F32)
-    u_base = (b * np.sqrt(bx * bx + by * by).astype(F32) / length).astype(F32)
+    lam_b = clamp(np.log2(np.maximum(length * np.sqrt(bx * bx + by * by).astype(F32), F32(1e-30))),
+                  -LEVEL_RANGE, LEVEL_RANGE)
+    n_b = np.floor(lam_b)
+    t_b = (lam_b - n_b).astype(F32)
+    u_fine = clamp(b * np.exp2(-n_b).astype(F32), -STROKE_RANGE, STROKE_RANGE)
+    u_coarse = clamp(b * np.exp2(-n_b - F32(1)).astype(F32), -STROKE_RANGE, STROKE_RANGE)
     shifted = (a + F32(params["noise_amount"]) * np.exp2(lam).astype(F32) * wobble).astype(F32)
     footprint = (np.abs(gx) + np.abs(gy)).astype(F32)
 
@@ -176,7 +187,9 @@ def layer_ink(field, dx, dy, d, along, layer, params, height, wobble, press, dar
             for offset in (-1, 0, 1):
                 k = k0 + F32(offset)
                 phase = stroke_phase(k, level.astype(np.int32), layer, params["seed"])
-                half = F32(0.5) * width * taper(u_base + phase, params["stroke_gap"]) * press
+                along = ((F32(1) - t_b) * taper(u_fine + phase, params["stroke_gap"])
+                         + t_b * taper(u_coarse + phase, params["stroke_gap"])).astype(F32)
+                half = F32(0.5) * width * along * press
                 overlap = np.minimum(k + half, s + F32(0.5) * f) - np.maximum(k - half, s - F32(0.5) * f)
                 level_ink += np.maximum(overlap, F32(0)) / f
             total += weight * np.minimum(level_ink, F32(1)) * dark
@@ -255,19 +268,20 @@ HATCHING = NodeType(
     params=(
         Param("direction", "int", 1, "stroke directions: 0 UVs, 1 object space (triplanar on Pref, "
               "no UV seams), 2 slices across the light (iso-tone lines)", 0, 2),
-        Param("spacing", "float", 3.0, "stroke spacing on screen, × image height / 480 pixels", 0.5, 100.0),
+        Param("spacing", "float", 3.0, "stroke spacing on screen, × image height / 480 pixels (at least 1.5 px)",
+              0.5, 100.0),
         Param("angle", "float", 45.0, "stroke direction, degrees (direction 2: the turn about the light)",
               -360.0, 360.0),
         Param("cross_angle", "float", 90.0, "angle from the first strokes to the crossing ones, degrees "
-              "(the third layer lies halfway)", -180.0, 180.0),
+              "(the third layer lies halfway; direction 2 ignores it)", -180.0, 180.0),
         Param("stroke_width", "float", 0.65, "stroke width at full darkness, as a share of the spacing", 0.0, 1.0),
         Param("single_tone", "float", 0.9, "N·L below which the first strokes appear", 0.0, 1.0),
         Param("cross_tone", "float", 0.5, "N·L below which crossing strokes appear (0: never)", 0.0, 1.0),
         Param("third_tone", "float", 0.25, "N·L below which a third direction and graphite shade appear "
               "(0: never)", 0.0, 1.0),
         Param("shade", "float", 0.45, "graphite between the strokes in the darkest tone", 0.0, 1.0),
-        Param("stroke_length", "float", 30.0, "stroke length on screen, × image height / 480 pixels",
-              0.5, 10000.0),
+        Param("stroke_length", "float", 80.0, "stroke length on screen, × image height / 480 pixels (each "
+              "stroke between half and all of it)", 0.5, 10000.0),
         Param("stroke_gap", "float", 0.12, "break between strokes, as a share of their length", 0.0, 0.9),
         Param("pressure", "float", 0.35, "how much stroke width and darkness vary along a stroke", 0.0, 1.0),
         Param("noise_amount", "float", 0.25, "stroke wobble, in stroke spacings", 0.0, 100.0),
@@ -279,6 +293,7 @@ HATCHING = NodeType(
     cpu=hatching_cpu,
     specialize=lambda params, height, objects: {"NPR_HATCH_DIRECTION": int(params["direction"])},
     defines={"NPR_HATCH_LEVEL_RANGE": f"{LEVEL_RANGE:.1f}", "NPR_HATCH_STROKE_RANGE": f"{STROKE_RANGE:.1f}",
+             "NPR_HATCH_MIN_SPACING": f"{MIN_SPACING:.1f}",
              "NPR_HATCH_TOP_LEVEL": TOP_LEVEL, "NPR_HATCH_MIN_WEIGHT": MIN_WEIGHT, "NPR_HATCH_TAPER": TAPER,
              "NPR_HATCH_PRESSURE_SCALE": PRESSURE_SCALE, "NPR_HATCH_SEED_PRESSURE": f"{SEED_PRESSURE}u"},
     tolerance={"color": Tolerance(2e-3, 0.0, 0.02, "llvmpipe, seeds 0-1, all three directions: measured below")},
