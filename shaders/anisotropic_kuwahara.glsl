@@ -5,7 +5,7 @@
 //   pass 1: tensor = Σ_rgba (g_x², g_x g_y, g_y²), g = 3×3 Sobel of the clamped colour
 //   pass 2: the tensor smoothed along x by the Gaussian NPR_AK_TENSOR_WEIGHTS (offsets 0…T)
 //   pass 3: the same along y at this pixel, then A = sqrt((E − G)² + 4F²)/(E + G),
-//           ψ = atan2(2F, E − G)/2 + π/2; each tap o of the ellipse's bounding box maps to
+//           ψ = atan2(2F, E − G)/2 + π/2; each tap o inside the ellipse (its chords, row by row) maps to
 //           p = (u_x·α/(α + A), u_y·(α + A)/α), u = o rotated by −ψ, with weight
 //           g(|p|) = exp(−|p|²/2(R/2)²) − exp(−2) (|p| < R) times sector i's lobe
 //           (1 + (−1)^i cos 4θ)/2 within π/4 of its centre iπ/4 (= cos²(2(θ − iπ/4)));

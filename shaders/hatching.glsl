@@ -105,7 +105,8 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
             float k = k0 + float(o);
             if (abs(k - s) >= reach) continue;
             float phase = npr_hatch_phase(int(k), int(level), layer, seed);
-            float along = (1.0 - t_b) * npr_hatch_taper(u_fine + phase, gap) + t_b * npr_hatch_taper(u_coarse + phase, gap);
+            float along = (1.0 - t_b) * npr_hatch_taper(u_fine + phase, gap)
+                          + t_b * npr_hatch_taper(u_coarse + phase, gap);
             float half_width = 0.5 * width * along * press;
             float overlap = min(k + half_width, s + 0.5 * f) - max(k - half_width, s - 0.5 * f);
             level_ink += max(overlap, 0.0) / f;

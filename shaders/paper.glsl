@@ -5,7 +5,7 @@
 #include "noise.glsl"
 
 void paper(in vec4 drawing, in float coverage, in vec3 paper_color, in float grain_size, in float grain_amount, in float fibre_size,
-           in float fibres, in float tooth, in int seed, in bool sheet_on, out vec4 color) {
+           in float fibres, in float tooth, in int seed, in bool sheet, out vec4 color) {
     uint s = uint(seed);
     float scale = 480.0 / u_size.y;
     vec2 q = vec2((floor(uv.x * u_size.x) + 0.5) * scale, (floor(uv.y * u_size.y) + 0.5) * scale);
@@ -23,13 +23,13 @@ void paper(in vec4 drawing, in float coverage, in vec3 paper_color, in float gra
         fibre = max(fibre, pow(max(streak, 0.0), NPR_PAPER_FIBRE_SHARPNESS));
     }
     float tone = 1.0 - grain_amount * (1.0 - grain) - fibres * fibre;
-    vec3 sheet = paper_color * tone;
+    vec3 sheet_rgb = paper_color * tone;
     vec4 d = npr_finite(drawing);
     float alpha = clamp(d.a, 0.0, 1.0);
     vec3 taken = clamp(1.0 - (clamp(d.rgb, -1e30, 1e30) + (1.0 - alpha)), 0.0, 1.0);
     float catch_ = 1.0 - tooth * (1.0 - grain);
-    if (sheet_on) {
-        color = vec4(sheet * (1.0 - taken * catch_), 1.0);
+    if (sheet) {
+        color = vec4(sheet_rgb * (1.0 - taken * catch_), 1.0);
     } else {
         // Without the sheet: ink on the surface skips to white, beside it to the plate.
         float surface = min(clamp(npr_finite(coverage), 0.0, 1.0), alpha);

@@ -51,3 +51,11 @@ def premultiply(rgb: np.ndarray, coverage: np.ndarray) -> np.ndarray:
     Like npr_premultiply in shaders/common.glsl; colour is kept finite first (Inf·0 would be NaN)."""
     a = clamp(finite(coverage), 0.0, 1.0)[..., None]
     return np.concatenate([clamp(finite(rgb), -1e30, 1e30) * a, a], axis=-1).astype(F32)
+
+
+def opencv():
+    """OpenCV, imported when a twin first runs: loading the node registry (to validate a
+    pipeline before any image work) must not pay for it."""
+    import cv2
+
+    return cv2

@@ -44,7 +44,7 @@ import numpy as np
 
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
-from npr_post.nodes._math import F32, finite
+from npr_post.nodes._math import F32, finite, opencv
 
 SECTORS = 8
 MAX_RADIUS = 8.0  # pixels
@@ -83,12 +83,6 @@ def tensor_kernel(params, height: int) -> np.ndarray:
     return (w / w.sum())[t:]
 
 
-def _opencv():
-    import cv2  # imported when the twin first runs (loading the registry must not pay for it)
-
-    return cv2
-
-
 def clamped(color: np.ndarray) -> np.ndarray:
     c = finite(color).astype(np.float64)
     c[..., :3] = np.clip(c[..., :3], 0.0, COLOR_MAX)
@@ -98,7 +92,7 @@ def clamped(color: np.ndarray) -> np.ndarray:
 
 def orientation(c: np.ndarray, params, height: int) -> tuple[np.ndarray, np.ndarray]:
     """(ψ, A) per pixel from the smoothed structure tensor of the clamped colour c (H, W, 4)."""
-    cv2 = _opencv()
+    cv2 = opencv()
     gx = cv2.Sobel(c, cv2.CV_64F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(c, cv2.CV_64F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
     tensor = np.stack([(gx * gx).sum(-1), (gx * gy).sum(-1), (gy * gy).sum(-1)], axis=-1)

@@ -10,9 +10,10 @@ from the light (2), and D a direction per tone layer.
                           from the G-buffer alone): no UV seams, no visible seam between axes;
                           w_j < MIN_WEIGHT is dropped and the rest renormalised
     direction 2, light:   F = Pref, D_1 = L, D_2 = normalize(L + e), D_3 = normalize(L − L × e)
-                          (e ⟂ L, turned by `angle` about L; `cross_angle` unused): strokes are the surface's slices across the light, iso-tone
-                          lines on round forms; each family's rings sit where N ∥ D, in light its
-                          tone leaves blank (N·L = 1 and 0.71)
+                          (e ⟂ L, turned by `angle` about L; `cross_angle` unused): strokes are
+                          the surface's slices across the light, iso-tone lines on round forms;
+                          each family's rings sit where N ∥ D, in light its tone leaves blank
+                          (N·L = 1 and 0.71)
     angles a: layer 1 `angle`, layer 2 angle + cross_angle, layer 3 angle + cross_angle / 2
 
 Screen-space derivatives are differences of F between neighbouring pixels (a pass of its own,
@@ -261,8 +262,8 @@ HATCHING = NodeType(
         Socket("uv", "vec2", "texture coordinates (direction 0)", sampled=True),
         Socket("ndotl", "float", "signed N·L: the tone"),
         Socket("pref", "vec3", "rest position: object-space strokes, where the noise sticks", sampled=True),
-        Socket("coverage", "float", "coverage (gbuffer.coverage): alpha, and which neighbours are surface",
-               optional=True, default="gbuffer.coverage", sampled=True),
+        Socket(COVERAGE_INPUT.name, "float", "coverage (gbuffer.coverage): alpha, and which neighbours are surface",
+               optional=True, default=COVERAGE_INPUT.default, sampled=True),
     ),
     outputs=(Socket("color", "vec4", "linear RGB, premultiplied by the coverage", color=True),),
     params=(

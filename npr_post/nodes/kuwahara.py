@@ -33,8 +33,8 @@ with cv2.filter2D (BORDER_REPLICATE, GL's clamp-to-edge) in float64, the GPU get
 weights as compile-time constants (specialize: one program per R in pixels), so both compute the
 same discrete sum.
 
-Not done: the anisotropic form (sectors stretched along the local orientation of a structure
-tensor), whose kernel changes per pixel.
+The anisotropic form (sectors on an ellipse along the local edge direction, a kernel that
+changes per pixel) is a node of its own: anisotropic_kuwahara.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ import numpy as np
 
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Tolerance
-from npr_post.nodes._math import F32, clamp, finite
+from npr_post.nodes._math import F32, finite, opencv
 
 SECTORS = 8
 MAX_RADIUS = 12  # pixels
@@ -93,14 +93,8 @@ def glsl_taps(radius: float) -> str:
     return " ".join(calls)
 
 
-def _opencv():
-    import cv2  # imported when the twin first runs (loading the registry must not pay for it)
-
-    return cv2
-
-
 def kuwahara_cpu(inputs, params, frame):
-    cv2 = _opencv()
+    cv2 = opencv()
     c = finite(inputs["color"]).astype(np.float64)
     c[..., :3] = np.clip(c[..., :3], 0.0, COLOR_MAX)
     c[..., 3] = np.clip(c[..., 3], 0.0, 1.0)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from npr_post.nodes._math import F32
+from npr_post.nodes._math import F32, mix
 
 GRADIENTS = np.array([
     [1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0],
@@ -40,14 +40,11 @@ def gradient_noise(p: np.ndarray, seed: int) -> np.ndarray:
             g = GRADIENTS[hash3(cell + offset, seed) % np.uint32(12)]
             return np.sum(g * (f - offset.astype(F32)), axis=-1)
 
-        def lerp(a, b, t):
-            return a * (F32(1) - t) + b * t
-
-        x00 = lerp(corner(0, 0, 0), corner(1, 0, 0), u[..., 0])
-        x10 = lerp(corner(0, 1, 0), corner(1, 1, 0), u[..., 0])
-        x01 = lerp(corner(0, 0, 1), corner(1, 0, 1), u[..., 0])
-        x11 = lerp(corner(0, 1, 1), corner(1, 1, 1), u[..., 0])
-        return lerp(lerp(x00, x10, u[..., 1]), lerp(x01, x11, u[..., 1]), u[..., 2]).astype(F32)
+        x00 = mix(corner(0, 0, 0), corner(1, 0, 0), u[..., 0])
+        x10 = mix(corner(0, 1, 0), corner(1, 1, 0), u[..., 0])
+        x01 = mix(corner(0, 0, 1), corner(1, 0, 1), u[..., 0])
+        x11 = mix(corner(0, 1, 1), corner(1, 1, 1), u[..., 0])
+        return mix(mix(x00, x10, u[..., 1]), mix(x01, x11, u[..., 1]), u[..., 2]).astype(F32)
 
 
 # 2D gradients: the four axes and the four diagonals, unit length.
@@ -74,9 +71,6 @@ def gradient_noise_2d(p: np.ndarray, plane: int, seed: int) -> np.ndarray:
             g = GRADIENTS_2D[hash3(lattice, seed) % np.uint32(8)]
             return np.sum(g * (f - offset.astype(F32)), axis=-1)
 
-        def lerp(a, b, t):
-            return a * (F32(1) - t) + b * t
-
-        bottom = lerp(corner(0, 0), corner(1, 0), u[..., 0])
-        top = lerp(corner(0, 1), corner(1, 1), u[..., 0])
-        return (SCALE_2D * lerp(bottom, top, u[..., 1])).astype(F32)
+        bottom = mix(corner(0, 0), corner(1, 0), u[..., 0])
+        top = mix(corner(0, 1), corner(1, 1), u[..., 0])
+        return (SCALE_2D * mix(bottom, top, u[..., 1])).astype(F32)

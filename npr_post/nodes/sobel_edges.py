@@ -42,7 +42,7 @@ import numpy as np
 
 from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
 from npr_post.core.units import REFERENCE_HEIGHT
-from npr_post.nodes._math import F32, clamp, finite
+from npr_post.nodes._math import F32, clamp, finite, opencv
 
 MAX_RADIUS = 32  # widening reach cap, pixels: lines up to 2 + 2·32 = 66 px wide
 OUTLINE_DEPTH = 1e9  # planar depth from which a pixel is background (BACKGROUND_DEPTH is 1e10)
@@ -61,16 +61,8 @@ def soft_threshold(x: np.ndarray, threshold: float, softness: float) -> np.ndarr
     return (t * t * (F32(3) - F32(2) * t)).astype(F32)
 
 
-def _opencv():
-    """OpenCV, imported when the twin first runs: loading the node registry (to validate a
-    pipeline before any image work) must not pay for it."""
-    import cv2
-
-    return cv2
-
-
 def _sobel(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    cv2 = _opencv()
+    cv2 = opencv()
     gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     gy = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
     return gx, gy
@@ -102,7 +94,7 @@ def gradient(inputs) -> np.ndarray:
     # Whether the 3×3 neighbourhood reaches the background: a line there is the outline.
     background = (clamp(np.where(np.isnan(inputs["depth"]), F32(0), inputs["depth"]), 0.0, 1e30)
                   >= F32(OUTLINE_DEPTH)).astype(np.uint8)
-    outline = _opencv().dilate(background, np.ones((3, 3), np.uint8), borderType=_opencv().BORDER_REPLICATE)
+    outline = opencv().dilate(background, np.ones((3, 3), np.uint8), borderType=opencv().BORDER_REPLICATE)
     return np.stack([g_depth, angle, id_change, outline.astype(F32)], axis=-1)
 
 

@@ -43,7 +43,7 @@ import numpy as np
 
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
-from npr_post.nodes._math import F32, clamp, finite, premultiply
+from npr_post.nodes._math import F32, clamp, finite, opencv, premultiply
 from npr_post.nodes._sockets import COVERAGE_INPUT
 
 MAX_RADIUS = 32  # Gaussian reach cap, pixels
@@ -78,15 +78,9 @@ def glsl_kernel(params, height: int) -> str:
     return "vec2[](" + ", ".join(f"vec2({a:.9e}, {b:.9e})" for a, b in kernel(params, height)) + ")"
 
 
-def _opencv():
-    import cv2  # imported when the twin first runs (loading the registry must not pay for it)
-
-    return cv2
-
-
 def blurred_tones(color: np.ndarray, params, height: int) -> tuple[np.ndarray, np.ndarray]:
     """(T_σ, T_kσ), each (H, W), float32."""
-    cv2 = _opencv()
+    cv2 = opencv()
     c = finite(color)
     rgb = clamp(c[..., :3], 0.0, 1e30)
     y = (rgb[..., 0] * F32(LUMA[0]) + rgb[..., 1] * F32(LUMA[1]) + rgb[..., 2] * F32(LUMA[2])).astype(F32)
