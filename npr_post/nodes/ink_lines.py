@@ -162,15 +162,15 @@ INK_LINES = NodeType(
     ),
     outputs=(OUTPUT,),
     params=(
-        Param("width", "float", 1.5, "how much the lines grow, at mean pressure (× image height / 480 pixels)",
-              0.0, 30.0),
+        Param("width", "float", 1.5, "how much the lines grow, at mean pressure (× image height / 480 pixels; "
+              f"at most {MAX_REACH} px a side)", 0.0, 30.0),
         Param("pressure", "float", 0.8, "how much the growth varies along a line (0: even)", 0.0, 1.0),
         Param("noise_scale", "float", 3.0, "pressure noise frequency per unit of rest position", 0.0, 1.0e6),
         Param("wobble", "float", 0.0, "how far lines wander (× image height / 480 pixels; 0: off)", 0.0, 16.0),
         Param("wobble_scale", "float", 1.5, "wobble noise frequency per unit of rest position", 0.0, 1.0e6),
         Param("opacity", "float", 0.85, "ink of one line; where lines cross, 1 − (1 − opacity)²", 0.0, 1.0),
         Param("fill_reach", "float", 6.0, "how far off the surface a line still takes the surface's noise "
-              "(× image height / 480 pixels)", 0.0, 100.0),
+              f"(× image height / 480 pixels; at most {MAX_FILL} px)", 0.0, 100.0),
         Param("seed", "int", 3, "noise seed", 0, 2**31 - 1),
     ),
     cpu=ink_lines_cpu,

@@ -27,7 +27,8 @@ stays where it was, with no dark or light halo. Input components are kept finite
 [0, 65504] and alpha in [0, 1], so squares cannot overflow.
 
 R = radius · H / 480 pixels (image-height units, like line widths), at most MAX_RADIUS = 12 px:
-beyond that (radius above 5.3 at 1080p) the disk stops growing. The kernel depends on R only; it is
+beyond that (radius above 5.3 at 1080p with one sample, 2.7 at the default 2×2 samples, whose
+G-buffer is 2160 high) the disk stops growing. The kernel depends on R only; it is
 computed once per R (sector_kernels) and given to both sides: the CPU twin takes the sector sums
 with cv2.filter2D (BORDER_REPLICATE, GL's clamp-to-edge) in float64, the GPU gets the non-zero
 weights as compile-time constants (specialize: one program per R in pixels), so both compute the

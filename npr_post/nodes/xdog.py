@@ -21,9 +21,10 @@ Olsen 2012, "XDoG: An eXtended difference-of-Gaussians compendium"), on the lumi
 proportions at any resolution; R = min(ceil(3·k·σ_px), MAX_RADIUS). R and the weights are
 compile-time constants (specialize): the loops unroll and no pixel evaluates an exp (that halved
 the node's time at 1080p), at the price of one program per (sigma, k, height). At the cap (k·σ_px
-above 32/3 ≈ 10.7 px, e.g. sigma 3 at 1080p with k 1.6) the wider Gaussian is truncated at 32 px
-and renormalised, so its reach stops growing. The tanh argument is
-capped at 10 (tanh(10) is 1 in float32), so Inf tones never make NaN.
+above 32/3 ≈ 10.7 px, e.g. sigma 3 at 1080p with one sample and k 1.6, sigma 1.5 at the default
+2×2 samples, whose G-buffer is 2160 high) the wider Gaussian is truncated at 32 px and
+renormalised, so its reach stops growing. The tanh argument is capped at 10 (tanh(10) is 1 in
+float32), so Inf tones never make NaN.
 
 Defaults (sigma 1.2, k 1.6, τ 10, ε 0.75, φ 4; chosen by eye on spot's toon and N·L shading at
 256² to 512², composited over white) give a grey wash that deepens with the shading, a dark seam on
