@@ -78,15 +78,7 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
     float n = floor(lam);
     float t = lam - n;
     float b = dot(field, e);
-    float bx = dot(dx, e);
-    float by = dot(dy, e);
-    // Along the stroke, levels as across: a stroke is 2^n_b long in F, L/2 … L pixels on screen.
-    float lam_b = clamp(log2(max(length_px * sqrt(bx * bx + by * by), 1e-30)), -NPR_HATCH_LEVEL_RANGE,
-                        NPR_HATCH_LEVEL_RANGE);
-    float n_b = floor(lam_b);
-    float t_b = lam_b - n_b;
-    float u_fine = clamp(b * exp2(-n_b), -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
-    float u_coarse = clamp(b * exp2(-n_b - 1.0), -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
+    float along_per_stroke = b * (spacing_px / length_px);  // B in stroke lengths at level 0
     float shifted = a + noise_amount * exp2(lam) * wobble;
     float footprint = abs(gx) + abs(gy);
     float total = 0.0;
@@ -97,6 +89,8 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
         float s = clamp(shifted * scale, -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
         float f = max(footprint * scale, 1e-4);
         float k0 = floor(s + 0.5);
+        // A level's strokes are L/P times their spacing long: L/2 … L pixels on screen.
+        float u = clamp(along_per_stroke * scale, -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
         float level_ink = 0.0;
         // Stroke k reaches the footprint only if |k − s| < half width + f/2 ≤ width·press/2 + f/2
         // (τ ≤ 1): the others ink nothing, and skipping them is exact.
@@ -105,9 +99,7 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
             float k = k0 + float(o);
             if (abs(k - s) >= reach) continue;
             float phase = npr_hatch_phase(int(k), int(level), layer, seed);
-            float along = (1.0 - t_b) * npr_hatch_taper(u_fine + phase, gap)
-                          + t_b * npr_hatch_taper(u_coarse + phase, gap);
-            float half_width = 0.5 * width * along * press;
+            float half_width = 0.5 * width * npr_hatch_taper(u + phase, gap) * press;
             float overlap = min(k + half_width, s + 0.5 * f) - max(k - half_width, s - 0.5 * f);
             level_ink += max(overlap, 0.0) / f;
         }

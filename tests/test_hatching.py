@@ -61,7 +61,7 @@ def test_ink_falls_monotonically_with_n_dot_l_and_the_darkest_tone_is_no_solid_f
     rho = spearmanr(np.arange(8), means).statistic
     assert rho <= -0.9, (rho, means)
     # The darkest tone (N·L ≤ 0): dense strokes over graphite, not a solid fill with holes.
-    # Measured on spot at 384²: coverage 0.85-0.87, variance 0.009 in the three modes (Spearman −1); the
+    # Measured on spot at 384²: coverage 0.85-0.87, variance 0.008-0.010 in the three modes (Spearman −1); the
     # old node's solid fill with holes (two 0.7-wide UV layers) gave 0.91 and 0.033.
     darkest = ink[inside][g.ndotl[inside] <= 0]
     assert darkest.mean() >= 0.8, darkest.mean()
@@ -119,10 +119,11 @@ def test_stroke_spacing_on_screen_stays_within_an_octave_of_spacing_whatever_the
 
 @pytest.mark.parametrize("uv_scale", [0.3, 1.0, 4.0, 40.0])
 def test_stroke_breaks_on_screen_stay_within_an_octave_of_stroke_length_whatever_the_uv_scale(device, uv_scale):
-    """Along a stroke the same levels as across it: strokes 2^n long in the field, so on screen
-    between L/2 and L pixels, L = stroke_length · H / 480, at any UV density. (With the length
-    taken as B·|∇B| / L, a stroke 480 px long had 0 breaks at 1/480 UV per pixel and 32 only at
-    one UV unit per pixel.)"""
+    """A level's strokes are L/P times their spacing long in the field, so L/2 … L pixels on
+    screen (L = stroke_length · H / 480) where the field is as dense along as across, and up to
+    2L where the next level blends in, at any UV density. (With the length taken as B·|∇B| / L,
+    a stroke 480 px long had 0 breaks at 1/480 UV per pixel and 32 only at one UV unit per
+    pixel.) Measured: periods 16-19.7 px for L = 16."""
     size = 256
     g = random_gbuffer(size, size, seed=2, background_share=0.0)
     rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
@@ -138,9 +139,10 @@ def test_stroke_breaks_on_screen_stay_within_an_octave_of_stroke_length_whatever
         inked[gap] = (ink[:, column] > 0.2 * ink[:, column].max()).mean()
         if gap:
             period = 1 / _stroke_density(ink[:, column])
-            assert length_px / 2 * 0.9 <= period <= length_px * 1.1, (period, length_px)
-    # Measured: 0.44-0.69 of a stroke's column is inked with half of each stroke a break, 0.94-1 without.
-    assert inked[0.5] < 0.75 and inked[0.0] > 0.9, inked
+            assert length_px / 2 * 0.9 <= period <= 2 * length_px * 1.1, (period, length_px)
+    # Measured: 0.36-0.51 of a stroke's column is inked with half of each stroke a break, 0.88-0.95
+    # without (the tapered ends).
+    assert inked[0.5] < 0.7 and inked[0.0] > 0.8, inked
 
 
 def test_the_same_stroke_keeps_its_phase_at_every_level():

@@ -6,7 +6,9 @@ to frame k + 1 through its rest position `Pref` and frame k + 1's worldToNDC mat
 file; where the same surface point is visible there, the next frame must have a stroke at that
 point (bilinear at the reprojected sub-pixel position). A stroke pixel is one darker than its
 surroundings (0.1 below a Gaussian mean of σ = 3 px), so the tone — lit from the camera, it
-stays put on screen — does not count as a stroke. Measured: worst pair 0.935, median 0.979;
+stays put on screen — does not count as a stroke. Measured: worst pair 0.888, median 0.95
+(0.935 and 0.979 while strokes had, by a bug, almost no breaks: tapered ends and breaks change a
+little where two levels blend as the view turns);
 the same hatching computed from screen position instead of UVs (a deliberate break) lands
 0.52–0.59, and the control — the same pixel in the next frame, no reprojection — 0.43–0.54.
 """
@@ -77,7 +79,7 @@ def test_hatching_strokes_follow_the_surface(turntable):
         same_pixel = (relief0 < -STROKE) & clean0 & clean1
         controls.append((relief1[same_pixel] < 0).mean())
         before = after
-    assert min(shares) >= 0.90, f"worst frame pair {min(shares):.3f} (all: {np.round(shares, 3)})"
+    assert min(shares) >= 0.85, f"worst frame pair {min(shares):.3f} (all: {np.round(shares, 3)})"
     assert max(controls) < 0.75, "strokes stayed put on screen: the camera moved too little for the check to tell"
 
 

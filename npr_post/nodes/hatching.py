@@ -35,13 +35,15 @@ With g = (dF/dx·D, dF/dy·D) the strokes per pixel at unit spacing:
 Each stroke k = round(s) (and k ± 1) is box-filtered over the pixel's footprint f = (|g_x| + |g_y|)/2^m:
 
     coverage = Σ_k δ · |[k − h_k, k + h_k] ∩ [s − f/2, s + f/2]| / f,   h_k = width_k / 2
-    width_k  = w_i · τ̄ · (1 + pressure · ν)             pressure ν, a surface noise: where the pencil
+    width_k  = w_i · τ(u) · (1 + pressure · ν)          pressure ν, a surface noise: where the pencil
     δ        = 1 − pressure · (1 − ν) / 2                presses, strokes are wider and darker
-    λ_b      = log2(L_px·|∇B|),  B = F·E, E ⟂ D      along the stroke, as the strokes' level:
-                                                       L_px = stroke_length · H / 480
-    u_j      = B / 2^(floor(λ_b) + j) + φ_k, j = 0, 1  the stroke's length in F is a power of two,
-                                                       between L_px/2 and L_px on screen
-    τ̄        = (1 − fract(λ_b)) · τ(u_0) + fract(λ_b) · τ(u_1)     blended like the octaves
+    u        = B · (P / L_px) / 2^m + φ_k,  B = F·E, E ⟂ D    along the stroke, in stroke lengths:
+                                                       L_px = stroke_length · H / 480; a level's
+                                                       strokes are L/P times their spacing long in
+                                                       F, so L/2 … L pixels on screen where F is
+                                                       as dense along E as across (foreshortened
+                                                       with the surface where not), and the breaks
+                                                       change only where the levels blend
     τ(u)     = smoothstep over `taper` at both ends of [0, 1 − stroke_gap] in fract(u): tapered
                strokes with gaps; φ_k a hash of the stroke, the same at every level (k reduced to
                its odd part and the level raised to match, so a stroke keeps its breaks as it fades)
@@ -167,13 +169,7 @@ def layer_ink(field, dx, dy, d, along, layer, params, height, wobble, press, dar
     n = np.floor(lam)
     t = (lam - n).astype(F32)
     b = (field @ along).astype(F32)
-    bx, by = (dx @ along).astype(F32), (dy @ along).astype(F32)
-    lam_b = clamp(np.log2(np.maximum(length * np.sqrt(bx * bx + by * by).astype(F32), F32(1e-30))),
-                  -LEVEL_RANGE, LEVEL_RANGE)
-    n_b = np.floor(lam_b)
-    t_b = (lam_b - n_b).astype(F32)
-    u_fine = clamp(b * np.exp2(-n_b).astype(F32), -STROKE_RANGE, STROKE_RANGE)
-    u_coarse = clamp(b * np.exp2(-n_b - F32(1)).astype(F32), -STROKE_RANGE, STROKE_RANGE)
+    along_per_stroke = (b * (spacing / length)).astype(F32)  # B in stroke lengths at level 0
     shifted = (a + F32(params["noise_amount"]) * np.exp2(lam).astype(F32) * wobble).astype(F32)
     footprint = (np.abs(gx) + np.abs(gy)).astype(F32)
 
@@ -184,13 +180,12 @@ def layer_ink(field, dx, dy, d, along, layer, params, height, wobble, press, dar
             s = clamp(shifted * scale, -STROKE_RANGE, STROKE_RANGE)
             f = np.maximum(footprint * scale, F32(1e-4))
             k0 = np.floor(s + F32(0.5))
+            u = clamp(along_per_stroke * scale, -STROKE_RANGE, STROKE_RANGE)
             level_ink = np.zeros_like(a)
             for offset in (-1, 0, 1):
                 k = k0 + F32(offset)
                 phase = stroke_phase(k, level.astype(np.int32), layer, params["seed"])
-                along = ((F32(1) - t_b) * taper(u_fine + phase, params["stroke_gap"])
-                         + t_b * taper(u_coarse + phase, params["stroke_gap"])).astype(F32)
-                half = F32(0.5) * width * along * press
+                half = F32(0.5) * width * taper(u + phase, params["stroke_gap"]) * press
                 overlap = np.minimum(k + half, s + F32(0.5) * f) - np.maximum(k - half, s - F32(0.5) * f)
                 level_ink += np.maximum(overlap, F32(0)) / f
             total += weight * np.minimum(level_ink, F32(1)) * dark
