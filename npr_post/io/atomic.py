@@ -200,12 +200,14 @@ def atomic_output(path: str | Path, inputs=()):
     folder = path.parent if str(path.parent) else Path(".")
     remove_stale_temporaries(folder)
     temp = temporary_name(folder)
-    try:
-        temp.touch(mode=0o666)  # the permissions a plain open() would give, after the umask
-    except OSError as exc:
-        raise UsageError(f"cannot write in '{folder}': {exc.strerror}") from None
     batch = _batch.get()
     try:
+        # Inside the clean-up's try: a signal right after the file appears (a test waits for
+        # exactly that moment) must not leave it behind.
+        try:
+            temp.touch(mode=0o666)  # the permissions a plain open() would give, after the umask
+        except OSError as exc:
+            raise UsageError(f"cannot write in '{folder}': {exc.strerror}") from None
         yield temp
         if batch is not None:
             batch.pending.append((temp, path))
