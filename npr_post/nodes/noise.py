@@ -26,14 +26,19 @@ def hash3(cell: np.ndarray, seed: int) -> np.ndarray:
     return h
 
 
+def _lattice(p):
+    """(cell, f, u) of points p, bounded to ±1e6: the integer cell, the fraction within it and
+    its quintic fade 6f⁵ − 15f⁴ + 10f³ (Perlin's improved noise)."""
+    p = np.clip(np.asarray(p, dtype=F32), F32(-1e6), F32(1e6))
+    i = np.floor(p)
+    f = (p - i).astype(F32)
+    return i.astype(np.int32), f, f * f * f * (f * (f * F32(6) - F32(15)) + F32(10))
+
+
 def gradient_noise(p: np.ndarray, seed: int) -> np.ndarray:
     """Noise at points p (..., 3), about [−1, 1]."""
     with np.errstate(over="ignore"):
-        p = np.clip(np.asarray(p, dtype=F32), F32(-1e6), F32(1e6))
-        i = np.floor(p)
-        f = (p - i).astype(F32)
-        cell = i.astype(np.int32)
-        u = f * f * f * (f * (f * F32(6) - F32(15)) + F32(10))
+        cell, f, u = _lattice(p)
 
         def corner(dx, dy, dz):
             offset = np.array([dx, dy, dz], dtype=np.int32)
@@ -58,11 +63,7 @@ def gradient_noise_2d(p: np.ndarray, plane: int, seed: int) -> np.ndarray:
     """2D noise at points p (..., 2), about [−1, 1]; `plane` picks one of many independent
     fields (it is the hash's third coordinate). Half the cost of the 3D noise."""
     with np.errstate(over="ignore"):
-        p = np.clip(np.asarray(p, dtype=F32), F32(-1e6), F32(1e6))
-        i = np.floor(p)
-        f = (p - i).astype(F32)
-        cell = i.astype(np.int32)
-        u = f * f * f * (f * (f * F32(6) - F32(15)) + F32(10))
+        cell, f, u = _lattice(p)
 
         def corner(dx, dy):
             offset = np.array([dx, dy], dtype=np.int32)
