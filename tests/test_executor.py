@@ -239,3 +239,28 @@ def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(dev
     finally:
         gpu.release()
         stylizer.close()
+
+
+def test_programs_compiled_per_parameter_value_are_bounded_and_recompiled_when_needed(ctx):
+    """kuwahara compiles its radius in: a sweep over radii makes a program per value. The device
+    keeps at most `evictable_limit` of the executor's programs, releases the least recently used,
+    and compiles one again when it is asked for again, with the same result."""
+    from npr_post.gpu.device import GpuDevice
+
+    device = GpuDevice(ctx)
+    device.evictable_limit = 3
+    stylizer = Stylizer(device)
+    g = random_gbuffer(40, 24, seed=3)
+    text = ('[pipeline]\noutputs = { color = "k.color" }\n[nodes.t]\ntype = "toon"\n'
+            'inputs = { ndotl = "gbuffer.ndotl" }\n[nodes.k]\ntype = "kuwahara"\ninputs = { color = "t.color" }\n'
+            'params = { radius = %s }\n')
+    with stylizer.upload(g) as gpu:
+        first = stylizer.run(parse_pipeline(text % 40.0), gpu, names={"color"})["color"]
+        baseline = device.program_count
+        for radius in (50.0, 60.0, 70.0, 80.0, 90.0):  # 2.5 … 4.5 px at H = 24: five programs
+            stylizer.run(parse_pipeline(text % radius), gpu, names={"color"})
+            assert device.program_count <= baseline + 2, device.program_count
+        again = stylizer.run(parse_pipeline(text % 40.0), gpu, names={"color"})["color"]
+    np.testing.assert_array_equal(first, again)
+    stylizer.close()
+    device.close()

@@ -1,6 +1,7 @@
 """GpuDevice: the one owner of everything that lives on an OpenGL context.
 
-It holds the compiled programs (each compiled once), the texture pool, the
+It holds the compiled programs (each compiled once; of the executor's generated ones, the
+EVICTABLE_PROGRAMS used last), the texture pool, the
 framebuffers made over pooled textures, and the two geometry
 passes. Nothing GPU-side is cached at module level: a second device on the same
 context compiles its own programs, and `close()` releases all of it.
@@ -13,6 +14,7 @@ context compiles its own programs, and `close()` releases all of it.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Callable
 
 from npr_post.core.errors import GLContextError
@@ -23,6 +25,12 @@ from npr_post.gpu.gbuffer_pass import GBufferPass
 from npr_post.gpu.pool import TexturePool
 from npr_post.gpu.silhouette_pass import SilhouettePass
 
+# The executor's programs kept, at most: a node that compiles its parameters in (xdog's sigma,
+# kuwahara's radius) makes one program per value, and a serve drag or a tune sweep over such a
+# parameter would otherwise keep every one of them. The least recently used is released.
+EVICTABLE_PROGRAMS = 128
+
+
 class GpuDevice:
     """Programs, pool, framebuffers and geometry passes of one context."""
 
@@ -30,6 +38,8 @@ class GpuDevice:
         self.ctx = ctx or get_context()
         self.pool = TexturePool(self.ctx)
         self._programs: dict[str, tuple] = {}
+        self._evictable: OrderedDict[str, None] = OrderedDict()  # least recently used first
+        self.evictable_limit = EVICTABLE_PROGRAMS
         self._framebuffers: dict[tuple, object] = {}
         self._idle = None
         self._passes: dict[type, object] = {}  # pass class → its one instance, made on first use
@@ -37,16 +47,27 @@ class GpuDevice:
 
     # --- programs -----------------------------------------------------------------
 
-    def program(self, key: str, build: Callable[[], object]):
+    def program(self, key: str, build: Callable[[], object], evictable: bool = False):
         """(program, attribute-less vertex array) for `key`, compiled on first use.
 
-        `build()` makes the program; a compile failure is a GPU failure (exit 4)."""
-        if key not in self._programs:
-            try:
-                program = build()
-            except Exception as exc:  # moderngl raises its own Error with the driver's log
-                raise GLContextError(f"a shader failed to compile: {_first_error(str(exc))}") from exc
-            self._programs[key] = (program, self.ctx.vertex_array(program, []))
+        `build()` makes the program; a compile failure is a GPU failure (exit 4). `evictable`:
+        the caller fetches it for each draw and keeps no reference, so it may be released when
+        more than `evictable_limit` such programs exist (compiled again if asked for again)."""
+        if key in self._programs:
+            if key in self._evictable:
+                self._evictable.move_to_end(key)
+            return self._programs[key]
+        try:
+            program = build()
+        except Exception as exc:  # moderngl raises its own Error with the driver's log
+            raise GLContextError(f"a shader failed to compile: {_first_error(str(exc))}") from exc
+        self._programs[key] = (program, self.ctx.vertex_array(program, []))
+        if evictable:
+            self._evictable[key] = None
+            while len(self._evictable) > self.evictable_limit:
+                old_program, old_vao = self._programs.pop(self._evictable.popitem(last=False)[0])
+                old_vao.release()
+                old_program.release()
         return self._programs[key]
 
     @property
@@ -118,6 +139,7 @@ class GpuDevice:
             vao.release()
             program.release()
         self._programs.clear()
+        self._evictable.clear()
         for gpass in self._passes.values():
             gpass.release()
         self._passes.clear()

@@ -357,7 +357,7 @@ class Executor:
     def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
               objects: int) -> None:
         source = generate_source(gpu_pass, bindings, frame.height, objects)
-        program, vao = self.device.program(source, lambda: self._compile(source))
+        program, vao = self.device.program(source, lambda: self._compile(source), evictable=True)
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)
         _set_frame_uniforms(program, frame)
