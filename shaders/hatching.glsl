@@ -89,7 +89,8 @@ float npr_hatch_layer_ink(vec3 field, vec3 dx, vec3 dy, vec3 d, vec3 e, int laye
         float s = clamp(shifted * scale, -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
         float f = max(footprint * scale, 1e-4);
         float k0 = floor(s + 0.5);
-        // A level's strokes are L/P times their spacing long: L/2 … L pixels on screen.
+        // A level's strokes are L/P times their spacing long: L/2 … L pixels on screen at level
+        // n, L … 2L at n + 1.
         float u = clamp(along_per_stroke * scale, -NPR_HATCH_STROKE_RANGE, NPR_HATCH_STROKE_RANGE);
         float level_ink = 0.0;
         // Stroke k reaches the footprint only if |k − s| < half width + f/2 ≤ width·press/2 + f/2

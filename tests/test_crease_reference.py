@@ -89,3 +89,46 @@ def test_tune_with_the_creases_keeps_them_and_an_exr_input_is_refused(cli, tmp_p
                        "--reference", "silhouette+creases", "-o", tmp_path / "exr")
     assert code != 0 and len(err.strip().splitlines()) == 1 and "needs a mesh input" in err, err
     assert not (tmp_path / "exr").exists()
+
+
+def _camera_segment(camera, a, b):
+    """A segment given in camera space (x right, y up, −z ahead), as world end points."""
+    to_world = np.linalg.inv(camera.world_to_camera)
+    return np.array([[(to_world @ np.append(p, 1.0))[:3] for p in (a, b)]])
+
+
+@pytest.fixture
+def open_view():
+    camera = orbit_camera([0, 0, 0], 1.0, size=(200, 200), distance=3.0)
+    depth = np.full((200, 200), 1e9, np.float32)  # a far wall: everything in front of it is seen
+    return camera, depth, np.ones((200, 200), np.float32)
+
+
+def test_a_receding_edge_is_drawn_without_gaps_and_one_through_the_eye_plane_keeps_its_front(open_view):
+    camera, depth, coverage = open_view
+    # From 1 to 20 units ahead: evenly spaced in the world, the near end's samples were pixels
+    # apart (25 of 62 rows empty); evenly spaced on screen, every row it crosses is drawn.
+    receding = _camera_segment(camera, (0.0, -0.25, -1.0), (0.0, 2.0, -20.0))
+    drawing = draw_visible_creases(receding, camera.world_to_camera, camera.world_to_ndc, depth, coverage)
+    rows = np.nonzero(drawing.any(axis=1))[0]
+    assert len(rows) > 20 and (np.diff(rows) == 1).all(), rows
+    # From behind the eye to 5 ahead: the part in front of it is on screen and drawn.
+    through = _camera_segment(camera, (0.3, 0.0, 2.0), (0.3, 0.0, -5.0))
+    drawing = draw_visible_creases(through, camera.world_to_camera, camera.world_to_ndc, depth, coverage)
+    assert drawing.sum() > 20
+
+
+def test_chunks_give_the_same_drawing_and_a_sliver_makes_no_crease(open_view, monkeypatch):
+    import npr_post.tools.crease_reference as crease_reference
+
+    camera, depth, coverage = open_view
+    rng = np.random.default_rng(5)
+    segments = rng.uniform(-1, 1, (300, 2, 3))
+    whole = draw_visible_creases(segments, camera.world_to_camera, camera.world_to_ndc, depth, coverage)
+    monkeypatch.setattr(crease_reference, "CHUNK_SAMPLES", 50)
+    chunked = draw_visible_creases(segments, camera.world_to_camera, camera.world_to_ndc, depth, coverage)
+    np.testing.assert_array_equal(whole, chunked)
+    # A flat square whose diagonal holds a zero-area triangle (three distinct collinear corners).
+    vertices = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0], [1, 1, 0]], float)
+    faces = np.array([[0, 1, 2], [0, 4, 3], [4, 2, 3], [0, 2, 4]])
+    assert len(crease_segments(vertices, faces, 10.0)) == 0

@@ -64,7 +64,7 @@ class GpuDevice:
         self._programs[key] = (program, self.ctx.vertex_array(program, []))
         if evictable:
             self._evictable[key] = None
-            while len(self._evictable) > self.evictable_limit:
+            while len(self._evictable) > max(self.evictable_limit, 1):  # never the one just made
                 old_program, old_vao = self._programs.pop(self._evictable.popitem(last=False)[0])
                 old_vao.release()
                 old_program.release()

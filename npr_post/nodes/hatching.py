@@ -40,10 +40,11 @@ Each stroke k = round(s) (and k ± 1) is box-filtered over the pixel's footprint
     u        = B · (P / L_px) / 2^m + φ_k,  B = F·E, E ⟂ D    along the stroke, in stroke lengths:
                                                        L_px = stroke_length · H / 480; a level's
                                                        strokes are L/P times their spacing long in
-                                                       F, so L/2 … L pixels on screen where F is
-                                                       as dense along E as across (foreshortened
-                                                       with the surface where not), and the breaks
-                                                       change only where the levels blend
+                                                       F, so L/2 … L pixels on screen at level n
+                                                       and L … 2L at n + 1 where F is as dense
+                                                       along E as across (foreshortened with the
+                                                       surface where not); the breaks change only
+                                                       where the levels blend
     τ(u)     = smoothstep over `taper` at both ends of [0, 1 − stroke_gap] in fract(u): tapered
                strokes with gaps; φ_k a hash of the stroke, the same at every level (k reduced to
                its odd part and the level raised to match, so a stroke keeps its breaks as it fades)
@@ -276,8 +277,8 @@ HATCHING = NodeType(
         Param("third_tone", "float", 0.25, "N·L below which a third direction and graphite shade appear "
               "(0: never)", 0.0, 1.0),
         Param("shade", "float", 0.45, "graphite between the strokes in the darkest tone", 0.0, 1.0),
-        Param("stroke_length", "float", 80.0, "stroke length on screen, × image height / 480 pixels (each "
-              "stroke between half and all of it)", 0.5, 10000.0),
+        Param("stroke_length", "float", 80.0, "stroke length on screen, × image height / 480 pixels (strokes "
+              "are half to twice it as the levels blend)", 0.5, 10000.0),
         Param("stroke_gap", "float", 0.12, "break between strokes, as a share of their length", 0.0, 0.9),
         Param("pressure", "float", 0.35, "how much stroke width and darkness vary along a stroke", 0.0, 1.0),
         Param("noise_amount", "float", 0.25, "stroke wobble, in stroke spacings", 0.0, 100.0),
