@@ -25,10 +25,9 @@ const vec2 npr_ak_centre[8] = vec2[](vec2(1.0, 0.0), vec2(0.70710678118654752, 0
     vec2(0.0, 1.0), vec2(-0.70710678118654752, 0.70710678118654752), vec2(-1.0, 0.0),
     vec2(-0.70710678118654752, -0.70710678118654752), vec2(0.0, -1.0), vec2(0.70710678118654752, -0.70710678118654752));
 
-vec4 npr_ak_fetch(ivec2 offset) {
-    vec4 c = npr_finite(color_at(offset));
-    return vec4(clamp(c.rgb, 0.0, NPR_AK_COLOR_MAX), clamp(c.a, 0.0, 1.0));
-}
+#include "kuwahara_sectors.glsl"
+
+vec4 npr_ak_fetch(ivec2 offset) { return npr_kuwahara_clamped(color_at(offset)); }
 
 void anisotropic_kuwahara_tensor(out vec4 tensor) {
     vec4 gx = vec4(0.0), gy = vec4(0.0);
@@ -66,11 +65,11 @@ void anisotropic_kuwahara(in float radius, in float q, in float alpha, in float 
     float floor_weight = r > 0.0 ? exp(-r * r / (2.0 * sigma * sigma)) : 0.0;
 
     vec4 c0 = npr_ak_fetch(ivec2(0));
-    float w[NPR_AK_SECTORS];
-    vec4 m[NPR_AK_SECTORS];  // Σ w·(c − c0)
-    vec4 s[NPR_AK_SECTORS];  // Σ w·(c − c0)²
-    float centre = (r > 0.0 ? 1.0 - floor_weight : 1.0) / float(NPR_AK_SECTORS);
-    for (int i = 0; i < NPR_AK_SECTORS; ++i) {
+    float w[NPR_KUWAHARA_SECTORS];
+    vec4 m[NPR_KUWAHARA_SECTORS];  // Σ w·(c − c0)
+    vec4 s[NPR_KUWAHARA_SECTORS];  // Σ w·(c − c0)²
+    float centre = (r > 0.0 ? 1.0 - floor_weight : 1.0) / float(NPR_KUWAHARA_SECTORS);
+    for (int i = 0; i < NPR_KUWAHARA_SECTORS; ++i) {
         w[i] = centre;
         m[i] = vec4(0.0);
         s[i] = vec4(0.0);
@@ -101,7 +100,7 @@ void anisotropic_kuwahara(in float radius, in float q, in float alpha, in float 
             float c4 = c2 * c2 - s2 * s2;
             vec4 d = npr_ak_fetch(ivec2(x, y)) - c0;
             vec4 d2 = d * d;
-            for (int i = 0; i < NPR_AK_SECTORS; ++i) {
+            for (int i = 0; i < NPR_KUWAHARA_SECTORS; ++i) {
                 float lobe = dot(z, npr_ak_centre[i]) > NPR_AK_HALF_WIDTH ? 0.5 + (i % 2 == 0 ? 0.5 : -0.5) * c4 : 0.0;
                 float wi = weight * lobe;
                 w[i] += wi;
@@ -110,20 +109,9 @@ void anisotropic_kuwahara(in float radius, in float q, in float alpha, in float 
             }
         }
     }
-    float spread[NPR_AK_SECTORS];
-    float least = 1e38;
-    for (int i = 0; i < NPR_AK_SECTORS; ++i) {
+    for (int i = 0; i < NPR_KUWAHARA_SECTORS; ++i) {
         m[i] /= w[i];
-        vec4 v = s[i] / w[i] - m[i] * m[i];
-        spread[i] = sqrt(max(v.r + v.g + v.b + v.a, 0.0));
-        least = min(least, spread[i]);
+        s[i] /= w[i];
     }
-    vec4 sum = vec4(0.0);
-    float weights = 0.0;
-    for (int i = 0; i < NPR_AK_SECTORS; ++i) {
-        float k = pow((1.0 + 255.0 * least) / (1.0 + 255.0 * spread[i]), q);
-        sum += k * (m[i] + c0);
-        weights += k;
-    }
-    color = sum / weights;
+    color = npr_kuwahara_sector_mix(m, s, c0, q);
 }

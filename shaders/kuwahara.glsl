@@ -15,10 +15,9 @@
     NPR_KS(4, 1.0) NPR_KS(5, 1.0) NPR_KS(6, 1.0) NPR_KS(7, 1.0)
 #endif
 
-vec4 npr_kuwahara_fetch(ivec2 offset) {
-    vec4 c = npr_finite(color_at(offset));
-    return vec4(clamp(c.rgb, 0.0, NPR_KUWAHARA_COLOR_MAX), clamp(c.a, 0.0, 1.0));
-}
+#include "kuwahara_sectors.glsl"
+
+vec4 npr_kuwahara_fetch(ivec2 offset) { return npr_kuwahara_clamped(color_at(offset)); }
 
 void kuwahara(in float radius, in float q, out vec4 color) {
     vec4 c0 = npr_kuwahara_fetch(ivec2(0));
@@ -34,19 +33,5 @@ void kuwahara(in float radius, in float q, out vec4 color) {
     NPR_KUWAHARA_TAPS
 #undef NPR_KT
 #undef NPR_KS
-    float sigma[NPR_KUWAHARA_SECTORS];
-    float least = 1e38;
-    for (int i = 0; i < NPR_KUWAHARA_SECTORS; ++i) {
-        vec4 v = s[i] - m[i] * m[i];
-        sigma[i] = sqrt(max(v.r + v.g + v.b + v.a, 0.0));
-        least = min(least, sigma[i]);
-    }
-    vec4 total = vec4(0.0);
-    float weight = 0.0;
-    for (int i = 0; i < NPR_KUWAHARA_SECTORS; ++i) {
-        float a = pow((1.0 + 255.0 * least) / (1.0 + 255.0 * sigma[i]), q);
-        total += a * (m[i] + c0);
-        weight += a;
-    }
-    color = total / weight;
+    color = npr_kuwahara_sector_mix(m, s, c0, q);
 }

@@ -44,13 +44,12 @@ import numpy as np
 
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
-from npr_post.nodes._math import F32, finite, opencv
+from npr_post.nodes._math import F32, opencv
+from npr_post.nodes.kuwahara import COLOR_MAX, SECTORS, clamped, sector_mix
 
-SECTORS = 8
 MAX_RADIUS = 8.0  # pixels
 MAX_REACH = 16  # pixels: the largest semi-axis
 MAX_TENSOR_REACH = 16
-COLOR_MAX = 65504.0
 # A tensor trace E + G at or below this (a gradient of 1e-6 a pixel) is flat: a disk, unturned. Far
 # from every edge the smoothed tensor holds only the Gaussian's tails, rounded differently in
 # float32 and float64, whose orientation would be noise.
@@ -81,13 +80,6 @@ def tensor_kernel(params, height: int) -> np.ndarray:
     offsets = np.arange(-t, t + 1, dtype=np.float64)
     w = np.exp(-offsets * offsets / (2.0 * s * s))
     return (w / w.sum())[t:]
-
-
-def clamped(color: np.ndarray) -> np.ndarray:
-    c = finite(color).astype(np.float64)
-    c[..., :3] = np.clip(c[..., :3], 0.0, COLOR_MAX)
-    c[..., 3] = np.clip(c[..., 3], 0.0, 1.0)
-    return c
 
 
 def orientation(c: np.ndarray, params, height: int) -> tuple[np.ndarray, np.ndarray]:
@@ -150,9 +142,7 @@ def anisotropic_kuwahara_cpu(inputs, params, frame):
                 s_sum[i] += w[..., None] * d * d
     m = m_sum / w_sum[..., None]
     spread = np.sqrt(np.maximum((s_sum / w_sum[..., None] - m * m).sum(-1), 0.0))
-    weight = ((1.0 + 255.0 * spread.min(axis=0)) / (1.0 + 255.0 * spread)) ** float(params["q"])
-    color = (weight[..., None] * (m + c)).sum(axis=0) / weight.sum(axis=0)[..., None]
-    return {"color": color.astype(F32)}
+    return {"color": sector_mix(m + c, spread, params["q"]).astype(F32)}
 
 
 def _specialize(params, height, objects):
@@ -185,8 +175,8 @@ ANISOTROPIC_KUWAHARA = NodeType(
                                                     "sigma_t 1-2.7 px: 2e-5 at most; with sigma_t 0.1 px one "
                                                     "corner pixel in 3000 differed by 0.2")},
     example={"color": "gbuffer.beauty"},
-    defines={"NPR_AK_SECTORS": SECTORS, "NPR_AK_FLAT": f"{FLAT:.1e}", "NPR_AK_COLOR_MAX": f"{COLOR_MAX:.1f}",
-             "NPR_AK_MAX_RADIUS": f"{MAX_RADIUS:.1f}", "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
+    defines={"NPR_KUWAHARA_SECTORS": SECTORS, "NPR_KUWAHARA_COLOR_MAX": f"{COLOR_MAX:.1f}",
+             "NPR_AK_FLAT": f"{FLAT:.1e}", "NPR_AK_MAX_RADIUS": f"{MAX_RADIUS:.1f}", "NPR_REFERENCE_HEIGHT": f"{REFERENCE_HEIGHT:.1f}"},
     specialize=_specialize,
     stages=(
         Stage("anisotropic_kuwahara_tensor", ("color",),

@@ -94,11 +94,24 @@ def glsl_taps(radius: float) -> str:
     return " ".join(calls)
 
 
-def kuwahara_cpu(inputs, params, frame):
-    cv2 = opencv()
-    c = finite(inputs["color"]).astype(np.float64)
+def clamped(color: np.ndarray) -> np.ndarray:
+    """The colour kept finite, float64: colour in [0, COLOR_MAX], alpha in [0, 1]."""
+    c = finite(color).astype(np.float64)
     c[..., :3] = np.clip(c[..., :3], 0.0, COLOR_MAX)
     c[..., 3] = np.clip(c[..., 3], 0.0, 1.0)
+    return c
+
+
+def sector_mix(means: np.ndarray, spreads: np.ndarray, q: float) -> np.ndarray:
+    """Σ α_i m_i / Σ α_i with α_i = ((1 + 255 σ_min) / (1 + 255 σ_i))^q: sector means (S, H, W, 4)
+    and spreads σ_i (S, H, W), float64 (npr_kuwahara_sector_mix in shaders/kuwahara_sectors.glsl)."""
+    alpha = ((1.0 + 255.0 * spreads.min(axis=0)) / (1.0 + 255.0 * spreads)) ** float(q)
+    return (alpha[..., None] * means).sum(axis=0) / alpha.sum(axis=0)[..., None]
+
+
+def kuwahara_cpu(inputs, params, frame):
+    cv2 = opencv()
+    c = clamped(inputs["color"])
     squares = c * c
     means, spreads = [], []
     for k in sector_kernels(radius_pixels(params, frame.height)):
@@ -106,10 +119,7 @@ def kuwahara_cpu(inputs, params, frame):
         s2 = cv2.filter2D(squares, cv2.CV_64F, k, borderType=cv2.BORDER_REPLICATE) - m * m
         means.append(m)
         spreads.append(np.sqrt(np.maximum(s2.sum(axis=-1), 0.0)))
-    spreads = np.stack(spreads)
-    alpha = ((1.0 + 255.0 * spreads.min(axis=0)) / (1.0 + 255.0 * spreads)) ** float(params["q"])
-    color = (alpha[..., None] * np.stack(means)).sum(axis=0) / alpha.sum(axis=0)[..., None]
-    return {"color": color.astype(F32)}
+    return {"color": sector_mix(np.stack(means), np.stack(spreads), params["q"]).astype(F32)}
 
 
 def _specialize(params, height, objects):
