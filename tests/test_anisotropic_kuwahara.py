@@ -7,20 +7,15 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from node_harness import assert_twins_agree, beauty_gbuffer, both_sides, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
-from test_kuwahara import painting, stepped_gbuffer
+from node_harness import assert_twins_agree, both_sides, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
+from test_kuwahara import INPUTS, H, W, painting, scene, stepped_gbuffer
 
 from npr_post.gpu.stylizer import Stylizer
 from npr_post.nodes import parse_pipeline
-from npr_post.nodes.anisotropic_kuwahara import MAX_RADIUS, clamped, orientation, radius_pixels, reach
+from npr_post.nodes.anisotropic_kuwahara import MAX_RADIUS, orientation, radius_pixels, reach
+from npr_post.nodes.kuwahara import clamped
 
-W, H = 64, 48
-INPUTS = {"color": "gbuffer.beauty"}
 R4 = {"radius": 40.0, "tensor_sigma": 10.0}  # R = 4 px, σ_t = 1 px at H = 48
-
-
-def scene(rgba):
-    return beauty_gbuffer(rgba, W, H)
 
 
 def both(device, g, params=None):

@@ -99,16 +99,22 @@ def _stroke_density(ink_row):
     return np.argmax(spectrum) / len(row)
 
 
+def _uv_plane(size, uv_scale):
+    """A flat, fully covered G-buffer whose UVs run uv_scale units across it, in one tone layer."""
+    g = random_gbuffer(size, size, seed=2, background_share=0.0)
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
+    g.uv[:] = np.stack([cols / size, rows / size], axis=-1) * uv_scale
+    g.ndotl[:] = 0.6  # one layer only
+    return g
+
+
 @pytest.mark.parametrize("uv_scale", [0.3, 1.0, 4.0, 40.0])
 def test_stroke_spacing_on_screen_stays_within_an_octave_of_spacing_whatever_the_uv_scale(device, uv_scale):
     """Levels are chosen from the screen-space derivative (Praun et al.'s tonal art maps): any UV
     density gives strokes between P/2 and P pixels apart, P = spacing · H / 480 — no moiré when
     the UVs are dense, no zebra stripes when they are sparse."""
     size = 256
-    g = random_gbuffer(size, size, seed=2, background_share=0.0)
-    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
-    g.uv[:] = np.stack([cols / size, rows / size], axis=-1) * uv_scale
-    g.ndotl[:] = 0.6  # one layer only
+    g = _uv_plane(size, uv_scale)
     params = {"direction": 0, "angle": 0.0, "noise_amount": 0.0, "pressure": 0.0, "stroke_gap": 0.0,
               "spacing": 6.0, **BLACK_INK}
     ink = _ink(run_gpu(device, g, "hatching", params)["color"])
@@ -118,17 +124,14 @@ def test_stroke_spacing_on_screen_stays_within_an_octave_of_spacing_whatever_the
 
 
 @pytest.mark.parametrize("uv_scale", [0.3, 1.0, 4.0, 40.0])
-def test_stroke_breaks_on_screen_stay_within_an_octave_of_stroke_length_whatever_the_uv_scale(device, uv_scale):
+def test_stroke_breaks_on_screen_stay_between_half_and_twice_the_stroke_length_at_any_uv_scale(device, uv_scale):
     """A level's strokes are L/P times their spacing long in the field, so L/2 … L pixels on
     screen (L = stroke_length · H / 480) where the field is as dense along as across, and up to
     2L where the next level blends in, at any UV density. (With the length taken as B·|∇B| / L,
     a stroke 480 px long had 0 breaks at 1/480 UV per pixel and 32 only at one UV unit per
     pixel.) Measured: periods 16-19.7 px for L = 16."""
     size = 256
-    g = random_gbuffer(size, size, seed=2, background_share=0.0)
-    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32)
-    g.uv[:] = np.stack([cols / size, rows / size], axis=-1) * uv_scale
-    g.ndotl[:] = 0.6  # one layer only
+    g = _uv_plane(size, uv_scale)
     params = {"direction": 0, "angle": 0.0, "noise_amount": 0.0, "pressure": 0.0, "stroke_gap": 0.5,
               "spacing": 6.0, "stroke_length": 30.0, **BLACK_INK}
     length_px = 30.0 * size / 480

@@ -94,7 +94,8 @@ def gradient(inputs) -> np.ndarray:
     # Whether the 3×3 neighbourhood reaches the background: a line there is the outline.
     background = (clamp(np.where(np.isnan(inputs["depth"]), F32(0), inputs["depth"]), 0.0, 1e30)
                   >= F32(OUTLINE_DEPTH)).astype(np.uint8)
-    outline = opencv().dilate(background, np.ones((3, 3), np.uint8), borderType=opencv().BORDER_REPLICATE)
+    cv2 = opencv()
+    outline = cv2.dilate(background, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     return np.stack([g_depth, angle, id_change, outline.astype(F32)], axis=-1)
 
 
