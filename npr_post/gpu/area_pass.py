@@ -43,8 +43,10 @@ def screen_box(points: np.ndarray, camera: Camera) -> tuple[int, int, int, int] 
     width, height = camera.width, camera.height
     if len(points) == 0:
         return 0, 0, 0, 0
-    m = GL_FLIP_Y @ camera.camera_to_ndc @ camera.world_to_camera
-    clip = points.astype(np.float64) @ m[[0, 1, 3], :3].T + m[[0, 1, 3], 3]
+    m = (GL_FLIP_Y @ camera.camera_to_ndc @ camera.world_to_camera)[[0, 1, 3]].astype(np.float32)
+    # float32, on the vertex buffer's own copy: a frame of a 1M-vertex mesh pays one (V, 3) product;
+    # its rounding is far inside the box's pixel of margin.
+    clip = points @ m[:, :3].T + m[:, 3]
     w = clip[:, 2]
     if not np.isfinite(clip).all() or w.min() <= 1e-9:
         return None
