@@ -1,51 +1,31 @@
-"""anisotropic_kuwahara: flat images, the orientation of a straight structure, thin noisy stripes
-against the isotropic filter, the rim, GPU against the twin on smooth and stepped inputs, NaN/Inf,
-resolution independence, fused and unfused runs."""
+"""anisotropic_kuwahara: the orientation of a straight structure, thin noisy stripes against the
+isotropic filter, the rim, GPU against the twin on smooth and stepped inputs, resolution
+independence, fused and unfused runs (flat images, radius 0 and NaN/Inf: test_kuwahara.py, for
+both nodes)."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 import pytest
-from node_harness import assert_twins_agree, both_sides, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
-from test_kuwahara import INPUTS, H, W, painting, scene, stepped_gbuffer
+from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
+from test_kuwahara import INPUTS, NODES, H, W, painting, run_pipeline, scene, stepped_gbuffer
+from test_kuwahara import both as kuwahara_sides
 
-from npr_post.gpu.stylizer import Stylizer
-from npr_post.nodes import parse_pipeline
 from npr_post.nodes.anisotropic_kuwahara import MAX_RADIUS, orientation, radius_pixels, reach
 from npr_post.nodes.kuwahara import clamped
 
-R4 = {"radius": 40.0, "tensor_sigma": 10.0}  # R = 4 px, σ_t = 1 px at H = 48
+R4 = NODES["anisotropic_kuwahara"][0]  # R = 4 px, σ_t = 1 px at H = 48
 
 
 def both(device, g, params=None):
-    return tuple((side, out["color"]) for side, out in both_sides(device, g, "anisotropic_kuwahara", params, INPUTS))
-
-
-def test_smoke_output_is_finite_premultiplied_colour(device):
-    g = random_gbuffer(seed=1)
-    for side, out in both(device, g, R4):
-        assert out.shape == (43, 67, 4) and np.isfinite(out).all(), side
-        assert 0 <= out[..., 3].min() and out[..., 3].max() <= 1, side
+    return kuwahara_sides(device, g, params, "anisotropic_kuwahara")
 
 
 def test_reach_and_cap():
     assert reach({"radius": 40.0, "alpha": 1.0}, 48) == 8  # the semi-axis along an edge reaches 2R
     assert reach({"radius": 40.0, "alpha": 3.0}, 48) == 6  # R (3 + 1) / 3 = 5.33
     assert radius_pixels({"radius": 100.0}, 1080) == MAX_RADIUS
-
-
-@pytest.mark.parametrize("params", [R4, {**R4, "q": 0.0}, {"radius": 0.0}])
-def test_a_flat_image_stays_flat(device, params):
-    rgba = (0.3, 0.5, 0.2, 0.8)
-    for side, out in both(device, scene(rgba), params):
-        np.testing.assert_allclose(out, np.broadcast_to(rgba, out.shape), atol=2e-7, err_msg=side)
-
-
-def test_radius_zero_is_the_identity(device):
-    g = random_gbuffer(seed=2)
-    for side, out in both(device, g, {"radius": 0.0}):
-        np.testing.assert_allclose(out, g.beauty, atol=1e-7, err_msg=side)
 
 
 def stripes(period, noise=0.08, angle=30.0, seed=3):
@@ -116,17 +96,6 @@ def test_gpu_matches_the_twin(device, seed, kind):
         assert_twins_agree(gpu, cpu, "anisotropic_kuwahara")
 
 
-def test_nan_and_inf_never_produce_nan(device):
-    g = scene((0.5, 0.5, 0.5, 1.0))
-    g.beauty[5, 5] = np.nan
-    g.beauty[6, 6] = np.inf
-    g.beauty[7, 7] = -np.inf
-    g.beauty[8, 8] = (np.inf, np.nan, -np.inf, np.inf)
-    for params in (R4, {**R4, "q": 32.0}, {**R4, "alpha": 0.1}):
-        for side, out in both(device, g, params):
-            assert np.isfinite(out).all(), (side, params)
-
-
 PAINT = """
 [pipeline]
 outputs = { color = "paint.color", over = "over.color" }
@@ -146,13 +115,9 @@ inputs = { base = "paint.color", lines = "gbuffer.silhouette" }
 
 def test_fused_and_unfused_runs_agree(device):
     g = spot_gbuffer(device)
-    runs = []
-    for fuse in (True, False):
-        stylizer = Stylizer(device, fuse=fuse)
-        with stylizer.upload(g) as gpu:
-            runs.append(stylizer.run(parse_pipeline(PAINT), gpu))
+    fused, unfused = run_pipeline(device, g, PAINT), run_pipeline(device, g, PAINT, fuse=False)
     for name in ("color", "over"):
-        np.testing.assert_allclose(runs[0][name], runs[1][name], atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(fused[name], unfused[name], atol=1e-6, err_msg=name)
 
 
 def test_the_same_scene_at_two_sizes_gives_the_same_picture(device):

@@ -1,6 +1,7 @@
 """kuwahara: flat images, a step against noise (measured against a Gaussian of the same radius),
 the rim, GPU against the OpenCV twin on smooth and stepped inputs, NaN/Inf, resolution
-independence, fused and unfused runs."""
+independence, fused and unfused runs. The properties both Kuwahara nodes share (finite output,
+flat stays flat, radius 0 is the identity, no NaN) are checked here for anisotropic_kuwahara too."""
 
 from __future__ import annotations
 
@@ -17,19 +18,23 @@ W, H = 64, 48
 C = 31  # a step lies between columns C and C + 1
 INPUTS = {"color": "gbuffer.beauty"}
 R4 = {"radius": 40.0}  # 4 px at H = 48
+# Each Kuwahara node at R = 4 px (and σ_t = 1 px), its extra settings for the NaN test.
+NODES = {"kuwahara": (R4, []), "anisotropic_kuwahara": ({"radius": 40.0, "tensor_sigma": 10.0}, [{"alpha": 0.1}])}
 
 
 def scene(rgba):
     return beauty_gbuffer(rgba, W, H)
 
 
-def both(device, g, params=None):
-    return tuple((side, out["color"]) for side, out in both_sides(device, g, "kuwahara", params, INPUTS))
+def both(device, g, params=None, node="kuwahara"):
+    return tuple((side, out["color"]) for side, out in both_sides(device, g, node, params, INPUTS))
 
 
-def test_smoke_output_is_finite_premultiplied_colour(device):
+@pytest.mark.parametrize("node,params", [("kuwahara", None),  # its defaults
+                                         ("anisotropic_kuwahara", NODES["anisotropic_kuwahara"][0])])
+def test_smoke_output_is_finite_premultiplied_colour(device, node, params):
     g = random_gbuffer(seed=1)
-    for side, out in both(device, g):
+    for side, out in both(device, g, params, node):
         assert out.shape == (43, 67, 4) and np.isfinite(out).all(), side
         assert 0 <= out[..., 3].min() and out[..., 3].max() <= 1, side
 
@@ -48,16 +53,20 @@ def test_the_sector_weights_partition_the_disk():
     assert radius_pixels({"radius": 100.0}, 1080) == MAX_RADIUS
 
 
-@pytest.mark.parametrize("params", [R4, {"radius": 40.0, "q": 0.0}, {"radius": 0.0}])
-def test_a_flat_image_stays_flat(device, params):
+@pytest.mark.parametrize("node", NODES)
+@pytest.mark.parametrize("setting", ["R4", "q 0", "radius 0"])
+def test_a_flat_image_stays_flat(device, node, setting):
+    r4 = NODES[node][0]
+    params = {"R4": r4, "q 0": {**r4, "q": 0.0}, "radius 0": {"radius": 0.0}}[setting]
     rgba = (0.3, 0.5, 0.2, 0.8)
-    for side, out in both(device, scene(rgba), params):
+    for side, out in both(device, scene(rgba), params, node):
         np.testing.assert_allclose(out, np.broadcast_to(rgba, out.shape), atol=2e-7, err_msg=side)
 
 
-def test_radius_zero_is_the_identity(device):
+@pytest.mark.parametrize("node", NODES)
+def test_radius_zero_is_the_identity(device, node):
     g = random_gbuffer(seed=2)
-    for side, out in both(device, g, {"radius": 0.0}):
+    for side, out in both(device, g, {"radius": 0.0}, node):
         np.testing.assert_allclose(out, g.beauty, atol=1e-7, err_msg=side)
 
 
@@ -145,14 +154,16 @@ def test_gpu_matches_the_opencv_twin(device, seed, kind):
         assert_twins_agree(gpu, cpu, "kuwahara")
 
 
-def test_nan_and_inf_never_produce_nan(device):
+@pytest.mark.parametrize("node", NODES)
+def test_nan_and_inf_never_produce_nan(device, node):
     g = scene((0.5, 0.5, 0.5, 1.0))
     g.beauty[5, 5] = np.nan
     g.beauty[6, 6] = np.inf
     g.beauty[7, 7] = -np.inf
     g.beauty[8, 8] = (np.inf, np.nan, -np.inf, np.inf)
-    for params in (R4, {"radius": 40.0, "q": 32.0}, {"radius": 40.0, "q": 0.0}):
-        for side, out in both(device, g, params):
+    r4, extra = NODES[node]
+    for params in (r4, {**r4, "q": 32.0}, {**r4, "q": 0.0}, *({**r4, **e} for e in extra)):
+        for side, out in both(device, g, params, node):
             assert np.isfinite(out).all(), (side, params)
 
 
