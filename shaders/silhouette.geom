@@ -26,15 +26,18 @@ uniform float front_sign;   // sign of a front face's screen-space area (GL_FLIP
 flat out vec2 v_a;  // the edge's ends, window pixels
 flat out vec2 v_b;
 flat out vec2 v_depth;  // and their window depths, biased (the fragment stage writes the nearest's)
+flat out vec2 v_planar;  // and their planar depths, for the width by depth
+in float vs_planar[];
 
 vec2 to_pixels(vec4 clip) { return (clip.xy / clip.w * 0.5 + 0.5) * viewport; }
 
-void emit(vec4 clip, vec2 shift_pixels, vec2 a, vec2 b, vec2 depths) {
+void emit(vec4 clip, vec2 shift_pixels, vec2 a, vec2 b, vec2 depths, vec2 planar) {
     vec2 shift_ndc = shift_pixels / viewport * 2.0;
     gl_Position = vec4(clip.xy + shift_ndc * clip.w, clip.z + depth_bias * clip.w, clip.w);
     v_a = a;
     v_b = b;
     v_depth = depths;
+    v_planar = planar;
     EmitVertex();
 }
 
@@ -53,10 +56,11 @@ void main() {
         vec2 n = vec2(-d.y, d.x);
         vec2 sa = s[i], sb = s[(i + 1) % 3];
         vec2 depths = vec2(a.z / a.w, b.z / b.w) * 0.5 + 0.5 + 0.5 * depth_bias;
-        emit(a, (-d + n) * half_width, sa, sb, depths);
-        emit(a, (-d - n) * half_width, sa, sb, depths);
-        emit(b, (d + n) * half_width, sa, sb, depths);
-        emit(b, (d - n) * half_width, sa, sb, depths);
+        vec2 planar = vec2(vs_planar[i], vs_planar[(i + 1) % 3]);
+        emit(a, (-d + n) * half_width, sa, sb, depths, planar);
+        emit(a, (-d - n) * half_width, sa, sb, depths, planar);
+        emit(b, (d + n) * half_width, sa, sb, depths, planar);
+        emit(b, (d - n) * half_width, sa, sb, depths, planar);
         EndPrimitive();
     }
 }

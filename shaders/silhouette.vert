@@ -35,19 +35,24 @@ uniform mat4 camera_to_clip;
 
 #ifdef BRUTE_FORCE
 in vec3 in_position;
+out float vs_planar;  // planar depth −z_camera, for the width by depth
 
 void main() {
-    gl_Position = camera_to_clip * (world_to_camera * vec4(in_position, 1.0));
+    vec4 camera_position = world_to_camera * vec4(in_position, 1.0);
+    vs_planar = -camera_position.z;
+    gl_Position = camera_to_clip * camera_position;
 }
 #else
 uniform vec2 viewport;  // pixels
 
 layout(std430, binding = 0) readonly buffer Positions { float positions[]; };  // world xyz per vertex
 
-vec4 clip_position(uint vertex) {
+vec4 camera_position(uint vertex) {
     uint i = 3u * vertex;
-    return camera_to_clip * (world_to_camera * vec4(positions[i], positions[i + 1u], positions[i + 2u], 1.0));
+    return world_to_camera * vec4(positions[i], positions[i + 1u], positions[i + 2u], 1.0);
 }
+
+vec4 clip_position(uint vertex) { return camera_to_clip * camera_position(vertex); }
 
 vec2 to_pixels(vec4 clip) { return (clip.xy / clip.w * 0.5 + 0.5) * viewport; }
 
@@ -92,6 +97,7 @@ layout(std430, binding = 3) readonly buffer Drawn { uvec2 drawn[]; };  // (a, b)
 flat out vec2 v_a;  // the edge's ends, window pixels
 flat out vec2 v_b;
 flat out vec2 v_depth;  // and their window depths, biased (the fragment stage writes the nearest's)
+flat out vec2 v_planar;  // and their planar depths −z_camera, for the width by depth
 
 // Corner k of the quad: which end (0 = a, 1 = b) and which side (±1); the triangles
 // (a+, a−, b+) and (b+, a−, b−) of silhouette.geom's strip.
@@ -100,7 +106,8 @@ const ivec2 CORNERS[6] = ivec2[6](ivec2(0, 1), ivec2(0, -1), ivec2(1, 1), ivec2(
 void main() {
     uvec2 edge = drawn[gl_VertexID / 6];
     ivec2 corner = CORNERS[gl_VertexID % 6];
-    vec4 a = clip_position(edge.x), b = clip_position(edge.y);
+    vec4 camera_a = camera_position(edge.x), camera_b = camera_position(edge.y);
+    vec4 a = camera_to_clip * camera_a, b = camera_to_clip * camera_b;
     vec2 sa = to_pixels(a), sb = to_pixels(b);
     vec2 d = sb - sa;
     float len = length(d);
@@ -113,6 +120,7 @@ void main() {
     v_a = sa;
     v_b = sb;
     v_depth = vec2(a.z / a.w, b.z / b.w) * 0.5 + 0.5 + 0.5 * depth_bias;
+    v_planar = vec2(-camera_a.z, -camera_b.z);
 }
 #endif
 #endif

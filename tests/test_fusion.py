@@ -33,7 +33,8 @@ def test_fused_values_stay_in_registers_unless_read_later_or_output():
     assert [key for key, _ in last.writes] == ["edges.edges", "edges.edge_type", "composite.color"]
     assert "toon.color" not in [key for p in passes for key, _ in p.writes]  # read only inside its shader
     assert [key for key, _ in passes[0].writes] == ["edges/gradient"]
-    assert passes[1].release == ["edges/gradient"]
+    # The gradient's depths set the vertical widening's width by depth, so it lives to the last pass.
+    assert passes[1].release == [] and sorted(passes[2].release) == ["edges/gradient", "edges/partial"]
 
 
 def test_a_chain_of_per_pixel_nodes_is_one_pass():

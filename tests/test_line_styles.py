@@ -231,3 +231,161 @@ def test_a_file_without_the_proximity_is_no_reason_to_warn(cli, tmp_path):
     write_gbuffer(g, tmp_path / "bare.exr")
     code, _, err = cli("stylize", tmp_path / "bare.exr", "-p", "comic", "-o", tmp_path / "d.png")
     assert code == 0 and "no silhouette" in err and "proximity" not in err
+
+
+def _three_depth_creases(size: int = 480):
+    """Three vertical 90° creases, one in each third of the image, on surfaces at planar depths
+    2, 6 and 10 (the steps between the thirds are depth lines, which the tests turn off)."""
+    g = _crease_scene(size)
+    third = size // 3
+    half = np.radians(45.0)
+    for k, z in enumerate((2.0, 6.0, 10.0)):
+        columns = slice(k * third, (k + 1) * third)
+        g.depth[:, columns] = z
+        middle = k * third + third // 2
+        g.normal[:, k * third:middle] = (np.sin(half), 0.0, np.cos(half))
+        g.normal[:, middle:(k + 1) * third] = (-np.sin(half), 0.0, np.cos(half))
+    return g, third
+
+
+BY_DEPTH = {"line_width": 4.0, "depth_edges": False, "near_depth": 2.0, "far_depth": 10.0, "far_width": 0.25}
+
+
+def test_width_by_depth_thins_lines_linearly_between_near_and_far(device):
+    """4 px at depth 2 (near_depth), 4 · 0.25 = 1 px at 10 (far_depth), 4 · (1 + (0.25 − 1)/2)
+    = 2.5 px at 6, halfway: each within 15 % as a row's coverage; off, all three are 4 px."""
+    size = 480
+    g, third = _three_depth_creases(size)
+    inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal"}
+    rows = slice(size // 4, 3 * size // 4)
+    for params, expected in ((BY_DEPTH, (4.0, 2.5, 1.0)), ({**BY_DEPTH, "far_depth": 0.0}, (4.0, 4.0, 4.0))):
+        edges = run_gpu(device, g, "sobel_edges", params, inputs)["edges"]
+        for k, pixels in enumerate(expected):
+            widths = edges[rows, k * third + 8:(k + 1) * third - 8].sum(axis=1)
+            assert widths.mean() == pytest.approx(pixels, rel=0.15), (k, params["far_depth"])
+
+
+def test_width_by_depth_matches_its_twin(device):
+    g = random_gbuffer(71, 53, seed=5)
+    z = g.depth[g.coverage > 0]
+    params = {"line_width": 12.0, "near_depth": float(np.quantile(z, 0.2)), "far_depth": float(np.quantile(z, 0.8)),
+              "far_width": 0.2, "normal_threshold": 10.0}
+    inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id"}
+    gpu, cpu = run_gpu(device, g, "sobel_edges", params, inputs), run_cpu(g, "sobel_edges", params, inputs)
+    assert cpu["edges"].sum() < run_cpu(g, "sobel_edges", {**params, "far_depth": 0.0}, inputs)["edges"].sum() * 0.9
+    for output in ("edges", "edge_type"):
+        assert_twins_agree(gpu[output], cpu[output], "sobel_edges", output)
+
+
+def _disc_over_plane(size: int = 240, line_px: float = 6.0):
+    """A disc at depth 2 over a plane at depth 5 (an inner contour, as an ear over a head),
+    with the silhouette pass's band drawn outward from the rim on the plane, `line_px` wide."""
+    g = random_gbuffer(size, size, seed=0, background_share=0.0)
+    rows, cols = np.mgrid[0:size, 0:size].astype(np.float32) + 0.5
+    r = np.hypot(rows - size / 2, cols - size / 2)
+    rim = size / 4
+    disc = r < rim
+    g.depth[:] = np.where(disc, 2.0, 5.0)
+    g.normal[:] = (0.0, 0.0, 1.0)
+    g.id[:] = 1.0
+    g.silhouette = np.where(disc, 0.0, np.clip(line_px + 0.5 - (r - rim), 0.0, 1.0)).astype(np.float32)
+    return g, r, rim
+
+
+@pytest.mark.parametrize("merge", [True, False])
+def test_an_inner_contour_is_one_line(device, merge):
+    """Merged (the default), the depth line of an inner contour is left to the silhouette, so
+    nothing is drawn on the near side more than 1 px inside the rim; unmerged the depth line,
+    centred on the rim, reaches half its width (3 px) onto the disc."""
+    g, r, rim = _disc_over_plane()
+    params = {"line_width": 6.0 * 480 / 240, "merge_outline": merge}  # 6 px at 240 rows
+    inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal", "silhouette": "gbuffer.silhouette"}
+    out = run_gpu(device, g, "sobel_edges", params, inputs)
+    assert_twins_agree(out["edges"], run_cpu(g, "sobel_edges", params, inputs)["edges"], "sobel_edges")
+    inside = (r < rim - 1.5) & (r > rim - 4)
+    if merge:
+        assert out["edges"][inside].max() == 0
+        assert out["edge_type"][..., 1].max() == 0  # no depth line anywhere: all of it is the outline
+    else:
+        assert out["edges"][inside].max() > 0.5
+
+
+@pytest.mark.shared_data
+def test_no_lumps_on_the_bunny(device, shared_data):
+    """comic on the Stanford bunny at 1080 rows (4.5-px lines): no pixel of its outline (the
+    silhouette and depth lines) lies more than 1 px outside the union of the silhouette as the
+    silhouette pass drew it and the depth lines' centres, found independently: the pixels
+    beside a depth step whose Sobel-of-log-depth response passes comic's threshold (a step of
+    Z → k·Z gives ln(k)/2 on its two sides, computed here from the pixel pairs). Where the
+    silhouette and a depth line were drawn as two offset lines, the depth line's inner half
+    sticks out of that union."""
+    import cv2
+
+    from npr_post import Stylizer, load_mesh, orbit_camera
+    from npr_post.nodes import load_pipeline
+
+    mesh = load_mesh(shared_data / "meshes" / "stanford-bunny.obj")
+    pipeline = load_pipeline("comic")
+    threshold = pipeline.nodes["edges"].params["depth_threshold"]
+    stylizer = Stylizer(device)
+    size = (1080, 1080)
+    camera = orbit_camera(*mesh.bounding_sphere(), size=size, azimuth=30, elevation=15)
+    with stylizer.render(mesh, camera, silhouette_width="2") as gpu:
+        images = stylizer.run(pipeline, gpu, names={"edge_type"})
+        saved = stylizer.read(gpu)
+    silhouette, depth = saved.silhouette, saved.depth
+    outline = (images["edge_type"][..., 0] > 0) | (images["edge_type"][..., 1] > 0)
+    log_z = np.log(np.clip(np.where(np.isfinite(depth), depth, 1e10), 1e-30, 1e10))
+    centres = np.zeros(depth.shape, bool)
+    for axis in (0, 1):
+        step = np.abs(np.diff(log_z, axis=axis)) / 2 > threshold
+        first = np.zeros(depth.shape, bool)
+        second = np.zeros(depth.shape, bool)
+        if axis == 0:
+            first[:-1], second[1:] = step, step
+        else:
+            first[:, :-1], second[:, 1:] = step, step
+        centres |= first | second
+    union = (silhouette > 0) | centres
+    allowed = cv2.dilate(union.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert outline.sum() > 5000
+    lumps = outline & ~allowed
+    assert lumps.sum() == 0, f"{int(lumps.sum())} outline pixels outside; first at {np.argwhere(lumps)[0]}"
+
+
+def test_the_silhouette_pass_thins_with_depth(device, tmp_path):
+    """A mesh's silhouette takes sobel_edges' width by depth in the silhouette pass. Two boxes
+    under one camera, the far one three times as far and as large: with the near box nearer
+    than near_depth and the far one beyond far_depth, the far box's outline is far_width = 1/3
+    as wide and the near one's unchanged (coverage area, within 15 %)."""
+    import npr_post
+    from npr_post.gpu.stylizer import Stylizer
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.inputs import CameraOptions, mesh_silhouette
+
+    box = 0.5 * np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1],
+                          [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]], np.float64)
+    faces = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                      [3, 7, 6], [3, 6, 2], [0, 4, 7], [0, 7, 3], [1, 2, 6], [1, 6, 5]])
+    # The eye at z = 10 looking down −z: the near box 2.5-3.5 units from it, the far one 7.5-10.5.
+    near_box, far_box = box + (-0.9, 0.0, 7.0), 3.0 * box + (2.7, 0.0, 1.0)
+    write_obj(tmp_path / "boxes.obj", np.concatenate([near_box, far_box]), np.concatenate([faces, faces + 8]))
+    mesh = npr_post.load_mesh(tmp_path / "boxes.obj")
+    centre, radius = mesh.bounding_sphere()  # clip planes around it
+    camera = npr_post.orbit_camera(centre, radius, size=(640, 480), azimuth=0, elevation=0, distance=10.0 / radius,
+                                   target=(0.0, 0.0, 0.0))
+    pipeline = load_pipeline("comic", ["edges.near_depth=3.5", "edges.far_depth=7.5", f"edges.far_width={1 / 3}"])
+    width, by_depth = mesh_silhouette(pipeline, CameraOptions())
+    assert by_depth == pytest.approx((3.5, 7.5, 1 / 3))  # what a mesh input's render is given
+    assert mesh_silhouette(load_pipeline("comic"), CameraOptions()) == (width, None)
+    stylizer = Stylizer(device)
+
+    def silhouette(by_depth):
+        with stylizer.render(mesh, camera, silhouette_width="6px", silhouette_by_depth=by_depth) as gpu:
+            return stylizer.read(gpu).silhouette
+
+    plain, thinned = silhouette(None), silhouette(by_depth)
+    left, right = slice(0, 320), slice(320, 640)
+    assert plain[:, left].sum() > 1000 and plain[:, right].sum() > 1000
+    assert thinned[:, left].sum() == pytest.approx(plain[:, left].sum(), rel=0.02)
+    assert thinned[:, right].sum() == pytest.approx(plain[:, right].sum() / 3, rel=0.15)

@@ -72,9 +72,10 @@ def test_stylize_writes_edges_and_the_edge_type_map(cli, tmp_path):
     assert sorted(channels) == ["A", "B", "G", "R"]  # silhouette, depth, normal, id
     silhouette, depth = channels["R"].pixels, channels["G"].pixels
     # 2 x 96 / 480 = 0.4 px lines here: the silhouette drawn so, each Sobel core pixel covering
-    # 0.2 (more at the default 2x2 samples, where a core pixel is a supersample's pair); the
-    # outline's depth lines are left to the silhouette (merge_outline), the inner ones remain.
-    assert silhouette.max() > 0.3 and depth.max() > 0.1
+    # 0.2 (more at the default 2x2 samples, where a core pixel is a supersample's pair). Every
+    # depth line of one mesh is at a contour, outer or inner, so all are left to the silhouette
+    # (merge_outline).
+    assert silhouette.max() > 0.3 and depth.max() == 0
     import cv2
 
     edges = cv2.imread(str(tmp_path / "e.png"), cv2.IMREAD_UNCHANGED)

@@ -192,7 +192,8 @@ class GBufferPass:
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None, silhouette_method: str = "adjacency",
-             albedo: bool = False, area: bool = False, silhouette_reach: float = 0.0) -> GpuGBuffer:
+             albedo: bool = False, area: bool = False, silhouette_reach: float = 0.0,
+             silhouette_by_depth: tuple[float, float, float] | None = None) -> GpuGBuffer:
         """Render the G-buffer into pooled GPU textures (nothing is read back).
 
         The caller owns the result until it releases it. silhouette_width: line width in
@@ -202,6 +203,7 @@ class GBufferPass:
         from 4x multisampling (`AreaPass`; for supersampled renders). silhouette_reach: with
         the silhouette pass, also draw `gbuffer.silhouette_proximity` that many pixels out
         (what a saved G-buffer needs to have its silhouette drawn again at another width).
+        silhouette_by_depth: (near_depth, far_depth, far_width), the silhouette's width by depth.
         """
         device, ctx = self.device, self.device.ctx
         size = (camera.width, camera.height)
@@ -247,7 +249,8 @@ class GBufferPass:
                     targets.append(proximity)
                 device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer(targets, depth),
                                             silhouette_width, silhouette_method,
-                                            reach=silhouette_reach if proximity is not None else 0.0)
+                                            reach=silhouette_reach if proximity is not None else 0.0,
+                                            by_depth=silhouette_by_depth)
             if albedo:
                 albedo_target = pool.acquire(size, 4)
                 owned.append(albedo_target)

@@ -116,12 +116,14 @@ class SilhouettePass:
         return self.edge_test is not None and 12 * gpu_mesh.vertex_count <= self.max_block
 
     def draw(self, gpu_mesh, camera: Camera, framebuffer, width_pixels: float, method: str = "adjacency",
-             reach: float = 0.0) -> None:
+             reach: float = 0.0, by_depth: tuple[float, float, float] | None = None) -> None:
         """Draw into `framebuffer` (the silhouette target over the G-buffer pass's depth),
         depth-tested against that depth and never writing it. method: `adjacency` (the
         contour edges of the mesh's edge list) or `brute` (every edge of every back face).
         reach > 0: the framebuffer's second target gets the proximity 1 / (1 + distance) to the
-        nearest contour edge out to `reach` pixels (the quads grow to reach that far)."""
+        nearest contour edge out to `reach` pixels (the quads grow to reach that far).
+        by_depth: (near_depth, far_depth, far_width), sobel_edges' width by depth: the line is
+        far_width times as wide at far_depth, linearly from near_depth (None: one width)."""
         if method not in METHODS:
             raise ValueError(f"unknown silhouette method {method!r} (use one of {', '.join(METHODS)})")
         if method == "adjacency" and not self.fits(gpu_mesh):
@@ -138,9 +140,15 @@ class SilhouettePass:
                 program = self.brute_program() if method == "brute" else self.program
                 write_camera(program, camera)
                 program["viewport"].value = (float(camera.width), float(camera.height))
+                near, far, far_width = by_depth if by_depth is not None else (0.0, 0.0, 1.0)
+                widest = float(width_pixels) * (max(1.0, float(far_width)) if far > near else 1.0)
                 program["width"].value = float(width_pixels)
                 program["reach"].value = float(reach)
-                program["half_width"].value = max(float(width_pixels), float(reach)) + 1.0
+                program["half_width"].value = max(widest, float(reach)) + 1.0
+                for name, value in (("by_depth", (float(near), float(far), float(far_width))),
+                                    ("perspective", not camera.orthographic)):
+                    if name in program:  # (a compiler may drop what cannot change the result)
+                        program[name].value = value
                 if method == "adjacency":
                     self._append_contour_edges(gpu_mesh, camera)
                 ctx.enable_only(ctx.DEPTH_TEST | ctx.BLEND)

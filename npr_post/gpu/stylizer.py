@@ -50,7 +50,8 @@ class Stylizer:
         return self.device.gbuffer_pass.upload(mesh)
 
     def render(self, mesh: "Mesh | GpuMesh", camera: Camera, light=DEFAULT_LIGHT, silhouette_width=None,
-               samples: int = 1, albedo: bool = False, silhouette_reach: float = 0.0) -> GpuGBuffer:
+               samples: int = 1, albedo: bool = False, silhouette_reach: float = 0.0,
+               silhouette_by_depth: tuple[float, float, float] | None = None) -> GpuGBuffer:
         """The mesh's G-buffer as GPU textures, owned by the caller until released.
 
         mesh: a Mesh (uploaded for this render) or a GpuMesh from upload_mesh.
@@ -60,6 +61,8 @@ class Stylizer:
         albedo: also draw `gbuffer.albedo` (a second geometry pass; pipelines that read it).
         silhouette_reach: with the silhouette pass, also draw `gbuffer.silhouette_proximity`
         that many output pixels out (render does, for saved files).
+        silhouette_by_depth: (near_depth, far_depth, far_width): the silhouette far_width times as
+        wide at planar depth far_depth, linearly from near_depth (sobel_edges' width by depth).
         """
         gpass = self.device.gbuffer_pass
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
@@ -68,10 +71,12 @@ class Stylizer:
         area = samples > 1  # the covered share of each supersample too: 4N² samples a pixel
         reach = float(silhouette_reach) * samples
         if isinstance(mesh, GpuMesh):
-            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach)
+            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach,
+                             silhouette_by_depth=silhouette_by_depth)
         else:
             with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach)
+                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach,
+                                 silhouette_by_depth=silhouette_by_depth)
         gpu.samples = samples
         return gpu
 

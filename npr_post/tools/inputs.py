@@ -178,20 +178,27 @@ def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: Came
     pipeline reads it (or `silhouette_width` is given), the albedo pass when it reads that, at
     the camera's samples (DEFAULT_SAMPLES when None). `gpu_mesh`: the mesh already uploaded
     (a turntable draws it once per frame)."""
-    silhouette_width = mesh_silhouette_width(pipeline, camera, silhouette_width)
+    silhouette_width, by_depth = mesh_silhouette(pipeline, camera, silhouette_width)
     samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
     return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
-                           samples, albedo="albedo" in pipeline.sources())
+                           samples, albedo="albedo" in pipeline.sources(), silhouette_by_depth=by_depth)
 
 
-def mesh_silhouette_width(pipeline: Pipeline, camera: CameraOptions, silhouette_width: str | None = None) -> str | None:
-    """The width render_mesh draws a mesh's silhouette at for `pipeline` (None: no silhouette
-    pass). It depends on a parameter, so a caller that changes parameters on one G-buffer
-    (serve) asks again to know when the G-buffer must be drawn anew."""
+def mesh_silhouette(pipeline: Pipeline, camera: CameraOptions, silhouette_width: str | None = None) \
+        -> tuple[str | None, tuple[float, float, float] | None]:
+    """How render_mesh draws a mesh's silhouette for `pipeline`: its width (None: no
+    silhouette pass) and its width by depth, (near_depth, far_depth, far_width) or None. Both
+    depend on parameters, so a caller that changes parameters on one G-buffer (serve) asks
+    again to know when the G-buffer must be drawn anew."""
+    by_depth = None
     if silhouette_width is None and "silhouette" in pipeline.sources():
         # A node that redraws the silhouette at its own width (sobel_edges' silhouette_width)
-        # gets it drawn at that width here: a mesh needs no proximity to redraw from.
+        # gets it drawn at that width here: a mesh needs no proximity to redraw from. So does
+        # one that thins its lines with depth.
         redrawn = [spec.params["silhouette_width"] for spec in pipeline.nodes.values()
                    if spec.params.get("silhouette_width", 0) > 0]
         silhouette_width = f"{max(redrawn):g}" if redrawn else camera.silhouette_width
-    return silhouette_width
+        by_depth = next(((spec.params["near_depth"], spec.params["far_depth"], spec.params["far_width"])
+                         for spec in pipeline.nodes.values()
+                         if spec.params.get("far_depth", 0) > spec.params.get("near_depth", 0)), None)
+    return silhouette_width, by_depth

@@ -48,7 +48,7 @@ from npr_post.graph.writer import pipeline_toml
 from npr_post.io.images import encode_srgb8, srgb8_bytes, srgb_encode, to_8bit
 from npr_post.io.mesh import load_mesh
 from npr_post.tools import sequence
-from npr_post.tools.inputs import (DEFAULT_SAMPLES, CameraOptions, ExrOptions, input_path, mesh_silhouette_width,
+from npr_post.tools.inputs import (DEFAULT_SAMPLES, CameraOptions, ExrOptions, input_path, mesh_silhouette,
                                    read_exr, render_mesh)
 from npr_post.tools.serve_schema import SettingError, apply_settings, pipeline_schema, settings_of, view_pipeline
 
@@ -143,7 +143,7 @@ class Session:
         self._cache.enter_context(self.stylizer.executor.reusing_unchanged_passes())
 
     def _draw(self, camera: CameraOptions, pipeline: Pipeline) -> None:
-        self._silhouette = mesh_silhouette_width(pipeline, camera)
+        self._silhouette = mesh_silhouette(pipeline, camera)
         self._full = render_mesh(self.stylizer, self._mesh, pipeline, camera, gpu_mesh=self._gpu_mesh)
         samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
         self._preview = self._full if samples == 1 else render_mesh(
@@ -159,12 +159,12 @@ class Session:
             self._gpu_mesh = self._mesh = None
 
     def _ready(self, frame, pipeline: Pipeline) -> None:
-        """Load another frame, or draw the mesh again when the silhouette width changed."""
+        """Load another frame, or draw the mesh again when the way its silhouette is drawn changed."""
         if frame not in self.jobs:
             raise SettingError(f"no frame {frame!r} (frames: {', '.join(map(str, self.frames)) or 'none'})")
         if frame != self._frame:
             self._load(frame, pipeline)
-        elif self._mesh is not None and mesh_silhouette_width(pipeline, self.jobs[frame].camera) != self._silhouette:
+        elif self._mesh is not None and mesh_silhouette(pipeline, self.jobs[frame].camera) != self._silhouette:
             self._release(keep_mesh=True)
             self._frame = _UNLOADED
             self._draw(self.jobs[frame].camera, pipeline)
