@@ -29,7 +29,7 @@ from npr_post.graph.node_types import PARAM_KINDS, RAMP_STOPS, ramp_uniform
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.pool import RGBA8
-from npr_post.gpu.textures import GpuGBuffer, TextureValue
+from npr_post.gpu.textures import GpuGBuffer, TextureValue, read_value
 
 log = logging.getLogger("npr_post")
 
@@ -294,7 +294,11 @@ class Executor:
             written[f"{name}#srgb8"] = TextureValue(texture, "xyzw")
         values.update(written)
         start = time.perf_counter()
-        self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame, gbuffer.objects)
+        if gpu_pass.host:
+            self._run_host(gpu_pass.steps[0], gbuffer, values, written)
+        else:
+            self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame,
+                       gbuffer.objects)
         if timings is not None:
             self.ctx.finish()
             timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
@@ -309,6 +313,34 @@ class Executor:
                 if previous is not None and previous != key:
                     for value in self._stage_cache.pop(previous).values():
                         self.pool.release(value.texture)
+
+    @staticmethod
+    def _run_host(step: NodeStep, gbuffer: GpuGBuffer, values: dict, written: dict) -> None:
+        """A host pass: its reads read back (None when unconnected or absent), the stage's
+        function on them, its outputs written into the pass's textures."""
+        arrays = {}
+        for name in step.stage.reads:
+            ref, key = step.node.inputs.get(name), step.read_key(name)
+            if not key or (ref is not None and _absent(ref, gbuffer)):
+                arrays[name] = None
+                continue
+            if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
+                raise InputError(f"{step.node.name}.{name}: a host pass cannot read the derived role {ref.socket}")
+            value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
+            arrays[name] = read_value(value, step.node.type.socket(name).format)
+        results = step.stage.host(arrays, step.node.params, gbuffer.frame)
+        for socket in step.stage.outputs:
+            value = written.get(step.key(socket.name))
+            if value is None:
+                continue  # read by nobody
+            array = np.asarray(results[socket.name], dtype=np.float32)
+            components = value.texture.components
+            if array.ndim == 2:
+                array = array[..., None]
+            if array.shape[-1] < components:  # vec3 rides in RGBA
+                array = np.concatenate([array, np.ones(array.shape[:2] + (components - array.shape[-1],),
+                                                       np.float32)], axis=-1)
+            value.texture.write(np.ascontiguousarray(array))
 
     def _binding(self, step: NodeStep, name: str, gbuffer, values: dict, local: dict, units: dict) -> _Binding:
         ref = step.node.inputs.get(name)

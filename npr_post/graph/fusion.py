@@ -10,7 +10,8 @@ executor turns each `GpuPass` into one generated shader.
     comic: [edges.gradient] [edges.widen_x] [edges.final + toon + composite]
 
 A value is written to a texture only when a later GPU pass reads it or it is a pipeline
-output; everything else stays local to its shader.
+output; everything else stays local to its shader. A host pass (`Stage.host`: clean_strokes'
+labelling) is a pass of its own that nothing joins.
 """
 
 from __future__ import annotations
@@ -65,6 +66,11 @@ class GpuPass:
     def label(self) -> str:
         return " + ".join(step.label for step in self.steps)
 
+    @property
+    def host(self) -> bool:
+        """A pass run on the host (Stage.host): one step, no shader."""
+        return self.steps[0].stage.host is not None
+
 
 def reads_neighbours(step: NodeStep) -> bool:
     return any(step.node.type.socket(name).sampled for name in step.stage.reads)
@@ -77,13 +83,14 @@ def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset()) 
     that computes one writes it so, and its float value is written only if something else
     needs it."""
     passes: list[GpuPass] = []
-    for plan_step in plan.steps:
+    for plan_step in (_sink_role_readers(plan.steps) if fuse else plan.steps):
         node = plan_step.node
         stages = node.type.passes()
         for index, stage in enumerate(stages):
             step = NodeStep(node, stage, index == len(stages) - 1)
             current = passes[-1] if passes else None
-            joins = fuse and current is not None and len(stages) == 1 and not reads_neighbours(step)
+            joins = (fuse and current is not None and len(stages) == 1 and not reads_neighbours(step)
+                     and stage.host is None and not current.host)
             if joins:
                 current.steps.append(step)
             else:
@@ -101,6 +108,27 @@ def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset()) 
     if fuse and any(len(p.writes) + len(p.encodes) > MAX_WRITES for p in passes):
         return plan_passes(plan, False, encoded)  # too many values leave one shader: do not fuse
     return passes
+
+
+def _sink_role_readers(steps: list) -> list:
+    """The plan's steps with each one-pass per-pixel node that reads only G-buffer roles (toon)
+    moved to just before its first reader: it then joins its reader's GPU pass, and its output
+    stays in registers instead of a texture written in one pass and read in the next (comic
+    with clean_strokes: toon joins the composite after the host pass). Reading only roles, it
+    needs nothing an earlier step makes, so the order stays valid."""
+    ordered = list(steps)
+    for step in steps:
+        node = step.node
+        stages = node.type.passes()
+        movable = (len(stages) == 1 and stages[0].host is None and not reads_neighbours(NodeStep(node, stages[0], True))
+                   and all(ref.node == SOURCE for ref in node.inputs.values()))
+        if not movable:
+            continue
+        readers = [i for i, other in enumerate(ordered) if any(ref.node == node.name for ref in other.node.inputs.values())]
+        if readers:  # (a node read by none, an output alone, stays where it is)
+            ordered.remove(step)
+            ordered.insert(readers[0] - 1, step)
+    return ordered
 
 
 def _lifetimes(passes: list[GpuPass], outputs: set[str]) -> None:

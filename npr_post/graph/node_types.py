@@ -67,6 +67,10 @@ class Stage:
     # The parameters the pass reads (its GLSL arguments); None: all of them. A pass that
     # reads none gives the same result for every setting, so a sweep can keep it.
     params: tuple[str, ...] | None = None
+    # A pass with no per-pixel form (connected components): `host(inputs, params, frame) ->
+    # outputs` runs on numpy arrays of its reads, read back, and its outputs go up as textures.
+    # It has no GLSL function; it is a GPU pass of its own, and nothing joins it.
+    host: Callable | None = field(default=None, compare=False)
 
     def param_names(self, node: "NodeType") -> list[str]:
         return [p.name for p in node.params] if self.params is None else list(self.params)
@@ -250,6 +254,8 @@ def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:
 def check_glsl_signature(node: NodeType, source: str) -> str | None:
     """None if `source` defines every pass's function as declared, else the difference."""
     for stage in node.passes():
+        if stage.host is not None:
+            continue
         match = re.search(rf"\bvoid\s+{re.escape(stage.function)}\s*\(([^)]*)\)", source)
         if not match:
             return f"{node.shader_file} defines no function 'void {stage.function}(...)'"
