@@ -105,3 +105,41 @@ def test_colour_encoded_in_the_last_shader_matches_the_cpu_encoder(device, name)
     assert encoded.dtype == np.uint8 and encoded.shape == (90, 120, 4)
     difference = np.abs(encoded.astype(int) - encode_srgb8(floats).astype(int))
     assert difference.max() <= 1 and (difference > 0).mean() <= 0.001  # llvmpipe: identical
+
+
+CLEANED = """
+[pipeline]
+outputs = { color = "composite.color" }
+[nodes.toon]
+type = "toon"
+inputs = { ndotl = "gbuffer.ndotl" }
+[nodes.edges]
+type = "sobel_edges"
+inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }
+params = { normal_threshold = 15.0 }
+[nodes.clean]
+type = "clean_strokes"
+inputs = { lines = "edges.edges", line_type = "edges.edge_type" }
+params = { min_length = 6.0 }
+[nodes.composite]
+type = "composite"
+inputs = { base = "toon.color", edge_type = "clean.edge_type" }
+"""
+
+
+def test_a_host_pass_is_a_pass_of_its_own_and_toon_moves_to_its_reader():
+    """clean_strokes' labelling runs on the host: nothing joins it, and toon, which reads only
+    the G-buffer, is computed in its reader's pass (after the host pass), not written to a
+    texture before it."""
+    pipeline = parse_pipeline(CLEANED)
+    assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x", "edges.sobel_edges",
+                                "clean.clean_strokes_keep", "clean.clean_strokes + toon + composite"]
+    assert "toon.color" not in [key for p in plan_passes(pipeline.plan()) for key, _ in p.writes]
+    unfused = labels(pipeline, fuse=False)
+    assert len(unfused) == 7 and unfused.index("clean.clean_strokes") == unfused.index("clean.clean_strokes_keep") + 1
+
+
+def test_fused_equals_unfused_with_a_host_pass(device):
+    pipeline = parse_pipeline(CLEANED)
+    fused, unfused = _both(device, pipeline, spot_gbuffer(device))
+    assert_twins_agree(fused["color"], unfused["color"], "composite")

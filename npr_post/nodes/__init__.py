@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from npr_post.graph import pipeline as _graph
 from npr_post.nodes.anisotropic_kuwahara import ANISOTROPIC_KUWAHARA
+from npr_post.nodes.clean_strokes import CLEAN_STROKES
 from npr_post.nodes.composite import COMPOSITE
 from npr_post.nodes.gooch import GOOCH
 from npr_post.nodes.hatching import HATCHING
@@ -21,7 +22,7 @@ from npr_post.nodes.toon import TOON
 from npr_post.nodes.xdog import XDOG
 
 REGISTRY = {node.name: node for node in (TOON, GOOCH, HATCHING, HIGHLIGHTS, COMPOSITE, SOBEL_EDGES, PAPER, INK_LINES,
-                                         XDOG, KUWAHARA, ANISOTROPIC_KUWAHARA)}
+                                         XDOG, KUWAHARA, ANISOTROPIC_KUWAHARA, CLEAN_STROKES)}
 
 
 def load_pipeline(name: str, overrides: list[str] = ()) -> _graph.Pipeline:

@@ -1,0 +1,198 @@
+"""clean_strokes: the minimum stroke length. Expected strokes come from SciPy's labelling and
+bounding boxes (scipy.ndimage, independent of the OpenCV labelling the node uses), on drawn
+dashes of known sizes and on comic's lines of real renders."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
+
+INPUTS = {"lines": "gbuffer.silhouette", "line_type": "gbuffer.beauty"}
+
+
+def _reach(mask: np.ndarray) -> np.ndarray:
+    """Per 8-connected component of `mask` (scipy.ndimage), its bounding-box diagonal, as a
+    (labels, diagonals) pair with diagonals indexed by label (0: the background, 0)."""
+    from scipy import ndimage
+
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    diagonals = np.zeros(count + 1)
+    for index, box in enumerate(ndimage.find_objects(labels), start=1):
+        diagonals[index] = np.hypot(box[0].stop - box[0].start, box[1].stop - box[1].start)
+    return labels, diagonals
+
+
+def _dashes(size: int = 480) -> np.ndarray:
+    """Anti-aliased strokes on a size² map: dashes 2-30 px long (horizontal, vertical,
+    diagonal), one-pixel specks, an arc, and a long line with a short dash touching it."""
+    import cv2
+
+    image = np.zeros((size, size), np.uint8)
+    rng = np.random.default_rng(7)
+    for length in (2, 3, 5, 7, 9, 12, 16, 20, 30):
+        for angle in (0.0, 45.0, 90.0, 30.0):
+            x, y = rng.uniform(40, size - 40, 2)
+            dx, dy = length * np.cos(np.radians(angle)) / 2, length * np.sin(np.radians(angle)) / 2
+            cv2.line(image, (int(x - dx), int(y - dy)), (int(x + dx), int(y + dy)), 255, 2, cv2.LINE_AA)
+    for x, y in rng.integers(10, size - 10, (20, 2)):
+        image[y, x] = 160  # specks
+    cv2.ellipse(image, (size // 2, size // 2), (60, 40), 0, 0, 120, 255, 3, cv2.LINE_AA)
+    cv2.line(image, (20, size - 30), (size - 20, size - 30), 255, 3, cv2.LINE_AA)
+    cv2.line(image, (200, size - 30), (204, size - 36), 255, 2, cv2.LINE_AA)  # a dash touching it
+    return image.astype(np.float32) / 255
+
+
+def _gbuffer(lines: np.ndarray):
+    height, width = lines.shape
+    g = random_gbuffer(width, height, seed=2, background_share=0.0)
+    g.silhouette = lines
+    g.beauty = np.stack([lines, 0.5 * lines, lines, np.ones_like(lines)], axis=-1).astype(np.float32)
+    return g
+
+
+@pytest.mark.parametrize("ink_level", [0.0, 0.25])
+@pytest.mark.parametrize("min_length", [3.0, 8.0, 20.0])
+def test_every_stroke_shorter_than_the_minimum_goes_and_every_other_stays(device, min_length, ink_level):
+    """The ink (coverage above ink_level) of a stroke shorter than min_length goes, of a longer
+    one stays as it was; what is left has no component, ink and fringe together, shorter than
+    min_length; fainter pixels stay only where their covered region holds ink that stays."""
+    lines = _dashes(480)
+    params = {"min_length": min_length, "ink_level": ink_level}
+    out = run_gpu(device, _gbuffer(lines), "clean_strokes", params, INPUTS)
+    ink = lines > ink_level
+    labels, diagonals = _reach(ink)
+    short = ink & (diagonals[labels] < min_length)  # min_length px at 480 rows
+    long = ink & ~short
+    assert short.any() and long.any()  # both kinds exist
+    np.testing.assert_array_equal(out["edges"][short], 0)
+    np.testing.assert_allclose(out["edges"][long], lines[long], atol=1e-6)
+    _, kept_diagonals = _reach(out["edges"] > 0)
+    assert (kept_diagonals[1:] >= min_length).all()
+    from scipy import ndimage
+
+    faint_kept = (out["edges"] > 0) & ~ink
+    regions, _ = ndimage.label(lines > 0, structure=np.ones((3, 3)))
+    assert set(np.unique(regions[faint_kept])) <= set(np.unique(regions[long]))
+    np.testing.assert_allclose(out["edge_type"][..., 1], 0.5 * out["edges"], atol=1e-6)  # the types follow
+
+
+def test_a_speck_joined_to_a_line_by_a_faint_haze_is_a_speck():
+    """A 3-px speck 3 px beside a long line, a haze of coverage 0.05 between them: at the default
+    ink_level the speck goes and the line stays; with ink_level 0 they are one stroke."""
+    lines = np.zeros((120, 200), np.float32)
+    lines[60:62, 20:180] = 1.0  # the line
+    lines[65:68, 100:103] = 1.0  # the speck
+    lines[62:65, 95:108] = 0.05  # the haze
+    g = _gbuffer(lines)
+    cleaned = run_cpu(g, "clean_strokes", {"min_length": 40.0}, INPUTS)["edges"]  # 10 px at 120 rows
+    assert cleaned[65:68, 100:103].max() == 0 and (cleaned[60:62, 20:180] == 1).all()
+    assert cleaned[62, 95:108].max() == 0.05  # the haze's row beside the line: its fringe
+    assert cleaned[64, 95:99].max() == 0.05  # the haze away from the speck stays with the line
+    assert cleaned[64, 99:104].max() == 0  # beside the speck it goes with it
+    joined = run_cpu(g, "clean_strokes", {"min_length": 40.0, "ink_level": 0.0}, INPUTS)["edges"]
+    assert (joined[65:68, 100:103] == 1).all()
+
+
+def test_min_length_scales_with_the_image():
+    """The same drawing at twice the size keeps the same strokes at the same min_length (their
+    ink: the fringe reaches a whole number of pixels, 1 at both sizes)."""
+    import cv2
+
+    lines = _dashes(240)
+    large = cv2.resize(lines, (480, 480), interpolation=cv2.INTER_NEAREST)
+    small_out = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 8.0}, INPUTS)["edges"]
+    large_out = run_cpu(_gbuffer(large), "clean_strokes", {"min_length": 8.0}, INPUTS)["edges"]
+    np.testing.assert_array_equal(cv2.resize(small_out, (480, 480), interpolation=cv2.INTER_NEAREST) > 0.25,
+                                  large_out > 0.25)
+    assert (small_out > 0).sum() < (lines > 0).sum()
+
+
+def test_zero_keeps_everything_and_twins_agree(device):
+    lines = _dashes(200)
+    g = _gbuffer(lines)
+    for min_length in (0.0, 6.0):
+        gpu, cpu = run_gpu(device, g, "clean_strokes", {"min_length": min_length}, INPUTS), \
+            run_cpu(g, "clean_strokes", {"min_length": min_length}, INPUTS)
+        for output in ("edges", "edge_type"):
+            assert_twins_agree(gpu[output], cpu[output], "clean_strokes", output)
+    np.testing.assert_allclose(run_cpu(g, "clean_strokes", {"min_length": 0.0}, INPUTS)["edges"], lines)
+
+
+def test_hostile_values_stay_in_range(device):
+    lines = _dashes(200)
+    lines[10, 10:20] = np.nan
+    lines[30, 5:9] = np.inf
+    lines[40, 40:50] = -np.inf
+    out = run_gpu(device, _gbuffer(lines), "clean_strokes", {"min_length": 2.0}, INPUTS)
+    for array in out.values():
+        assert np.isfinite(array).all() and array.min() >= 0 and array.max() <= 1
+
+
+CLEAN_COMIC = """
+[pipeline]
+name = "clean comic"
+outputs = { color = "composite.color", edges = "clean.edges" }
+
+[nodes.edges]
+type = "sobel_edges"
+inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }
+params = { normal_threshold = 12.0 }
+
+[nodes.clean]
+type = "clean_strokes"
+inputs = { lines = "edges.edges", line_type = "edges.edge_type" }
+params = { min_length = %(min_length)s }
+
+[nodes.toon]
+type = "toon"
+inputs = { ndotl = "gbuffer.ndotl" }
+
+[nodes.composite]
+type = "composite"
+inputs = { base = "toon.color", edge_type = "clean.edge_type" }
+"""
+
+
+def test_a_real_render_keeps_no_stroke_shorter_than_the_minimum(device):
+    """spot with a low crease threshold, one sample a pixel, draws short dashes; with min_length
+    6 (at 360 rows, 4.5 px) no component of the line map is shorter than that, and some went.
+    (At 2×2 samples the labelling runs on the supersampled map, before the resolve.)"""
+    import npr_post
+    from npr_post.gpu.stylizer import Stylizer
+    from npr_post.nodes import parse_pipeline
+    from npr_post.core.resources import bundled_mesh
+
+    mesh = npr_post.load_mesh(bundled_mesh("spot"))
+    camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(480, 360), azimuth=200, elevation=20)
+    stylizer = Stylizer(device)
+    maps = {}
+    for min_length in (0.0, 6.0):
+        pipeline = parse_pipeline(CLEAN_COMIC % {"min_length": min_length})
+        with stylizer.render(mesh, camera, silhouette_width="2") as gpu:
+            maps[min_length] = stylizer.run(pipeline, gpu, names={"edges"})["edges"]
+    shortest = 6.0 * 360 / 480
+    _, before = _reach(maps[0.0] > 0)
+    _, after = _reach(maps[6.0] > 0)
+    assert (before[1:] < shortest).sum() >= 3  # the low threshold did draw short dashes
+    assert (after[1:] >= shortest).all(), np.sort(after[1:])[:5]
+    assert (maps[6.0] > 0).sum() > 0.9 * (maps[0.0] > 0).sum()  # the long lines all stay
+
+
+def test_smooth_takes_the_teeth_off_a_line_and_keeps_the_line():
+    """An 8-px horizontal band with 2 × 2-px teeth on it every 12 px: smooth = 2 px (a 5-px
+    digital disc, whose one-pixel tip still fits the teeth's first row) takes off the outer
+    row of every tooth, half of each, and keeps the band whole (an opening by a disc narrower
+    than the band leaves a straight band as it is); a 3-px line beside it is narrower than the
+    disc and goes, as the parameter says."""
+    lines = np.zeros((120, 240), np.float32)
+    lines[40:48, 10:230] = 1.0
+    for x in range(20, 220, 12):
+        lines[38:40, x:x + 2] = 1.0  # teeth
+    lines[80:83, 10:230] = 1.0
+    out = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 0.0, "smooth": 2.0 * 480 / 120}, INPUTS)["edges"]
+    assert out[38].max() == 0 and out[38:40].sum() == 0.5 * lines[38:40].sum()
+    np.testing.assert_array_equal(out[40:48, 12:228], 1.0)
+    assert out[80:83].max() == 0
+    unsmoothed = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 0.0}, INPUTS)["edges"]
+    np.testing.assert_array_equal(unsmoothed, lines)
