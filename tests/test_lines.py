@@ -114,8 +114,8 @@ def test_check_edges_exits_1_when_the_twins_disagree(cli, monkeypatch):
 
     real = sobel_edges.detect
 
-    def shifted(inputs, params):  # a twin with lines three pixels off
-        return np.roll(real(inputs, params), 3, axis=1)
+    def shifted(*args):  # a twin with lines three pixels off
+        return np.roll(real(*args), 3, axis=1)
 
     monkeypatch.setattr(sobel_edges, "detect", shifted)
     code, out, _ = cli("check-edges", "spot", "--size", "96x96", "--azimuth", "215", "--json")
