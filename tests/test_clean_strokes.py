@@ -196,3 +196,15 @@ def test_smooth_takes_the_teeth_off_a_line_and_keeps_the_line():
     assert out[80:83].max() == 0
     unsmoothed = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 0.0}, INPUTS)["edges"]
     np.testing.assert_array_equal(unsmoothed, lines)
+
+
+def test_a_small_image_keeps_its_thin_lines():
+    """At 100 rows comic's lines are 2 × 100/480 = 0.42 px: each core pixel covers 0.21, under
+    ink_level. The level is then half the highest coverage, so the long lines stay (and a speck
+    of the same coverage still goes: min_length 8 is 1.7 px here)."""
+    lines = np.zeros((100, 160), np.float32)
+    lines[40:42, 10:150] = 0.21
+    lines[70, 80] = 0.21
+    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 8.0}, INPUTS)["edges"]
+    np.testing.assert_array_equal(cleaned[40:42, 10:150], np.float32(0.21))
+    assert cleaned[70, 80] == 0

@@ -216,8 +216,10 @@ def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(dev
     drawn = []
     draw = executor._draw
     monkeypatch.setattr(executor, "_draw", lambda gpu_pass, *a: (drawn.append(gpu_pass.label), draw(gpu_pass, *a)))
-    changes = [({}, 3), ({"toon.ambient": 0.5}, 1), ({"toon.ambient": 0.5}, 1), ({"edges.depth_threshold": 0.02}, 2),
-               ({"edges.line_width": 4.0, "toon.levels": 2}, 2), ({}, 2), ({"composite.line_color": [1, 0, 0]}, 1)]
+    # comic draws four passes (and clean_strokes' host pass, which _draw does not see): a
+    # threshold change redraws widen_x, the vertical widening and the last pass.
+    changes = [({}, 4), ({"toon.ambient": 0.5}, 1), ({"toon.ambient": 0.5}, 1), ({"edges.depth_threshold": 0.02}, 3),
+               ({"edges.line_width": 4.0, "toon.levels": 2}, 3), ({}, 3), ({"composite.line_color": [1, 0, 0]}, 1)]
     live = device.pool.live
     try:
         settings = {}
@@ -234,7 +236,9 @@ def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(dev
                 assert len(drawn) == passes, (change, drawn)
                 for name in expected:
                     np.testing.assert_array_equal(images[name], expected[name])
-                assert device.pool.live <= live + 2  # the gradient and the widened partial, once each
+                # once each: the gradient, the widened partial, the lines and their types before
+                # the clean-up, and its keep mask
+                assert device.pool.live <= live + 5
         assert device.pool.live == live
     finally:
         gpu.release()

@@ -1,9 +1,11 @@
 """clean_strokes: removes the specks and short dashes of a line map, keeping every stroke at least
 min_length long, and optionally smooths toothed and stair-stepped lines.
 
-    stroke = an 8-connected component of the ink: the pixels whose coverage is above ink_level
-             (0.25: what reads as a mark), so a speck joined to a line by a faint haze is a
-             speck, not part of the line
+    stroke = an 8-connected component of the ink: the pixels whose coverage is above
+             min(ink_level, ½·the map's highest coverage) (ink_level 0.25: what reads as a mark;
+             the second keeps a map of lines all under 2·ink_level px wide, a small image's,
+             from being all fringe), so a speck joined to a line by a faint haze is a speck,
+             not part of the line
     length = the diagonal of the stroke's bounding box, in pixels: √(w² + h²), how far it reaches
     L      = min_length · H / 480 pixels (the line widths' convention: a look keeps its
              proportions at any size); 0: every stroke is kept
@@ -72,8 +74,11 @@ def stroke_mask(lines: np.ndarray, params, height: int) -> np.ndarray:
     if shortest <= 0:
         return np.ones(lines.shape, F32)
     cv2 = opencv()
-    # clamp(finite(x), 0, 1) > level exactly: NaN is no ink, +Inf is
-    ink = lines > F32(params["ink_level"])
+    # clamp(finite(x), 0, 1) > level exactly: NaN is no ink, +Inf is. Lines all thinner than
+    # 2·ink_level px (a small image: 2 × 100/480 = 0.42 px lines cover 0.21) would be all fringe,
+    # so the level is at most half the map's highest coverage.
+    highest = float(np.max(np.where(lines > 0, np.minimum(lines, F32(1)), F32(0)), initial=0.0))
+    ink = lines > F32(min(float(params["ink_level"]), 0.5 * highest))
     _, labels, stats, _ = cv2.connectedComponentsWithStats(ink.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
     box_w, box_h = stats[:, cv2.CC_STAT_WIDTH].astype(np.float64), stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)
     long_enough = (np.hypot(box_w, box_h) >= shortest).astype(F32)
@@ -118,9 +123,9 @@ CLEAN_STROKES = NodeType(
     params=(
         Param("min_length", "float", 4.0, "shortest stroke kept, as the diagonal of its bounding box: "
               "min_length x height / 480 pixels (the line widths' convention); 0 keeps all", 0.0, 1000.0),
-        Param("ink_level", "float", 0.25, "coverage above which a pixel is ink when strokes are measured; "
-              "fainter pixels go with the stroke they touch (0: every covered pixel is ink; lines under "
-              "2 x ink_level px wide are all fringe and go)", 0.0, 1.0),
+        Param("ink_level", "float", 0.25, "coverage above which a pixel is ink when strokes are measured "
+              "(at most half the map's highest coverage); fainter pixels go with the ink they are joined "
+              "to (0: every covered pixel is ink)", 0.0, 1.0),
         Param("smooth", "float", 0.0, "radius of an opening that smooths stair-stepped and toothed lines, "
               "x height / 480 px; keep it under half the narrowest line's width (narrower lines go); 0: off",
               0.0, 20.0),

@@ -39,7 +39,7 @@ from npr_post.io.atomic import (atomic_output, check_not_input, remove_stale_tem
 from npr_post.gpu.textures import read_value
 from npr_post.tools.inputs import CameraOptions, ExrOptions, input_path, load_input
 from npr_post.tools.check_edges import twin_outputs, without_silhouette
-from npr_post.graph.pipeline import Issue, Pipeline, PipelineError, suggest
+from npr_post.graph.pipeline import SOURCE, Issue, Pipeline, PipelineError, Ref, suggest
 from npr_post.graph.writer import pipeline_toml
 
 log = logging.getLogger("npr_post")
@@ -175,12 +175,33 @@ def _show(value) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
+def line_node(pipeline: Pipeline) -> str | None:
+    """The line-drawing node behind the `edges` output (one that declares its line widths,
+    NodeType.line_widths), through nodes that only clean its lines (clean_strokes); None when
+    there is none."""
+    name, seen = pipeline.outputs["edges"].node, set()
+    while name != SOURCE and name not in seen:
+        seen.add(name)
+        spec = pipeline.nodes[name]
+        if spec.type.line_widths is not None:
+            return name
+        upstream = spec.inputs.get("lines")
+        if upstream is None:
+            return None
+        name = upstream.node
+    return None
+
+
 def edges_pipeline(pipeline: Pipeline, drop_silhouette: bool) -> Pipeline:
-    """The nodes that feed the `edges` output, alone; optionally without the silhouette
-    (scored against the silhouette itself, it would match by construction)."""
+    """The nodes that feed the `edges` output, alone, cut at the line node (its lines are what
+    a threshold sweep changes; clean_strokes after it only drops specks); optionally without
+    the silhouette (scored against the silhouette itself, it would match by construction)."""
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune "
                          f"(it has: {', '.join(pipeline.outputs)})")
+    node = line_node(pipeline)
+    if node is not None:
+        pipeline = replace(pipeline, outputs={**pipeline.outputs, "edges": Ref(node, "edges")})
     scored = pipeline.only(["edges"])
     if drop_silhouette:
         scored = replace(scored, nodes={n: without_silhouette(s) for n, s in scored.nodes.items()})
