@@ -2,7 +2,8 @@
 // edge, box-filtered over the pixel: coverage = clamp(width + ½ − distance to the segment, 0, 1).
 // With `reach` > 0 also the proximity 1 / (1 + distance) out to `reach` pixels (0 beyond), from
 // which any width up to the reach gives the same coverage again: clamp(w + ½ − (1/p − 1), 0, 1).
-// Both blended with MAX into R32F targets (the nearest edge wins the proximity).
+// Both blended with MAX into R32F targets (the nearest edge wins the proximity). Drawn only
+// where the surface behind lies at least min_gap (relative planar depth) farther than the edge.
 // Width by depth (sobel_edges' near_depth, far_depth, far_width): the width at the edge's
 // nearest point is width · mix(1, far_width, clamp((z − near)/(far − near), 0, 1)), z its planar
 // depth (1/z is affine along a projected segment under perspective, z under orthographic).
@@ -12,6 +13,8 @@ uniform float width;  // pixels
 uniform float reach;  // pixels; 0: no proximity
 uniform vec3 by_depth;  // (near_depth, far_depth, far_width); far ≤ near: off
 uniform bool perspective;
+uniform sampler2D surface;  // the G-buffer's normal_depth target: .w is the planar depth there
+uniform float min_gap;      // relative (MIN_GAP in npr_post/gpu/silhouette_pass.py)
 
 flat in vec2 v_a;  // window pixels
 flat in vec2 v_b;
@@ -29,11 +32,15 @@ void main() {
     // not the quad's own: the quad reaches past the edge's ends, so its interpolated depth would
     // depend on how far it reaches, and a wider line would be occluded differently.
     gl_FragDepth = mix(v_depth.x, v_depth.y, t);
+    float z = perspective ? 1.0 / mix(1.0 / v_planar.x, 1.0 / v_planar.y, t) : mix(v_planar.x, v_planar.y, t);
     float w = width;
     if (by_depth.y > by_depth.x) {
-        float z = perspective ? 1.0 / mix(1.0 / v_planar.x, 1.0 / v_planar.y, t) : mix(v_planar.x, v_planar.y, t);
         w *= mix(1.0, by_depth.z, clamp((z - by_depth.x) / (by_depth.y - by_depth.x), 0.0, 1.0));
     }
+    // Only over what lies at least min_gap behind the edge (the far surface of a contour, the
+    // background at 1e10): not over the edge's own nearly edge-on faces (teeth, doubled lines).
+    float behind = texelFetch(surface, ivec2(gl_FragCoord.xy), 0).w;
+    if (behind < z * (1.0 + min_gap)) discard;
     float coverage = clamp(w + 0.5 - distance_to_edge, 0.0, 1.0);
     float near = distance_to_edge <= reach ? 1.0 / (1.0 + distance_to_edge) : 0.0;
     if (coverage <= 0.0 && near <= 0.0) discard;

@@ -259,7 +259,7 @@ def test_looking_into_an_open_mesh_draws_its_rim_without_a_wireframe(device):
     outline = ~covered & grow(covered, 1)
     assert (edges.silhouette[outline] > 0.5).mean() > 0.9
     interior = covered & ~grow(~covered, 3)
-    assert (brute.silhouette[interior] > 0.5).mean() > 0.2  # the reference's wireframe
+    assert (brute.silhouette[interior] > 0.5).mean() > 0.1  # the reference's wireframe (where the fill lies 0.3 % behind)
     assert (edges.silhouette[interior] > 0.5).mean() < 0.05
 
 
@@ -394,3 +394,35 @@ def test_weld_is_exact_on_every_path(monkeypatch):
     with_unused = np.vstack([vertices, [[np.nan, np.nan, np.nan], [5.0, 5.0, 5.0]]])
     adjacency_ = edge_adjacency(with_unused, faces)
     assert adjacency_.closed and adjacency_.bounds[1] == pytest.approx(1.0)
+
+
+@pytest.mark.shared_data
+def test_no_teeth_where_a_surface_turns_edge_on(device, shared_data, monkeypatch):
+    """fandisk from the default view: its curved top turns edge-on, and the contour's capsules
+    lay over their own nearly edge-on faces, passed the biased depth test and drew teeth and a
+    doubled line inside the outline (726 line pixels more than 1.5 px inside the coverage at
+    960×720). Drawn only over what lies MIN_GAP behind the edge, 281 remain, fandisk's real
+    inner contours; the outline itself stays whole."""
+    import cv2
+
+    from npr_post import Stylizer, load_mesh, orbit_camera
+    from npr_post.gpu import silhouette_pass
+
+    mesh = load_mesh(shared_data / "meshes" / "fandisk.obj", 40.0)
+    camera = orbit_camera(*mesh.bounding_sphere(), size=(960, 720))
+    stylizer = Stylizer(device)
+
+    def inside_and_outline(min_gap):
+        monkeypatch.setattr(silhouette_pass, "MIN_GAP", min_gap)
+        with stylizer.render(mesh, camera, silhouette_width="2") as gpu:
+            g = stylizer.read(gpu)
+        covered = (g.coverage > 0).astype(np.uint8)
+        depth_inside = cv2.distanceTransform(covered, cv2.DIST_L2, 5)
+        outline = ~covered.astype(bool) & grow(covered.astype(bool), 1)
+        return int(((g.silhouette > 0.5) & (depth_inside > 1.5)).sum()), (g.silhouette[outline] > 0.5).mean()
+
+    gap = silhouette_pass.MIN_GAP
+    old_inside, _ = inside_and_outline(0.0)
+    inside, outline = inside_and_outline(gap)
+    assert inside < 0.5 * old_inside, (inside, old_inside)
+    assert outline > 0.9

@@ -248,7 +248,7 @@ class GBufferPass:
                     owned.append(proximity)
                     targets.append(proximity)
                 device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer(targets, depth),
-                                            silhouette_width, silhouette_method,
+                                            textures["normal_depth"], silhouette_width, silhouette_method,
                                             reach=silhouette_reach if proximity is not None else 0.0,
                                             by_depth=silhouette_by_depth)
             if albedo:

@@ -46,6 +46,14 @@ log = logging.getLogger("npr_post")
 # NDC depth added to the line quads, so that edges of visible back faces fail against
 # their own fill; a few 24-bit depth steps over the pass's tight near/far range.
 DEPTH_BIAS = 2e-5
+# A silhouette fragment is drawn only over a surface at least this much farther (relative planar
+# depth) than its edge, or over the background. Without it, where a tessellated surface turns
+# edge-on (fandisk's curved top seen from the side, Suzanne's eye rims) the contour's capsules
+# lie over their own nearly edge-on faces, pass the biased depth test and leave teeth and doubled
+# lines inside the outline. 0.001 left fandisk's teeth, 0.003 removed them, 0.01 also cut inner
+# contours over close surfaces (Suzanne's eyes) into pieces; judged at 960×720 on the five shared
+# meshes.
+MIN_GAP = 0.003
 METHODS = ("adjacency", "brute")
 _RECORD_BYTES = 16  # uvec4 (c, a, b, d)
 _DRAWN_BYTES = 8  # uvec2 (a, b)
@@ -115,7 +123,7 @@ class SilhouettePass:
         storage block (the records go in chunks)."""
         return self.edge_test is not None and 12 * gpu_mesh.vertex_count <= self.max_block
 
-    def draw(self, gpu_mesh, camera: Camera, framebuffer, width_pixels: float, method: str = "adjacency",
+    def draw(self, gpu_mesh, camera: Camera, framebuffer, surface, width_pixels: float, method: str = "adjacency",
              reach: float = 0.0, by_depth: tuple[float, float, float] | None = None) -> None:
         """Draw into `framebuffer` (the silhouette target over the G-buffer pass's depth),
         depth-tested against that depth and never writing it. method: `adjacency` (the
@@ -123,7 +131,9 @@ class SilhouettePass:
         reach > 0: the framebuffer's second target gets the proximity 1 / (1 + distance) to the
         nearest contour edge out to `reach` pixels (the quads grow to reach that far).
         by_depth: (near_depth, far_depth, far_width), sobel_edges' width by depth: the line is
-        far_width times as wide at far_depth, linearly from near_depth (None: one width)."""
+        far_width times as wide at far_depth, linearly from near_depth (None: one width).
+        surface: the G-buffer pass's normal_depth target; the line is drawn only over what lies
+        at least MIN_GAP (relative) behind its edge (see silhouette.frag)."""
         if method not in METHODS:
             raise ValueError(f"unknown silhouette method {method!r} (use one of {', '.join(METHODS)})")
         if method == "adjacency" and not self.fits(gpu_mesh):
@@ -145,8 +155,9 @@ class SilhouettePass:
                 program["width"].value = float(width_pixels)
                 program["reach"].value = float(reach)
                 program["half_width"].value = max(widest, float(reach)) + 1.0
+                surface.use(location=0)
                 for name, value in (("by_depth", (float(near), float(far), float(far_width))),
-                                    ("perspective", not camera.orthographic)):
+                                    ("perspective", not camera.orthographic), ("surface", 0), ("min_gap", MIN_GAP)):
                     if name in program:  # (a compiler may drop what cannot change the result)
                         program[name].value = value
                 if method == "adjacency":
