@@ -115,3 +115,20 @@ def interior(coverage: np.ndarray, distance: int = 3) -> np.ndarray:
     inside = cv2.erode(covered, np.ones((2 * distance + 1,) * 2, np.uint8), borderType=cv2.BORDER_CONSTANT,
                        borderValue=0)
     return inside.astype(bool)
+
+
+def lines_pipeline(min_length: float | None = None, normal_threshold: float = 40.0) -> str:
+    """comic's shape as pipeline TOML: toon, sobel_edges (named edges) with the silhouette, then,
+    with a min_length, clean_strokes (named clean), and the composite of the lines over toon.
+    Outputs color, edges and edge_type (the cleaned ones when there is a clean-up)."""
+    lines = "clean" if min_length is not None else "edges"
+    clean = ("[nodes.clean]\ntype = \"clean_strokes\"\ninputs = { lines = \"edges.edges\", "
+             f"line_type = \"edges.edge_type\" }}\nparams = {{ min_length = {min_length} }}\n"
+             if min_length is not None else "")
+    return (f'[pipeline]\noutputs = {{ color = "composite.color", edges = "{lines}.edges", '
+            f'edge_type = "{lines}.edge_type" }}\n'
+            '[nodes.toon]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n'
+            '[nodes.edges]\ntype = "sobel_edges"\ninputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", '
+            'silhouette = "gbuffer.silhouette" }\n'
+            f"params = {{ normal_threshold = {normal_threshold} }}\n{clean}"
+            f'[nodes.composite]\ntype = "composite"\ninputs = {{ base = "toon.color", lines = "{lines}.edges" }}\n')

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import lines_pipeline
 from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
 
 INPUTS = {"lines": "gbuffer.silhouette", "line_type": "gbuffer.beauty"}
@@ -129,29 +130,6 @@ def test_hostile_values_stay_in_range(device):
         assert np.isfinite(array).all() and array.min() >= 0 and array.max() <= 1
 
 
-CLEAN_COMIC = """
-[pipeline]
-name = "clean comic"
-outputs = { color = "composite.color", edges = "clean.edges" }
-
-[nodes.edges]
-type = "sobel_edges"
-inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }
-params = { normal_threshold = 12.0 }
-
-[nodes.clean]
-type = "clean_strokes"
-inputs = { lines = "edges.edges", line_type = "edges.edge_type" }
-params = { min_length = %(min_length)s }
-
-[nodes.toon]
-type = "toon"
-inputs = { ndotl = "gbuffer.ndotl" }
-
-[nodes.composite]
-type = "composite"
-inputs = { base = "toon.color", edge_type = "clean.edge_type" }
-"""
 
 
 def test_a_real_render_keeps_no_stroke_shorter_than_the_minimum(device):
@@ -168,7 +146,7 @@ def test_a_real_render_keeps_no_stroke_shorter_than_the_minimum(device):
     stylizer = Stylizer(device)
     maps = {}
     for min_length in (0.0, 6.0):
-        pipeline = parse_pipeline(CLEAN_COMIC % {"min_length": min_length})
+        pipeline = parse_pipeline(lines_pipeline(min_length, normal_threshold=12.0))
         with stylizer.render(mesh, camera, silhouette_width="2") as gpu:
             maps[min_length] = stylizer.run(pipeline, gpu, names={"edges"})["edges"]
     shortest = 6.0 * 360 / 480

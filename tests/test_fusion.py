@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import lines_pipeline
 from node_harness import assert_twins_agree, random_gbuffer, spot_gbuffer
 from test_pipeline import gooch_chain
 
@@ -26,28 +27,15 @@ def test_comic_runs_four_full_screen_passes_and_a_host_pass():
     assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x", "edges.sobel_edges",
                                 "clean.clean_strokes_keep", "clean.clean_strokes + toon + composite"]
     assert len(labels(pipeline, fuse=False)) == 7
-    uncleaned = parse_pipeline(COMIC_UNCLEANED)
+    uncleaned = parse_pipeline(lines_pipeline())
     assert labels(uncleaned) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x",
                                  "edges.sobel_edges + toon + composite"]
 
 
-COMIC_UNCLEANED = """
-[pipeline]
-outputs = { color = "composite.color", edges = "edges.edges", edge_type = "edges.edge_type" }
-[nodes.toon]
-type = "toon"
-inputs = { ndotl = "gbuffer.ndotl" }
-[nodes.edges]
-type = "sobel_edges"
-inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }
-[nodes.composite]
-type = "composite"
-inputs = { base = "toon.color", lines = "edges.edges" }
-"""
 
 
 def test_fused_values_stay_in_registers_unless_read_later_or_output():
-    passes = plan_passes(parse_pipeline(COMIC_UNCLEANED).plan())
+    passes = plan_passes(parse_pipeline(lines_pipeline()).plan())
     last = passes[-1]
     assert [key for key, _ in last.writes] == ["edges.edges", "edges.edge_type", "composite.color"]
     assert "toon.color" not in [key for p in passes for key, _ in p.writes]  # read only inside its shader
@@ -128,31 +116,13 @@ def test_colour_encoded_in_the_last_shader_matches_the_cpu_encoder(device, name)
     assert difference.max() <= 1 and (difference > 0).mean() <= 0.001  # llvmpipe: identical
 
 
-CLEANED = """
-[pipeline]
-outputs = { color = "composite.color" }
-[nodes.toon]
-type = "toon"
-inputs = { ndotl = "gbuffer.ndotl" }
-[nodes.edges]
-type = "sobel_edges"
-inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal", silhouette = "gbuffer.silhouette" }
-params = { normal_threshold = 15.0 }
-[nodes.clean]
-type = "clean_strokes"
-inputs = { lines = "edges.edges", line_type = "edges.edge_type" }
-params = { min_length = 6.0 }
-[nodes.composite]
-type = "composite"
-inputs = { base = "toon.color", edge_type = "clean.edge_type" }
-"""
 
 
 def test_a_host_pass_is_a_pass_of_its_own_and_toon_moves_to_its_reader():
     """clean_strokes' labelling runs on the host: nothing joins it, and toon, which reads only
     the G-buffer, is computed in its reader's pass (after the host pass), not written to a
     texture before it."""
-    pipeline = parse_pipeline(CLEANED)
+    pipeline = parse_pipeline(lines_pipeline(min_length=6.0, normal_threshold=15.0))
     assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x", "edges.sobel_edges",
                                 "clean.clean_strokes_keep", "clean.clean_strokes + toon + composite"]
     assert "toon.color" not in [key for p in plan_passes(pipeline.plan()) for key, _ in p.writes]
@@ -161,6 +131,6 @@ def test_a_host_pass_is_a_pass_of_its_own_and_toon_moves_to_its_reader():
 
 
 def test_fused_equals_unfused_with_a_host_pass(device):
-    pipeline = parse_pipeline(CLEANED)
+    pipeline = parse_pipeline(lines_pipeline(min_length=6.0, normal_threshold=15.0))
     fused, unfused = _both(device, pipeline, spot_gbuffer(device))
     assert_twins_agree(fused["color"], unfused["color"], "composite")
