@@ -57,7 +57,8 @@ def _gbuffer(lines: np.ndarray):
 def test_every_stroke_shorter_than_the_minimum_goes_and_every_other_stays(device, min_length, ink_level):
     """The ink (coverage above ink_level) of a stroke shorter than min_length goes, of a longer
     one stays as it was; what is left has no component, ink and fringe together, shorter than
-    min_length; fainter pixels stay only where their covered region holds ink that stays."""
+    min_length; fainter pixels stay only where their covered region holds ink that stays (these
+    dashes have no faint stroke of their own)."""
     lines = _dashes(480)
     params = {"min_length": min_length, "ink_level": ink_level}
     out = run_gpu(device, _gbuffer(lines), "clean_strokes", params, INPUTS)
@@ -186,3 +187,15 @@ def test_a_small_image_keeps_its_thin_lines():
     cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 8.0}, INPUTS)["edges"]
     np.testing.assert_array_equal(cleaned[40:42, 10:150], np.float32(0.21))
     assert cleaned[70, 80] == 0
+
+
+def test_a_faint_stroke_is_judged_by_its_own_length():
+    """Beside a full-coverage line (so the ink level stays 0.25), a long line of coverage 0.2,
+    no ink anywhere on it, stays; a short one of the same coverage goes."""
+    lines = np.zeros((120, 200), np.float32)
+    lines[20:24, 10:190] = 1.0
+    lines[60, 10:190] = 0.2  # long, faint
+    lines[90, 50:53] = 0.2  # short, faint
+    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 40.0}, INPUTS)["edges"]  # 10 px
+    np.testing.assert_array_equal(cleaned[60, 10:190], np.float32(0.2))
+    assert cleaned[90].max() == 0 and (cleaned[20:24, 10:190] == 1).all()

@@ -216,10 +216,8 @@ def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(dev
     drawn = []
     draw = executor._draw
     monkeypatch.setattr(executor, "_draw", lambda gpu_pass, *a: (drawn.append(gpu_pass.label), draw(gpu_pass, *a)))
-    # comic draws four passes (and clean_strokes' host pass, which _draw does not see): a
-    # threshold change redraws widen_x, the vertical widening and the last pass.
-    changes = [({}, 4), ({"toon.ambient": 0.5}, 1), ({"toon.ambient": 0.5}, 1), ({"edges.depth_threshold": 0.02}, 3),
-               ({"edges.line_width": 4.0, "toon.levels": 2}, 3), ({}, 3), ({"composite.line_color": [1, 0, 0]}, 1)]
+    changes = [({}, 3), ({"toon.ambient": 0.5}, 1), ({"toon.ambient": 0.5}, 1), ({"edges.depth_threshold": 0.02}, 2),
+               ({"edges.line_width": 4.0, "toon.levels": 2}, 2), ({}, 2), ({"composite.line_color": [1, 0, 0]}, 1)]
     live = device.pool.live
     try:
         settings = {}
@@ -236,9 +234,7 @@ def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(dev
                 assert len(drawn) == passes, (change, drawn)
                 for name in expected:
                     np.testing.assert_array_equal(images[name], expected[name])
-                # once each: the gradient, the widened partial, the lines and their types before
-                # the clean-up, and its keep mask
-                assert device.pool.live <= live + 5
+                assert device.pool.live <= live + 2  # the gradient and the widened partial, once each
         assert device.pool.live == live
     finally:
         gpu.release()
@@ -268,3 +264,32 @@ def test_programs_compiled_per_parameter_value_are_bounded_and_recompiled_when_n
     np.testing.assert_array_equal(first, again)
     stylizer.close()
     device.close()
+
+
+def test_a_host_pass_is_kept_too_when_nothing_before_it_changed(device, monkeypatch):
+    """serve's cache with clean_strokes' host pass: a toon change neither reads the lines back
+    nor labels them again, a threshold change does; the images equal uncached runs."""
+    from helpers import lines_pipeline
+
+    from npr_post.tools.serve_schema import apply_settings
+
+    stylizer = Stylizer(device)
+    executor = stylizer.executor
+    base = parse_pipeline(lines_pipeline(min_length=4.0, normal_threshold=15.0))
+    hosted = []
+    run_host = executor._run_host
+    monkeypatch.setattr(executor, "_run_host", lambda step, *a: (hosted.append(step.node.name), run_host(step, *a)))
+    with stylizer.upload(random_gbuffer(48, 36, seed=3)) as gpu:
+        changes = [({}, 1), ({"toon.ambient": 0.5}, 0), ({"edges.depth_threshold": 0.02}, 1)]
+        fresh, settings = [], {}
+        for change, _ in changes:
+            settings = {**settings, **change}
+            fresh.append(stylizer.run(apply_settings(base, settings), gpu, names={"color"})["color"])
+        settings = {}
+        with executor.reusing_unchanged_passes():
+            for (change, host_runs), expected in zip(changes, fresh):
+                settings = {**settings, **change}
+                hosted.clear()
+                color = stylizer.run(apply_settings(base, settings), gpu, names={"color"})["color"]
+                assert len(hosted) == host_runs, (change, hosted)
+                np.testing.assert_array_equal(color, expected)

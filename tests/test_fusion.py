@@ -18,31 +18,26 @@ def labels(pipeline, fuse=True):
     return [p.label for p in plan_passes(pipeline.plan(), fuse)]
 
 
-def test_comic_runs_four_full_screen_passes_and_a_host_pass():
+def test_comic_runs_three_full_screen_passes():
     """Sobel's gradient and its horizontal widening read neighbours, so each needs the one
-    before in a texture; the vertical widening ends the node; clean_strokes labels its lines
-    on the host; its mask, toon and composite all read at the pixel and share the last shader.
-    Unfused, the same plan takes seven passes; without clean_strokes, fused, three."""
+    before in a texture; the vertical widening, toon and composite all read at the pixel
+    and share the third shader. Unfused, the same plan takes five passes."""
     pipeline = load_pipeline("comic")
-    assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x", "edges.sobel_edges",
-                                "clean.clean_strokes_keep", "clean.clean_strokes + toon + composite"]
-    assert len(labels(pipeline, fuse=False)) == 7
-    uncleaned = parse_pipeline(lines_pipeline())
-    assert labels(uncleaned) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x",
-                                 "edges.sobel_edges + toon + composite"]
-
-
+    assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x",
+                                "edges.sobel_edges + toon + composite"]
+    assert len(labels(pipeline, fuse=False)) == 5
+    assert labels(parse_pipeline(lines_pipeline())) == labels(pipeline)
 
 
 def test_fused_values_stay_in_registers_unless_read_later_or_output():
-    passes = plan_passes(parse_pipeline(lines_pipeline()).plan())
+    passes = plan_passes(load_pipeline("comic").plan())
     last = passes[-1]
     assert [key for key, _ in last.writes] == ["edges.edges", "edges.edge_type", "composite.color"]
     assert "toon.color" not in [key for p in passes for key, _ in p.writes]  # read only inside its shader
     assert [key for key, _ in passes[0].writes] == ["edges/gradient"]
     # The gradient's depths set the vertical widening's width by depth, so it lives to the last pass.
     assert passes[1].release == [] and sorted(passes[2].release) == ["edges/gradient", "edges/partial"]
-    cleaned = plan_passes(load_pipeline("comic").plan())
+    cleaned = plan_passes(parse_pipeline(lines_pipeline(min_length=4.0)).plan())
     assert "toon.color" not in [key for p in cleaned for key, _ in p.writes]
 
 

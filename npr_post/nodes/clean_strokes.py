@@ -13,8 +13,9 @@ min_length long, and optionally smooths toothed and stair-stepped lines.
              anti-aliased or soft-threshold fringe, a haze) that is within r = max(1, H/480) px
              (chessboard) of removed ink and not of kept ink is 0 (a removed speck takes its
              fringe along); the other fainter pixels keep 1 where they are 8-connected to kept
-             ink through pixels that keep 1 (a kept line keeps its haze), else 0. So every
-             8-connected component of what is left holds a stroke at least L long.
+             ink through pixels that keep 1 (a kept line keeps its haze) or, with no ink, form a
+             faint stroke at least L long themselves, else 0. So every 8-connected component of
+             what is left is at least L long.
     smooth = with smooth > 0, a grey-scale opening (the minimum, then the maximum, over a disc of
              radius ρ = smooth · H / 480 px, OpenCV's elliptic kernel of 2·round(ρ) + 1 px) of the
              kept lines: teeth and stair steps narrower than the disc go, lines wider than it keep
@@ -77,25 +78,35 @@ def stroke_mask(lines: np.ndarray, params, height: int) -> np.ndarray:
     # clamp(finite(x), 0, 1) > level exactly: NaN is no ink, +Inf is. Lines all thinner than
     # 2·ink_level px (a small image: 2 × 100/480 = 0.42 px lines cover 0.21) would be all fringe,
     # so the level is at most half the map's highest coverage.
-    highest = float(np.max(np.where(lines > 0, np.minimum(lines, F32(1)), F32(0)), initial=0.0))
-    ink = lines > F32(min(float(params["ink_level"]), 0.5 * highest))
+    level = F32(params["ink_level"])
+    if not (lines > 2 * level).any():  # (the usual map has full-coverage lines: no scan for the highest)
+        highest = float(np.nanmax(np.minimum(lines, F32(1)), initial=0.0))
+        level = F32(min(float(level), 0.5 * highest))
+    ink = lines > level
     _, labels, stats, _ = cv2.connectedComponentsWithStats(ink.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
     box_w, box_h = stats[:, cv2.CC_STAT_WIDTH].astype(np.float64), stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)
-    long_enough = (np.hypot(box_w, box_h) >= shortest).astype(F32)
-    long_enough[0] = 0  # label 0: no ink
-    kept_ink = np.take(long_enough, labels) > 0
-    # A fainter covered pixel (a fringe, a haze) stays when it is joined to kept ink through
-    # pixels that stay, and is not within the fringe reach of removed ink without kept ink as
-    # near: a removed speck takes its own fringe with it, and a long line keeps its haze.
+    long_enough = np.hypot(box_w, box_h) >= shortest
+    long_enough[0] = False  # label 0: no ink
+    covered = lines > 0
+    faint = covered & ~ink
+    square = np.ones((3, 3), np.uint8)
+    if long_enough[1:].all() and not (faint & (cv2.dilate(ink.view(np.uint8), square) == 0)).any():
+        return np.ones(lines.shape, F32)  # the usual frame: all ink long, every faint pixel beside it
+    kept_ink = np.take(long_enough, labels)
+    # A fainter covered pixel (a fringe, a haze) within the fringe reach of removed ink and not of
+    # kept ink goes with the removed ink. The others stay where they are joined to kept ink through
+    # pixels that stay, or form on their own a faint stroke at least L long.
     kernel = np.ones((2 * fringe_reach(height) + 1,) * 2, np.uint8)
     near_kept = cv2.dilate(kept_ink.view(np.uint8), kernel) > 0
     near_removed = cv2.dilate((ink & ~kept_ink).view(np.uint8), kernel) > 0
-    candidate = kept_ink | ((lines > 0) & ~ink & (near_kept | ~near_removed))
-    count, regions = cv2.connectedComponents(candidate.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
-    holds_ink = np.zeros(count, bool)
-    holds_ink[regions[kept_ink]] = True
-    holds_ink[0] = False
-    return np.take(holds_ink, regions).astype(F32)
+    candidate = kept_ink | (faint & (near_kept | ~near_removed))
+    _, regions, region_stats, _ = cv2.connectedComponentsWithStats(candidate.view(np.uint8), connectivity=8,
+                                                                   ltype=cv2.CV_32S)
+    stays = np.hypot(region_stats[:, cv2.CC_STAT_WIDTH].astype(np.float64),
+                     region_stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)) >= shortest
+    stays[regions[kept_ink]] = True
+    stays[0] = False
+    return np.take(stays, regions).astype(F32)
 
 
 def clean_strokes_cpu(inputs, params, frame):
