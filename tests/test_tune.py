@@ -103,6 +103,19 @@ def test_mesh_input_scores_against_its_silhouette(cli, tmp_path):
     assert report["reference"] == "silhouette" and report["best"]["f1"] > 0.7
 
 
+def test_tune_scores_the_line_node_behind_a_clean_up(cli, tmp_path):
+    """ink runs clean_strokes after sobel_edges: tune scores sobel_edges' own lines, with its
+    widths (at 120x100 its 0.4-px lines, which the clean-up's level is low enough to keep)."""
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.tune import line_node
+
+    assert line_node(load_pipeline("ink")) == "edges" and load_pipeline("ink").outputs["edges"].node == "clean"
+    code, _, err = cli("tune", "spot", "-p", "ink", "--size", "120x100", "--azimuth", "215",
+                       "--sweep", "edges.depth_threshold=0.05,0.1,0.2", "-o", tmp_path / "i")
+    assert code == 0, err
+    assert json.loads((tmp_path / "i" / "results.json").read_text())["best"]["f1"] > 0.8
+
+
 def test_log_and_list_sweeps_and_ints(cli, tmp_path):
     from npr_post.nodes import load_pipeline
     from npr_post.tools.tune import _values, parse_sweeps

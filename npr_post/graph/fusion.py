@@ -7,7 +7,8 @@ before it: its inputs are G-buffer roles, textures written earlier, or values co
 the same shader a few lines up, which never leave the registers. Plain Python: the
 executor turns each `GpuPass` into one generated shader.
 
-    comic: [edges.gradient] [edges.widen_x] [edges.final] [clean.keep (host)] [clean + toon + composite]
+    comic: [edges.gradient] [edges.widen_x] [edges.final + toon + composite]
+    ink:   … [edges.final] [clean.keep (host)] [clean + …]
 
 A value is written to a texture only when a later GPU pass reads it or it is a pipeline
 output; everything else stays local to its shader. A host pass (`Stage.host`: clean_strokes'
