@@ -41,7 +41,6 @@
 #define NPR_CONNECTED_SILHOUETTE 0
 #endif
 
-
 // 0 below threshold·(1 − softness), 1 above threshold·(1 + softness), smooth between.
 float npr_soft_threshold(float x, float threshold, float softness) {
     float lo = threshold * (1.0 - softness), hi = threshold * (1.0 + softness);
@@ -117,6 +116,7 @@ float npr_depth_scale(float z, float near_depth, float far_depth, float far_widt
 }
 
 // Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
+// (`silhouette` is read only so that NPR_CONNECTED_SILHOUETTE says whether it holds one.)
 void sobel_edges_widen_x(in float silhouette, in bool depth_edges, in float depth_threshold, in bool normal_edges,
                          in float normal_threshold, in bool id_edges, in float softness, in float line_width,
                          in float depth_width, in float crease_width, in float id_width, in float near_depth,
