@@ -3,7 +3,9 @@
 // With `reach` > 0 also the proximity 1 / (1 + distance) out to `reach` pixels (0 beyond), from
 // which any width up to the reach gives the same coverage again: clamp(w + ½ − (1/p − 1), 0, 1).
 // Both blended with MAX into R32F targets (the nearest edge wins the proximity). Drawn only
-// where the surface behind lies at least min_gap (relative planar depth) farther than the edge.
+// where the surface behind lies at least min_gap farther than the edge: relative to the edge's
+// depth under perspective, a share of the clip planes' depth range under orthographic (where the
+// eye's distance changes nothing in the picture, and planar depths may even be negative).
 // Width by depth (sobel_edges' near_depth, far_depth, far_width): the width at the edge's
 // nearest point is width · mix(1, far_width, clamp((z − near)/(far − near), 0, 1)), z its planar
 // depth (1/z is affine along a projected segment under perspective, z under orthographic).
@@ -14,7 +16,7 @@ uniform float reach;  // pixels; 0: no proximity
 uniform vec3 by_depth;  // (near_depth, far_depth, far_width); far ≤ near: off
 uniform bool perspective;
 uniform sampler2D surface;  // the G-buffer's normal_depth target: .w is the planar depth there
-uniform float min_gap;      // relative (MIN_GAP in npr_post/gpu/silhouette_pass.py)
+uniform vec2 min_gap;  // (relative, absolute): (MIN_GAP, 0) perspective, (0, MIN_GAP·(far − near)) orthographic
 
 flat in vec2 v_a;  // window pixels
 flat in vec2 v_b;
@@ -40,7 +42,7 @@ void main() {
     // Only over what lies at least min_gap behind the edge (the far surface of a contour, the
     // background at 1e10): not over the edge's own nearly edge-on faces (teeth, doubled lines).
     float behind = texelFetch(surface, ivec2(gl_FragCoord.xy), 0).w;
-    if (behind < z * (1.0 + min_gap)) discard;
+    if (behind < z + min_gap.x * z + min_gap.y) discard;
     float coverage = clamp(w + 0.5 - distance_to_edge, 0.0, 1.0);
     float near = distance_to_edge <= reach ? 1.0 / (1.0 + distance_to_edge) : 0.0;
     if (coverage <= 0.0 && near <= 0.0) discard;

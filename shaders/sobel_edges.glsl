@@ -8,12 +8,9 @@
 //   e = soft threshold of g_d at depth_threshold, of θ at normal_threshold (degrees)
 //   pass 1 stores (g_d, θ, id change, ±z_near): no parameter touches it, so a threshold sweep
 //   keeps it; z_near is the 3×3 neighbourhood's smallest depth, negative where the
-//   neighbourhood reaches the background
+//   neighbourhood reaches the background or the silhouette (an inner contour)
 //   core = (outline, e_depth, e_normal, e_id), the depth and crease lines of outline pixels
-//   being the outline: beside the background, or, with a silhouette input that holds one,
-//   wherever a depth line is drawn (every depth step of a render is a contour the silhouette
-//   pass draws, inner ones too); each scaled by min(1, W/2) (a line under 2 px: two pixels
-//   covering W/2)
+//   being the outline; each scaled by min(1, W/2) (a line under 2 px: two pixels covering W/2)
 //   widened = max over |i|, |j| ≤ R of core(x + i, y + j)·w(i)·w(j), w(k) = clamp(R + 1 − |k|, 0, 1),
 //   R per channel: pass 2 thresholds and widens along x, pass 3 along y and merges
 //   W = line_width·scale·H/480·f(z) px, R = max(0, (W − 2)/2): the 3×3 core is about 2 pixels wide
@@ -54,7 +51,7 @@ void sobel_edges_gradient(out vec4 gradient) {
     vec2 gl = vec2(0.0);
     vec3 gnx = vec3(0.0), gny = vec3(0.0);
     float id_change = 0.0;
-    float outline = 0.0;  // 1 when the neighbourhood reaches the background
+    float outline = 0.0;  // 1 when the neighbourhood reaches the background or the silhouette
     float near = 1e10;
 #if NPR_ID_EDGES
     float id0 = id_at(ivec2(0));
@@ -78,24 +75,26 @@ void sobel_edges_gradient(out vec4 gradient) {
 #endif
         }
     }
+#if NPR_CONNECTED_SILHOUETTE
+    // The silhouette anywhere in the 3×3 neighbourhood (an inner contour: the silhouette drawn
+    // on the far surface beside it): four gathers at the pixel's corners cover the 3×3.
+    vec4 s = max(max(npr_finite(silhouette_gather(vec2(-0.5, -0.5))), npr_finite(silhouette_gather(vec2(0.5, -0.5)))),
+                 max(npr_finite(silhouette_gather(vec2(-0.5, 0.5))), npr_finite(silhouette_gather(vec2(0.5, 0.5)))));
+    outline = max(outline, max(max(s.x, s.y), max(s.z, s.w)) > 0.0 ? 1.0 : 0.0);
+#endif
     float g_normal = sqrt(dot(gnx, gnx) + dot(gny, gny)) / 8.0;
     gradient = vec4(length(gl) / 8.0, degrees(2.0 * asin(min(g_normal, 1.0))), id_change,
                     outline > 0.5 ? -near : near);
 }
 
-// (outline, e_depth, e_normal, e_id) of one gradient texel: at an outline pixel (beside the
-// background: g.w < 0; with a silhouette, at a depth line too) the depth and crease lines are
-// the outline.
+// (outline, e_depth, e_normal, e_id) of one gradient texel: at an outline pixel (g.w < 0) the
+// depth and crease lines are the outline.
 vec4 npr_edge_core(vec4 g, bool depth_edges, float depth_threshold, bool normal_edges, float normal_threshold,
                    bool id_edges, float softness) {
     float e_depth = depth_edges ? npr_soft_threshold(g.x, depth_threshold, softness) : 0.0;
     float e_normal = normal_edges ? npr_soft_threshold(g.y, normal_threshold, softness) : 0.0;
     float e_id = id_edges ? g.z : 0.0;
-    bool outline = g.w < 0.0;
-#if NPR_CONNECTED_SILHOUETTE
-    outline = outline || e_depth > 0.0;
-#endif
-    return outline ? vec4(max(e_depth, e_normal), 0.0, 0.0, e_id) : vec4(0.0, e_depth, e_normal, e_id);
+    return g.w < 0.0 ? vec4(max(e_depth, e_normal), 0.0, 0.0, e_id) : vec4(0.0, e_depth, e_normal, e_id);
 }
 
 // The widening weight of an offset k along one axis: w(k) = clamp(R + 1 − |k|, 0, 1), R per
@@ -116,8 +115,7 @@ float npr_depth_scale(float z, float near_depth, float far_depth, float far_widt
 }
 
 // Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
-// (`silhouette` is read only so that NPR_CONNECTED_SILHOUETTE says whether it holds one.)
-void sobel_edges_widen_x(in float silhouette, in bool depth_edges, in float depth_threshold, in bool normal_edges,
+void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool normal_edges,
                          in float normal_threshold, in bool id_edges, in float softness, in float line_width,
                          in float depth_width, in float crease_width, in float id_width, in float near_depth,
                          in float far_depth, in float far_width, out vec4 partial) {
@@ -134,7 +132,7 @@ void sobel_edges_widen_x(in float silhouette, in bool depth_edges, in float dept
 }
 
 // Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
-void sobel_edges(in float silhouette, in float silhouette_proximity, in float line_width, in float depth_width,
+void sobel_edges(in float silhouette_proximity, in float line_width, in float depth_width,
                  in float crease_width, in float id_width, in bool merge_outline, in float silhouette_width,
                  in float near_depth, in float far_depth, in float far_width, out float edges, out vec4 edge_type) {
     vec4 widths = npr_line_widths(line_width, depth_width, crease_width, id_width);
@@ -147,7 +145,7 @@ void sobel_edges(in float silhouette, in float silhouette_proximity, in float li
 #endif
         widened = max(widened, partial_at(ivec2(0, j)) * npr_widen_weight(j, npr_widen_radius(w)));
     }
-    float s = clamp(npr_finite(silhouette), 0.0, 1.0);
+    float s = clamp(npr_finite(silhouette_at(ivec2(0))), 0.0, 1.0);
     // A saved silhouette drawn again at silhouette_width: its distance d = 1/p − 1 to the contour.
     float p = clamp(npr_finite(silhouette_proximity), 0.0, 1.0);
     if (silhouette_width > 0.0 && p > 0.0) {

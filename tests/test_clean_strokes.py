@@ -199,3 +199,18 @@ def test_a_faint_stroke_is_judged_by_its_own_length():
     cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 40.0}, INPUTS)["edges"]  # 10 px
     np.testing.assert_array_equal(cleaned[60, 10:190], np.float32(0.2))
     assert cleaned[90].max() == 0 and (cleaned[20:24, 10:190] == 1).all()
+
+
+@pytest.mark.parametrize("speck", [False, True])
+def test_pixels_without_lines_keep_nothing_whether_or_not_a_speck_went(speck):
+    """keep is 0 where there is no line, on the short cuts (nothing to remove, min_length 0) as
+    on the full path: line_type there does not come through."""
+    lines = np.zeros((60, 80), np.float32)
+    lines[20:22, 5:75] = 1.0
+    if speck:
+        lines[50, 40] = 1.0
+    g = _gbuffer(lines)
+    for min_length in (0.0, 8.0):
+        out = run_cpu(g, "clean_strokes", {"min_length": min_length}, INPUTS)
+        assert out["edge_type"][lines == 0].max() == 0
+        assert (out["edge_type"][20:22, 5:75, 1] == 0.5).all()

@@ -389,3 +389,25 @@ def test_the_silhouette_pass_thins_with_depth(device, tmp_path):
     assert plain[:, left].sum() > 1000 and plain[:, right].sum() > 1000
     assert thinned[:, left].sum() == pytest.approx(plain[:, left].sum(), rel=0.02)
     assert thinned[:, right].sum() == pytest.approx(plain[:, right].sum() / 3, rel=0.15)
+
+
+def test_a_crease_on_a_steep_surface_stays_beside_an_empty_silhouette(device):
+    """A surface receding steeply (its log depth rises 0.09 a pixel: a Sobel response of 0.09,
+    inside the depth line's soft threshold) with a 90° crease across it, and a silhouette input
+    that holds no line there: no contour is near, so the crease is drawn as without one (the
+    outline is only where the silhouette or the background is in the 3×3)."""
+    size = 64
+    g = _crease_scene(size)
+    rows = np.arange(size, dtype=np.float32)[:, None]
+    g.depth[:] = 2.0 * np.exp(0.09 * rows)  # steep, smooth
+    g.silhouette = np.zeros((size, size), np.float32)
+    inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal"}
+    params = {"line_width": 4.0 * 480 / size}  # 4 px
+    plain = run_gpu(device, g, "sobel_edges", params, inputs)["edges"]
+    with_silhouette = run_gpu(device, g, "sobel_edges", params, {**inputs, "silhouette": "gbuffer.silhouette"})["edges"]
+    crease = plain[8:-8, size // 2 - 2:size // 2 + 2]
+    assert crease.max() > 0.9
+    np.testing.assert_allclose(with_silhouette[8:-8], plain[8:-8], atol=1e-6)
+    g.silhouette[:, size // 2:size // 2 + 4] = 1.0  # a silhouette band on the crease's far side: outline
+    merged = run_gpu(device, g, "sobel_edges", params, {**inputs, "silhouette": "gbuffer.silhouette"})
+    assert merged["edge_type"][8:-8, size // 2 - 2:size // 2 + 2, 2].max() == 0

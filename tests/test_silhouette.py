@@ -426,3 +426,22 @@ def test_no_teeth_where_a_surface_turns_edge_on(device, shared_data, monkeypatch
     inside, outline = inside_and_outline(gap)
     assert inside < 0.5 * old_inside, (inside, old_inside)
     assert outline > 0.9
+
+
+def test_an_orthographic_silhouette_does_not_depend_on_the_eyes_distance(ctx):
+    """Orthographic: the eye's distance changes nothing in the picture, and the silhouette's
+    depth gap is a share of the clip planes' range, so a small sphere's inner contour over a
+    big one is drawn alike from 3 and from 300 radii (a gap relative to the planar depth grew
+    with the distance and dropped it: 1579 line pixels became 1179)."""
+    a = trimesh.creation.icosphere(4, 1.0)
+    b = trimesh.creation.icosphere(4, 0.5)
+    b.apply_translation([0.6, 0.2, 1.6])
+    both = trimesh.util.concatenate([a, b])
+    mesh = mesh_from_arrays(np.asarray(both.vertices, np.float32), np.asarray(both.faces, np.int32))
+    lines = []
+    for distance in (3.0, 300.0):
+        camera = orbit_camera(*mesh.bounding_sphere(), size=(320, 320), distance=distance, azimuth=0.0,
+                              elevation=0.0, projection="orthographic", ortho_height=3.5)
+        lines.append(render_gbuffer(mesh, camera, silhouette_width="2px").silhouette > 0.5)
+    assert lines[0].sum() > 1400
+    assert (lines[0] != lines[1]).sum() <= 0.01 * lines[0].sum()

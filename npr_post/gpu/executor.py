@@ -71,16 +71,26 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                     head.append(f"uniform sampler2D {binding.sampler};")
                 fetch = f"texture({binding.sampler}, uv).{binding.swizzle}"
                 sampled = f"texture({binding.sampler}, uv + vec2(offset) / u_size).{binding.swizzle}"
+                # The 2×2 texels around the pixel's corner `corner` (±0.5, ±0.5 texels from its
+                # centre), unfiltered: four such gathers read a 3×3 neighbourhood of one channel.
+                gathered = (f"textureGather({binding.sampler}, uv + corner / u_size, "
+                            f"{'xyzw'.index(binding.swizzle[0])})")
             elif binding.kind == "derived":
                 fetch = sampled = DERIVED[binding.swizzle]
+                gathered = "vec4(0.0)"
             elif binding.kind == "local":
                 fetch = sampled = binding.sampler
+                gathered = "vec4(0.0)"
             elif socket.fallback:
                 fetch = sampled = f"{prefix}p_{socket.fallback}"  # unconnected: the parameter
+                gathered = "vec4(0.0)"
             else:
                 fetch = sampled = f"{glsl}(0.0)"
+                gathered = "vec4(0.0)"
             if socket.sampled:  # only a pass's first step reads neighbours (fusion's rule)
                 head.append(f"{glsl} {name}_at(ivec2 offset) {{ return {sampled}; }}")
+                if glsl == "float":
+                    head.append(f"vec4 {name}_gather(vec2 corner) {{ return {gathered}; }}")
             else:
                 body.append(f"    {glsl} {prefix}i_{name} = {fetch};")
         if node_type not in included:
@@ -91,6 +101,8 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
             for socket in others:
                 if socket.sampled and not (k == 0 and socket.name in stage.reads):
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
+                    if socket.format == "float":
+                        head.append(f"vec4 {socket.name}_gather(vec2 corner) {{ return vec4(0.0); }}")
             defines = dict(node_type.defines)
             # NPR_CONNECTED_<INPUT>: whether an optional input the pass reads holds data (1) or
             # reads 0 because it is unconnected or the G-buffer lacks the role (0).

@@ -47,7 +47,8 @@ log = logging.getLogger("npr_post")
 # their own fill; a few 24-bit depth steps over the pass's tight near/far range.
 DEPTH_BIAS = 2e-5
 # A silhouette fragment is drawn only over a surface at least this much farther (relative planar
-# depth) than its edge, or over the background. Without it, where a tessellated surface turns
+# depth; under orthographic, this share of the clip planes' depth range) than its edge, or over
+# the background. Without it, where a tessellated surface turns
 # edge-on (fandisk's curved top seen from the side, Suzanne's eye rims) the contour's capsules
 # lie over their own nearly edge-on faces, pass the biased depth test and leave teeth and doubled
 # lines inside the outline. 0.001 left fandisk's teeth, 0.003 removed them, 0.01 also cut inner
@@ -156,8 +157,11 @@ class SilhouettePass:
                 program["reach"].value = float(reach)
                 program["half_width"].value = max(widest, float(reach)) + 1.0
                 surface.use(location=0)
+                # Orthographic: the eye's distance changes nothing in the picture, so the gap is a
+                # share of the depth range the clip planes hold (about the scene's size) instead.
+                gap = (0.0, MIN_GAP * (camera.far - camera.near)) if camera.orthographic else (MIN_GAP, 0.0)
                 for name, value in (("by_depth", (float(near), float(far), float(far_width))),
-                                    ("perspective", not camera.orthographic), ("surface", 0), ("min_gap", MIN_GAP)):
+                                    ("perspective", not camera.orthographic), ("surface", 0), ("min_gap", gap)):
                     if name in program:  # (a compiler may drop what cannot change the result)
                         program[name].value = value
                 if method == "adjacency":

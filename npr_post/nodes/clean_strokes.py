@@ -10,7 +10,7 @@ min_length long, and optionally smooths toothed and stair-stepped lines.
     L      = min_length · H / 480 pixels (the line widths' convention: a look keeps its
              proportions at any size); 0: every stroke is kept
     keep   = 1 on the ink of strokes with length ≥ L, else 0 on ink; a fainter covered pixel (an
-             anti-aliased or soft-threshold fringe, a haze) that is within r = max(1, H/480) px
+             anti-aliased or soft-threshold fringe, a haze) that is within r = max(1, round(H/480)) px
              (chessboard) of removed ink and not of kept ink is 0 (a removed speck takes its
              fringe along); the other fainter pixels keep 1 where they are 8-connected to kept
              ink through pixels that keep 1 (a kept line keeps its haze) or, with no ink, form a
@@ -45,7 +45,7 @@ def min_length_pixels(params, height: int) -> float:
 
 
 def fringe_reach(height: int) -> int:
-    """r: how far (pixels) a stroke's anti-aliased fringe reaches past its ink: H / 480, at least 1."""
+    """r: how far (pixels) a stroke's anti-aliased fringe reaches past its ink: H / 480 rounded, at least 1."""
     return max(1, round(height / REFERENCE_HEIGHT))
 
 
@@ -70,10 +70,11 @@ def keep_mask(inputs, params, frame) -> dict:
 
 
 def stroke_mask(lines: np.ndarray, params, height: int) -> np.ndarray:
-    """1 on the strokes at least L long, 0 elsewhere (see above), (H, W) float32."""
+    """1 on the strokes at least L long, 0 elsewhere (no line included), (H, W) float32."""
     shortest = min_length_pixels(params, height)
+    covered = lines > 0  # (NaN is not)
     if shortest <= 0:
-        return np.ones(lines.shape, F32)
+        return covered.astype(F32)
     cv2 = opencv()
     # clamp(finite(x), 0, 1) > level exactly: NaN is no ink, +Inf is. Lines all thinner than
     # 2·ink_level px (a small image: 2 × 100/480 = 0.42 px lines cover 0.21) would be all fringe,
@@ -87,11 +88,10 @@ def stroke_mask(lines: np.ndarray, params, height: int) -> np.ndarray:
     box_w, box_h = stats[:, cv2.CC_STAT_WIDTH].astype(np.float64), stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)
     long_enough = np.hypot(box_w, box_h) >= shortest
     long_enough[0] = False  # label 0: no ink
-    covered = lines > 0
     faint = covered & ~ink
     square = np.ones((3, 3), np.uint8)
     if long_enough[1:].all() and not (faint & (cv2.dilate(ink.view(np.uint8), square) == 0)).any():
-        return np.ones(lines.shape, F32)  # the usual frame: all ink long, every faint pixel beside it
+        return covered.astype(F32)  # the usual frame: all ink long, every faint pixel beside it
     kept_ink = np.take(long_enough, labels)
     # A fainter covered pixel (a fringe, a haze) within the fringe reach of removed ink and not of
     # kept ink goes with the removed ink. The others stay where they are joined to kept ink through

@@ -26,12 +26,12 @@ boundaries, widened to a resolution-independent width and merged with the silhou
             beside the edge takes its covered share, so a line covers W_t pixels at any size
     edges = max(silhouette, wide_depth, wide_crease, wide_id)
     outline: the depth and crease lines of pixels whose 3×3 neighbourhood reaches the background
-            (Z ≥ 1e9) are the outline, and, with a silhouette input that holds one, those of every
-            pixel with a depth line (e_depth > 0): each depth step of a render is a contour the
-            silhouette pass draws, inner ones too (an ear over the head); with merge_outline and
-            such a silhouette they are left to it (drawn outward from the contour, they would sit
-            half a line inward of it and bulge where the two are offset); else they join the
-            depth lines
+            (Z ≥ 1e9) or the silhouette (coverage > 0: an inner contour, an ear over the head, whose
+            silhouette the pass draws on the far surface) are the outline; with merge_outline and
+            a silhouette input that holds one, they are left to the silhouette (drawn outward from
+            the contour, they would sit half a line inward of it and bulge where the two are
+            offset); else they join the depth lines. The GPU reads the silhouette's 3×3 with four
+            textureGathers at the pixel's corners
     silhouette: as rendered, or with silhouette_width > 0 drawn again from its proximity p (a saved
             G-buffer's `silhouette_proximity`, 1 / (1 + d) within its reach) where p > 0:
             clamp(R_s + 1/2 − (1/p − 1), 0, 1), R_s = silhouette_width · H / 480, as the silhouette
@@ -98,24 +98,25 @@ def gradient(inputs) -> np.ndarray:
                 other = padded[dy:dy + height, dx:dx + width]
                 change |= (np.abs(other - ids) > 0.5) & (other > 0.5) & (ids > 0.5)
         id_change = change.astype(F32)
-    # Whether the 3×3 neighbourhood reaches the background: a line there is the outline.
+    # Whether the 3×3 neighbourhood reaches the background or the silhouette (an inner contour,
+    # the silhouette drawn on the far surface beside it): a line there is the outline.
     beyond = clamp(np.where(np.isnan(inputs["depth"]), F32(0), inputs["depth"]), 0.0, 1e30) >= F32(OUTLINE_DEPTH)
+    if inputs.get("silhouette") is not None:
+        beyond |= finite(inputs["silhouette"]) > 0
     outline = cv2.dilate(beyond.astype(np.uint8), kernel, borderType=cv2.BORDER_REPLICATE) > 0
     return np.stack([g_depth, angle, id_change, np.where(outline, -near, near)], axis=-1).astype(F32)
 
 
-def detect(g: np.ndarray, params, silhouette: bool = False) -> np.ndarray:
+def detect(g: np.ndarray, params) -> np.ndarray:
     """The thresholded 3×3 core of pass 1's responses `g`, (H, W, 4): (outline, e_depth,
     e_normal, e_id), where the depth and crease lines of outline pixels go to the outline
-    channel instead; `silhouette`: the silhouette input holds one."""
+    channel instead."""
     zero = np.zeros(g.shape[:2], F32)
     soft = params["softness"]
     e_depth = soft_threshold(g[..., 0], params["depth_threshold"], soft) if params["depth_edges"] else zero
     e_normal = soft_threshold(g[..., 1], params["normal_threshold"], soft) if params["normal_edges"] else zero
     e_id = g[..., 2] if params["id_edges"] else zero
     at_outline = g[..., 3] < 0
-    if silhouette:
-        at_outline = at_outline | (e_depth > 0)
     outline = np.where(at_outline, np.maximum(e_depth, e_normal), F32(0))
     return np.stack([outline, np.where(at_outline, F32(0), e_depth), np.where(at_outline, F32(0), e_normal), e_id],
                     axis=-1).astype(F32)
@@ -201,7 +202,7 @@ def redrawn_silhouette(silhouette: np.ndarray, proximity, params, height: int) -
 def sobel_edges_cpu(inputs, params, frame):
     g = gradient(inputs)
     widths = pixel_widths(g, params, frame.height)
-    core = detect(g, params, inputs.get("silhouette") is not None) * thin_share(widths)
+    core = detect(g, params) * thin_share(widths)
     widened = widen(core, widen_radius(widths), widen_reach(params, frame.height))
     silhouette = inputs.get("silhouette")
     silhouette = np.zeros(widened.shape[:2], F32) if silhouette is None else clamp(finite(silhouette), 0.0, 1.0)
@@ -228,7 +229,7 @@ SOBEL_EDGES = NodeType(
         Socket("depth", "float", "planar depth (gbuffer.depth)", sampled=True),
         Socket("normal", "vec3", "unit normals (gbuffer.normal)", sampled=True),
         Socket("id", "float", "object ids (gbuffer.id); unconnected: no id lines", optional=True, sampled=True),
-        Socket("silhouette", "float", "silhouette lines to merge (gbuffer.silhouette)", optional=True),
+        Socket("silhouette", "float", "silhouette lines to merge (gbuffer.silhouette)", optional=True, sampled=True),
         Socket("silhouette_proximity", "float", "how near each pixel is to the silhouette's contour "
                "(gbuffer.silhouette_proximity, in saved G-buffers): lets silhouette_width redraw it", optional=True),
     ),
@@ -272,12 +273,11 @@ SOBEL_EDGES = NodeType(
                                                 "NPR_ID_EDGES": int(objects > 1),
                                                 "NPR_WIDTH_BY_DEPTH": int(by_depth(params))},
     stages=(
-        Stage("sobel_edges_gradient", ("depth", "normal", "id"),
+        Stage("sobel_edges_gradient", ("depth", "normal", "id", "silhouette"),
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change, nearest depth "
-                      "(negative beside the background)", sampled=True),),
+                      "(negative beside the background or the silhouette)", sampled=True),),
               params=()),
-        # (widen_x reads the silhouette only to know whether it holds one: NPR_CONNECTED_SILHOUETTE)
-        Stage("sobel_edges_widen_x", ("gradient", "silhouette"),
+        Stage("sobel_edges_widen_x", ("gradient",),
               (Socket("partial", "vec4", "thresholded core, widened along x", sampled=True),),
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
                       "line_width") + TYPE_WIDTHS + DEPTH_WIDTH),

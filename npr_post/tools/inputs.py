@@ -24,7 +24,7 @@ from npr_post.core.camera import (DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FO
 from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import ROLES, GBuffer
 from npr_post.core.units import DEFAULT_LINE_WIDTH
-from npr_post.graph.pipeline import Pipeline
+from npr_post.graph.pipeline import SOURCE, Pipeline
 from npr_post.gpu.device import GpuDevice
 from npr_post.gpu.stylizer import Stylizer
 from npr_post.gpu.textures import GpuGBuffer
@@ -198,7 +198,9 @@ def mesh_silhouette(pipeline: Pipeline, camera: CameraOptions, silhouette_width:
         redrawn = [spec.params["silhouette_width"] for spec in pipeline.nodes.values()
                    if spec.params.get("silhouette_width", 0) > 0]
         silhouette_width = f"{max(redrawn):g}" if redrawn else camera.silhouette_width
+        # (the first node reading the silhouette that asks for it: one silhouette, one setting)
         by_depth = next(((spec.params["near_depth"], spec.params["far_depth"], spec.params["far_width"])
                          for spec in pipeline.nodes.values()
-                         if spec.params.get("far_depth", 0) > spec.params.get("near_depth", 0)), None)
+                         if any(ref.node == SOURCE and ref.socket == "silhouette" for ref in spec.inputs.values())
+                         and spec.params.get("far_depth", 0) > spec.params.get("near_depth", 0)), None)
     return silhouette_width, by_depth
