@@ -83,7 +83,6 @@ def test_silhouette_and_crease_widths_and_colours_apart(cli, tmp_path, silhouett
                        "--projection", "orthographic", "--azimuth", "45", "--elevation", "0",
                        "--silhouette-width", f"{silhouette_px}px", "--crease-angle", "30")
     assert code == 0, err
-    from npr_post.io.exr.decode import read_header  # noqa: F401  (our reader reads the data back)
     import OpenEXR
 
     with OpenEXR.File(str(tmp_path / "t.exr"), separate_channels=True) as exr:
