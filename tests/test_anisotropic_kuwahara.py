@@ -15,7 +15,6 @@ from test_kuwahara import both as kuwahara_sides
 from npr_post.nodes.anisotropic_kuwahara import MAX_RADIUS, orientation, radius_pixels, reach
 from npr_post.nodes.kuwahara import clamped
 
-R4 = NODES["anisotropic_kuwahara"][0]  # R = 4 px, σ_t = 1 px at H = 48
 
 
 def both(device, g, params=None):
@@ -62,22 +61,6 @@ def test_thin_noisy_stripes_survive_where_the_isotropic_filter_breaks_them(devic
     for side, out in both(device, g, params):
         error = np.abs(out[..., 0] - clean)[INNER].mean()
         assert error < 0.035 and error < 0.5 * error_input and error < 0.4 * error_iso, (side, error, error_iso)
-
-
-def test_the_rim_neither_darkens_nor_halos(device):
-    """As for kuwahara: an anti-aliased disk of straight colour keeps that colour wherever the
-    output has alpha, and the alpha edge stays put."""
-    rows, cols = np.mgrid[0:H, 0:W] + 0.5
-    distance = np.hypot(rows - H / 2, cols - W / 2) - 15.0
-    alpha = np.clip(0.5 - distance, 0, 1)
-    straight = np.array([0.6, 0.4, 0.2])
-    g = scene(np.concatenate([straight * alpha[..., None], alpha[..., None]], axis=-1))
-    for side, out in both(device, g, R4):
-        a = out[..., 3]
-        seen = a > 0.01
-        np.testing.assert_allclose(out[..., :3][seen] / a[seen][:, None], np.broadcast_to(straight, (seen.sum(), 3)),
-                                   atol=1e-4, err_msg=side)
-        assert np.abs(a - alpha)[np.abs(distance) > 1.5].max() < 0.02, side
 
 
 # At H = 43: R = 4, 6.3 and 8 (the cap) px; σ_t = 1 to 2.7 px, as the defaults give at 1080p.

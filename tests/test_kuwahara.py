@@ -112,7 +112,8 @@ def test_a_step_stays_sharp_and_its_noise_is_reduced(device):
         assert noise < 0.4, (side, noise, gauss_noise)
 
 
-def test_the_rim_neither_darkens_nor_halos(device):
+@pytest.mark.parametrize("node", NODES)
+def test_the_rim_neither_darkens_nor_halos(device, node):
     """An anti-aliased disk of straight colour (0.6, 0.4, 0.2) over transparency: every sector's
     mean is that colour times its mean alpha, so the output's straight colour is the same wherever
     it has any alpha, and the alpha stays a sharp edge (no pixel more than 0.02 from the input's
@@ -122,7 +123,7 @@ def test_the_rim_neither_darkens_nor_halos(device):
     alpha = np.clip(0.5 - distance, 0, 1)
     straight = np.array([0.6, 0.4, 0.2])
     g = scene(np.concatenate([straight * alpha[..., None], alpha[..., None]], axis=-1))
-    for side, out in both(device, g, R4):
+    for side, out in both(device, g, NODES[node][0], node):
         a = out[..., 3]
         seen = a > 0.01
         np.testing.assert_allclose(out[..., :3][seen] / a[seen][:, None], np.broadcast_to(straight, (seen.sum(), 3)),
