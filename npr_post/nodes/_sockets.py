@@ -9,6 +9,14 @@ COVERAGE_INPUT = Socket("coverage", "float", "surface coverage, the colour's alp
                         optional=True, default="gbuffer.coverage")
 
 
+# What a line node outputs (sobel_edges, and clean_strokes after it): the line coverage, and
+# each line type's own, which composite and ink_lines style apart.
+LINE_OUTPUTS = (
+    Socket("edges", "float", "line coverage in [0, 1]"),
+    Socket("edge_type", "vec4", "per line type coverage: silhouette, depth, normal (crease), id"),
+)
+
+
 # The shading inputs of the nodes that light by the view: gooch's highlight, highlights' rim and band.
 NORMAL_INPUT = Socket("normal", "vec3", "unit camera-space normal (gbuffer.normal)")
 VIEW_INPUT = Socket("view", "vec3", "unit vector toward the camera (gbuffer.view)")

@@ -38,6 +38,7 @@ import numpy as np
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
 from npr_post.nodes._math import F32, clamp, finite, opencv
+from npr_post.nodes._sockets import LINE_OUTPUTS
 
 
 def min_length_pixels(params, height: int) -> float:
@@ -117,10 +118,7 @@ def clean_strokes_cpu(inputs, params, frame):
     return {"edges": lines * keep, "edge_type": (line_type * keep[..., None]).astype(F32)}
 
 
-OUTPUTS = (
-    Socket("edges", "float", "the line coverage of the strokes kept"),
-    Socket("edge_type", "vec4", "the per-type coverage of the strokes kept (line_type's channels)"),
-)
+OUTPUTS = LINE_OUTPUTS  # of the strokes kept
 
 CLEAN_STROKES = NodeType(
     name="clean_strokes",

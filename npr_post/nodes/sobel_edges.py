@@ -51,6 +51,7 @@ import numpy as np
 from npr_post.graph.node_types import NodeType, Param, Socket, Stage, Tolerance
 from npr_post.core.units import REFERENCE_HEIGHT
 from npr_post.nodes._math import F32, clamp, finite, opencv
+from npr_post.nodes._sockets import LINE_OUTPUTS
 
 MAX_RADIUS = 32  # widening reach cap, pixels: lines up to 2 + 2·32 = 66 px wide
 OUTLINE_DEPTH = 1e9  # planar depth from which a pixel is background (BACKGROUND_DEPTH is 1e10)
@@ -216,10 +217,7 @@ def sobel_edges_cpu(inputs, params, frame):
     return {"edges": edges.astype(F32), "edge_type": widened.astype(F32)}
 
 
-OUTPUTS = (
-    Socket("edges", "float", "line coverage in [0, 1]"),
-    Socket("edge_type", "vec4", "per detector coverage: silhouette, depth, normal, id"),
-)
+OUTPUTS = LINE_OUTPUTS
 
 SOBEL_EDGES = NodeType(
     name="sobel_edges",
