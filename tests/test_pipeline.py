@@ -200,3 +200,17 @@ def test_every_node_declares_its_tolerance_and_an_example(type_name):
     assert required <= set(node_type.example)
     pipeline = parse_pipeline(node_type.example_toml())
     assert set(pipeline.outputs) == {s.name for s in node_type.outputs}
+
+
+def test_a_host_pass_is_never_a_nodes_last():
+    """The node's outputs come from a shader (where PNG colour is encoded), so a declaration
+    whose last pass runs on the host is refused."""
+    from dataclasses import replace
+
+    from npr_post.graph.node_types import Stage
+    from npr_post.nodes.clean_strokes import CLEAN_STROKES
+
+    keep = CLEAN_STROKES.stages[0]
+    with pytest.raises(ValueError, match="last pass runs on the host"):
+        replace(CLEAN_STROKES, stages=(Stage(keep.function, keep.reads, CLEAN_STROKES.outputs, keep.params,
+                                             host=keep.host),))

@@ -69,7 +69,8 @@ class Stage:
     params: tuple[str, ...] | None = None
     # A pass with no per-pixel form (connected components): `host(inputs, params, frame) ->
     # outputs` runs on numpy arrays of its reads, read back, and its outputs go up as textures.
-    # It has no GLSL function; it is a GPU pass of its own, and nothing joins it.
+    # It has no GLSL function; it is a GPU pass of its own, and nothing joins it. Never a
+    # node's last pass (NodeType checks): a shader makes the node's outputs.
     host: Callable | None = field(default=None, compare=False)
 
     def param_names(self, node: "NodeType") -> list[str]:
@@ -192,6 +193,12 @@ class NodeType:
     # A wiring of every input to G-buffer roles (`{"ndotl": "gbuffer.ndotl"}`): what the
     # tests, the benchmarks and `npr-post nodes` use to run the node on its own.
     example: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        # A node's outputs come from a shader (the executor encodes PNG colour there and reads
+        # outputs back from textures a GPU pass wrote), so a host pass is never the last.
+        if self.stages and self.stages[-1].host is not None:
+            raise ValueError(f"node type {self.name}: its last pass runs on the host; a GPU pass must follow it")
 
     @property
     def shader_file(self) -> str:
