@@ -377,6 +377,18 @@ def test_the_silhouette_pass_thins_with_depth(device, tmp_path):
     width, by_depth = mesh_silhouette(pipeline, CameraOptions())
     assert by_depth == pytest.approx((3.5, 7.5, 1 / 3))  # what a mesh input's render is given
     assert mesh_silhouette(load_pipeline("comic"), CameraOptions()) == (width, None)
+    # A node redrawing the silhouette wider gets it drawn at that width (and with its own width
+    # by depth); one that does not read the silhouette has no say.
+    assert mesh_silhouette(load_pipeline("comic", ["edges.silhouette_width=6"]), CameraOptions()) == ("6", None)
+    from npr_post.nodes import parse_pipeline
+
+    unplugged = parse_pipeline(  # the composite reads the silhouette; the line node does not
+        '[pipeline]\noutputs = { color = "c.color" }\n[nodes.edges]\ntype = "sobel_edges"\n'
+        'inputs = { depth = "gbuffer.depth", normal = "gbuffer.normal" }\n'
+        'params = { silhouette_width = 6.0, far_depth = 9.0 }\n[nodes.t]\ntype = "toon"\n'
+        'inputs = { ndotl = "gbuffer.ndotl" }\n[nodes.c]\ntype = "composite"\n'
+        'inputs = { base = "t.color", lines = "gbuffer.silhouette", edge_type = "edges.edge_type" }\n')
+    assert mesh_silhouette(unplugged, CameraOptions(silhouette_width="2")) == ("2", None)
     stylizer = Stylizer(device)
 
     def silhouette(by_depth):

@@ -188,6 +188,11 @@ class NodeType:
     # For a line-drawing node: `line_widths(params, height)` → the widths in pixels of the kinds of
     # line it draws (sobel_edges: depth, crease, id), which scoring needs (tools/edge_metrics.py).
     line_widths: Callable | None = field(default=None, compare=False)
+    # For a node that reads the silhouette and has a say in how it is drawn: `silhouette(params)`
+    # → (width, by_depth), the width it redraws the silhouette at ('6', as --silhouette-width;
+    # None: the camera's) and its width by depth ((near_depth, far_depth, far_width) or None), so
+    # a mesh input's silhouette pass draws it so (tools/inputs.py mesh_silhouette).
+    silhouette: Callable | None = field(default=None, compare=False)
     # GPU against twin, by output name: what the tests allow (see Tolerance).
     tolerance: dict = field(default_factory=dict, compare=False)
     # A wiring of every input to G-buffer roles (`{"ndotl": "gbuffer.ndotl"}`): what the

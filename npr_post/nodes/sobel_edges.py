@@ -267,6 +267,8 @@ SOBEL_EDGES = NodeType(
              "NPR_OUTLINE_DEPTH": f"{OUTLINE_DEPTH:.1e}"},
     # One object: no id boundary can exist, so the id taps are compiled out.
     line_widths=lambda params, height: line_widths(params, height)[1:],  # the outline's is the depth's
+    silhouette=lambda params: (f"{params['silhouette_width']:g}" if params["silhouette_width"] > 0 else None,
+                               tuple(params[name] for name in DEPTH_WIDTH) if by_depth(params) else None),
     specialize=lambda params, height, objects: {"NPR_REACH": widen_reach(params, height),
                                                 "NPR_ID_EDGES": int(objects > 1),
                                                 "NPR_WIDTH_BY_DEPTH": int(by_depth(params))},

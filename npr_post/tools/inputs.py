@@ -192,15 +192,14 @@ def mesh_silhouette(pipeline: Pipeline, camera: CameraOptions, silhouette_width:
     again to know when the G-buffer must be drawn anew."""
     by_depth = None
     if silhouette_width is None and "silhouette" in pipeline.sources():
-        # A node that redraws the silhouette at its own width (sobel_edges' silhouette_width)
-        # gets it drawn at that width here: a mesh needs no proximity to redraw from. So does
-        # one that thins its lines with depth.
-        redrawn = [spec.params["silhouette_width"] for spec in pipeline.nodes.values()
-                   if spec.params.get("silhouette_width", 0) > 0]
-        silhouette_width = f"{max(redrawn):g}" if redrawn else camera.silhouette_width
-        # (the first node reading the silhouette that asks for it: one silhouette, one setting)
-        by_depth = next(((spec.params["near_depth"], spec.params["far_depth"], spec.params["far_width"])
-                         for spec in pipeline.nodes.values()
-                         if any(ref.node == SOURCE and ref.socket == "silhouette" for ref in spec.inputs.values())
-                         and spec.params.get("far_depth", 0) > spec.params.get("near_depth", 0)), None)
+        # What the nodes reading the silhouette ask for (NodeType.silhouette): a node that redraws
+        # it at its own width (sobel_edges' silhouette_width) gets it drawn at that width here, as
+        # a mesh needs no proximity to redraw from; the widest wins. The first that thins its
+        # lines with depth sets the silhouette's width by depth (one silhouette, one setting).
+        asked = [spec.type.silhouette(spec.params) for spec in pipeline.nodes.values()
+                 if spec.type.silhouette is not None
+                 and any(ref.node == SOURCE and ref.socket == "silhouette" for ref in spec.inputs.values())]
+        widths = [float(width) for width, _ in asked if width is not None]
+        silhouette_width = f"{max(widths):g}" if widths else camera.silhouette_width
+        by_depth = next((depth for _, depth in asked if depth is not None), None)
     return silhouette_width, by_depth
