@@ -250,15 +250,22 @@ def _three_depth_creases(size: int = 480):
 BY_DEPTH = {"line_width": 4.0, "depth_edges": False, "near_depth": 2.0, "far_depth": 10.0, "far_width": 0.25}
 
 
-def test_width_by_depth_thins_lines_linearly_between_near_and_far(device):
+@pytest.mark.parametrize("across", ["vertical", "horizontal"])
+def test_width_by_depth_thins_lines_linearly_between_near_and_far(device, across):
     """4 px at depth 2 (near_depth), 4 · 0.25 = 1 px at 10 (far_depth), 4 · (1 + (0.25 − 1)/2)
-    = 2.5 px at 6, halfway: each within 15 % as a row's coverage; off, all three are 4 px."""
+    = 2.5 px at 6, halfway: each within 15 % as a row's coverage; off, all three are 4 px.
+    Vertical creases take their width from the horizontal widening, horizontal ones (the scene
+    transposed) from the vertical one."""
     size = 480
     g, third = _three_depth_creases(size)
+    if across == "horizontal":
+        g.depth = np.ascontiguousarray(g.depth.T)
+        g.normal = np.ascontiguousarray(g.normal.transpose(1, 0, 2)[..., [1, 0, 2]])
     inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal"}
     rows = slice(size // 4, 3 * size // 4)
     for params, expected in ((BY_DEPTH, (4.0, 2.5, 1.0)), ({**BY_DEPTH, "far_depth": 0.0}, (4.0, 4.0, 4.0))):
         edges = run_gpu(device, g, "sobel_edges", params, inputs)["edges"]
+        edges = edges if across == "vertical" else edges.T
         for k, pixels in enumerate(expected):
             widths = edges[rows, k * third + 8:(k + 1) * third - 8].sum(axis=1)
             assert widths.mean() == pytest.approx(pixels, rel=0.15), (k, params["far_depth"])
@@ -267,7 +274,8 @@ def test_width_by_depth_thins_lines_linearly_between_near_and_far(device):
 def test_width_by_depth_matches_its_twin(device):
     g = random_gbuffer(71, 53, seed=5)
     z = g.depth[g.coverage > 0]
-    params = {"line_width": 12.0, "near_depth": float(np.quantile(z, 0.2)), "far_depth": float(np.quantile(z, 0.8)),
+    # 6.6 px at 53 rows: both widenings reach 3 px, so each one's depths count
+    params = {"line_width": 60.0, "near_depth": float(np.quantile(z, 0.2)), "far_depth": float(np.quantile(z, 0.8)),
               "far_width": 0.2, "normal_threshold": 10.0}
     inputs = {"depth": "gbuffer.depth", "normal": "gbuffer.normal", "id": "gbuffer.id"}
     gpu, cpu = run_gpu(device, g, "sobel_edges", params, inputs), run_cpu(g, "sobel_edges", params, inputs)
