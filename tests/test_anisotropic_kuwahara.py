@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu, spot_gbuffer
-from test_kuwahara import INPUTS, NODES, H, W, painting, run_pipeline, scene, stepped_gbuffer
+from test_kuwahara import INPUTS, H, W, painting, run_pipeline, scene, stepped_gbuffer
 from test_kuwahara import both as kuwahara_sides
 
 from npr_post.nodes.anisotropic_kuwahara import MAX_RADIUS, orientation, radius_pixels, reach
