@@ -4,31 +4,35 @@
 //                   line coverage (edges, edge_type) averages the same way.
 //   point (mode 1): the sample at (N/2, N/2) of the pixel: G-buffer data (depth, normals, ids) is
 //                   never averaged across an edge.
-// `encode` then writes 8-bit sRGB with straight alpha (npr_encode_srgb8), as a PNG stores it.
+// NPR_ENCODE then writes 8-bit sRGB with straight alpha (npr_encode_srgb8), as a PNG stores it.
 // CPU twin of the box mode: cv2.resize(INTER_AREA), which averages N×N blocks when N divides the size.
+// NPR_SAMPLES, NPR_POINT and NPR_ENCODE are compile-time constants (resolve.py compiles one
+// program per combination): llvmpipe unrolls the fixed loop, where a uniform bound and
+// branches took the 1080p resolve of N = 2 from 17–22 ms to 40–45.
 #version 450 core
 #include "common.glsl"
 
 uniform sampler2D source;
-uniform int samples;
-uniform int mode;
-uniform bool encode;
 
 in vec2 uv;
 out vec4 result;
 
 void main() {
-    ivec2 first = ivec2(gl_FragCoord.xy) * samples;
+    ivec2 first = ivec2(gl_FragCoord.xy) * NPR_SAMPLES;
+#if NPR_POINT
+    vec4 value = texelFetch(source, first + ivec2(NPR_SAMPLES / 2), 0);
+#else
     vec4 value = vec4(0.0);
-    if (mode == 1) {
-        value = texelFetch(source, first + ivec2(samples / 2), 0);
-    } else {
-        for (int j = 0; j < samples; ++j) {
-            for (int i = 0; i < samples; ++i) {
-                value += texelFetch(source, first + ivec2(i, j), 0);
-            }
+    for (int j = 0; j < NPR_SAMPLES; ++j) {
+        for (int i = 0; i < NPR_SAMPLES; ++i) {
+            value += texelFetch(source, first + ivec2(i, j), 0);
         }
-        value /= float(samples * samples);
     }
-    result = encode ? npr_encode_srgb8(value) : value;
+    value /= float(NPR_SAMPLES * NPR_SAMPLES);
+#endif
+#if NPR_ENCODE
+    result = npr_encode_srgb8(value);
+#else
+    result = value;
+#endif
 }

@@ -7,7 +7,7 @@ across an edge. See shaders/resolve.frag.
 
 from __future__ import annotations
 
-from npr_post.core.resources import shader_source
+from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.textures import TextureValue
@@ -17,8 +17,11 @@ BOX, POINT = 0, 1
 
 def resolve(device, value: TextureValue, samples: int, mode: int, encode: bool = False) -> TextureValue:
     """A pooled texture of the output size holding `value` resolved (the caller releases it)."""
-    program, vao = device.program("resolve", lambda: device.ctx.program(
-        vertex_shader=shader_source("fullscreen.vert"), fragment_shader=shader_source("resolve.frag")))
+    source = shader_source("resolve.frag")
+    for name, define in (("NPR_SAMPLES", samples), ("NPR_POINT", int(mode == POINT)), ("NPR_ENCODE", int(encode))):
+        source = with_define(source, name, str(define))
+    program, vao = device.program(f"resolve {samples} {mode} {encode}", lambda: device.ctx.program(
+        vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source), evictable=True)
     width, height = value.texture.size
     size = (width // samples, height // samples)
     components = RGBA8 if encode else value.texture.components
@@ -27,9 +30,6 @@ def resolve(device, value: TextureValue, samples: int, mode: int, encode: bool =
         device.framebuffer([target]).use()
         device.ctx.enable_only(0)
         program["clip_depth"].value = 0.0
-        program["samples"].value = samples
-        program["mode"].value = mode
-        program["encode"].value = encode
         program["source"].value = 0
         value.texture.use(location=0)
         vao.render(vertices=3)
