@@ -30,7 +30,7 @@ from npr_post.core.camera import GL_FLIP_Y, Camera
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import write_camera
-from npr_post.gpu.pool import DEPTH, MSAA4
+from npr_post.gpu.pool import DEPTH, MSAA4, RG16F
 from npr_post.gpu.textures import TARGETS
 
 
@@ -76,8 +76,9 @@ class AreaPass:
             vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source))
 
     def draw(self, gpu_mesh, camera: Camera, textures: dict, albedo=None):
-        """The covered-share texture (RG32F: share, centre covered), a pooled texture the caller
-        owns. The planes in `textures` (and `albedo`) get their rim texels filled in place."""
+        """The covered-share texture (RG16F, exact for its k/4 and 0/1: share, centre covered),
+        a pooled texture the caller owns. The planes in `textures` (and `albedo`) get their rim
+        texels filled in place."""
         device, ctx, pool = self.device, self.ctx, self.device.pool
         size = (camera.width, camera.height)
         if gpu_mesh.area_vao is None:
@@ -86,7 +87,7 @@ class AreaPass:
                                                  index_buffer=ibo, index_element_size=4)
         box = screen_box(gpu_mesh.points, camera) if gpu_mesh.points is not None else None
         multisampled = pool.acquire(size, MSAA4)
-        share = pool.acquire(size, 2)
+        share = pool.acquire(size, RG16F)
         rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere
         scissored = []  # framebuffers are cached: each gets its scissor back in `finally`
 

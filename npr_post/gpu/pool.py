@@ -11,6 +11,7 @@ from npr_post.gpu.context import float_texture
 DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
 RGBA8 = "rgba8"  # the pool's key for 8-bit RGBA textures (encoded colour outputs)
 MSAA4 = "msaa4"  # the pool's key for 4x multisampled R8 textures (the area pass: 0 or 1 a sample)
+RG16F = "rg16f"  # the pool's key for two-channel half-float textures (the area pass: k/4 shares, 0/1 flags)
 
 
 class TexturePool:
@@ -38,6 +39,10 @@ class TexturePool:
                 # Read by texelFetch(sampler2DMS); 8 bits hold the 0 or 1 each sample stores exactly,
                 # and clearing and writing a quarter of R32F's bytes took the 4K area pass 248 → 185 ms.
                 texture = self.ctx.texture(key[0], 1, samples=4, dtype="f1")
+            elif components == RG16F:
+                texture = self.ctx.texture(key[0], 2, dtype="f2")
+                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+                texture.repeat_x = texture.repeat_y = False
             elif components == RGBA8:
                 texture = self.ctx.texture(key[0], 4, dtype="f1")
                 texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
