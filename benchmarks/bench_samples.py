@@ -8,7 +8,7 @@ the GPU and reads back the output size only. For N > 1 the built-in path runs a 
 its area pass drawn over the whole image instead of the mesh's screen box (the lever that box
 is). The mesh is uploaded once and shared by every variant.
 
-    python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--max-samples 4]
+    python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--min-samples 1] [--max-samples 4]
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import parse_size  # noqa: E402
 
 import cv2  # noqa: E402
+import numpy as np  # noqa: E402
 
 from npr_post import Stylizer, load_mesh, load_pipeline, orbit_camera  # noqa: E402
 from npr_post.gpu.context import describe  # noqa: E402
@@ -35,6 +36,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--min-samples", type=int, default=1)
     parser.add_argument("--max-samples", type=int, default=4)
     args = parser.parse_args()
     width, height = parse_size(args.size)
@@ -55,10 +57,17 @@ def main() -> None:
 
     def by_hand(n, encode):
         big = replace(camera, width=width * n, height=height * n)
+        # Read into one array made once: a fresh (N·H, N·W, 4) float32 array a round is above
+        # glibc's mmap threshold, and its first touch (page faults) cost 100–350 ms at N = 2.
+        colour = np.empty((big.height, big.width, 4), dtype=np.float32)
+        plan = pipeline.only(["color"]).plan()
 
         def run():
             with stylizer.render(gpu_mesh, big, silhouette_width="2") as gpu:
-                colour = stylizer.run(pipeline, gpu, names={"color"})["color"]
+                with stylizer.executor.run(plan, gpu) as outputs:
+                    texture = outputs["color"].texture
+                    assert texture.components == 4 and outputs["color"].swizzle == "xyzw"
+                    texture.read_into(colour)
             small = cv2.resize(colour, (width, height), interpolation=cv2.INTER_AREA)
             if encode:
                 encode_srgb8(small)
@@ -66,7 +75,7 @@ def main() -> None:
 
     print(f"\n{width}x{height}, comic on spot, {args.rounds} interleaved rounds after a warm-up; median ms")
     base = None
-    for n in range(1, args.max_samples + 1):
+    for n in range(args.min_samples, args.max_samples + 1):
         functions = {"built-in": built_in(n), "by hand": by_hand(n, False), "+ encode": by_hand(n, True)}
         if n > 1:
             functions["unboxed"] = built_in(n, unboxed)
@@ -82,7 +91,7 @@ def main() -> None:
         base = base or ours
         ratio, ratio_encoded = (statistics.median(a / b for a, b in zip(samples["built-in"], samples[name]))
                                 for name in ("by hand", "+ encode"))
-        print(f"  --samples {n}: built-in {ours:6.0f} ({ours / base:4.1f} x N=1)   render {n}x + INTER_AREA "
+        print(f"  --samples {n}: built-in {ours:6.0f} ({ours / base:4.1f} x N={args.min_samples})   render {n}x + INTER_AREA "
               f"{hand:6.0f} (ratio {ratio:.2f})   + encode_srgb8 {encoded:6.0f} (ratio {ratio_encoded:.2f})")
         if "unboxed" in samples:
             boxed = statistics.median(a / b for a, b in zip(samples["built-in"], samples["unboxed"]))
