@@ -204,6 +204,8 @@ DAMAGED = ("did not arrive in full", "did not arrive in full")  # stylize names 
 HEADER = ("damaged header", "damaged header")
 CONTRADICTORY = ("contradictory header", "contradictory header")
 NOT_EXR = ("not an EXR file", "unsupported format")  # stylize takes a non-EXR input for a mesh
+# An unknown compression: OpenEXR 3.5 refuses the header, 3.4 the pixels (either is the file's damage).
+UNKNOWN_COMPRESSION = (("damaged header", "did not arrive in full"),) * 2
 SIZE = ("megapixel limit", "megapixel limit")
 BAD = {
     "OpenImageIO/bomb.exr": SIZE,
@@ -213,7 +215,7 @@ BAD = {
     "openexr/comp_bad_neg_bounds_pxr24.exr": HEADER,
     "openexr/comp_bad_pos_bounds_pxr24.exr": HEADER,
     "openexr/comp_early_eof_piz.exr": HEADER,
-    "openexr/comp_invalid_unknown.exr": DAMAGED,
+    "openexr/comp_invalid_unknown.exr": UNKNOWN_COMPRESSION,
     "openexr/comp_short_decode_piz.exr": HEADER,
     "openexr/invalid.exr": ("not an EXR file", "not an EXR file"),
     "openexr/invalid_shared_attrs_multipart.exr": HEADER,
@@ -351,7 +353,9 @@ def test_real_gbuffer_files_get_their_roles_and_stylise(shared_data, batch, name
 def test_hostile_files_end_in_exit_3_with_one_line(shared_data, batch, name, command):
     result, out = _result(batch, ("bad", command, name))
     fragment = BAD[name][0 if command == "inspect" else 1]
-    assert_one_line_error(result.code, result.err, 3, fragment)
+    accepted = fragment if isinstance(fragment, tuple) else (fragment,)
+    assert_one_line_error(result.code, result.err, 3)
+    assert any(f.lower() in result.err.lower() for f in accepted), result.err
     assert out is None or not out.exists()
 
 
