@@ -20,6 +20,7 @@ from pathlib import Path
 import moderngl
 
 from npr_post.core import budget
+from npr_post.core.console import ConsoleHandler
 from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE, PROJECTIONS
 from npr_post.core.errors import BatchFailed, GLContextError, NprError, UsageError, first_line
 from npr_post.core.frames import FramePattern, Ramp
@@ -682,7 +683,7 @@ def _log_driver(args) -> None:
 
 
 def _configure_logging(args) -> None:
-    handler = logging.StreamHandler(sys.stderr)
+    handler = ConsoleHandler(sys.stderr)  # waits while a decode on another thread captures stderr
     handler.setFormatter(logging.Formatter("npr-post: %(message)s"))
     log.handlers[:] = [handler]
     log.propagate = False

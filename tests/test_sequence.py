@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import assert_one_line_error
+from conftest import assert_one_line_error, run_subprocess
 from npr_post.cli import main
 
 FRAMES = 12
@@ -143,6 +143,30 @@ def test_one_damaged_frame_fails_alone(cli, exr_sequence, tmp_path):
     code, stdout, err = cli("stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png", "--json")
     assert code == 0, err
     assert json.loads(stdout)["done"] == [3]
+
+
+def test_every_frame_is_reported_while_the_next_one_decodes(tmp_path):
+    """A frame's line is written while the reader thread decodes the next frame, whose
+    decoder has the process's stderr redirected to catch OpenEXR's warnings: each line must
+    still reach stderr. At 640x360 the decode spans a good share of each frame, so with
+    nothing keeping the two apart a few lines a run went missing. A child process: its stderr
+    is a pipe, as on a farm (in this process, pytest's capture hid the loss)."""
+    inputs, out = tmp_path / "in", tmp_path / "out"
+    inputs.mkdir()
+    assert main(["render", "spot", "-o", str(inputs / "gb.####.exr"), "--frames", "1-12",
+                 "--azimuth", "0:90", "--size", "640x360"]) == 0
+    damaged = (3, 6, 9)
+    for frame in damaged:
+        path = inputs / f"gb.{frame:04d}.exr"
+        path.write_bytes(path.read_bytes()[:20000])
+    out.mkdir()
+    result = run_subprocess("stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png")
+    code, err = result.returncode, result.stderr
+    assert code == 1
+    for frame in range(1, 13):
+        said = [line for line in err.splitlines() if line.startswith(f"npr-post: frame {frame} ")]
+        kind = "failed:" if frame in damaged else "done in"
+        assert len(said) == 1 and kind in said[0], (frame, err)
 
 
 @pytest.mark.parametrize("args, fragment", [

@@ -12,6 +12,8 @@ from __future__ import annotations
 import sys
 import time
 
+from npr_post.core.console import CONSOLE
+
 BAR = 24  # characters
 
 
@@ -43,8 +45,7 @@ class Progress:
             self._line(f"frame {result['frame']} failed: {result.get('error', '')}")
         if self.terminal:
             filled = round(BAR * self.finished / max(self.total, 1))
-            self.stream.write(f"\r[{'#' * filled}{'.' * (BAR - filled)}] {status}\x1b[K")
-            self.stream.flush()
+            self._write(f"\r[{'#' * filled}{'.' * (BAR - filled)}] {status}\x1b[K")
             self._drawn = True
         elif not failed:
             self._line(f"frame {result['frame']} done in {result.get('seconds', 0.0):.2f} s ({status})")
@@ -53,24 +54,26 @@ class Progress:
         """Take the bar off its line (before another message is written there); True, so that
         it can serve as a logging filter."""
         if self._drawn:
-            self.stream.write("\r\x1b[K")
-            self.stream.flush()
+            self._write("\r\x1b[K")
             self._drawn = False
         return True
 
     def finish(self) -> None:
         if self._drawn:
-            self.stream.write("\n")
-            self.stream.flush()
+            self._write("\n")
             self._drawn = False
 
     def _line(self, text: str) -> None:
-        if self._drawn:
-            self.stream.write("\r\x1b[K")
-            self._drawn = False
         text = "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)  # one line
-        self.stream.write(f"npr-post: {text}\n")
-        self.stream.flush()
+        self._write(("\r\x1b[K" if self._drawn else "") + f"npr-post: {text}\n")
+        self._drawn = False
+
+    def _write(self, text: str) -> None:
+        """Write and flush while no decode has the console redirected (a line written then
+        would vanish into the decoder's capture)."""
+        with CONSOLE:
+            self.stream.write(text)
+            self.stream.flush()
 
 
 def _duration(seconds: float) -> str:

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from npr_post.core.console import ConsoleHandler
 from npr_post.core.errors import NprError, UsageError, first_line
 from npr_post.core.frames import FramePattern, Ramp, parse_frames
 from npr_post.core.version import __version__
@@ -260,7 +261,7 @@ def _init_pool_worker(level: int, started=None) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
         if os.getppid() == 1:  # the parent died before the call
             os._exit(128 + signal.SIGTERM)
-    handler = logging.StreamHandler()
+    handler = ConsoleHandler()  # stderr, waiting while this process's decode captures it
     handler.setFormatter(logging.Formatter("npr-post: %(message)s"))
     log.handlers[:] = [handler]
     log.propagate = False

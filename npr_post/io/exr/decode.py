@@ -22,6 +22,7 @@ import numpy as np
 import OpenEXR
 
 from npr_post.core.budget import require
+from npr_post.core.console import CONSOLE
 from npr_post.core.errors import InputError, first_line
 
 # OpenEXR decodes a file's chunks on its global thread pool, which has no threads unless asked:
@@ -102,12 +103,13 @@ def binding_path(path: Path):
 @contextlib.contextmanager
 def captured_output():
     """Collect what the binding prints (its warnings go to stdout and stderr, from C++ and
-    Python alike) into a list of lines instead of the terminal."""
+    Python alike) into a list of lines instead of the terminal. The redirection is the whole
+    process's: it holds CONSOLE, which our other writers wait for (npr_post.core.console)."""
     lines: list[str] = []
-    for stream in (sys.stdout, sys.stderr):
-        stream.flush()
-    saved = [os.dup(1), os.dup(2)]
-    with tempfile.TemporaryFile(mode="w+b") as sink:
+    with CONSOLE, tempfile.TemporaryFile(mode="w+b") as sink:  # no other thread of ours writes meanwhile
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        saved = [os.dup(1), os.dup(2)]
         os.dup2(sink.fileno(), 1)
         os.dup2(sink.fileno(), 2)
         try:

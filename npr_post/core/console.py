@@ -1,0 +1,24 @@
+"""The console the process's threads share.
+
+OpenEXR's binding prints its warnings to the process's stdout and stderr, so decoding a file
+redirects both file descriptors for as long as it runs (`npr_post.io.exr.decode.captured_output`).
+Whatever another thread wrote meanwhile would land in that capture and never be seen: a
+sequence decodes the next frame on a thread while the main one reports the last. `CONSOLE` keeps
+them apart: the capture holds it from start to end, and each writer of ours (the log handler,
+the progress lines) holds it while it writes and flushes.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+CONSOLE = threading.RLock()
+
+
+class ConsoleHandler(logging.StreamHandler):
+    """A StreamHandler that writes only while no decode has the console redirected."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        with CONSOLE:
+            super().emit(record)
