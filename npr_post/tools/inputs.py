@@ -14,6 +14,7 @@ for a width, as tune's 1-px reference does); what the EXR reader assumed is logg
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -152,24 +153,36 @@ class LoadedInput:
 
 def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
                exr: ExrOptions = ExrOptions(), device: GpuDevice | None = None,
-               silhouette_width: str | None = None, fuse: bool = True) -> LoadedInput:
+               silhouette_width: str | None = None, fuse: bool = True, roles: set[str] | None = None) -> LoadedInput:
     """Load INPUT onto the GPU for `pipeline`.
 
     A mesh gets the silhouette pass at `camera.silhouette_width` when the pipeline reads
-    it, or at `silhouette_width` when that is given. fuse=False: one GPU pass per node pass."""
+    it, or at `silhouette_width` when that is given. fuse=False: one GPU pass per node pass.
+    roles: of an EXR's optional roles (silhouette, beauty, albedo), those to assemble (None:
+    all the file has; stylize passes the pipeline's sources, tune keeps the silhouette)."""
     source, is_exr = input_path(text)
     if is_exr and camera.samples not in (None, 1):
         raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample per pixel")
+    if is_exr:
+        # Decode on a thread while this one makes the GL context: OpenEXR decodes and numpy
+        # copies without the GIL.
+        with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
+            decoding = reader.submit(read_exr, source, exr, relight=camera.light is not None, roles=roles)
+            stylizer = _stylizer(pipeline, device, fuse)
+            gbuffer = decoding.result()
+        return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
+    stylizer = _stylizer(pipeline, device, fuse)
+    mesh = load_mesh(source, camera.crease_angle)
+    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
+                       mesh)
+
+
+def _stylizer(pipeline: Pipeline, device: GpuDevice | None, fuse: bool) -> Stylizer:
     stylizer = Stylizer(device, fuse)
     if log.isEnabledFor(logging.DEBUG):  # --debug: the passes of the whole pipeline, unencoded
         for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
             log.debug("pass %d: %s", index + 1, gpu_pass.label)
-    if is_exr:
-        gbuffer = read_exr(source, exr, relight=camera.light is not None)
-        return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
-    mesh = load_mesh(source, camera.crease_angle)
-    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
-                       mesh)
+    return stylizer
 
 
 def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: CameraOptions,

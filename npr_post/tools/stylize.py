@@ -57,7 +57,7 @@ def stylize(input_text: str, pipeline: Pipeline, targets: dict[str, Path], camer
         check_image_path(path)
         check_output(path, inputs)
     encoded = encoded_outputs(pipeline, targets)
-    loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse)
+    loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse, roles=pipeline.sources())
     with loaded.gpu:
         images = loaded.stylizer.run(pipeline, loaded.gpu, names=set(targets), encoded=encoded)
     write_images(pipeline, targets, images, encoded, inputs)
