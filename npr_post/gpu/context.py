@@ -11,6 +11,8 @@ Environment overrides, for machines with an unusual EGL install:
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import threading
 
@@ -34,6 +36,31 @@ def get_context():
         _context = _create_context()
         _context_thread = threading.get_ident()
     return _context
+
+
+_gl_finish = None  # glFinish called through ctypes, or False where no libGL could give it
+
+
+def wait_for_gpu(ctx) -> None:
+    """Block until the GPU has run every command issued, without holding Python's GIL.
+
+    moderngl holds the GIL through its calls, so a read-back waiting there for llvmpipe's
+    threads stalls every Python thread: a sequence's reader could not decode the next frame
+    meanwhile (OpenEXR's decode holds the GIL too). ctypes lets go of it for the call. The
+    library is glcontext's own choice (GLCONTEXT_LINUX_LIBGL, else libGL), whose GLVND dispatch
+    reaches the current EGL context; where none loads, ctx.finish() does the same wait."""
+    global _gl_finish
+    if _gl_finish is None:
+        try:
+            library = ctypes.CDLL(os.environ.get("GLCONTEXT_LINUX_LIBGL") or ctypes.util.find_library("GL"))
+            _gl_finish = library.glFinish
+            _gl_finish.argtypes, _gl_finish.restype = [], None
+        except (OSError, AttributeError, TypeError):
+            _gl_finish = False
+    if _gl_finish:
+        _gl_finish()
+    else:
+        ctx.finish()
 
 
 def check_thread() -> None:

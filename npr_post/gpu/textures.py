@@ -15,7 +15,7 @@ from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import LAYOUT, PLANES, Frame, GBuffer, packed_gbuffer, select_components
 from npr_post.graph.node_types import FORMATS
-from npr_post.gpu.context import max_framebuffer_size
+from npr_post.gpu.context import max_framebuffer_size, wait_for_gpu
 
 TARGETS = PLANES  # the pass's three RGBA32F render targets hold core.gbuffer's packed planes
 # Bytes per pixel a rendered G-buffer allocates: three RGBA32F targets, the silhouette's
@@ -158,6 +158,7 @@ def read_value(value: TextureValue, fmt: str) -> np.ndarray:
     An 8-bit encoded colour output comes back as it is stored: (H, W, 4) uint8 sRGB + alpha."""
     texture = value.texture
     width, height = texture.size
+    wait_for_gpu(texture.ctx)  # the wait without the GIL; read_into then only copies
     if texture.dtype == "f1":
         encoded = np.empty((height, width, 4), dtype=np.uint8)
         texture.read_into(encoded)
@@ -176,6 +177,7 @@ def read_gbuffer_back(gpu: GpuGBuffer) -> GBuffer:
     three read planes (no copies), so uploading it again copies the planes as they are."""
     width, height = gpu.size
     planes = {}
+    wait_for_gpu(next(iter(gpu.roles.values())).texture.ctx)
     for role, (target, _) in LAYOUT.items():
         if target not in planes:
             planes[target] = np.empty((height, width, 4), dtype=np.float32)
