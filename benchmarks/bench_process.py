@@ -4,7 +4,10 @@ The floor's PNG is nearly constant (RGB 0, alpha from the first channel), so it 
 faster than a stylised frame: the floor errs low, and the ratio against it errs high.
 
 Both are started the same way (`python -c` / `python -m npr_post`), interleaved, N rounds;
-medians and the median of per-round ratios. The EXR is a 1080p G-buffer of the baselines'
+medians and the median of per-round ratios. npr_post is byte-compiled first, as `pip install`
+does: with PYTHONDONTWRITEBYTECODE set (this machine sets it) an editable checkout would
+otherwise compile its ~70 modules from source in every process (about 100 ms), which the
+floor's installed packages never do. The EXR is a 1080p G-buffer of the baselines'
 100k-triangle sphere, written by `npr-post render` first (not timed).
 
     python benchmarks/bench_process.py [--size 1920x1080] [--rounds 7] [--pipeline comic]
@@ -13,6 +16,7 @@ medians and the median of per-round ratios. The EXR is a 1080p G-buffer of the b
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
 import statistics
 import subprocess
@@ -49,6 +53,9 @@ def main() -> None:
     from bench_frame import import_baselines
 
     naive = import_baselines()
+    import npr_post
+
+    compileall.compile_dir(str(Path(npr_post.__file__).parent), quiet=1)
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         vertices, faces, _ = naive.uv_sphere(100_000)
