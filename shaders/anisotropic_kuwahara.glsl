@@ -29,26 +29,45 @@ const vec2 npr_ak_centre[8] = vec2[](vec2(1.0, 0.0), vec2(0.70710678118654752, 0
 
 vec4 npr_ak_fetch(ivec2 offset) { return npr_kuwahara_clamped(color_at(offset)); }
 
+// w of the tensor passes: the largest clamped colour component over a square, 0 where every
+// colour in it is 0 (off the surface, a premultiplied colour is). Pass 1 takes the 3×3, pass 2
+// that along x within K and pass 3 along y within K: the square of half-size K + 1 holds every
+// tap of the ellipse, so where it is 0 each tap's d = c − c0 is 0 and so is the colour, and pass
+// 3 returns at once (the time this saves: the node's module docstring).
 void anisotropic_kuwahara_tensor(out vec4 tensor) {
     vec4 gx = vec4(0.0), gy = vec4(0.0);
+    float peak = 0.0;
     for (int j = -1; j <= 1; ++j) {
         for (int i = -1; i <= 1; ++i) {
             vec4 c = npr_ak_fetch(ivec2(i, j));
             gx += float(i) * (j == 0 ? 2.0 : 1.0) * c;
             gy += float(j) * (i == 0 ? 2.0 : 1.0) * c;
+            peak = max(peak, max(max(c.r, c.g), max(c.b, c.a)));  // clamped: never negative
         }
     }
-    tensor = vec4(dot(gx, gx), dot(gx, gy), dot(gy, gy), 0.0);
+    tensor = vec4(dot(gx, gx), dot(gx, gy), dot(gy, gy), peak);
 }
 
-void anisotropic_kuwahara_tensor_x(in float tensor_sigma, out vec4 tensor_x) {
+// radius and alpha set K (NPR_AK_REACH), the reach of the w channel.
+void anisotropic_kuwahara_tensor_x(in float radius, in float alpha, in float tensor_sigma, out vec4 tensor_x) {
     tensor_x = vec4(0.0);
     for (int i = -NPR_AK_TENSOR_REACH; i <= NPR_AK_TENSOR_REACH; ++i) {
-        tensor_x += npr_ak_tw[abs(i)] * tensor_at(ivec2(i, 0));
+        tensor_x.xyz += npr_ak_tw[abs(i)] * tensor_at(ivec2(i, 0)).xyz;
+    }
+    for (int i = -NPR_AK_REACH; i <= NPR_AK_REACH; ++i) {
+        tensor_x.w = max(tensor_x.w, tensor_at(ivec2(i, 0)).w);
     }
 }
 
 void anisotropic_kuwahara(in float radius, in float q, in float alpha, in float tensor_sigma, out vec4 color) {
+    float paint = 0.0;
+    for (int j = -NPR_AK_REACH; j <= NPR_AK_REACH; ++j) {
+        paint = max(paint, tensor_x_at(ivec2(0, j)).w);
+    }
+    if (!(paint > 0.0)) {
+        color = vec4(0.0);  // nothing but 0 within the ellipse's reach
+        return;
+    }
     vec4 t = vec4(0.0);
     for (int j = -NPR_AK_TENSOR_REACH; j <= NPR_AK_TENSOR_REACH; ++j) {
         t += npr_ak_tw[abs(j)] * tensor_x_at(ivec2(0, j));

@@ -79,6 +79,36 @@ def test_gpu_matches_the_twin(device, seed, kind):
         assert_twins_agree(gpu, cpu, "anisotropic_kuwahara")
 
 
+def test_far_from_any_paint_the_gpu_returns_at_once_and_nowhere_nearer(device):
+    """The GPU's last pass returns 0 at once where the square of half-size K + 1 around a pixel
+    holds only zero colour (the twin has no such shortcut). A painted block and two thin bars,
+    one along x and one along y, on a zero background: beyond a bar's end the ellipse, stretched
+    along the bar, reaches furthest, which needs the whole of K along each axis. q = 1, so that a
+    background pixel beside the paint takes a visible share of it. The GPU agrees with the twin
+    everywhere, paints every pixel the twin paints (where the twin exceeds 1e-6), and leaves the
+    pixels beyond K + 1 of any paint exactly 0."""
+    rng = np.random.default_rng(5)
+    rgba = np.zeros((H, W, 4), np.float32)
+    for rows, cols in ((slice(20, 30), slice(24, 34)), (slice(6, 8), slice(4, 30)), (slice(14, 44), slice(52, 54))):
+        rgba[rows, cols, :3] = rng.uniform(0.2, 0.9, rgba[rows, cols, :3].shape)
+        rgba[rows, cols, 3] = 1.0
+    g = scene(rgba)
+    paint = rgba[..., 3] > 0
+    # R = 4 and 8 px: at 8, a pixel whose tensor is flat (no paint within the tensor's reach of
+    # 5 px) takes the disk's share of paint up to 8 px away.
+    for radius in (40.0, 80.0):
+        params = {"radius": radius, "q": 1.0, "alpha": 1.0, "tensor_sigma": 11.0}
+        gpu = run_gpu(device, g, "anisotropic_kuwahara", params, INPUTS)["color"]
+        cpu = run_cpu(g, "anisotropic_kuwahara", params, INPUTS)["color"]
+        assert_twins_agree(gpu, cpu, "anisotropic_kuwahara")
+        painted = (cpu.max(-1) > 1e-6) & ~paint
+        assert painted.sum() > 100, radius  # the filter reaches well out of the paint
+        assert (gpu[painted].max(-1) > 0).all(), radius
+        k = reach(params, H)
+        near = cv2.dilate(paint.astype(np.uint8), np.ones((2 * k + 3, 2 * k + 3), np.uint8)) > 0
+        assert (~near).sum() > 0 and (gpu[~near] == 0).all(), radius
+
+
 PAINT = """
 [pipeline]
 outputs = { color = "paint.color", over = "over.color" }
