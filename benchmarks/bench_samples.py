@@ -1,5 +1,6 @@
 """The cost of --samples N at 1080p for `comic` on spot, against doing it by hand in the same
-process: render at N× the size with one sample, read the colour back and downscale it with
+process: render at N× the size with one sample, read the colour back (into one array made once,
+the cheapest way: a fresh array a round costs its page faults) and downscale it with
 cv2.resize(INTER_AREA) — the issue's baseline, which skips the encoding to straight-alpha sRGB
 8-bit that the built-in path does on the GPU — and the same followed by that encoding in numpy
 (`encode_srgb8`), which does the built-in path's output work. Both skip the area pass the
@@ -91,7 +92,8 @@ def main() -> None:
         base = base or ours
         ratio, ratio_encoded = (statistics.median(a / b for a, b in zip(samples["built-in"], samples[name]))
                                 for name in ("by hand", "+ encode"))
-        print(f"  --samples {n}: built-in {ours:6.0f} ({ours / base:4.1f} x N={args.min_samples})   render {n}x + INTER_AREA "
+        print(f"  --samples {n}: built-in {ours:6.0f} ({ours / base:4.1f} x N={args.min_samples})   "
+              f"render {n}x + INTER_AREA "
               f"{hand:6.0f} (ratio {ratio:.2f})   + encode_srgb8 {encoded:6.0f} (ratio {ratio_encoded:.2f})")
         if "unboxed" in samples:
             boxed = statistics.median(a / b for a, b in zip(samples["built-in"], samples["unboxed"]))
