@@ -16,7 +16,6 @@ floor's installed packages never do. The EXR is a 1080p G-buffer of the baseline
 from __future__ import annotations
 
 import argparse
-import compileall
 import os
 import statistics
 import subprocess
@@ -51,11 +50,10 @@ def main() -> None:
     args = parser.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_frame import import_baselines
+    from common import byte_compile_npr_post
 
     naive = import_baselines()
-    import npr_post
-
-    compileall.compile_dir(str(Path(npr_post.__file__).parent), quiet=1)
+    byte_compile_npr_post()
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         vertices, faces, _ = naive.uv_sphere(100_000)

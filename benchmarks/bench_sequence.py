@@ -21,7 +21,6 @@ The input is a 24-frame turntable of spot rendered by `npr-post render` first (n
 from __future__ import annotations
 
 import argparse
-import compileall
 import json
 import os
 import resource
@@ -83,12 +82,12 @@ def main() -> None:
     import cv2
     import numpy as np
 
-    import npr_post
     import OpenEXR
 
-    # Byte-compiled first, as `pip install` does: with PYTHONDONTWRITEBYTECODE set (this machine
-    # sets it) every per-frame process of an editable checkout would compile ~70 modules (~100 ms).
-    compileall.compile_dir(str(Path(npr_post.__file__).parent), quiet=1)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from common import byte_compile_npr_post
+
+    byte_compile_npr_post()  # the per-frame processes start as an installed package's would
 
     # The floor decodes as npr_post does: on OpenEXR's pool, one thread per core (io/exr/decode.py).
     threads = min(len(os.sched_getaffinity(0)), 16)

@@ -2,8 +2,19 @@
 
 from __future__ import annotations
 
+import compileall
 import statistics
 import time
+from pathlib import Path
+
+
+def byte_compile_npr_post() -> None:
+    """Byte-compile npr_post, as `pip install` does, before timing processes: with
+    PYTHONDONTWRITEBYTECODE set (this machine sets it) every process of an editable checkout
+    would compile its ~70 modules from source (about 100 ms), which installed packages never do."""
+    import npr_post
+
+    compileall.compile_dir(str(Path(npr_post.__file__).parent), quiet=1)
 
 
 def timed(function, runs: int, warmup: int = 3) -> list[float]:

@@ -122,7 +122,7 @@ void hatching(in float ndotl, in int direction, in float spacing, in float angle
     if (!(coverage > 0.0)) {
         // Off the surface the colour is premultiplied to 0 whatever the strokes: skip them. On
         // llvmpipe a block of background pixels then runs none of the rest (sketch's hatching
-        // + composite pass at 1080p on spot: 325 -> 182 ms, the same bytes).
+        // + composite pass at 1080p on spot: 325 -> 182 ms hand-timed, the same bytes).
         color = vec4(0.0);
         return;
     }

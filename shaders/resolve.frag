@@ -7,8 +7,8 @@
 // NPR_ENCODE then writes 8-bit sRGB with straight alpha (npr_encode_srgb8), as a PNG stores it.
 // CPU twin of the box mode: cv2.resize(INTER_AREA), which averages N×N blocks when N divides the size.
 // NPR_SAMPLES, NPR_POINT and NPR_ENCODE are compile-time constants (resolve.py compiles one
-// program per combination): llvmpipe unrolls the fixed loop, where a uniform bound and
-// branches took the 1080p resolve of N = 2 from 17–22 ms to 40–45.
+// program per combination), so llvmpipe unrolls the loop: the 1080p resolve of N = 2 takes
+// 17–22 ms, where a uniform loop bound and branches took 40–45 (hand-timed).
 #version 450 core
 #include "common.glsl"
 

@@ -32,8 +32,8 @@ walks only each pixel's ellipse, row by row along its chords, which hold every t
 weight (half the taps of its bounding box at 45°: 1.9 s instead of 3.6 s at 1080p here). It skips
 even that where the square of half-size K + 1 holds no colour but 0 (off the surface, beyond the
 filter's reach): the tensor passes carry the square's largest component in their w channel, and
-the last pass returns 0 at once there. watercolor's last pass on spot at 1080p: 1585 → 377 ms,
-the same bytes.
+the last pass returns 0 at once there. watercolor's last pass on spot at 1080p: 1585 → 377 ms
+(hand-timed, the executor's per-pass timings), the same bytes.
 
 The weights change per pixel, so no OpenCV filter forms the sector sums: the CPU twin computes
 the tensor with cv2.Sobel and cv2.GaussianBlur (BORDER_REPLICATE, GL's clamp-to-edge) and the
@@ -184,11 +184,13 @@ ANISOTROPIC_KUWAHARA = NodeType(
     specialize=_specialize,
     stages=(
         Stage("anisotropic_kuwahara_tensor", ("color",),
-              (Socket("tensor", "vec4", "structure tensor (E, F, G) of the colour, from Sobel", sampled=True),),
+              (Socket("tensor", "vec4", "structure tensor (E, F, G) of the colour, from Sobel; w: the "
+                      "3x3's largest colour component", sampled=True),),
               params=()),
         # radius and alpha set the reach of the w channel (the shader's early return).
         Stage("anisotropic_kuwahara_tensor_x", ("tensor",),
-              (Socket("tensor_x", "vec4", "the tensor smoothed along x", sampled=True),),
+              (Socket("tensor_x", "vec4", "the tensor smoothed along x; w: the largest of tensor.w within "
+                      "K along x", sampled=True),),
               params=("radius", "alpha", "tensor_sigma")),
         Stage("anisotropic_kuwahara", ("color", "tensor_x"), OUTPUTS),
     ),
