@@ -293,3 +293,45 @@ def test_a_host_pass_is_kept_too_when_nothing_before_it_changed(device, monkeypa
                 color = stylizer.run(apply_settings(base, settings), gpu, names={"color"})["color"]
                 assert len(hosted) == host_runs, (change, hosted)
                 np.testing.assert_array_equal(color, expected)
+
+
+def test_the_wait_before_a_read_back_lets_other_threads_run(ctx):
+    """wait_for_gpu (read_value's wait) must not hold the GIL, or a sequence's reader thread
+    cannot decode the next frame while llvmpipe renders. The same slow draw is waited for once
+    with moderngl's finish (which holds the GIL) and once with wait_for_gpu, while a thread
+    counts; it must count several times further during the second (measured: about 100×)."""
+    import threading
+
+    from npr_post.gpu.context import wait_for_gpu
+
+    program = ctx.program(
+        vertex_shader="#version 450 core\nvoid main() { vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);"
+                      " gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0); }",
+        fragment_shader="#version 450 core\nuniform int n;\nout vec4 c;\nvoid main() { vec4 a = vec4(0.0);"
+                        " for (int i = 0; i < n; ++i) a += sin(gl_FragCoord.xyxy * float(i)); c = a; }")
+    vao = ctx.vertex_array(program, [])
+    target = ctx.texture((256, 256), 4, dtype="f4")
+    framebuffer = ctx.framebuffer([target])
+    count, stop = [0], threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            count[0] += 1
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    try:
+        framebuffer.use()
+        program["n"].value = 3000
+        counted = []
+        for wait in (lambda: ctx.finish(), lambda: wait_for_gpu(ctx)):
+            vao.render(vertices=3)
+            before = count[0]
+            wait()
+            counted.append(count[0] - before)
+    finally:
+        stop.set()
+        spinner.join()
+        for thing in (framebuffer, target, vao, program):
+            thing.release()
+    assert counted[1] > 5 * max(counted[0], 1000), counted
