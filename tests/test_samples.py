@@ -122,6 +122,21 @@ def test_the_built_in_path_beats_rendering_bigger_and_area_downscaling(device, s
     assert np.abs(built_in[..., 3] - area)[rim].mean() < 0.5 * np.abs(by_hand[..., 3] - area)[rim].mean()
 
 
+def test_the_supersamples_shares_read_back_and_box_to_the_output_alpha(device, sphere):
+    """With --samples 2 the coverage role holds each supersample's share of 4 (half floats on
+    the GPU): read back, it is one of 0, ¼, ½, ¾, 1 at the texture size, fractional at the rim,
+    and its 2×2 means (cv2.resize INTER_AREA) are the output alpha of a shading node."""
+    mesh, camera = sphere
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, samples=2) as gpu:
+        alpha = stylizer.run(load_pipeline("toon"), gpu, names={"color"})["color"][..., 3]
+        shares = stylizer.coverage(gpu)
+    assert shares.shape == (2 * H, 2 * W) and shares.dtype == np.float32
+    assert set(np.unique(shares)) <= {0.0, 0.25, 0.5, 0.75, 1.0}
+    assert ((shares > 0) & (shares < 1)).sum() > 100
+    np.testing.assert_allclose(cv2.resize(shares, (W, H), interpolation=cv2.INTER_AREA), alpha, atol=1e-6)
+
+
 def test_gbuffer_outputs_are_point_sampled_not_averaged(device, sphere):
     """A G-buffer role as an output takes the sample at the pixel's centre: a depth is never
     the mean of the surface and the 1e10 background."""

@@ -120,7 +120,8 @@ class Stylizer:
         return read_gbuffer_back(gbuffer)
 
     def coverage(self, gbuffer: GpuGBuffer) -> np.ndarray:
-        """The G-buffer's 0/1 coverage at the texture size (N× the output size when supersampled)."""
+        """The coverage role at the texture size (N× the output size when supersampled): 0/1, or
+        with samples > 1 each supersample's covered share of its 4 multisamples (the area pass)."""
         return read_value(gbuffer.roles["coverage"], "float")
 
     def close(self) -> None:
