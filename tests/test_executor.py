@@ -295,7 +295,7 @@ def test_a_host_pass_is_kept_too_when_nothing_before_it_changed(device, monkeypa
                 np.testing.assert_array_equal(color, expected)
 
 
-def test_the_wait_before_a_read_back_lets_other_threads_run(ctx):
+def test_the_wait_before_a_read_back_lets_other_threads_run(ctx, device):
     """wait_for_gpu (read_value's wait) must not hold the GIL, or a sequence's reader thread
     cannot decode the next frame while llvmpipe renders. The same slow draw is waited for once
     with moderngl's finish (which holds the GIL) and once with wait_for_gpu, while a thread
@@ -332,6 +332,7 @@ def test_the_wait_before_a_read_back_lets_other_threads_run(ctx):
     finally:
         stop.set()
         spinner.join()
+        device.bind_idle_framebuffer()  # a bound framebuffer released is GL_INVALID_OPERATION later
         for thing in (framebuffer, target, vao, program):
             thing.release()
     assert counted[1] > 5 * max(counted[0], 1000), counted

@@ -179,6 +179,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
 
 
 def _stylizer(pipeline: Pipeline, device: GpuDevice | None, fuse: bool) -> Stylizer:
+    """A Stylizer on `device` (the process's default when None); with --debug, the plan's passes logged."""
     stylizer = Stylizer(device, fuse)
     if log.isEnabledFor(logging.DEBUG):  # --debug: the passes of the whole pipeline, unencoded
         for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
