@@ -336,3 +336,73 @@ def test_the_wait_before_a_read_back_lets_other_threads_run(ctx, device):
         for thing in (framebuffer, target, vao, program):
             thing.release()
     assert counted[1] > 5 * max(counted[0], 1000), counted
+
+
+EXTRA_ROLES = ("silhouette", "silhouette_proximity", "beauty", "albedo")
+
+
+@pytest.mark.parametrize("case,name,outputs,encoded", [(0, "comic", None, {"color"}), (1, "ink", None, set()),
+                                                       (2, "technical", {"edges"}, set())])
+def test_reserving_allocates_what_the_upload_and_run_take_and_no_more(device, case, name, outputs, encoded):
+    """Stylizer.reserve allocates the textures a run would (the run then allocates nothing), and
+    exactly as many as a run that reserved nothing makes itself: counted on two image sizes no
+    other test (or case) uses, so the session's pool holds none of either."""
+    pipeline = load_pipeline(name)
+    stylizer = Stylizer(device)
+    pool = device.pool
+
+    def upload_and_run(gbuffer):
+        with stylizer.upload(gbuffer) as gpu:
+            stylizer.run(pipeline, gpu, names=outputs, encoded=encoded)
+
+    plain = random_gbuffer(53 + case, 37, seed=11)
+    before = pool.created
+    upload_and_run(plain)
+    made_by_a_run = pool.created - before
+
+    reserved = random_gbuffer(59 + case, 41, seed=11)
+    roles = {role for role in EXTRA_ROLES if getattr(reserved, role) is not None}
+    before = pool.created
+    stylizer.reserve(pipeline, reserved.size, outputs, encoded, upload_roles=roles)
+    assert pool.created - before == made_by_a_run > 3
+    after_reserve = pool.created
+    upload_and_run(reserved)
+    assert pool.created == after_reserve
+
+
+def test_reserving_a_size_the_context_refuses_allocates_nothing(device):
+    created = device.pool.created
+    Stylizer(device).reserve(load_pipeline("comic"), (1 << 20, 8), upload_roles=set())
+    Stylizer(device).reserve(load_pipeline("comic"), (4096, 4096), render={"samples": 8, "silhouette": True})
+    assert device.pool.created == created
+
+
+@pytest.mark.parametrize("case,name,samples,albedo", [(0, "comic", 2, False), (1, "technical", 1, False),
+                                                      (2, "comic_textured", 3, True)])
+def test_reserving_a_mesh_render_allocates_what_render_and_run_take_and_no_more(device, case, name, samples, albedo):
+    """The same for a mesh drawn at N×N samples (the G-buffer pass, the area pass, the run at
+    N× and the resolved outputs), on sizes no other test uses."""
+    from npr_post import load_mesh, orbit_camera
+
+    pipeline = load_pipeline(name)
+    stylizer = Stylizer(device)
+    pool = device.pool
+    mesh = load_mesh("spot")
+    assert ("albedo" in pipeline.sources()) == albedo
+
+    def render_and_run(size):
+        camera = orbit_camera(*mesh.bounding_sphere(), size=size, azimuth=215)
+        with stylizer.render(mesh, camera, silhouette_width="2", samples=samples, albedo=albedo) as gpu:
+            stylizer.run(pipeline, gpu, encoded={"color"})
+
+    before = pool.created
+    render_and_run((31 + case, 29))
+    made_by_a_run = pool.created - before
+    before = pool.created
+    size = (37 + case, 23)
+    stylizer.reserve(pipeline, size, encoded={"color"},
+                     render={"samples": samples, "silhouette": True, "albedo": albedo})
+    assert pool.created - before == made_by_a_run > 5
+    reserved = pool.created
+    render_and_run(size)
+    assert pool.created == reserved

@@ -443,3 +443,33 @@ def test_multi_view_files_read_the_chosen_view(cli, tmp_path):
     assert code == 0 and json.loads(out)["roles"]["depth"] == ["left.Z"]
     code, _, err = cli("inspect", tmp_path / "views.exr", "--view", "centre")
     assert_one_line_error(code, err, 2, "no view 'centre'")
+
+
+def test_the_textures_are_reserved_from_the_header_while_the_pixels_decode(device, tmp_path, native):
+    """load_input hands `prepare` the G-buffer's size and the roles it will assemble (those the
+    pipeline reads) before the decode ends, and stylize's reservation leaves its run nothing to
+    allocate. A file that fails before its header is checked never calls it."""
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.inputs import load_input
+
+    path, g = native
+    pipeline = load_pipeline("comic")  # reads the silhouette and its proximity, not the albedo the file has
+    calls = []
+
+    def prepare(stylizer, size, upload_roles):
+        calls.append((size, upload_roles & {"silhouette", "silhouette_proximity", "albedo", "beauty"}))
+        stylizer.reserve(pipeline, size, encoded={"color"}, upload_roles=upload_roles)
+
+    loaded = load_input(str(path), pipeline, device=device, roles=pipeline.sources(), prepare=prepare)
+    assert calls == [(g.size, {"silhouette", "silhouette_proximity"})]
+    created = device.pool.created
+    with loaded.gpu:
+        loaded.stylizer.run(pipeline, loaded.gpu, encoded={"color"})
+    assert device.pool.created == created
+
+    damaged = tmp_path / "damaged.exr"
+    damaged.write_bytes(path.read_bytes()[:40])
+    calls.clear()
+    with pytest.raises(Exception) as caught:
+        load_input(str(damaged), pipeline, device=device, roles=pipeline.sources(), prepare=prepare)
+    assert calls == [] and "damaged.exr" in str(caught.value)

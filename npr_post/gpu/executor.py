@@ -184,6 +184,31 @@ class Executor:
     def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
         return plan_passes(plan, self.fuse, encoded)
 
+    def reserve(self, plan: Plan, size: tuple[int, int], encoded=frozenset(), held=()) -> None:
+        """Allocate now the pool textures a `run` of `plan` at `size` will check out, and give
+        them back: the run then finds them free. `held`: pool keys (components) of textures the
+        caller takes first and keeps through the run (an upload's planes).
+
+        Allocating is first touch of fresh memory: llvmpipe clears a new texture, and a 1080p
+        RGBA32F one took about 20 ms here, 90 ms for the seven of a comic frame, which a caller
+        can overlap with other work (load_input: the EXR decode). The textures taken are those
+        of the run, pass by pass (each pass's writes, freed after their last reader), so the
+        pool ends up holding no more than the run would have made itself."""
+        taken, values = [], {}
+        try:
+            taken += [self.pool.acquire(size, key) for key in held]
+            for gpu_pass in self.passes(plan, encoded):
+                for key, socket in gpu_pass.writes:
+                    values[key] = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
+                for name, _, _ in gpu_pass.encodes:
+                    values[f"{name}#srgb8"] = self.pool.acquire(size, RGBA8)
+                for key in gpu_pass.release:
+                    if key in values:
+                        self.pool.release(values.pop(key))
+        finally:
+            for texture in [*taken, *values.values()]:
+                self.pool.release(texture)
+
     def run(self, plan: Plan, gbuffer: GpuGBuffer, timings: dict | None = None,
             encoded=frozenset()) -> Outputs:
         """Execute every pass. The outputs' textures stay checked out of the pool until

@@ -28,6 +28,7 @@ from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
+from npr_post.gpu.pool import DEPTH, MSAA4, RG16F
 from npr_post.gpu.textures import TARGETS, GpuGBuffer, TextureValue, check_size, role_values
 
 if TYPE_CHECKING:  # the pass reads a mesh's arrays; it does not load files
@@ -190,6 +191,14 @@ class GBufferPass:
             self._last_adjacency = (key, _per_object_adjacency(mesh) or edge_adjacency(*arrays))
         return self._last_adjacency[1]
 
+    @staticmethod
+    def keys(silhouette: bool = False, proximity: bool = False, albedo: bool = False, area: bool = False) -> list:
+        """The pool keys `draw` takes, all held at once at its peak (Stylizer.reserve): the
+        target planes and the depth, the silhouette (and its proximity), the albedo, and the
+        area pass's multisampled coverage, shares and rim mask."""
+        keys = [4] * len(TARGETS) + [DEPTH] + [1] * (silhouette + (silhouette and proximity)) + [4] * albedo
+        return keys + ([MSAA4, RG16F, DEPTH] if area else [])
+
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None, silhouette_method: str = "adjacency",
              albedo: bool = False, area: bool = False, silhouette_reach: float = 0.0,
@@ -212,7 +221,7 @@ class GBufferPass:
         pool = device.pool
         textures = {name: pool.acquire(size, 4) for name in TARGETS}
         owned = list(textures.values())
-        depth = pool.acquire(size, "depth")
+        depth = pool.acquire(size, DEPTH)
         silhouette = proximity = albedo_target = None
         culls = gpu_mesh.culls(camera)
         try:

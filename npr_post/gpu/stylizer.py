@@ -22,14 +22,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from npr_post.core.camera import DEFAULT_LIGHT, Camera, unit_light
+from npr_post.core.errors import UsageError
 from npr_post.core.gbuffer import GBuffer
 from npr_post.core.units import DEFAULT_LINE_WIDTH, line_width_pixels
 from npr_post.graph.pipeline import SOURCE, Pipeline
 from npr_post.gpu.device import GpuDevice, default_device
-from npr_post.gpu.executor import Executor
+from npr_post.gpu.executor import TEXTURE_COMPONENTS, Executor
 from npr_post.gpu.gbuffer_pass import GpuMesh
+from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.resolve import BOX, POINT, resolve
-from npr_post.gpu.textures import GpuGBuffer, read_gbuffer_back, read_value, upload_gbuffer
+from npr_post.gpu.textures import (GpuGBuffer, check_size, read_gbuffer_back, read_value, upload_gbuffer,
+                                   upload_keys)
 
 if TYPE_CHECKING:
     from npr_post.io.mesh import Mesh
@@ -85,6 +88,41 @@ class Stylizer:
         if light is not None:
             gbuffer = relight(gbuffer, light)
         return upload_gbuffer(self.device, gbuffer)
+
+    def reserve(self, pipeline: Pipeline, size: tuple[int, int], names=None, encoded=frozenset(), *,
+                upload_roles=None, render: dict | None = None) -> None:
+        """Allocate ahead the textures that making a G-buffer of `size` (the output size) and
+        then `run(pipeline, …, names, encoded)` on it will take, so that their first touch
+        overlaps other work (the EXR decode, the mesh load); the pool keeps them. The G-buffer
+        is either a file's, uploaded with the optional roles `upload_roles` (`upload`), or a
+        mesh's, drawn with `render` = {samples, silhouette, proximity, albedo} (`render`). A
+        size the context or the memory budget refuses reserves nothing (the upload says why)."""
+        samples = int((render or {}).get("samples", 1))
+        drawn = (size[0] * samples, size[1] * samples)
+        try:
+            check_size(self.ctx, *drawn)
+        except UsageError:
+            return
+        if names is not None:
+            pipeline = pipeline.only(sorted(set(names) & set(pipeline.outputs)))
+        encoded = {name for name in encoded if name in pipeline.outputs and pipeline.output_is_color(name)}
+        if render is None:
+            held = upload_keys(upload_roles or ())
+        else:
+            shape = {key: bool(value) for key, value in render.items() if key != "samples"}
+            held = self.device.gbuffer_pass.keys(**shape, area=samples > 1)
+        pool, taken = self.device.pool, []
+        try:
+            taken += [pool.acquire(drawn, key) for key in held]
+            # (supersampled, the run writes float colour at N× and the resolve encodes it)
+            self.executor.reserve(pipeline.plan(), drawn, encoded if samples == 1 else frozenset())
+            if samples > 1:  # _run_supersampled's resolved outputs, one at a time
+                for name in pipeline.outputs:
+                    key = RGBA8 if name in encoded else TEXTURE_COMPONENTS[pipeline.output_format(name)]
+                    pool.release(pool.acquire(size, key))
+        finally:
+            for texture in taken:
+                pool.release(texture)
 
     def run(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names=None, encoded=frozenset()) -> dict[str, np.ndarray]:
         """Execute the pipeline and read back the named outputs (all by default); the nodes

@@ -109,6 +109,16 @@ def role_values(textures: dict, silhouette=None, beauty=None, albedo=None, proxi
     return roles
 
 
+# The pool keys (components) upload_gbuffer takes for each optional role a G-buffer holds;
+# it always takes one RGBA32F texture per target plane.
+UPLOAD_KEYS = {"silhouette": 1, "silhouette_proximity": 1, "beauty": 4, "albedo": 4}
+
+
+def upload_keys(roles) -> list[int]:
+    """The pool keys upload_gbuffer takes for a G-buffer holding `roles` (Stylizer.reserve)."""
+    return [4] * len(TARGETS) + [UPLOAD_KEYS[role] for role in UPLOAD_KEYS if role in roles]
+
+
 def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
     """Upload a CPU G-buffer into pooled textures, in the layout the pass renders."""
     width, height = gbuffer.size

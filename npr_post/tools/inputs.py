@@ -14,7 +14,7 @@ for a width, as tune's 1-px reference does); what the EXR reader assumed is logg
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -125,15 +125,18 @@ def input_path(text: str) -> tuple[Path, bool]:
     return resolve_mesh_path(text), False
 
 
-def read_exr(path: Path, options: ExrOptions, relight: bool = False, roles: set[str] | None = None) -> GBuffer:
+def read_exr(path: Path, options: ExrOptions, relight: bool = False, roles: set[str] | None = None,
+             on_layout=None) -> GBuffer:
     """A G-buffer EXR with the options applied; what was assumed is logged as a warning.
-    roles: those the pipeline reads (the silhouette, beauty and albedo are skipped unless read)."""
+    roles: those the pipeline reads (the silhouette, beauty and albedo are skipped unless read).
+    on_layout: see npr_post.io.exr.load_gbuffer."""
     if not path.is_file():
         raise InputError(f"G-buffer file '{path}' does not exist")
     notes: list[str] = []
     gbuffer = read_gbuffer(path, view=options.view, mapping=options.mapping,
                            depth_convention=options.depth_convention, normal_space=options.normal_space,
-                           max_megapixels=options.max_megapixels, assumptions=notes, relight=relight, roles=roles)
+                           max_megapixels=options.max_megapixels, assumptions=notes, relight=relight, roles=roles,
+                           on_layout=on_layout)
     for note in notes:
         log.warning("assumed: %s", note)
     return gbuffer
@@ -153,27 +156,48 @@ class LoadedInput:
 
 def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOptions(),
                exr: ExrOptions = ExrOptions(), device: GpuDevice | None = None,
-               silhouette_width: str | None = None, fuse: bool = True, roles: set[str] | None = None) -> LoadedInput:
+               silhouette_width: str | None = None, fuse: bool = True, roles: set[str] | None = None,
+               prepare=None) -> LoadedInput:
     """Load INPUT onto the GPU for `pipeline`.
 
     A mesh gets the silhouette pass at `camera.silhouette_width` when the pipeline reads
     it, or at `silhouette_width` when that is given. fuse=False: one GPU pass per node pass.
     roles: of an EXR's optional roles (silhouette, beauty, albedo), those to assemble (None:
-    all the file has; stylize passes the pipeline's sources, tune keeps the silhouette)."""
+    all the file has; stylize passes the pipeline's sources, tune keeps the silhouette).
+    prepare(stylizer, size, **gbuffer): called while the input loads with what Stylizer.reserve
+    needs to allocate the textures ahead: the output size and, for an EXR, once its header is
+    read, `upload_roles`; for a mesh, `render` (stylize reserves then)."""
     source, is_exr = input_path(text)
     if is_exr and camera.samples not in (None, 1):
         raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample per pixel")
     if is_exr:
         # Decode on a thread while this one makes the GL context. OpenEXR's File holds the GIL,
         # but its pool's threads and Mesa's start-up overlap: the 1080p comic process took
-        # 783 → 677 ms, with only the pipeline's roles assembled.
+        # 783 → 677 ms, with only the pipeline's roles assembled. Allocating the textures
+        # (`prepare`) overlaps it too.
+        header = Future()
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
-            decoding = reader.submit(read_exr, source, exr, relight=camera.light is not None, roles=roles)
+            decoding = reader.submit(read_exr, source, exr, relight=camera.light is not None, roles=roles,
+                                     on_layout=lambda layout: header.set_result((layout.size, set(layout.roles))))
             stylizer = _stylizer(pipeline, device, fuse)
+            if prepare is not None:
+                wait([header, decoding], return_when=FIRST_COMPLETED)
+                if header.done():  # (a file that fails before its header is checked: no textures)
+                    size, upload_roles = header.result()
+                    prepare(stylizer, size, upload_roles=upload_roles)
             gbuffer = decoding.result()
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
-    stylizer = _stylizer(pipeline, device, fuse)
-    mesh = load_mesh(source, camera.crease_angle)
+    # The mesh loads on a thread too (trimesh's parsing, the normals), while this one makes the
+    # context and allocates the textures, whose sizes do not depend on the mesh.
+    with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
+        loading = reader.submit(load_mesh, source, camera.crease_angle)
+        stylizer = _stylizer(pipeline, device, fuse)
+        if prepare is not None:
+            width, _ = mesh_silhouette(pipeline, camera, silhouette_width)
+            prepare(stylizer, camera.image_size, render=dict(
+                samples=DEFAULT_SAMPLES if camera.samples is None else camera.samples,
+                silhouette=width is not None, albedo="albedo" in pipeline.sources()))
+        mesh = loading.result()
     return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
                        mesh)
 

@@ -57,9 +57,12 @@ def stylize(input_text: str, pipeline: Pipeline, targets: dict[str, Path], camer
         check_image_path(path)
         check_output(path, inputs)
     encoded = encoded_outputs(pipeline, targets)
-    loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse, roles=pipeline.sources())
+    names = set(targets)
+    loaded = load_input(input_text, pipeline, camera, exr, device, fuse=fuse, roles=pipeline.sources(),
+                        prepare=lambda stylizer, size, **gbuffer: stylizer.reserve(pipeline, size, names, encoded,
+                                                                                    **gbuffer))
     with loaded.gpu:
-        images = loaded.stylizer.run(pipeline, loaded.gpu, names=set(targets), encoded=encoded)
+        images = loaded.stylizer.run(pipeline, loaded.gpu, names=names, encoded=encoded)
     write_images(pipeline, targets, images, encoded, inputs)
     return dict(targets)
 

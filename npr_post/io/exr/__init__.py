@@ -46,11 +46,13 @@ def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, st
 def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, str] | None = None,
                  depth_convention: str | None = None, normal_space: str | None = None,
                  max_megapixels: float = MAX_MEGAPIXELS, assumptions: list[str] | None = None,
-                 relight: bool = False, roles: set[str] | None = None) -> GBuffer:
+                 relight: bool = False, roles: set[str] | None = None, on_layout=None) -> GBuffer:
     """Any EXR G-buffer → GBuffer in npr_post's conventions; what was assumed goes to `assumptions`.
     relight: the caller will recompute N·L (--light), so a file must have depth or normals.
     roles: the roles a pipeline reads; the extra ones it does not (silhouette, beauty, albedo)
-    are then neither copied nor stacked (None: all that the file has)."""
+    are then neither copied nor stacked (None: all that the file has).
+    on_layout: called with the checked Layout before any pixel is decoded (a caller on another
+    thread learns the size and the roles early: npr_post.tools.inputs.load_input)."""
     layout = read_layout(path, view, mapping, max_megapixels)
     if roles is not None:
         layout.roles = {name: chans for name, chans in layout.roles.items()
@@ -62,4 +64,6 @@ def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, s
         # (naming the channel that did not arrive), rather than as missing roles.
         read_pixels(layout, every_channel=True)
         raise
+    if on_layout is not None:
+        on_layout(layout)
     return gbuffer_from(layout, read_pixels(layout), depth_convention, normal_space, assumptions)

@@ -68,6 +68,12 @@ class Layout:
     assumptions: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)  # roles with two candidates, …
 
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the G-buffer it makes: the first part's display window."""
+        x0, y0, x1, y1 = self.parts[0].display_window
+        return x1 - x0 + 1, y1 - y0 + 1
+
     def describe(self) -> dict:
         return {
             "file": str(self.path),
