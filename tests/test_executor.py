@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import moderngl
 import numpy as np
 import pytest
 from node_harness import random_gbuffer
@@ -102,7 +103,8 @@ def test_mesh_input_renders_straight_into_the_graph(device):
 class _GlObjects:
     """Counts GL objects made and released through moderngl itself (not our bookkeeping)."""
 
-    MAKERS = ("texture", "renderbuffer", "depth_renderbuffer", "framebuffer", "buffer", "vertex_array", "program")
+    MAKERS = ("texture", "external_texture", "renderbuffer", "depth_renderbuffer", "framebuffer", "buffer",
+              "vertex_array", "program")
 
     def __init__(self, monkeypatch):
         import moderngl
@@ -165,8 +167,22 @@ def test_a_device_leaves_no_gl_object_behind_after_normal_and_failing_runs(ctx, 
         raise AssertionError("the injected failure did not surface")
     assert device.pool.live == 0  # nothing stays checked out after the failure
     assert ctx.front_face == "ccw"  # GL state restored (moderngl reads back no other state)
+    names = [texture.glo for texture in device.pool._all if isinstance(texture, moderngl.Texture)]
+    assert names and all(gl_is_texture(name) for name in names)
     device.close()
     assert not objects.live, f"{len(objects.live)} GL objects outlived their device"
+    # The pool's textures are made through ctypes (new_texture): moderngl's release leaves the GL
+    # objects alive, so the pool must delete them itself.
+    assert not any(gl_is_texture(name) for name in names)
+
+
+def gl_is_texture(name: int) -> bool:
+    import ctypes
+    import ctypes.util
+
+    library = ctypes.CDLL(ctypes.util.find_library("GL"))
+    library.glIsTexture.argtypes, library.glIsTexture.restype = [ctypes.c_uint], ctypes.c_ubyte
+    return bool(library.glIsTexture(name))
 
 
 def test_two_runs_without_a_release_keep_both_outputs_and_leak_nothing(device):

@@ -17,7 +17,6 @@ import os
 import threading
 
 import moderngl
-import numpy as np
 
 from npr_post.core.errors import GLContextError, UsageError
 
@@ -38,7 +37,32 @@ def get_context():
     return _context
 
 
-_gl_finish = None  # glFinish called through ctypes, or False where no libGL could give it
+_gl = None  # libGL through ctypes (glcontext's choice of library), or False where none loads
+
+
+def _gl_library():
+    """libGL through ctypes: its calls let go of Python's GIL, which moderngl's never do. The
+    library is glcontext's own choice (GLCONTEXT_LINUX_LIBGL, else libGL), whose GLVND dispatch
+    reaches the current EGL context; False where none loads (callers then use moderngl)."""
+    global _gl
+    if _gl is None:
+        try:
+            library = ctypes.CDLL(os.environ.get("GLCONTEXT_LINUX_LIBGL") or ctypes.util.find_library("GL"))
+            uint, pointer = ctypes.c_uint, ctypes.POINTER(ctypes.c_uint)
+            for name, argtypes, restype in (
+                    ("glFinish", [], None), ("glGetError", [], uint),
+                    ("glGenTextures", [ctypes.c_int, pointer], None), ("glDeleteTextures", [ctypes.c_int, pointer], None),
+                    ("glBindTexture", [uint, uint], None), ("glTexParameteri", [uint, uint, ctypes.c_int], None),
+                    ("glTexImage2D", [uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, uint,
+                                      uint, ctypes.c_void_p], None),
+                    ("glTexImage2DMultisample", [uint, ctypes.c_int, uint, ctypes.c_int, ctypes.c_int, ctypes.c_ubyte],
+                     None)):
+                function = getattr(library, name)
+                function.argtypes, function.restype = argtypes, restype
+            _gl = library
+        except (OSError, AttributeError, TypeError):
+            _gl = False
+    return _gl
 
 
 def wait_for_gpu(ctx) -> None:
@@ -46,21 +70,68 @@ def wait_for_gpu(ctx) -> None:
 
     moderngl holds the GIL through its calls, so a read-back waiting there for llvmpipe's
     threads stalls every Python thread: a sequence's reader could not decode the next frame
-    meanwhile (OpenEXR's decode holds the GIL too). ctypes lets go of it for the call. The
-    library is glcontext's own choice (GLCONTEXT_LINUX_LIBGL, else libGL), whose GLVND dispatch
-    reaches the current EGL context; where none loads, ctx.finish() does the same wait."""
-    global _gl_finish
-    if _gl_finish is None:
-        try:
-            library = ctypes.CDLL(os.environ.get("GLCONTEXT_LINUX_LIBGL") or ctypes.util.find_library("GL"))
-            _gl_finish = library.glFinish
-            _gl_finish.argtypes, _gl_finish.restype = [], None
-        except (OSError, AttributeError, TypeError):
-            _gl_finish = False
-    if _gl_finish:
-        _gl_finish()
+    meanwhile (OpenEXR's decode holds the GIL too). ctypes lets go of it for the call; where
+    no libGL loads, ctx.finish() does the same wait."""
+    gl = _gl_library()
+    if gl:
+        gl.glFinish()
     else:
         ctx.finish()
+
+
+# (dtype, components) → (internal format, pixel format, pixel type): moderngl's own choices.
+_GL_FORMATS = {("f4", 1): (0x822E, 0x1903, 0x1406), ("f4", 2): (0x8230, 0x8227, 0x1406),
+               ("f4", 3): (0x8815, 0x1907, 0x1406), ("f4", 4): (0x8814, 0x1908, 0x1406),
+               ("f2", 2): (0x822F, 0x8227, 0x140B), ("f1", 1): (0x8229, 0x1903, 0x1401),
+               ("f1", 4): (0x8058, 0x1908, 0x1401)}
+_TEXTURE_2D, _TEXTURE_2D_MULTISAMPLE = 0x0DE1, 0x9100
+_NEAREST, _CLAMP_TO_EDGE = 0x2600, 0x812F
+_MIN_FILTER, _MAG_FILTER, _WRAP_S, _WRAP_T = 0x2801, 0x2800, 0x2802, 0x2803
+
+
+def new_texture(ctx, size, components: int, dtype: str, samples: int = 0, clamp: bool = False):
+    """An empty texture with NEAREST filtering (clamp-to-edge with `clamp`), allocated without
+    holding the GIL: llvmpipe clears a new texture's memory, the first touch of every page
+    (about 20 ms for a 1080p RGBA32F texture here, 60–400 ms at 4K), and a thread loading the
+    input meanwhile (trimesh's parsing) would wait for it under moderngl. It is made through
+    ctypes and wrapped by moderngl (`external_texture`), which then never deletes it: release
+    it with `delete_texture`. Where no libGL loads, moderngl makes it."""
+    gl, key = _gl_library(), (dtype, components)
+    if not gl or key not in _GL_FORMATS:
+        texture = ctx.texture(size, components, samples=samples, dtype=dtype)
+    else:
+        internal, pixel_format, pixel_type = _GL_FORMATS[key]
+        name = ctypes.c_uint(0)
+        gl.glGenTextures(1, ctypes.byref(name))
+        target = _TEXTURE_2D_MULTISAMPLE if samples else _TEXTURE_2D
+        gl.glBindTexture(target, name)
+        if samples:
+            gl.glTexImage2DMultisample(target, samples, internal, size[0], size[1], 1)
+        else:
+            gl.glTexImage2D(target, 0, internal, size[0], size[1], 0, pixel_format, pixel_type, None)
+        gl.glBindTexture(target, 0)
+        error = gl.glGetError()
+        if error:
+            gl.glDeleteTextures(1, ctypes.byref(name))
+            raise GLContextError(f"allocating a {size[0]}x{size[1]} texture failed with GL error 0x{error:04X}")
+        texture = ctx.external_texture(name.value, tuple(size), components, samples, dtype)
+        texture.extra = _EXTERNAL
+    if not samples:
+        texture.filter = (ctx.NEAREST, ctx.NEAREST)  # (GL's default minifying filter wants mipmaps)
+        texture.repeat_x = texture.repeat_y = not clamp
+    return texture
+
+
+def delete_texture(texture) -> None:
+    """Release a texture from `new_texture`, deleting the GL object when moderngl does not own it."""
+    name = ctypes.c_uint(texture.glo)
+    texture.release()
+    if texture.extra is _EXTERNAL:
+        _gl_library().glDeleteTextures(1, ctypes.byref(name))
+        texture.extra = None
+
+
+_EXTERNAL = "made through ctypes: delete_texture deletes it"  # new_texture's mark, in moderngl's `extra`
 
 
 def check_thread() -> None:
@@ -113,18 +184,6 @@ def max_framebuffer_size(ctx) -> tuple[int, int]:
     rbo = int(info.get("GL_MAX_RENDERBUFFER_SIZE", tex))
     vp_w, vp_h = (int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
     return min(tex, rbo, vp_w), min(tex, rbo, vp_h)
-
-
-def float_texture(ctx, size, components: int, data=None):
-    """A float32 texture with NEAREST filtering and clamp-to-edge: data, not images.
-
-    GL's defaults are LINEAR and repeat; the CPU twins' borders are clamp-to-edge.
-    """
-    pixels = None if data is None else np.ascontiguousarray(data, dtype=np.float32)
-    texture = ctx.texture(size, components, pixels, dtype="f4")
-    texture.filter = (ctx.NEAREST, ctx.NEAREST)
-    texture.repeat_x = texture.repeat_y = False
-    return texture
 
 
 def restore_state(ctx) -> None:

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-from npr_post.gpu.context import float_texture
+import moderngl
+
+from npr_post.gpu.context import delete_texture, new_texture
 
 DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
 RGBA8 = "rgba8"  # the pool's key for 8-bit RGBA textures (encoded colour outputs)
@@ -38,16 +40,13 @@ class TexturePool:
             elif components == MSAA4:
                 # Read by texelFetch(sampler2DMS); 8 bits hold the 0 or 1 each sample stores exactly,
                 # and clearing and writing a quarter of R32F's bytes took the 4K area pass 248 → 185 ms.
-                texture = self.ctx.texture(key[0], 1, samples=4, dtype="f1")
+                texture = new_texture(self.ctx, key[0], 1, "f1", samples=4)
             elif components == RG16F:
-                texture = self.ctx.texture(key[0], 2, dtype="f2")
-                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
-                texture.repeat_x = texture.repeat_y = False
+                texture = new_texture(self.ctx, key[0], 2, "f2", clamp=True)
             elif components == RGBA8:
-                texture = self.ctx.texture(key[0], 4, dtype="f1")
-                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
-            else:
-                texture = float_texture(self.ctx, key[0], components)
+                texture = new_texture(self.ctx, key[0], 4, "f1")
+            else:  # float data: clamp-to-edge, as the CPU twins' borders
+                texture = new_texture(self.ctx, key[0], components, "f4", clamp=True)
             self._key[id(texture)] = key
             self._all.append(texture)
             self.created += 1
@@ -64,7 +63,10 @@ class TexturePool:
     def clear(self) -> None:
         """Release every texture the pool made (checked out or not) on the GPU."""
         for texture in self._all:
-            texture.release()
+            if isinstance(texture, moderngl.Texture):
+                delete_texture(texture)
+            else:
+                texture.release()  # a depth renderbuffer
         self._all.clear()
         self._key.clear()
         self._free.clear()
