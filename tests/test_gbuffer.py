@@ -203,3 +203,23 @@ def test_a_second_render_leaves_the_first_gbuffer_alone(device):
         assert device.pool.created == created  # the released targets came back
     with stylizer.render(mesh, orbit_camera(*mesh.bounding_sphere(), size=(48, 40))) as bigger:
         assert bigger.size == (48, 40)
+
+
+def test_the_pass_names_every_texture_it_takes(device):
+    """GBufferPass.keys lists what a render takes (render reserves them while the mesh loads):
+    a render after the pool reserved them allocates nothing, and a render on a size the pool has
+    never seen allocates exactly as many (render_gbuffer: silhouette, proximity, albedo)."""
+    from npr_post import load_mesh, orbit_camera
+    from npr_post.gpu.stylizer import render_gbuffer
+
+    mesh = load_mesh("spot")
+    pool = device.pool
+    before = pool.created
+    render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(45, 27)), device=device)
+    made = pool.created - before
+    keys = device.gbuffer_pass.keys(silhouette=True, proximity=True, albedo=True)
+    pool.reserve((47, 27), keys)
+    assert pool.created - before - made == len(keys) == made
+    reserved = pool.created
+    render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(47, 27)), device=device)
+    assert pool.created == reserved

@@ -54,6 +54,16 @@ class TexturePool:
         self.peak = max(self.peak, self.live)
         return texture
 
+    def reserve(self, size: tuple[int, int], keys) -> None:
+        """Make sure the pool holds, free, one texture of `size` for each of `keys` (a key
+        repeated: that many at once), allocating what it lacks now (see Stylizer.reserve)."""
+        taken = []
+        try:
+            taken += [self.acquire(size, key) for key in keys]
+        finally:
+            for texture in taken:
+                self.release(texture)
+
     def release(self, texture) -> None:
         free = self._free[self._key[id(texture)]]
         assert texture not in free, "a pooled texture was released twice"  # two owners would share it
