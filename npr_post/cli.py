@@ -19,6 +19,7 @@ from pathlib import Path
 
 import moderngl
 
+from npr_post.core.allocator import keep_freed_memory
 from npr_post.core import budget
 from npr_post.core.console import ConsoleHandler
 from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE, PROJECTIONS
@@ -711,6 +712,7 @@ MAX_PROBLEM_LINES = 20  # a screenful of a pipeline file's problems; the rest ar
 
 
 def main(argv=None) -> int:
+    keep_freed_memory()
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
     previous = {s: signal.signal(s, _raise_terminated) for s in (signal.SIGTERM, signal.SIGHUP)}

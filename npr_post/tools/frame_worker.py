@@ -29,6 +29,7 @@ from pathlib import Path
 
 import moderngl
 
+from npr_post.core.allocator import keep_freed_memory
 from npr_post.core.camera import DEFAULT_LIGHT
 from npr_post.core.errors import GLContextError, NprError, first_line
 from npr_post.graph.pipeline import parse_pipeline
@@ -83,6 +84,7 @@ class FrameWorker:
     frame) and the meshes a turntable draws again and again."""
 
     def __init__(self, spec: BatchSpec):
+        keep_freed_memory()  # (a pool process or a Dask worker: frame after frame, the same big arrays)
         self.spec = spec
         self.pipeline = (parse_pipeline(spec.pipeline_text, REGISTRY, spec.pipeline_source)
                          if spec.pipeline_text is not None else None)
