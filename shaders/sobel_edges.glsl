@@ -12,7 +12,8 @@
 //   core = (outline, e_depth, e_normal, e_id), the depth and crease lines of outline pixels
 //   being the outline; each scaled by min(1, W/2) (a line under 2 px: two pixels covering W/2)
 //   widened = max over |i|, |j| ≤ R of core(x + i, y + j)·w(i)·w(j), w(k) = clamp(R + 1 − |k|, 0, 1),
-//   R per channel: pass 2 thresholds and widens along x, pass 3 along y and merges
+//   R per channel: pass 2 thresholds each texel's core, pass 3 widens along x, pass 4 along y
+//   and merges
 //   W = line_width·scale·H/480·f(z) px, R = max(0, (W − 2)/2): the 3×3 core is about 2 pixels wide
 //   already; f(z) = mix(1, far_width, clamp((z − near_depth)/(far_depth − near_depth), 0, 1)) with
 //   z = |z_near| of each x tap, and along y of the tap's row in this column (width by depth).
@@ -78,9 +79,11 @@ void sobel_edges_gradient(out vec4 gradient) {
 #if NPR_CONNECTED_SILHOUETTE
     // The silhouette anywhere in the 3×3 neighbourhood (an inner contour: the silhouette drawn
     // on the far surface beside it): four gathers at the pixel's corners cover the 3×3.
-    vec4 s = max(max(npr_finite(silhouette_gather(vec2(-0.5, -0.5))), npr_finite(silhouette_gather(vec2(0.5, -0.5)))),
-                 max(npr_finite(silhouette_gather(vec2(-0.5, 0.5))), npr_finite(silhouette_gather(vec2(0.5, 0.5)))));
-    outline = max(outline, max(max(s.x, s.y), max(s.z, s.w)) > 0.0 ? 1.0 : 0.0);
+    if (outline < 0.5) {  // (a neighbourhood that reaches the background is an outline already)
+        vec4 s = max(max(npr_finite(silhouette_gather(vec2(-0.5, -0.5))), npr_finite(silhouette_gather(vec2(0.5, -0.5)))),
+                     max(npr_finite(silhouette_gather(vec2(-0.5, 0.5))), npr_finite(silhouette_gather(vec2(0.5, 0.5)))));
+        outline = max(max(s.x, s.y), max(s.z, s.w)) > 0.0 ? 1.0 : 0.0;
+    }
 #endif
     float g_normal = sqrt(dot(gnx, gnx) + dot(gny, gny)) / 8.0;
     gradient = vec4(length(gl) / 8.0, degrees(2.0 * asin(min(g_normal, 1.0))), id_change,
@@ -114,7 +117,26 @@ float npr_depth_scale(float z, float near_depth, float far_depth, float far_widt
     return 1.0;
 }
 
-// Pass 2: threshold the gradients of a row of neighbours and keep their weighted maximum.
+// Pass 2: each texel's thresholded core, scaled by its line's thin share (what pass 3 widens):
+// once per texel here, where pass 3 would compute it again for each of its 2R + 1 taps. It
+// reads the gradient at its pixel only, so it runs in pass 1's shader (except in a sweep).
+void sobel_edges_core(in vec4 gradient, in bool depth_edges, in float depth_threshold, in bool normal_edges,
+                      in float normal_threshold, in bool id_edges, in float softness, in float line_width,
+                      in float depth_width, in float crease_width, in float id_width, in float near_depth,
+                      in float far_depth, in float far_width, out vec4 core) {
+    vec4 g = gradient;
+    vec4 w = npr_line_widths(line_width, depth_width, crease_width, id_width)
+             * npr_depth_scale(abs(g.w), near_depth, far_depth, far_width);
+    // Below 2 px each of the two core pixels takes its share W/2: the line covers W pixels.
+    core = min(vec4(1.0), w * 0.5) * npr_edge_core(g, depth_edges, depth_threshold, normal_edges,
+                                                   normal_threshold, id_edges, softness);
+}
+
+// Pass 3: the weighted maximum of a row of cores. NPR_COMPUTED_CORE = 0 (the executor's: a
+// sweep left pass 2 out) thresholds each tap's gradient here instead, as pass 2 would.
+#ifndef NPR_COMPUTED_CORE
+#define NPR_COMPUTED_CORE 1
+#endif
 void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool normal_edges,
                          in float normal_threshold, in bool id_edges, in float softness, in float line_width,
                          in float depth_width, in float crease_width, in float id_width, in float near_depth,
@@ -122,16 +144,24 @@ void sobel_edges_widen_x(in bool depth_edges, in float depth_threshold, in bool 
     vec4 widths = npr_line_widths(line_width, depth_width, crease_width, id_width);
     partial = vec4(0.0);
     for (int i = -NPR_REACH; i <= NPR_REACH; ++i) {
-        vec4 g = gradient_at(ivec2(i, 0));
-        vec4 w = widths * npr_depth_scale(abs(g.w), near_depth, far_depth, far_width);
-        // Below 2 px each of the two core pixels takes its share W/2: the line covers W pixels.
-        vec4 core = min(vec4(1.0), w * 0.5) * npr_edge_core(g, depth_edges, depth_threshold, normal_edges,
-                                                            normal_threshold, id_edges, softness);
+#if NPR_COMPUTED_CORE
+        vec4 core = core_at(ivec2(i, 0));
+#else
+        vec4 core;
+        sobel_edges_core(gradient_at(ivec2(i, 0)), depth_edges, depth_threshold, normal_edges, normal_threshold,
+                         id_edges, softness, line_width, depth_width, crease_width, id_width, near_depth,
+                         far_depth, far_width, core);
+#endif
+#if NPR_WIDTH_BY_DEPTH
+        vec4 w = widths * npr_depth_scale(abs(gradient_at(ivec2(i, 0)).w), near_depth, far_depth, far_width);
+#else
+        vec4 w = widths;
+#endif
         partial = max(partial, core * npr_widen_weight(i, npr_widen_radius(w)));
     }
 }
 
-// Pass 3: the same along y, then the silhouette merged in (already drawn at its own width).
+// Pass 4: the same along y, then the silhouette merged in (already drawn at its own width).
 void sobel_edges(in float silhouette_proximity, in float line_width, in float depth_width,
                  in float crease_width, in float id_width, in bool merge_outline, in float silhouette_width,
                  in float near_depth, in float far_depth, in float far_width, out float edges, out vec4 edge_type) {

@@ -221,7 +221,8 @@ def test_a_failing_gbuffer_pass_returns_its_targets_and_restores_state(device, m
 
 def test_unchanged_passes_are_kept_and_only_those_downstream_of_a_change_run(device, monkeypatch):
     """reusing_unchanged_passes (serve): a toon change redraws only the last pass of comic, a
-    threshold change the widening passes too; every image equals a run without the cache, and
+    threshold change the widening passes too, never the gradients (kept apart from their core
+    in a sweep, which the x widening computes); every image equals a run without the cache, and
     the cache keeps one result per pass, all returned when the block ends."""
     from npr_post.tools.serve_schema import apply_settings
 

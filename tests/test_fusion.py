@@ -20,13 +20,18 @@ def labels(pipeline, fuse=True):
 
 def test_comic_runs_three_full_screen_passes():
     """Sobel's gradient and its horizontal widening read neighbours, so each needs the one
-    before in a texture; the vertical widening, toon and composite all read at the pixel
-    and share the third shader. Unfused, the same plan takes five passes."""
+    before in a texture: three passes, the fewest its neighbourhood reads allow. The core
+    (thresholds) reads the gradient at its pixel and shares the gradient's shader; the vertical
+    widening, toon and composite all read at the pixel and share the third. Unfused, the same
+    plan takes six passes. In a sweep the gradient stays alone (a kept pass reads no parameter)
+    and the x widening computes the core of its taps itself."""
     pipeline = load_pipeline("comic")
-    assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x",
+    assert labels(pipeline) == ["edges.sobel_edges_gradient + edges.sobel_edges_core", "edges.sobel_edges_widen_x",
                                 "edges.sobel_edges + toon + composite"]
-    assert len(labels(pipeline, fuse=False)) == 5
+    assert len(labels(pipeline, fuse=False)) == 6
     assert labels(parse_pipeline(lines_pipeline())) == labels(pipeline)
+    swept = [p.label for p in plan_passes(pipeline.plan(), sweep=True)]
+    assert swept == ["edges.sobel_edges_gradient", *labels(pipeline)[1:]]
 
 
 def test_fused_values_stay_in_registers_unless_read_later_or_output():
@@ -34,9 +39,9 @@ def test_fused_values_stay_in_registers_unless_read_later_or_output():
     last = passes[-1]
     assert [key for key, _ in last.writes] == ["edges.edges", "edges.edge_type", "composite.color"]
     assert "toon.color" not in [key for p in passes for key, _ in p.writes]  # read only inside its shader
-    assert [key for key, _ in passes[0].writes] == ["edges/gradient"]
+    assert [key for key, _ in passes[0].writes] == ["edges/gradient", "edges/core"]
     # The gradient's depths set the vertical widening's width by depth, so it lives to the last pass.
-    assert passes[1].release == [] and sorted(passes[2].release) == ["edges/gradient", "edges/partial"]
+    assert passes[1].release == ["edges/core"] and sorted(passes[2].release) == ["edges/gradient", "edges/partial"]
     cleaned = plan_passes(parse_pipeline(lines_pipeline(min_length=4.0)).plan())
     assert "toon.color" not in [key for p in cleaned for key, _ in p.writes]
 
@@ -118,11 +123,11 @@ def test_a_host_pass_is_a_pass_of_its_own_and_toon_moves_to_its_reader():
     the G-buffer, is computed in its reader's pass (after the host pass), not written to a
     texture before it."""
     pipeline = parse_pipeline(lines_pipeline(min_length=6.0, normal_threshold=15.0))
-    assert labels(pipeline) == ["edges.sobel_edges_gradient", "edges.sobel_edges_widen_x", "edges.sobel_edges",
-                                "clean.clean_strokes_keep", "clean.clean_strokes + toon + composite"]
+    assert labels(pipeline) == ["edges.sobel_edges_gradient + edges.sobel_edges_core", "edges.sobel_edges_widen_x",
+                                "edges.sobel_edges", "clean.clean_strokes_keep", "clean.clean_strokes + toon + composite"]
     assert "toon.color" not in [key for p in plan_passes(pipeline.plan()) for key, _ in p.writes]
     unfused = labels(pipeline, fuse=False)
-    assert len(unfused) == 7 and unfused.index("clean.clean_strokes") == unfused.index("clean.clean_strokes_keep") + 1
+    assert len(unfused) == 8 and unfused.index("clean.clean_strokes") == unfused.index("clean.clean_strokes_keep") + 1
 
 
 def test_fused_equals_unfused_with_a_host_pass(device):

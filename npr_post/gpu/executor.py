@@ -87,7 +87,7 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
             else:
                 fetch = sampled = f"{glsl}(0.0)"
                 gathered = "vec4(0.0)"
-            if socket.sampled:  # only a pass's first step reads neighbours (fusion's rule)
+            if stage.samples(node_type, name):  # only a pass's first step reads neighbours (fusion's rule)
                 head.append(f"{glsl} {name}_at(ivec2 offset) {{ return {sampled}; }}")
                 if glsl == "float":
                     head.append(f"vec4 {name}_gather(vec2 corner) {{ return {gathered}; }}")
@@ -99,7 +99,7 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
             # passes read get helpers here too, reading 0, so that the file compiles.
             others = [*node_type.inputs, *(o for st in node_type.stages[:-1] for o in st.outputs)]
             for socket in others:
-                if socket.sampled and not (k == 0 and socket.name in stage.reads):
+                if socket.sampled and not (k == 0 and socket.name in stage.reads and stage.samples(node_type, socket.name)):
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
                     if socket.format == "float":
                         head.append(f"vec4 {socket.name}_gather(vec2 corner) {{ return vec4(0.0); }}")
@@ -111,9 +111,12 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                     continue
                 for name in other_step.stage.reads:
                     socket = node_type.input(name)
+                    held = int(other_binds[name].kind in ("texture", "derived", "local"))
                     if socket is not None and socket.optional:
-                        held = int(other_binds[name].kind in ("texture", "derived", "local"))
                         key = f"NPR_CONNECTED_{name.upper()}"
+                        defines[key] = max(defines.get(key, held), held)
+                    elif socket is None:  # an earlier pass's result: 0 when a sweep left that pass out
+                        key = f"NPR_COMPUTED_{name.upper()}"
                         defines[key] = max(defines.get(key, held), held)
             if node_type.specialize is not None:
                 # The node's GLSL is included once for all its steps in the pass: each constant
@@ -131,7 +134,7 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
             head.append(f"uniform {PARAM_KINDS[param.kind]} {prefix}p_{param.name}{array};")
         for socket in stage.outputs:
             body.append(f"    {socket.format} {prefix}o_{socket.name};")
-        args = [f"{prefix}i_{n}" for n in stage.reads if not node_type.socket(n).sampled]
+        args = [f"{prefix}i_{n}" for n in stage.reads if not stage.samples(node_type, n)]
         args += [f"{prefix}p_{name}" for name in stage.param_names(node_type)]
         args += [f"{prefix}o_{s.name}" for s in stage.outputs]
         body.append(f"    {stage.function}({', '.join(args)});")
@@ -182,7 +185,7 @@ class Executor:
         self._slots: dict = {}  # reusing_unchanged_passes: a pass's slot → the key it holds now
 
     def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
-        return plan_passes(plan, self.fuse, encoded)
+        return plan_passes(plan, self.fuse, encoded, sweep=self._stage_cache is not None)
 
     def reserve(self, plan: Plan, size: tuple[int, int], encoded=frozenset(), held=()) -> None:
         """Allocate now the pool textures a `run` of `plan` at `size` will check out, and give
@@ -386,8 +389,8 @@ class Executor:
         if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
             return _Binding("derived", ref.socket)
         key = step.read_key(name)
-        if not key:
-            return _Binding("constant")  # unconnected
+        if not key or (ref is None and key not in values and key not in local):
+            return _Binding("constant")  # unconnected, or made by a pass a sweep left out
         if key in local:
             return _Binding("local", sampler=local[key])
         value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]

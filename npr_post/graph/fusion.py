@@ -7,7 +7,7 @@ before it: its inputs are G-buffer roles, textures written earlier, or values co
 the same shader a few lines up, which never leave the registers. Plain Python: the
 executor turns each `GpuPass` into one generated shader.
 
-    comic: [edges.gradient] [edges.widen_x] [edges.final + toon + composite]
+    comic: [edges.gradient + edges.core] [edges.widen_x] [edges.final + toon + composite]
     ink:   … [edges.final] [clean.keep (host)] [clean + …]
 
 A value is written to a texture only when a later GPU pass reads it or it is a pipeline
@@ -74,24 +74,34 @@ class GpuPass:
 
 
 def reads_neighbours(step: NodeStep) -> bool:
-    return any(step.node.type.socket(name).sampled for name in step.stage.reads)
+    return any(step.stage.samples(step.node.type, name) for name in step.stage.reads)
 
 
-def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset()) -> list[GpuPass]:
+def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset(), sweep: bool = False) -> list[GpuPass]:
     """The plan's node passes grouped into GPU passes (one pass per node pass when not `fuse`).
 
     encoded: names of colour outputs wanted as 8-bit sRGB (what a PNG stores): the shader
     that computes one writes it so, and its float value is written only if something else
-    needs it."""
+    needs it.
+    sweep: for runs that keep the passes reading no parameter (Executor.reusing_…): nothing
+    joins such a pass, so that it stays one that can be kept (sobel_edges' gradient, without
+    its core, which reads the thresholds), and a pass marked `left_out_in_sweep` is left to
+    its readers (sobel_edges' core: the x widening thresholds its taps itself)."""
     passes: list[GpuPass] = []
     for plan_step in (_sink_role_readers(plan.steps) if fuse else plan.steps):
         node = plan_step.node
         stages = node.type.passes()
         for index, stage in enumerate(stages):
+            if sweep and fuse and stage.left_out_in_sweep:
+                continue
             step = NodeStep(node, stage, index == len(stages) - 1)
             current = passes[-1] if passes else None
-            joins = (fuse and current is not None and len(stages) == 1 and not reads_neighbours(step)
-                     and stage.host is None and not current.host)
+            # A one-pass node joins whatever pass is before it; a node's later pass joins only its
+            # own previous pass (a pass of another node may sit between: toon moved to its reader).
+            joins = (fuse and current is not None and not reads_neighbours(step)
+                     and stage.host is None and not current.host
+                     and (len(stages) == 1 or (index > 0 and current.steps[-1].node is node))
+                     and not (sweep and all(s.stage.params == () and not s.final for s in current.steps)))
             if joins:
                 current.steps.append(step)
             else:
@@ -107,7 +117,7 @@ def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset()) 
                 if socket is not None:
                     gpu_pass.encodes.append((name, key, socket))
     if fuse and any(len(p.writes) + len(p.encodes) > MAX_WRITES for p in passes):
-        return plan_passes(plan, False, encoded)  # too many values leave one shader: do not fuse
+        return plan_passes(plan, False, encoded, sweep)  # too many values leave one shader: do not fuse
     return passes
 
 

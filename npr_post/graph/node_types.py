@@ -72,9 +72,20 @@ class Stage:
     # It has no GLSL function; it is a GPU pass of its own, and nothing joins it. Never a
     # node's last pass (NodeType checks): a shader makes the node's outputs.
     host: Callable | None = field(default=None, compare=False)
+    # Sampled sockets (read at neighbours by other passes) this pass reads only at its own pixel:
+    # they are function arguments here, and the pass can join the GPU pass that computes them
+    # (sobel_edges' core joins its gradient's; npr_post.graph.fusion).
+    at_pixel: tuple[str, ...] = ()
+    # A pass a sweep leaves out (fusion's `sweep`, where it would be a pass of its own): its
+    # readers then compute the same values themselves, told by NPR_COMPUTED_<OUTPUT> = 0.
+    left_out_in_sweep: bool = False
 
     def param_names(self, node: "NodeType") -> list[str]:
         return [p.name for p in node.params] if self.params is None else list(self.params)
+
+    def samples(self, node: "NodeType", name: str) -> bool:
+        """Whether this pass reads its input `name` at neighbouring pixels (`<name>_at`)."""
+        return node.socket(name).sampled and name not in self.at_pixel
 
 
 @dataclass(frozen=True)
@@ -256,7 +267,7 @@ def glsl_signature(node: NodeType, stage: Stage) -> list[tuple[str, str, str]]:
     """The (qualifier, GLSL type, name) list a pass's GLSL function must have:
     its per-pixel reads, every parameter, then its outputs."""
     reads = [node.socket(name) for name in stage.reads]
-    args = [("in", s.format, s.name) for s in reads if not s.sampled]
+    args = [("in", s.format, s.name) for s in reads if not stage.samples(node, s.name)]
     args += [("in", PARAM_KINDS[node.param(name).kind], name + (f"[{RAMP_STOPS}]" if node.param(name).kind == "ramp"
                                                                    else "")) for name in stage.param_names(node)]
     args += [("out", s.format, s.name) for s in stage.outputs]

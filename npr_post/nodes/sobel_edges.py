@@ -10,8 +10,13 @@ boundaries, widened to a resolution-independent width and merged with the silhou
     core  = (outline, e_depth, e_normal, e_id),   e_id = 1 where the 3×3 neighbourhood's id changes;
             at outline pixels the depth and crease lines go to `outline` instead (below)
             Passes: the 3×3 responses (g_d, θ, id change, ±z_near), which read no parameter (a
-            threshold sweep keeps them); thresholds and widening along x; widening along y and
-            the merge. z_near = the 3×3 neighbourhood's smallest depth, negative at an outline pixel.
+            threshold sweep keeps them); each pixel's core, thresholded and scaled (below);
+            widening along x; widening along y and the merge. z_near = the 3×3 neighbourhood's
+            smallest depth, negative at an outline pixel. The core is a pass of its own, which
+            reads the responses at its pixel only, so it shares the first pass's shader: the
+            widening along x computed it again for each of its 2R + 1 taps. A sweep keeps the
+            first pass alone, and there the widening thresholds its taps itself (a core pass
+            of its own cost more than that at tune's 1-px lines).
     wide_t = max over |i|, |j| ≤ R_t of e_t(x + i, y + j) · w_t(i) · w_t(j)   for t = outline, depth,
             crease, id (the outline as wide as the depth lines)
             w_t(k) = clamp(R_t + 1 − |k|, 0, 1): separable, so widened along x, then along y
@@ -277,8 +282,12 @@ SOBEL_EDGES = NodeType(
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change, nearest depth "
                       "(negative beside the background or the silhouette)", sampled=True),),
               params=()),
-        Stage("sobel_edges_widen_x", ("gradient",),
-              (Socket("partial", "vec4", "thresholded core, widened along x", sampled=True),),
+        Stage("sobel_edges_core", ("gradient",),
+              (Socket("core", "vec4", "thresholded core, scaled by the thin share", sampled=True),),
+              params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
+                      "line_width") + TYPE_WIDTHS + DEPTH_WIDTH, at_pixel=("gradient",), left_out_in_sweep=True),
+        Stage("sobel_edges_widen_x", ("core", "gradient"),
+              (Socket("partial", "vec4", "the core, widened along x", sampled=True),),
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
                       "line_width") + TYPE_WIDTHS + DEPTH_WIDTH),
         Stage("sobel_edges", ("silhouette", "silhouette_proximity", "partial", "gradient"), OUTPUTS,
