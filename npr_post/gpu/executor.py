@@ -389,13 +389,21 @@ class Executor:
         if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
             return _Binding("derived", ref.socket)
         key = step.read_key(name)
-        if not key or (ref is None and key not in values and key not in local):
-            return _Binding("constant")  # unconnected, or made by a pass a sweep left out
+        if not key:
+            return _Binding("constant")  # unconnected
+        if ref is None and key not in values and key not in local and self._left_out(step, name):
+            return _Binding("constant")  # made by a pass the sweep left out (NPR_COMPUTED_<NAME> = 0)
         if key in local:
             return _Binding("local", sampler=local[key])
         value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
         unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
         return _Binding("texture", value.swizzle, f"tex_{unit}")
+
+    def _left_out(self, step: NodeStep, name: str) -> bool:
+        """Whether the earlier pass of step's node that makes `name` is one a sweep leaves out."""
+        return self._stage_cache is not None and self.fuse and any(
+            stage.left_out_in_sweep and any(socket.name == name for socket in stage.outputs)
+            for stage in step.node.type.passes())
 
     @contextmanager
     def reusing_unchanged_passes(self):
