@@ -473,3 +473,20 @@ def test_the_textures_are_reserved_from_the_header_while_the_pixels_decode(devic
     with pytest.raises(Exception) as caught:
         load_input(str(damaged), pipeline, device=device, roles=pipeline.sources(), prepare=prepare)
     assert calls == [] and "damaged.exr" in str(caught.value)
+
+
+def test_a_header_whose_data_does_not_fill_its_window_reserves_nothing(device, tmp_path):
+    """A display window larger than the data (a damaged or hostile header as often as a crop)
+    gets no textures before its pixels have decoded."""
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.inputs import load_input
+
+    depth = np.full((16, 24), 3.0, np.float32)
+    path = tmp_path / "cropped.exr"
+    write_exr(path, {"Z": depth}, {"dataWindow": ((0, 0), (23, 15)), "displayWindow": ((0, 0), (63, 47))})
+    calls = []
+    pipeline = load_pipeline("comic")
+    loaded = load_input(str(path), pipeline, device=device, roles=pipeline.sources(),
+                        prepare=lambda *args, **kwargs: calls.append(args))
+    loaded.gpu.release()
+    assert calls == [] and loaded.gpu.size == (64, 48)

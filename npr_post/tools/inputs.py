@@ -178,11 +178,12 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         header = Future()
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
             decoding = reader.submit(read_exr, source, exr, relight=camera.light is not None, roles=roles,
-                                     on_layout=lambda layout: header.set_result((layout.size, set(layout.roles))))
+                                     on_layout=lambda layout: header.set_result(_preparable(layout)))
             stylizer = _stylizer(pipeline, device, fuse)
             if prepare is not None:
                 wait([header, decoding], return_when=FIRST_COMPLETED)
-                if header.done():  # (a file that fails before its header is checked: no textures)
+                # (a file that fails before its header is checked, or one not worth it: no textures)
+                if header.done() and header.result() is not None:
                     size, upload_roles = header.result()
                     prepare(stylizer, size, upload_roles=upload_roles)
             gbuffer = decoding.result()
@@ -200,6 +201,22 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         mesh = loading.result()
     return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
                        mesh)
+
+
+# The largest G-buffer whose textures are allocated while its pixels decode (8K UHD): a damaged
+# file fails only in the decode, and above this the time its textures took could outweigh the
+# overlap; those are allocated after the decode, as the upload needs them.
+PREPARE_MAX_PIXELS = 7680 * 4320
+
+
+def _preparable(layout) -> tuple[tuple[int, int], set[str]] | None:
+    """(size, roles) of a header whose textures load_input may allocate ahead: every part's data
+    fills its display window (a renderer's file; a header that claims a window its data does not
+    fill is not trusted that far) and the image is at most PREPARE_MAX_PIXELS."""
+    width, height = layout.size
+    if width * height > PREPARE_MAX_PIXELS or any(p.data_window != p.display_window for p in layout.parts):
+        return None
+    return layout.size, set(layout.roles)
 
 
 def _stylizer(pipeline: Pipeline, device: GpuDevice | None, fuse: bool) -> Stylizer:
