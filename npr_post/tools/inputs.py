@@ -189,7 +189,9 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
             gbuffer = decoding.result()
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     # The mesh loads on a thread too (trimesh's parsing, the normals), while this one makes the
-    # context and allocates the textures, whose sizes do not depend on the mesh.
+    # context and allocates the textures, whose sizes do not depend on the mesh. (A mesh that
+    # fails to load fails after trimesh's import, so its textures are made first: such a
+    # process took 0.65–0.7 → 0.8–1.2 s here, mostly freeing them at exit.)
     with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
         loading = reader.submit(load_mesh, source, camera.crease_angle)
         stylizer = _stylizer(pipeline, device, fuse)
