@@ -135,7 +135,7 @@ def stage_times(stylizer, mesh, camera, light, pipeline) -> dict[str, float]:
     gpass = stylizer.device.gbuffer_pass
     times: dict[str, float] = {}
     with gpass.upload(mesh) as gpu_mesh:
-        for _ in range(2):  # the first round compiles
+        for _ in range(3):  # the first round compiles, the second builds the contour candidates
             ctx.finish()
             start = time.perf_counter()
             gpu = gpass.draw(gpu_mesh, camera, light, None)

@@ -445,3 +445,47 @@ def test_an_orthographic_silhouette_does_not_depend_on_the_eyes_distance(ctx):
         lines.append(render_gbuffer(mesh, camera, silhouette_width="2px").silhouette > 0.5)
     assert lines[0].sum() > 1400
     assert (lines[0] != lines[1]).sum() <= 0.01 * lines[0].sum()
+
+
+def _open_meshes():
+    return {"dome": _sphere_part(lambda c: c[:, 1] > 0), "side hole": _sphere_part(lambda c: c[:, 2] < 0.7)}
+
+
+@pytest.mark.parametrize("name", ["sphere", "torus", "spot", "dome", "side hole"])
+def test_the_contour_candidates_leave_the_silhouette_bit_for_bit_the_same(device, name):
+    """From a mesh's second frame on, the edge test runs only on the records ContourCandidates
+    keeps: the silhouette must come out exactly as from testing every record (perspective from
+    several sides, close up and far, and orthographic), and far fewer records are tested."""
+    mesh = {**_closed_meshes(), **_open_meshes()}[name]
+    centre, radius = mesh.bounding_sphere()
+    cameras = [orbit_camera(centre, radius, size=(200, 160), azimuth=azimuth, elevation=elevation,
+                            distance=distance, projection=projection)
+               for azimuth, elevation, distance, projection in (
+                   (30.0, 15.0, None, "perspective"), (200.0, -50.0, 2.2, "perspective"),
+                   (95.0, 80.0, 5.0, "perspective"), (10.0, 20.0, None, "orthographic"))]
+    gpass = device.gbuffer_pass
+    tested = []
+    original = device.silhouette_pass._tested_records
+
+    def counting(gpu_mesh, camera):
+        records, count = original(gpu_mesh, camera)
+        tested.append(count)
+        return records, count
+
+    device.silhouette_pass._tested_records = counting
+    try:
+        with gpass.upload(mesh) as gpu_mesh:
+            for camera in cameras:
+                images = []
+                for culled in (False, True):
+                    gpu_mesh.silhouette_draws = 1 if culled else -10  # the second frame or the first
+                    with gpass.draw(gpu_mesh, camera, silhouette_width=3.0) as gpu:
+                        images.append(read_gbuffer_back(gpu).silhouette)
+                assert (images[0] > 0.5).sum() > 50
+                np.testing.assert_array_equal(images[1], images[0])
+            edge_count = gpu_mesh.edge_count
+    finally:
+        del device.silhouette_pass._tested_records
+    full, culled = tested[0::2], tested[1::2]
+    assert full == [edge_count] * len(cameras)
+    assert max(culled) < edge_count / 4, (culled, edge_count)

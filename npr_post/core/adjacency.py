@@ -209,3 +209,47 @@ def _outward(about_centre: np.ndarray, corners: list, object_id: np.ndarray | No
         return bool(volume.sum(dtype=np.float64) > 0)
     ids -= ids.min()
     return bool((np.bincount(ids, weights=volume)[np.unique(ids)] > 0).all())
+
+
+class ContourCandidates:
+    """Which edge records may be contour edges for a camera: a superset, cheap on the CPU.
+
+    The silhouette pass's edge test (shaders/silhouette.vert) decides, for every record, from
+    the signs of its two faces' screen-space areas. For vertices in front of the eye that sign
+    is the side of the face's plane the eye is on: s = n·(eye − a), n = (b − a) × (c − a) for
+    the face (a, b, c) (and n·v, v toward the viewer, in orthographic). A record is kept when
+    its two signs differ, or when either |s| is under MARGIN of |n|·(the eye's farthest distance
+    to the mesh) — a face within about 0.06° of edge-on, whose float32 screen area may come out
+    either way; a boundary record's degenerate face (d = a: n = 0) always is. The GPU test then
+    runs on the kept records only and decides exactly as it did on all of them, so the image is
+    the same. The planes are computed once, in float64 (96 bytes a record)."""
+
+    MARGIN = 1e-3
+
+    def __init__(self, positions: np.ndarray, records: np.ndarray, bounds: tuple):
+        p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        c, a, b, d = (p[records[:, i]] for i in range(4))
+        self.normals = [np.cross(b - a, c - a), np.cross(a - b, d - b)]
+        self.offsets = [np.einsum("ij,ij->i", self.normals[0], a), np.einsum("ij,ij->i", self.normals[1], b)]
+        self.margins = [self.MARGIN * np.sqrt(np.einsum("ij,ij->i", n, n)) for n in self.normals]
+        self.centre, self.radius = np.asarray(bounds[0], dtype=np.float64), float(bounds[1])
+
+    def __call__(self, world_to_camera: np.ndarray, orthographic: bool) -> np.ndarray | None:
+        """Indices (int64, ascending) of the records that may be contour edges; None when some
+        vertex may lie at or behind the eye plane (where the test's signs are not the planes')."""
+        world_to_camera = np.asarray(world_to_camera, dtype=np.float64)
+        rotation, translation = world_to_camera[:3, :3], world_to_camera[:3, 3]
+        if not orthographic and -(rotation @ self.centre + translation)[2] <= self.radius * 1.01:
+            return None
+        if orthographic:  # the camera's +z, toward the viewer, in world space
+            toward = rotation.T @ np.array([0.0, 0.0, 1.0])
+            signs = [n @ toward for n in self.normals]
+            reach = 1.0
+        else:
+            eye = -rotation.T @ translation
+            signs = [n @ eye - k for n, k in zip(self.normals, self.offsets)]
+            reach = float(np.linalg.norm(eye - self.centre)) + self.radius
+        keep = (signs[0] < 0) != (signs[1] < 0)
+        for s, m in zip(signs, self.margins):
+            keep |= np.abs(s) <= m * reach
+        return np.flatnonzero(keep)

@@ -70,6 +70,9 @@ class GpuMesh:
     albedo_buffers: list = field(default_factory=list)  # its colour buffer, then its textures
     area_vao: object = None  # the area pass's, made on first use
     points: object = None  # (V, 3) float32 vertex positions on the CPU: the area pass's screen box
+    records: object = None  # the edge records on the CPU, (edge_count, 4) uint32: the contour candidates
+    silhouette_draws: int = 0  # frames the silhouette pass drew of it
+    contour_candidates: object = None  # core.adjacency.ContourCandidates, made on its second frame
 
     def release(self) -> None:
         self.vao.release()
@@ -178,7 +181,7 @@ class GBufferPass:
                        textures=list(mesh.textures), object_texture=list(mesh.object_texture),
                        object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source,
                        objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2,
-                       points=np.ascontiguousarray(mesh.positions, dtype=np.float32))
+                       points=np.ascontiguousarray(mesh.positions, dtype=np.float32), records=records)
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
         """The mesh's edge adjacency, built once per mesh content: a caller that uploads the

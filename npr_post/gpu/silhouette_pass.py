@@ -23,7 +23,11 @@ force 1.25 s; a geometry shader on the edge list as GL_LINES_ADJACENCY (the
 classic way) 0.15-0.2 s, its vertex and geometry stages being single-threaded
 there; one vertex shader expanding every record into a quad 0.65 s; this test-
 and-append 0.08 s. (A compute shader doing the same test, on llvmpipe's thread
-pool, takes 0.04 s.)
+pool, takes 0.04 s.) From a mesh's second frame on, the test runs only on the
+records that can be contour edges for the camera (core.adjacency's
+ContourCandidates, from each record's two face planes, on the CPU: 8.5 ms for those
+1.5M records, 3,699 kept), which leaves the image bit for bit the same: the pass
+with the G-buffer 134 → 103 ms at 1M triangles (`bench_frame.py --stages`).
 
 Width follows Freestyle's convention by default: `2` means 2 × height / 480
 pixels, so lines keep their share of the image at any resolution; `3px` is an
@@ -36,6 +40,7 @@ import logging
 
 import numpy as np
 
+from npr_post.core.adjacency import ContourCandidates
 from npr_post.core.camera import GL_FLIP_Y, Camera
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
@@ -59,6 +64,9 @@ METHODS = ("adjacency", "brute")
 _RECORD_BYTES = 16  # uvec4 (c, a, b, d)
 _DRAWN_BYTES = 8  # uvec2 (a, b)
 _FRESH_COMMAND = np.array([0, 1, 0, 0, 0], dtype=np.uint32)  # no vertices, one instance; nothing appended
+# The most records whose planes ContourCandidates keeps (80 bytes each: 240 MB here, a mesh of
+# about 2M triangles); a larger mesh's frames test every record on the GPU.
+MAX_CANDIDATE_RECORDS = 3_000_000
 
 
 def _vertex_stage(define: str | None) -> str:
@@ -91,15 +99,16 @@ class SilhouettePass:
             self.edge_test["front_sign"].value = self.front_sign
             self.program["depth_bias"].value = DEPTH_BIAS
         self._drawn = None  # the appended edges, grown to the largest edge list drawn
+        self._candidates = None  # the records a frame tests (ContourCandidates), grown likewise
         self._brute = None
 
     def release(self) -> None:
         for thing in (self.records, self.edge_test, self.quads, self.program, self.command, self._drawn,
-                      self._brute):
+                      self._candidates, self._brute):
             if thing is not None:
                 thing.release()
         self.edge_test = self.records = self.program = self.quads = self.command = None
-        self._drawn = self._brute = None
+        self._drawn = self._candidates = self._brute = None
 
     def brute_program(self):
         """The slides' geometry-shader program (silhouette.vert with BRUTE_FORCE, silhouette.geom)."""
@@ -191,6 +200,9 @@ class SilhouettePass:
         test["viewport"].value = (float(camera.width), float(camera.height))
         test["capacity"].value = capacity
         self.command.write(_FRESH_COMMAND)
+        records, total = self._tested_records(gpu_mesh, camera)
+        if total == 0:
+            return  # no record can be a contour edge: the command draws nothing
         gpu_mesh.positions.bind_to_storage_buffer(0)
         self.command.bind_to_storage_buffer(2)
         self._drawn.bind_to_storage_buffer(3)
@@ -198,9 +210,32 @@ class SilhouettePass:
         # (any GL's SSBO offset alignment divides it).
         chunk = max(self.max_block // _RECORD_BYTES // 4096 * 4096, 4096)
         ctx.enable_only(ctx.RASTERIZER_DISCARD)
-        for first in range(0, gpu_mesh.edge_count, chunk):
-            count = min(chunk, gpu_mesh.edge_count - first)
-            gpu_mesh.edges.bind_to_storage_buffer(1, offset=first * _RECORD_BYTES, size=count * _RECORD_BYTES)
+        for first in range(0, total, chunk):
+            count = min(chunk, total - first)
+            records.bind_to_storage_buffer(1, offset=first * _RECORD_BYTES, size=count * _RECORD_BYTES)
             self.records.render(mode=ctx.POINTS, vertices=count)
         ctx.enable_only(0)
         ctx.memory_barrier(ctx.SHADER_STORAGE_BARRIER_BIT | ctx.COMMAND_BARRIER_BIT)
+
+    def _tested_records(self, gpu_mesh, camera: Camera) -> tuple[object, int]:
+        """The buffer of records the edge test runs on this frame and their count: from a mesh's
+        second frame on (the planes cost more than one GPU test: a one-frame render never
+        builds them), only those ContourCandidates keeps, uploaded; else all of them."""
+        gpu_mesh.silhouette_draws += 1
+        if (gpu_mesh.records is None or gpu_mesh.silhouette_draws < 2
+                or gpu_mesh.edge_count > MAX_CANDIDATE_RECORDS):
+            return gpu_mesh.edges, gpu_mesh.edge_count
+        if gpu_mesh.contour_candidates is None:
+            gpu_mesh.contour_candidates = ContourCandidates(gpu_mesh.points, gpu_mesh.records, gpu_mesh.bounds)
+        kept = gpu_mesh.contour_candidates(camera.world_to_camera, camera.orthographic)
+        if kept is None:
+            return gpu_mesh.edges, gpu_mesh.edge_count
+        if len(kept) == 0:
+            return None, 0
+        selected = np.ascontiguousarray(gpu_mesh.records[kept])
+        if self._candidates is None or self._candidates.size < selected.nbytes:
+            if self._candidates is not None:
+                self._candidates.release()  # GL keeps it until queued draws that read it are done
+            self._candidates = self.ctx.buffer(reserve=max(selected.nbytes, 1 << 16))
+        self._candidates.write(selected)
+        return self._candidates, len(kept)
