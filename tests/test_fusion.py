@@ -32,6 +32,10 @@ def test_comic_runs_three_full_screen_passes():
     assert labels(parse_pipeline(lines_pipeline())) == labels(pipeline)
     swept = [p.label for p in plan_passes(pipeline.plan(), sweep=True)]
     assert swept == ["edges.sobel_edges_gradient", *labels(pipeline)[1:]]
+    # Where the widening reads few taps (the default width at 1080p: 2 each side) the core is left
+    # to it as well; from 3 taps each side (the 2×2-sampled 1080p frame) it is computed once.
+    assert [p.label for p in plan_passes(pipeline.plan(), height=1080)] == swept
+    assert [p.label for p in plan_passes(pipeline.plan(), height=2160)] == labels(pipeline)
 
 
 def test_fused_values_stay_in_registers_unless_read_later_or_output():
@@ -128,6 +132,25 @@ def test_a_host_pass_is_a_pass_of_its_own_and_toon_moves_to_its_reader():
     assert "toon.color" not in [key for p in plan_passes(pipeline.plan()) for key, _ in p.writes]
     unfused = labels(pipeline, fuse=False)
     assert len(unfused) == 8 and unfused.index("clean.clean_strokes") == unfused.index("clean.clean_strokes_keep") + 1
+
+
+def test_the_core_computed_once_or_at_every_tap_gives_the_same_lines(device):
+    """comic with lines wide enough that its core joins the gradients' shader (reach 4 at 240
+    px high), against the same lines with the core left to the widening (a sweep) and against
+    one pass per node pass: the same outputs, within the tolerance table."""
+    pipeline = load_pipeline("comic", ["edges.line_width=20"])
+    gbuffer = spot_gbuffer(device, size=(120, 240))
+    assert "edges.sobel_edges_gradient + edges.sobel_edges_core" in [
+        p.label for p in plan_passes(pipeline.plan(), height=240)]
+    fused, unfused = _both(device, pipeline, gbuffer)
+    stylizer = Stylizer(device)
+    with stylizer.upload(gbuffer) as gpu, stylizer.executor.reusing_parameter_free_passes():
+        swept = stylizer.run(pipeline, gpu)
+    for output in pipeline.outputs:
+        type_name, socket = _type_of(pipeline, output)
+        assert_twins_agree(fused[output], unfused[output], type_name, socket)
+        assert_twins_agree(swept[output], fused[output], type_name, socket)
+    assert fused["edges"].max() > 0.5
 
 
 def test_fused_equals_unfused_with_a_host_pass(device):

@@ -184,8 +184,9 @@ class Executor:
         self._unchanged = False  # see reusing_unchanged_passes
         self._slots: dict = {}  # reusing_unchanged_passes: a pass's slot → the key it holds now
 
-    def passes(self, plan: Plan, encoded=frozenset()) -> list[GpuPass]:
-        return plan_passes(plan, self.fuse, encoded, sweep=self._stage_cache is not None)
+    def passes(self, plan: Plan, encoded=frozenset(), height: int | None = None) -> list[GpuPass]:
+        """The GPU passes of `plan` for images `height` pixels high (see plan_passes)."""
+        return plan_passes(plan, self.fuse, encoded, sweep=self._stage_cache is not None, height=height)
 
     def reserve(self, plan: Plan, size: tuple[int, int], encoded=frozenset(), held=()) -> None:
         """Allocate now the pool textures a `run` of `plan` at `size` will check out, and give
@@ -200,7 +201,7 @@ class Executor:
         taken, values = [], {}
         try:
             taken += [self.pool.acquire(size, key) for key in held]
-            for gpu_pass in self.passes(plan, encoded):
+            for gpu_pass in self.passes(plan, encoded, size[1]):
                 for key, socket in gpu_pass.writes:
                     values[key] = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
                 for name, _, _ in gpu_pass.encodes:
@@ -228,7 +229,7 @@ class Executor:
         origins: dict[str, object] = {}  # value key → what made it (reusing_unchanged_passes)
         finals = {str(ref) for ref in plan.outputs.values()}
         try:
-            for gpu_pass in self.passes(plan, encoded):
+            for gpu_pass in self.passes(plan, encoded, gbuffer.frame.height):
                 self._run_pass(gpu_pass, gbuffer, values, pooled, timings, origins, finals)
                 for key in gpu_pass.release:
                     value = values.pop(key, None)
@@ -392,7 +393,7 @@ class Executor:
         if not key:
             return _Binding("constant")  # unconnected
         if ref is None and key not in values and key not in local and self._left_out(step, name):
-            return _Binding("constant")  # made by a pass the sweep left out (NPR_COMPUTED_<NAME> = 0)
+            return _Binding("constant")  # made by a pass left out (NPR_COMPUTED_<NAME> = 0)
         if key in local:
             return _Binding("local", sampler=local[key])
         value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
@@ -400,10 +401,10 @@ class Executor:
         return _Binding("texture", value.swizzle, f"tex_{unit}")
 
     def _left_out(self, step: NodeStep, name: str) -> bool:
-        """Whether the earlier pass of step's node that makes `name` is one a sweep leaves out."""
-        return self._stage_cache is not None and self.fuse and any(
-            stage.left_out_in_sweep and any(socket.name == name for socket in stage.outputs)
-            for stage in step.node.type.passes())
+        """Whether the earlier pass of step's node that makes `name` is one its readers can do
+        without (Stage.left_out), so that its missing result means it was left out."""
+        return self.fuse and any(stage.left_out is not None and any(socket.name == name for socket in stage.outputs)
+                                 for stage in step.node.type.passes())
 
     @contextmanager
     def reusing_unchanged_passes(self):

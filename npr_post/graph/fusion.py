@@ -77,7 +77,8 @@ def reads_neighbours(step: NodeStep) -> bool:
     return any(step.stage.samples(step.node.type, name) for name in step.stage.reads)
 
 
-def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset(), sweep: bool = False) -> list[GpuPass]:
+def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset(), sweep: bool = False,
+                height: int | None = None) -> list[GpuPass]:
     """The plan's node passes grouped into GPU passes (one pass per node pass when not `fuse`).
 
     encoded: names of colour outputs wanted as 8-bit sRGB (what a PNG stores): the shader
@@ -85,14 +86,18 @@ def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset(), 
     needs it.
     sweep: for runs that keep the passes reading no parameter (Executor.reusing_…): nothing
     joins such a pass, so that it stays one that can be kept (sobel_edges' gradient, without
-    its core, which reads the thresholds), and a pass marked `left_out_in_sweep` is left to
-    its readers (sobel_edges' core: the x widening thresholds its taps itself)."""
+    its core, which reads the thresholds), and a pass its readers can do without
+    (`Stage.left_out`) is left to them (sobel_edges' core: the x widening thresholds its taps
+    itself).
+    height: the image's (its textures'), for Stage.left_out; None keeps such passes unless
+    sweeping (a plan printed before the image is known)."""
     passes: list[GpuPass] = []
     for plan_step in (_sink_role_readers(plan.steps) if fuse else plan.steps):
         node = plan_step.node
         stages = node.type.passes()
         for index, stage in enumerate(stages):
-            if sweep and fuse and stage.left_out_in_sweep:
+            if fuse and stage.left_out is not None and (
+                    sweep or (height is not None and stage.left_out(node.params, height))):
                 continue
             step = NodeStep(node, stage, index == len(stages) - 1)
             current = passes[-1] if passes else None
@@ -117,7 +122,7 @@ def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset(), 
                 if socket is not None:
                     gpu_pass.encodes.append((name, key, socket))
     if fuse and any(len(p.writes) + len(p.encodes) > MAX_WRITES for p in passes):
-        return plan_passes(plan, False, encoded, sweep)  # too many values leave one shader: do not fuse
+        return plan_passes(plan, False, encoded, sweep, height)  # too many values leave one shader: do not fuse
     return passes
 
 

@@ -76,9 +76,11 @@ class Stage:
     # they are function arguments here, and the pass can join the GPU pass that computes them
     # (sobel_edges' core joins its gradient's; npr_post.graph.fusion).
     at_pixel: tuple[str, ...] = ()
-    # A pass a sweep leaves out (fusion's `sweep`, where it would be a pass of its own): its
-    # readers then compute the same values themselves, told by NPR_COMPUTED_<OUTPUT> = 0.
-    left_out_in_sweep: bool = False
+    # A pass its readers can do without: they then compute its values themselves, told by
+    # NPR_COMPUTED_<OUTPUT> = 0. Left out in a sweep (fusion's `sweep`, where it would be a pass
+    # of its own) and where left_out(params, height) says so (sobel_edges' core where the
+    # widening reads few taps, for an image `height` pixels high).
+    left_out: Callable | None = field(default=None, compare=False)
 
     def param_names(self, node: "NodeType") -> list[str]:
         return [p.name for p in node.params] if self.params is None else list(self.params)

@@ -14,9 +14,10 @@ boundaries, widened to a resolution-independent width and merged with the silhou
             widening along x; widening along y and the merge. z_near = the 3×3 neighbourhood's
             smallest depth, negative at an outline pixel. The core is a pass of its own, which
             reads the responses at its pixel only, so it shares the first pass's shader: the
-            widening along x computed it again for each of its 2R + 1 taps. A sweep keeps the
-            first pass alone, and there the widening thresholds its taps itself (a core pass
-            of its own cost more than that at tune's 1-px lines).
+            widening along x would compute it again for each of its 2R + 1 taps. Where the
+            widening reads fewer than CORE_PASS_REACH taps each side (the default width up to
+            1080p), and in a sweep (which keeps the first pass alone), the core is left to
+            the widening, which thresholds its taps itself.
     wide_t = max over |i|, |j| ≤ R_t of e_t(x + i, y + j) · w_t(i) · w_t(j)   for t = outline, depth,
             crease, id (the outline as wide as the depth lines)
             w_t(k) = clamp(R_t + 1 − |k|, 0, 1): separable, so widened along x, then along y
@@ -223,6 +224,12 @@ def sobel_edges_cpu(inputs, params, frame):
 
 
 OUTPUTS = LINE_OUTPUTS
+# The least widening reach (taps each side) at which the core is worth its own pass: the x widening
+# computed it again for each of its 2R + 1 taps. Per-pass timings, comic on llvmpipe: at 1080p
+# (reach 2) a core pass cost what it saved or more (1M-triangle sphere: gradient + core 47 → 70
+# ms, widening 17 → 9); on the 2×2-sampled 1080p frame (reach 4) gradient + x widening 302 → 202
+# ms.
+CORE_PASS_REACH = 3
 
 SOBEL_EDGES = NodeType(
     name="sobel_edges",
@@ -285,7 +292,8 @@ SOBEL_EDGES = NodeType(
         Stage("sobel_edges_core", ("gradient",),
               (Socket("core", "vec4", "thresholded core, scaled by the thin share", sampled=True),),
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
-                      "line_width") + TYPE_WIDTHS + DEPTH_WIDTH, at_pixel=("gradient",), left_out_in_sweep=True),
+                      "line_width") + TYPE_WIDTHS + DEPTH_WIDTH, at_pixel=("gradient",),
+              left_out=lambda params, height: widen_reach(params, height) < CORE_PASS_REACH),
         Stage("sobel_edges_widen_x", ("core", "gradient"),
               (Socket("partial", "vec4", "the core, widened along x", sampled=True),),
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
