@@ -229,9 +229,10 @@ class ContourCandidates:
     def __init__(self, positions: np.ndarray, records: np.ndarray, bounds: tuple):
         p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
         c, a, b, d = (p[records[:, i]] for i in range(4))
-        self.normals = [np.cross(b - a, c - a), np.cross(a - b, d - b)]
-        self.offsets = [np.einsum("ij,ij->i", self.normals[0], a), np.einsum("ij,ij->i", self.normals[1], b)]
-        self.margins = [self.MARGIN * np.sqrt(np.einsum("ij,ij->i", n, n)) for n in self.normals]
+        normals = [np.cross(b - a, c - a), np.cross(a - b, d - b)]
+        self.offsets = [np.einsum("ij,ij->i", normals[0], a), np.einsum("ij,ij->i", normals[1], b)]
+        self.margins = [self.MARGIN * np.sqrt(np.einsum("ij,ij->i", n, n)) for n in normals]
+        self.normals = [tuple(np.ascontiguousarray(n[:, i]) for i in range(3)) for n in normals]  # columns
         self.centre, self.radius = np.asarray(bounds[0], dtype=np.float64), float(bounds[1])
 
     def __call__(self, world_to_camera: np.ndarray, orthographic: bool) -> np.ndarray | None:
@@ -241,15 +242,23 @@ class ContourCandidates:
         rotation, translation = world_to_camera[:3, :3], world_to_camera[:3, 3]
         if not orthographic and -(rotation @ self.centre + translation)[2] <= self.radius * 1.01:
             return None
+        # n·x as three scaled columns, not `n @ x`: a matrix product goes to BLAS, whose threads
+        # then spin for a while and took the cores from llvmpipe's next pass (the gradients'
+        # 42 → 67 ms at 1M triangles).
         if orthographic:  # the camera's +z, toward the viewer, in world space
             toward = rotation.T @ np.array([0.0, 0.0, 1.0])
-            signs = [n @ toward for n in self.normals]
+            signs = [_dot(n, toward) for n in self.normals]
             reach = 1.0
         else:
             eye = -rotation.T @ translation
-            signs = [n @ eye - k for n, k in zip(self.normals, self.offsets)]
+            signs = [_dot(n, eye) - k for n, k in zip(self.normals, self.offsets)]
             reach = float(np.linalg.norm(eye - self.centre)) + self.radius
         keep = (signs[0] < 0) != (signs[1] < 0)
         for s, m in zip(signs, self.margins):
             keep |= np.abs(s) <= m * reach
         return np.flatnonzero(keep)
+
+
+def _dot(columns: tuple, x: np.ndarray) -> np.ndarray:
+    """Σ columns[i]·x[i]: a (R,) array of dot products with one vector, by numpy's own loops."""
+    return columns[0] * x[0] + columns[1] * x[1] + columns[2] * x[2]
