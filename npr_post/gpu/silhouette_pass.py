@@ -222,7 +222,7 @@ class SilhouettePass:
         second frame on (the planes cost more than one GPU test: a one-frame render never
         builds them), only those ContourCandidates keeps, uploaded; else all of them."""
         gpu_mesh.silhouette_draws += 1
-        if (gpu_mesh.records is None or gpu_mesh.silhouette_draws < 2
+        if (gpu_mesh.records is None or gpu_mesh.points is None or gpu_mesh.silhouette_draws < 2
                 or gpu_mesh.edge_count > MAX_CANDIDATE_RECORDS):
             return gpu_mesh.edges, gpu_mesh.edge_count
         if gpu_mesh.contour_candidates is None:
