@@ -222,7 +222,7 @@ class ContourCandidates:
     to the mesh) — a face within about 0.06° of edge-on, whose float32 screen area may come out
     either way; a boundary record's degenerate face (d = a: n = 0) always is. The GPU test then
     runs on the kept records only and decides exactly as it did on all of them, so the image is
-    the same. The planes are computed once, in float64 (96 bytes a record)."""
+    the same. The planes are computed once, in float64 (80 bytes a record)."""
 
     MARGIN = 1e-3
 

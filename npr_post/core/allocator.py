@@ -5,8 +5,8 @@ freed; below it, from the heap, whose free top it hands back to the system past 
 threshold. The mmap threshold starts at 128 KiB and rises only to the size of a mapped block
 once freed, the trim threshold with it. So a frame's big arrays (a 1080p RGBA32F plane is 31.6
 MiB, each decoded EXR channel 7.9 MiB, the PNG's buffers) came back as fresh pages frame after
-frame, every page faulted in and cleared by the kernel, and each unmap stalls llvmpipe's
-threads. With the thresholds raised once, freed blocks stay in the heap for the next frame.
+frame, every page faulted in and cleared by the kernel, and unmapped again: system time.
+With the thresholds raised once, freed blocks stay in the heap for the next frame.
 
 Measured on this project's machine (2 cores, llvmpipe): a 12-frame 1080p sequence through comic,
 3.5–4.0 → 2.9–3.1 s, system time 1.1–1.4 → 0.4–0.5 s (the same thresholds set by

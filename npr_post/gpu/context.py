@@ -52,7 +52,7 @@ def _gl_library():
             for name, argtypes, restype in (
                     ("glFinish", [], None), ("glGetError", [], uint),
                     ("glGenTextures", [ctypes.c_int, pointer], None), ("glDeleteTextures", [ctypes.c_int, pointer], None),
-                    ("glBindTexture", [uint, uint], None), ("glTexParameteri", [uint, uint, ctypes.c_int], None),
+                    ("glBindTexture", [uint, uint], None),
                     ("glTexImage2D", [uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, uint,
                                       uint, ctypes.c_void_p], None),
                     ("glTexImage2DMultisample", [uint, ctypes.c_int, uint, ctypes.c_int, ctypes.c_int, ctypes.c_ubyte],
@@ -85,8 +85,6 @@ _GL_FORMATS = {("f4", 1): (0x822E, 0x1903, 0x1406), ("f4", 2): (0x8230, 0x8227, 
                ("f2", 2): (0x822F, 0x8227, 0x140B), ("f1", 1): (0x8229, 0x1903, 0x1401),
                ("f1", 4): (0x8058, 0x1908, 0x1401)}
 _TEXTURE_2D, _TEXTURE_2D_MULTISAMPLE = 0x0DE1, 0x9100
-_NEAREST, _CLAMP_TO_EDGE = 0x2600, 0x812F
-_MIN_FILTER, _MAG_FILTER, _WRAP_S, _WRAP_T = 0x2801, 0x2800, 0x2802, 0x2803
 
 
 def new_texture(ctx, size, components: int, dtype: str, samples: int = 0, clamp: bool = False):

@@ -115,7 +115,7 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                     if socket is not None and socket.optional:
                         key = f"NPR_CONNECTED_{name.upper()}"
                         defines[key] = max(defines.get(key, held), held)
-                    elif socket is None:  # an earlier pass's result: 0 when a sweep left that pass out
+                    elif socket is None:  # an earlier pass's result: 0 when that pass was left out (Stage.left_out)
                         key = f"NPR_COMPUTED_{name.upper()}"
                         defines[key] = max(defines.get(key, held), held)
             if node_type.specialize is not None:

@@ -7,7 +7,7 @@ before it: its inputs are G-buffer roles, textures written earlier, or values co
 the same shader a few lines up, which never leave the registers. Plain Python: the
 executor turns each `GpuPass` into one generated shader.
 
-    comic: [edges.gradient + edges.core] [edges.widen_x] [edges.final + toon + composite]
+    comic: [edges.gradient (+ edges.core, for wide lines)] [edges.widen_x] [edges.final + toon + composite]
     ink:   … [edges.final] [clean.keep (host)] [clean + …]
 
 A value is written to a texture only when a later GPU pass reads it or it is a pipeline
