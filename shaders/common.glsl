@@ -9,6 +9,13 @@ uniform vec3 u_object_light;
 uniform vec4 u_ndc_to_ray;
 uniform vec2 u_size;
 
+// What fwidth measures, as a share of its own: 1/N in a pass that evaluates N×N samples per
+// pixel and averages them (the executor's in-shader resolve, --samples N), where neighbouring
+// fragments lie N samples apart; the nodes multiply their fwidthFine by it.
+#ifndef NPR_DERIVATIVE_SCALE
+#define NPR_DERIVATIVE_SCALE 1.0
+#endif
+
 // Texture uv (row 0 = top) → unit vector toward the camera: −normalize(ray), or (0, 0, 1)
 // everywhere for parallel (orthographic) rays. CPU twin: gbuffer.view_vectors.
 vec3 npr_view_vector(vec2 uv) {

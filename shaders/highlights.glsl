@@ -20,8 +20,8 @@ void highlights(in vec4 base, in vec3 normal, in vec3 view, in float rim_width, 
     float h_length = length(half_vector);
     vec3 h = h_length > 0.0 ? half_vector / h_length : n;
     float s = clamp(dot(n, h), 0.0, 1.0);
-    float rim_pixel = fwidthFine(r);  // in uniform control flow
-    float spec_pixel = fwidthFine(s);
+    float rim_pixel = fwidthFine(r) * NPR_DERIVATIVE_SCALE;  // in uniform control flow
+    float spec_pixel = fwidthFine(s) * NPR_DERIVATIVE_SCALE;
     float rim_soft = antialias ? max(rim_softness, rim_pixel) : rim_softness;
     float spec_soft = antialias ? max(spec_softness, spec_pixel) : spec_softness;
     float rim = rim_width > 0.0 ? rim_strength * npr_band(r, 1.0 - rim_width, rim_soft) : 0.0;

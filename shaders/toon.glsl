@@ -38,8 +38,8 @@ void toon(in float ndotl, in float coverage, in vec3 albedo, in int levels, in v
     float n = float(levels);
     float s = x * n;
     float f = s - floor(s);
-    float pixel = min(fwidthFine(s), 1.0);  // in uniform control flow
-    float ramp_blur = antialias ? min(fwidthFine(x), 1.0) : 0.0;
+    float pixel = min(fwidthFine(s) * NPR_DERIVATIVE_SCALE, 1.0);  // in uniform control flow
+    float ramp_blur = antialias ? min(fwidthFine(x) * NPR_DERIVATIVE_SCALE, 1.0) : 0.0;
     float width = antialias ? max(feather, pixel) : feather;
     float blend = 0.0;  // the band edge's smoothstep (`ramp` in the CPU twin)
     if (width > 0.0) {

@@ -232,3 +232,48 @@ def test_the_screen_box_is_the_whole_image_when_a_point_is_behind_the_eye(sphere
     behind = eye + (eye - 0.0) * 0.5  # further out, behind the camera looking at the origin
     assert screen_box(np.array([[0, 0, 0], behind], np.float32), camera) is None
     assert screen_box(np.zeros((0, 3), np.float32), camera) == (0, 0, 0, 0)
+
+
+@pytest.mark.parametrize("name,exact,separately", [("technical", True, []), ("comic", False, []),
+                                                    ("sketch", True, [False])])  # (its lines come before its last pass)
+def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device, name, exact, separately):
+    """Supersampled, the last pass evaluates its steps at each output pixel's N×N samples and
+    writes their mean (the colour encoded after it), with no N×-size colour texture and no
+    resolve pass; unfused, the separate resolve does it. The same pixels, bit for bit, except
+    where a node antialiases with fwidth (toon: its neighbours are N samples away there, scaled
+    by 1/N), which moves comic's band edges a little: within the golden images' rule (at most 1 %
+    of the pixels off by more than 0.016)."""
+    from npr_post import load_mesh
+    import npr_post.gpu.stylizer as stylizer_module
+
+    mesh = load_mesh("spot")
+    camera = orbit_camera(*mesh.bounding_sphere(), size=(160, 120), azimuth=215)
+    pipeline = load_pipeline(name)
+    resolved = []
+    original = stylizer_module.resolve
+
+    def counting(device, value, samples, mode, encode=False):
+        resolved.append(encode)
+        return original(device, value, samples, mode, encode)
+
+    stylizer_module.resolve = counting
+    try:
+        images = {}
+        for fuse in (True, False):
+            stylizer = Stylizer(device, fuse=fuse)
+            with stylizer.render(mesh, camera, silhouette_width="2", samples=3) as gpu:
+                images[fuse] = stylizer.run(pipeline, gpu, names={"color", "edges"}, encoded={"color"})
+            if fuse:
+                in_shader, resolved[:] = list(resolved), []
+    finally:
+        stylizer_module.resolve = original
+    assert in_shader == separately and resolved == [True, False]  # unfused: colour (encoded) and edges
+    for output in ("color", "edges"):
+        fused, separate = (images[f][output].astype(np.float64) for f in (True, False))
+        difference = np.abs(fused - separate) / (255 if output == "color" else 1)
+        if exact:
+            assert difference.max() == 0, output
+        else:
+            off = difference.max(axis=-1) if difference.ndim == 3 else difference
+            assert (off > 0.016).mean() <= 0.01 and off.max() < 0.25, output
+    assert images[True]["color"][..., 3].max() == 255

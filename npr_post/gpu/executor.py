@@ -51,12 +51,19 @@ class _Binding:
 
 
 def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0,
-                    objects: int = 2) -> str:
+                    objects: int = 2, resolve: int = 1) -> str:
     """The fragment shader that runs one GPU pass once per pixel: each step's function in
     turn, with `bindings[k]` saying how step k gets each of its reads. `height` is the
     image's and `objects` the G-buffer's object count (1, or 2 for more), for nodes that
-    specialise their shader on them (NodeType.specialize)."""
-    head = ["#version 450 core", "in vec2 uv;", '#include "common.glsl"']
+    specialise their shader on them (NodeType.specialize).
+
+    resolve N > 1: each fragment is an output pixel of an N×-supersampled image; the steps run
+    at its N×N samples (`uv` set to each sample's centre in turn, the inputs at the N× size)
+    and the pass writes their mean, as resolve.frag's box would, encoding after the mean."""
+    head = ["#version 450 core", "in vec2 uv;" if resolve == 1 else "vec2 uv;  // the sample's (set below)"]
+    if resolve > 1:
+        head.append(f"#define NPR_DERIVATIVE_SCALE {1.0 / resolve!r}")
+    head.append('#include "common.glsl"')
     body: list[str] = []
     included: list = []
     for k, (step, binds) in enumerate(zip(gpu_pass.steps, bindings)):
@@ -139,13 +146,26 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
         args += [f"{prefix}o_{s.name}" for s in stage.outputs]
         body.append(f"    {stage.function}({', '.join(args)});")
     local = {step.key(s.name): f"n{k}_o_{s.name}" for k, step in enumerate(gpu_pass.steps) for s in step.stage.outputs}
-    for location, (key, socket) in enumerate(gpu_pass.writes):
+    values = [_PAD[socket.format].format(local[key]) for key, socket in gpu_pass.writes]
+    values += [local[key] for _, key, _ in gpu_pass.encodes]  # colour: premultiplied vec4
+    encoded = [False] * len(gpu_pass.writes) + [True] * len(gpu_pass.encodes)
+    for location in range(len(values)):
         head.append(f"layout(location = {location}) out vec4 out_{location};")
-        body.append(f"    out_{location} = {_PAD[socket.format].format(local[key])};")
-    for location, (_, key, socket) in enumerate(gpu_pass.encodes, start=len(gpu_pass.writes)):
-        head.append(f"layout(location = {location}) out vec4 out_{location};")
-        body.append(f"    out_{location} = npr_encode_srgb8({local[key]});")  # colour is premultiplied vec4
-    return expand_includes("\n".join(head + ["", "void main() {"] + body + ["}"]))
+    if resolve == 1:
+        main = body + [f"    out_{k} = {f'npr_encode_srgb8({v})' if e else v};"
+                       for k, (v, e) in enumerate(zip(values, encoded))]
+    else:
+        # The mean of the N×N samples: premultiplied colour averages correctly (its alpha becomes
+        # the pixel's covered share) and line coverage averages like it.
+        main = [f"    vec4 npr_sum_{k} = vec4(0.0);" for k in range(len(values))]
+        main += [f"    for (int npr_j = 0; npr_j < {resolve}; ++npr_j) {{",
+                 f"    for (int npr_i = 0; npr_i < {resolve}; ++npr_i) {{",
+                 f"    uv = (floor(gl_FragCoord.xy) * {float(resolve)!r} + vec2(npr_i, npr_j) + 0.5) / u_size;"]
+        main += body + [f"    npr_sum_{k} += {v};" for k, v in enumerate(values)] + ["    }", "    }"]
+        count = float(resolve * resolve)  # (divided, not multiplied by 1/N², as resolve.frag does)
+        main += [f"    out_{k} = {f'npr_encode_srgb8(npr_sum_{k} / {count!r})' if e else f'npr_sum_{k} / {count!r}'};"
+                 for k, e in enumerate(encoded)]
+    return expand_includes("\n".join(head + ["", "void main() {"] + main + ["}"]))
 
 
 class Outputs(dict):
@@ -188,7 +208,25 @@ class Executor:
         """The GPU passes of `plan` for images `height` pixels high (see plan_passes)."""
         return plan_passes(plan, self.fuse, encoded, sweep=self._stage_cache is not None, height=height)
 
-    def reserve(self, plan: Plan, size: tuple[int, int], encoded=frozenset(), held=()) -> None:
+    def resolving_passes(self, plan: Plan, encoded, height: int, resolve: int) -> tuple[list[GpuPass], int | None]:
+        """(passes, index of the pass that resolves N×N samples in its shader, or None) for a run
+        on an N×-supersampled G-buffer (resolve = N > 1; fused only): the last pass, when every
+        value it writes is an output (no later pass reads it) and it is no host pass, evaluates
+        its steps at each output pixel's samples and writes their mean at the output size,
+        encoding the colour outputs it makes after the mean. Its outputs then skip the
+        separate resolve (and the N×-size colour write and read it costs); the others are
+        left to it, unencoded. resolve = 1: (passes, None)."""
+        if resolve == 1:
+            return self.passes(plan, encoded, height), None
+        finals = {str(ref) for ref in plan.outputs.values()}
+        last = (self.passes(plan, frozenset(), height) or [None])[-1]
+        if not self.fuse or last is None or last.host or not all(key in finals for key, _ in last.writes):
+            return self.passes(plan, frozenset(), height), None
+        made = {key for key, _ in last.writes}
+        passes = self.passes(plan, {name for name in encoded if str(plan.outputs[name]) in made}, height)
+        return passes, len(passes) - 1
+
+    def reserve(self, plan: Plan, size: tuple[int, int], encoded=frozenset(), held=(), resolve: int = 1) -> None:
         """Allocate now the pool textures a `run` of `plan` at `size` will check out, and give
         them back: the run then finds them free. `held`: pool keys (components) of textures the
         caller takes first and keeps through the run (an upload's planes).
@@ -197,15 +235,17 @@ class Executor:
         RGBA32F one took about 20 ms here, 90 ms for the seven of a comic frame, which a caller
         can overlap with other work (load_input: the EXR decode). The textures taken are those
         of the run, pass by pass (each pass's writes, freed after their last reader), so the
-        pool ends up holding no more than the run would have made itself."""
+        pool ends up holding no more than the run would have made itself. resolve: as `run`'s."""
         taken, values = [], {}
         try:
             taken += [self.pool.acquire(size, key) for key in held]
-            for gpu_pass in self.passes(plan, encoded, size[1]):
+            passes, resolved = self.resolving_passes(plan, encoded, size[1], resolve)
+            for index, gpu_pass in enumerate(passes):
+                written = size if index != resolved else (size[0] // resolve, size[1] // resolve)
                 for key, socket in gpu_pass.writes:
-                    values[key] = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
+                    values[key] = self.pool.acquire(written, TEXTURE_COMPONENTS[socket.format])
                 for name, _, _ in gpu_pass.encodes:
-                    values[f"{name}#srgb8"] = self.pool.acquire(size, RGBA8)
+                    values[f"{name}#srgb8"] = self.pool.acquire(written, RGBA8)
                 for key in gpu_pass.release:
                     if key in values:
                         self.pool.release(values.pop(key))
@@ -214,7 +254,7 @@ class Executor:
                 self.pool.release(texture)
 
     def run(self, plan: Plan, gbuffer: GpuGBuffer, timings: dict | None = None,
-            encoded=frozenset()) -> Outputs:
+            encoded=frozenset(), resolve: int = 1) -> Outputs:
         """Execute every pass. The outputs' textures stay checked out of the pool until
         the returned `Outputs` is released; on an exception nothing stays checked out.
 
@@ -222,15 +262,20 @@ class Executor:
         (for benchmarks: it stops llvmpipe overlapping the passes).
         encoded: colour output names to compute as 8-bit sRGB with straight alpha in the shader
         that makes them (an RGBA8 texture: what a PNG stores, read back at a quarter of the
-        bytes)."""
+        bytes).
+        resolve: N > 1 for a G-buffer of N×N samples a pixel: the last pass may resolve them
+        in its shader (`resolving_passes`); its outputs are then at the output size, and only
+        those are encoded."""
         self._check_roles(plan, gbuffer)
         values: dict[str, TextureValue] = {}  # value key → texture holding it
         pooled: dict[int, object] = {}  # id → texture this run checked out and still holds
         origins: dict[str, object] = {}  # value key → what made it (reusing_unchanged_passes)
         finals = {str(ref) for ref in plan.outputs.values()}
         try:
-            for gpu_pass in self.passes(plan, encoded, gbuffer.frame.height):
-                self._run_pass(gpu_pass, gbuffer, values, pooled, timings, origins, finals)
+            passes, resolved = self.resolving_passes(plan, encoded, gbuffer.frame.height, resolve)
+            for index, gpu_pass in enumerate(passes):
+                self._run_pass(gpu_pass, gbuffer, values, pooled, timings, origins, finals,
+                               resolve if index == resolved else 1)
                 for key in gpu_pass.release:
                     value = values.pop(key, None)
                     if value is not None and id(value.texture) in pooled:
@@ -310,7 +355,7 @@ class Executor:
         return id(gbuffer), tuple(steps), tuple(reads)
 
     def _run_pass(self, gpu_pass: GpuPass, gbuffer: GpuGBuffer, values: dict, pooled: dict, timings,
-                  origins: dict, finals: set[str]) -> None:
+                  origins: dict, finals: set[str], resolve: int = 1) -> None:
         key = self._cache_key(gpu_pass, gbuffer, origins, finals)
         if key is not None and key in self._stage_cache:
             values.update(self._stage_cache[key])
@@ -325,12 +370,13 @@ class Executor:
             bindings.append(binds)
             local.update({step.key(s.name): f"n{k}_o_{s.name}" for s in step.stage.outputs})
         written = {}
+        size = (gbuffer.size[0] // resolve, gbuffer.size[1] // resolve)  # (resolving: the output size)
         for value_key, socket in gpu_pass.writes:
-            texture = self.pool.acquire(gbuffer.size, TEXTURE_COMPONENTS[socket.format])
+            texture = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
             pooled[id(texture)] = texture
             written[value_key] = TextureValue(texture, _SWIZZLE[socket.format])
         for name, _, _ in gpu_pass.encodes:
-            texture = self.pool.acquire(gbuffer.size, RGBA8)
+            texture = self.pool.acquire(size, RGBA8)
             pooled[id(texture)] = texture
             written[f"{name}#srgb8"] = TextureValue(texture, "xyzw")
         values.update(written)
@@ -339,7 +385,7 @@ class Executor:
             self._run_host(gpu_pass.steps[0], gbuffer, values, written)
         else:
             self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame,
-                       gbuffer.objects)
+                       gbuffer.objects, resolve)
         if timings is not None:
             self.ctx.finish()
             timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
@@ -436,8 +482,8 @@ class Executor:
             self._stage_cache = None
 
     def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
-              objects: int) -> None:
-        source = generate_source(gpu_pass, bindings, frame.height, objects)
+              objects: int, resolve: int = 1) -> None:
+        source = generate_source(gpu_pass, bindings, frame.height, objects, resolve)
         program, vao = self.device.program(source, lambda: self._compile(source), evictable=True)
         self.device.framebuffer(outputs).use()
         self.ctx.enable_only(0)

@@ -114,10 +114,15 @@ class Stylizer:
         pool, taken = self.device.pool, []
         try:
             taken += [pool.acquire(drawn, key) for key in held]
-            # (supersampled, the run writes float colour at N× and the resolve encodes it)
-            self.executor.reserve(pipeline.plan(), drawn, encoded if samples == 1 else frozenset())
-            if samples > 1:  # _run_supersampled's resolved outputs, one at a time
+            plan = pipeline.plan()
+            self.executor.reserve(plan, drawn, encoded, resolve=samples)
+            if samples > 1:  # _run_supersampled's separately resolved outputs, one at a time
+                passes, resolved = self.executor.resolving_passes(plan, encoded, drawn[1], samples)
+                in_shader = {key for key, _ in passes[resolved].writes} if resolved is not None else set()
+                in_shader |= {key for _, key, _ in passes[resolved].encodes} if resolved is not None else set()
                 for name in pipeline.outputs:
+                    if str(pipeline.outputs[name]) in in_shader:
+                        continue
                     key = RGBA8 if name in encoded else TEXTURE_COMPONENTS[pipeline.output_format(name)]
                     pool.release(pool.acquire(size, key))
         finally:
@@ -139,11 +144,17 @@ class Stylizer:
 
     def _run_supersampled(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names, encoded) -> dict[str, np.ndarray]:
         """Run at N× and resolve each output to the output size: node outputs (colour, line
-        coverage) by the box filter, G-buffer roles by the centre sample."""
+        coverage) by the box filter, G-buffer roles by the centre sample. The last pass
+        resolves its own outputs in its shader (Executor.resolving_passes); the rest here."""
         images = {}
-        with self.executor.run(pipeline.plan(), gbuffer) as outputs:
+        samples = gbuffer.samples
+        output_size = (gbuffer.size[0] // samples, gbuffer.size[1] // samples)
+        with self.executor.run(pipeline.plan(), gbuffer, encoded=encoded, resolve=samples) as outputs:
             for name, value in outputs.items():
                 if names is not None and name not in names:
+                    continue
+                if tuple(value.texture.size) == output_size:  # resolved (and encoded) in its shader
+                    images[name] = read_value(value, pipeline.output_format(name))
                     continue
                 mode = POINT if pipeline.outputs[name].node == SOURCE else BOX
                 resolved = resolve(self.device, value, gbuffer.samples, mode, encode=name in encoded)
