@@ -242,7 +242,7 @@ def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device,
     resolve pass; unfused, the separate resolve does it. The same pixels, bit for bit, except
     where a node antialiases with fwidth (toon: its neighbours are N samples away there, scaled
     by 1/N), which moves comic's band edges a little: within the golden images' rule (at most 1 %
-    of the pixels off by more than 0.016)."""
+    of the pixels off by more than 0.016). At N = 3 (IN_SHADER_RESOLVE) both take the resolve."""
     from npr_post import load_mesh
     import npr_post.gpu.stylizer as stylizer_module
 
@@ -261,7 +261,7 @@ def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device,
         images = {}
         for fuse in (True, False):
             stylizer = Stylizer(device, fuse=fuse)
-            with stylizer.render(mesh, camera, silhouette_width="2", samples=3) as gpu:
+            with stylizer.render(mesh, camera, silhouette_width="2", samples=2) as gpu:
                 images[fuse] = stylizer.run(pipeline, gpu, names={"color", "edges"}, encoded={"color"})
             if fuse:
                 in_shader, resolved[:] = list(resolved), []
@@ -277,3 +277,14 @@ def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device,
             off = difference.max(axis=-1) if difference.ndim == 3 else difference
             assert (off > 0.016).mean() <= 0.01 and off.max() < 0.25, output
     assert images[True]["color"][..., 3].max() == 255
+
+
+def test_three_samples_keep_the_separate_resolve(device):
+    """N = 3 measured slower resolved in the last pass's shader, so it keeps the resolve pass."""
+    from npr_post.gpu.executor import IN_SHADER_RESOLVE
+
+    plan = load_pipeline("comic").plan()
+    executor = Stylizer(device).executor
+    assert executor.resolving_passes(plan, {"color"}, 720, 2)[1] is not None
+    passes, resolved = executor.resolving_passes(plan, {"color"}, 1080, 3)
+    assert 3 not in IN_SHADER_RESOLVE and resolved is None and not any(p.encodes for p in passes)

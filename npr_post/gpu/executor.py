@@ -37,6 +37,12 @@ log = logging.getLogger("npr_post")
 TEXTURE_COMPONENTS = {"float": 1, "vec2": 2, "vec3": 4, "vec4": 4}
 _SWIZZLE = {"float": "x", "vec2": "xy", "vec3": "xyz", "vec4": "xyzw"}
 _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3": "vec4({}, 1.0)", "vec4": "{}"}
+# The N for which the last pass resolves its samples in its shader (resolving_passes). Per-pass
+# timings, comic on spot at 1080p, its last pass + the separate resolve against the in-shader
+# mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 355 → 400 (its samples, three texels apart
+# in each fragment, read the N×-size textures worse), so N = 3 and the unmeasured N > 4 keep
+# the separate resolve.
+IN_SHADER_RESOLVE = (2, 4)
 # G-buffer sockets computed in the shader instead of read from a texture.
 DERIVED = {"view": "npr_view_vector(uv)"}
 
@@ -218,6 +224,8 @@ class Executor:
         left to it, unencoded. resolve = 1: (passes, None)."""
         if resolve == 1:
             return self.passes(plan, encoded, height), None
+        if resolve not in IN_SHADER_RESOLVE:
+            return self.passes(plan, frozenset(), height), None
         finals = {str(ref) for ref in plan.outputs.values()}
         last = (self.passes(plan, frozenset(), height) or [None])[-1]
         if not self.fuse or last is None or last.host or not all(key in finals for key, _ in last.writes):
