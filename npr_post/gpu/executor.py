@@ -39,9 +39,9 @@ _SWIZZLE = {"float": "x", "vec2": "xy", "vec3": "xyz", "vec4": "xyzw"}
 _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3": "vec4({}, 1.0)", "vec4": "{}"}
 # The N for which the last pass resolves its samples in its shader (resolving_passes). Per-pass
 # timings, comic on spot at 1080p, its last pass + the separate resolve against the in-shader
-# mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 355 → 400 (its samples, three texels apart
-# in each fragment, read the N×-size textures worse), so N = 3 and the unmeasured N > 4 keep
-# the separate resolve.
+# mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 355 → 400 (not understood; perhaps how
+# llvmpipe's tiles read samples three texels apart), so N = 3 and the unmeasured N > 4 keep the
+# separate resolve.
 IN_SHADER_RESOLVE = (2, 4)
 # G-buffer sockets computed in the shader instead of read from a texture.
 DERIVED = {"view": "npr_view_vector(uv)"}
