@@ -150,10 +150,13 @@ def test_no_gl_context_exits_4(tmp_path):
 
 
 def test_debug_lists_the_gpu_passes(tmp_path):
-    """--debug prints the pipeline's GPU passes, numbered, fused: comic's last pass carries
-    sobel_edges, toon and composite in one shader."""
+    """--debug prints the pipeline's GPU passes on the input, numbered, fused: comic's last pass
+    carries sobel_edges, toon and composite in one shader."""
     result = run_subprocess("--debug", "stylize", "spot", "-p", "comic", "-o", tmp_path / "c.png", "--size", "32x32")
     assert result.returncode == 0, result.stderr
     listed = [line.split("pass ", 1)[1] for line in result.stderr.splitlines() if line.startswith("npr-post: pass ")]
     assert [entry.split(":")[0] for entry in listed] == [str(k + 1) for k in range(len(listed))]
     assert len(listed) >= 2 and "toon" in listed[-1] and "composite" in listed[-1]
+    # At the default 2×2 samples the last pass resolves them; 64 supersamples high, the core is
+    # left to the widening (Stage.left_out).
+    assert listed[-1].endswith("(resolving 2x2 samples)") and "core" not in listed[0]

@@ -187,7 +187,8 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
                     size, upload_roles = header.result()
                     prepare(stylizer, size, upload_roles=upload_roles)
             gbuffer = decoding.result()
-        return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
+        return LoadedInput(stylizer, _log_passes(stylizer, pipeline, stylizer.upload(gbuffer, camera.light)),
+                           source, True)
     # The mesh loads on a thread too (trimesh's parsing, the normals), while this one makes the
     # context and allocates the textures, whose sizes do not depend on the mesh. (A mesh that
     # fails to load fails after trimesh's import, so its textures are made first: such a
@@ -201,7 +202,8 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
                 samples=DEFAULT_SAMPLES if camera.samples is None else camera.samples,
                 silhouette=width is not None, albedo="albedo" in pipeline.sources()))
         mesh = loading.result()
-    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
+    gpu = _log_passes(stylizer, pipeline, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width))
+    return LoadedInput(stylizer, gpu, source, False,
                        mesh)
 
 
@@ -222,12 +224,21 @@ def _preparable(layout) -> tuple[tuple[int, int], set[str]] | None:
 
 
 def _stylizer(pipeline: Pipeline, device: GpuDevice | None, fuse: bool) -> Stylizer:
-    """A Stylizer on `device` (the process's default when None); with --debug, the plan's passes logged."""
-    stylizer = Stylizer(device, fuse)
-    if log.isEnabledFor(logging.DEBUG):  # --debug: the passes of the whole pipeline, unencoded
-        for index, gpu_pass in enumerate(stylizer.executor.passes(pipeline.plan())):
-            log.debug("pass %d: %s", index + 1, gpu_pass.label)
-    return stylizer
+    """A Stylizer on `device` (the process's default when None)."""
+    return Stylizer(device, fuse)
+
+
+def _log_passes(stylizer: Stylizer, pipeline: Pipeline, gpu: GpuGBuffer) -> GpuGBuffer:
+    """With --debug, the GPU passes of the whole pipeline (unencoded) on this G-buffer: which
+    passes there are depends on its height (Stage.left_out) and its samples (the last pass's
+    resolve)."""
+    if log.isEnabledFor(logging.DEBUG):
+        passes, resolved = stylizer.executor.resolving_passes(pipeline.plan(), frozenset(), gpu.frame.height,
+                                                              gpu.samples)
+        for index, gpu_pass in enumerate(passes):
+            note = f" (resolving {gpu.samples}x{gpu.samples} samples)" if index == resolved else ""
+            log.debug("pass %d: %s%s", index + 1, gpu_pass.label, note)
+    return gpu
 
 
 def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: CameraOptions,
