@@ -17,7 +17,12 @@ CONSOLE = threading.RLock()
 
 
 class ConsoleHandler(logging.StreamHandler):
-    """A StreamHandler that writes only while no decode has the console redirected."""
+    """A StreamHandler that writes only while no decode has the console redirected. Its lock is
+    CONSOLE itself: with a lock of its own, taken before CONSOLE, a thread logging while it holds
+    the capture and another logging meanwhile would each wait for the other's lock."""
+
+    def createLock(self) -> None:
+        self.lock = CONSOLE
 
     def emit(self, record: logging.LogRecord) -> None:
         with CONSOLE:

@@ -47,10 +47,13 @@ def _gl_library():
     global _gl
     if _gl is None:
         try:
-            library = ctypes.CDLL(os.environ.get("GLCONTEXT_LINUX_LIBGL") or ctypes.util.find_library("GL"))
+            path = os.environ.get("GLCONTEXT_LINUX_LIBGL") or ctypes.util.find_library("GL")
+            if path is None:
+                raise OSError("no libGL")  # (CDLL(None) would be the process's own symbols)
+            library = ctypes.CDLL(path)
             uint, pointer = ctypes.c_uint, ctypes.POINTER(ctypes.c_uint)
             for name, argtypes, restype in (
-                    ("glFinish", [], None), ("glGetError", [], uint),
+                    ("glFinish", [], None),
                     ("glGenTextures", [ctypes.c_int, pointer], None), ("glDeleteTextures", [ctypes.c_int, pointer], None),
                     ("glBindTexture", [uint, uint], None),
                     ("glTexImage2D", [uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, uint,
@@ -93,14 +96,18 @@ def new_texture(ctx, size, components: int, dtype: str, samples: int = 0, clamp:
     (about 20 ms for a 1080p RGBA32F texture here, 60–400 ms at 4K), and a thread loading the
     input meanwhile (trimesh's parsing) would wait for it under moderngl. It is made through
     ctypes and wrapped by moderngl (`external_texture`), which then never deletes it: release
-    it with `delete_texture`. Where no libGL loads, moderngl makes it."""
+    it with `delete_texture`. Where no libGL loads, or its calls reach no context (no name
+    comes back), moderngl makes it. As moderngl's, an allocation that fails leaves GL's error
+    flag set for the pass's own check (GpuDevice.check_error); reading the flag here would
+    take an earlier draw's error for this texture's."""
     gl, key = _gl_library(), (dtype, components)
-    if not gl or key not in _GL_FORMATS:
+    name = ctypes.c_uint(0)
+    if gl and key in _GL_FORMATS:
+        gl.glGenTextures(1, ctypes.byref(name))
+    if name.value == 0:
         texture = ctx.texture(size, components, samples=samples, dtype=dtype)
     else:
         internal, pixel_format, pixel_type = _GL_FORMATS[key]
-        name = ctypes.c_uint(0)
-        gl.glGenTextures(1, ctypes.byref(name))
         target = _TEXTURE_2D_MULTISAMPLE if samples else _TEXTURE_2D
         gl.glBindTexture(target, name)
         if samples:
@@ -108,10 +115,6 @@ def new_texture(ctx, size, components: int, dtype: str, samples: int = 0, clamp:
         else:
             gl.glTexImage2D(target, 0, internal, size[0], size[1], 0, pixel_format, pixel_type, None)
         gl.glBindTexture(target, 0)
-        error = gl.glGetError()
-        if error:
-            gl.glDeleteTextures(1, ctypes.byref(name))
-            raise GLContextError(f"allocating a {size[0]}x{size[1]} texture failed with GL error 0x{error:04X}")
         texture = ctx.external_texture(name.value, tuple(size), components, samples, dtype)
         texture.extra = _EXTERNAL
     if not samples:

@@ -246,7 +246,8 @@ class Executor:
         pool ends up holding no more than the run would have made itself. resolve: as `run`'s."""
         taken, values = [], {}
         try:
-            taken += [self.pool.acquire(size, key) for key in held]
+            for key in held:  # (one by one: a failing allocation leaves the earlier ones in `taken`)
+                taken.append(self.pool.acquire(size, key))
             passes, resolved = self.resolving_passes(plan, encoded, size[1], resolve)
             for index, gpu_pass in enumerate(passes):
                 written = size if index != resolved else (size[0] // resolve, size[1] // resolve)

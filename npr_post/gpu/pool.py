@@ -59,7 +59,8 @@ class TexturePool:
         repeated: that many at once), allocating what it lacks now (see Stylizer.reserve)."""
         taken = []
         try:
-            taken += [self.acquire(size, key) for key in keys]
+            for key in keys:  # (one by one: a failing allocation leaves the earlier ones in `taken`)
+                taken.append(self.acquire(size, key))
         finally:
             for texture in taken:
                 self.release(texture)

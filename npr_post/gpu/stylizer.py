@@ -111,23 +111,17 @@ class Stylizer:
         else:
             shape = {key: bool(value) for key, value in render.items() if key != "samples"}
             held = self.device.gbuffer_pass.keys(**shape, area=samples > 1)
-        pool, taken = self.device.pool, []
-        try:
-            taken += [pool.acquire(drawn, key) for key in held]
-            plan = pipeline.plan()
-            self.executor.reserve(plan, drawn, encoded, resolve=samples)
-            if samples > 1:  # _run_supersampled's separately resolved outputs, one at a time
-                passes, resolved = self.executor.resolving_passes(plan, encoded, drawn[1], samples)
-                in_shader = {key for key, _ in passes[resolved].writes} if resolved is not None else set()
-                in_shader |= {key for _, key, _ in passes[resolved].encodes} if resolved is not None else set()
-                for name in pipeline.outputs:
-                    if str(pipeline.outputs[name]) in in_shader:
-                        continue
+        plan = pipeline.plan()
+        self.executor.reserve(plan, drawn, encoded, held=held, resolve=samples)
+        if samples > 1:  # _run_supersampled's separately resolved node outputs, one at a time
+            passes, resolved = self.executor.resolving_passes(plan, encoded, drawn[1], samples)
+            in_shader = set() if resolved is None else (
+                {key for key, _ in passes[resolved].writes} | {key for _, key, _ in passes[resolved].encodes})
+            for name, ref in pipeline.outputs.items():
+                # (a G-buffer role's resolve takes its plane's kind: left to the run)
+                if ref.node != SOURCE and str(ref) not in in_shader:
                     key = RGBA8 if name in encoded else TEXTURE_COMPONENTS[pipeline.output_format(name)]
-                    pool.release(pool.acquire(size, key))
-        finally:
-            for texture in taken:
-                pool.release(texture)
+                    self.device.pool.reserve(size, [key])
 
     def run(self, pipeline: Pipeline, gbuffer: GpuGBuffer, names=None, encoded=frozenset()) -> dict[str, np.ndarray]:
         """Execute the pipeline and read back the named outputs (all by default); the nodes
