@@ -445,14 +445,18 @@ def test_multi_view_files_read_the_chosen_view(cli, tmp_path):
     assert_one_line_error(code, err, 2, "no view 'centre'")
 
 
-def test_the_textures_are_reserved_from_the_header_while_the_pixels_decode(device, tmp_path, native):
+def test_the_textures_are_reserved_from_the_header_while_the_pixels_decode(device, tmp_path):
     """load_input hands `prepare` the G-buffer's size and the roles it will assemble (those the
-    pipeline reads) before the decode ends, and stylize's reservation leaves its run nothing to
-    allocate. A file that fails before its header is checked never calls it."""
+    pipeline reads), and stylize's reservation leaves its run nothing to allocate: at a size no
+    other test uses, so the session's pool holds none of it before. A file that fails before
+    its header is checked never calls it."""
     from npr_post.nodes import load_pipeline
     from npr_post.tools.inputs import load_input
 
-    path, g = native
+    mesh = load_mesh("spot")
+    g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(77, 59), azimuth=215))
+    path = tmp_path / "native.exr"
+    write_gbuffer(g, path)
     pipeline = load_pipeline("comic")  # reads the silhouette and its proximity, not the albedo the file has
     calls = []
 
@@ -460,9 +464,11 @@ def test_the_textures_are_reserved_from_the_header_while_the_pixels_decode(devic
         calls.append((size, upload_roles & {"silhouette", "silhouette_proximity", "albedo", "beauty"}))
         stylizer.reserve(pipeline, size, encoded={"color"}, upload_roles=upload_roles)
 
+    before = device.pool.created
     loaded = load_input(str(path), pipeline, device=device, roles=pipeline.sources(), prepare=prepare)
     assert calls == [(g.size, {"silhouette", "silhouette_proximity"})]
     created = device.pool.created
+    assert created - before > 5  # the upload's planes and the run's textures, made by the reservation
     with loaded.gpu:
         loaded.stylizer.run(pipeline, loaded.gpu, encoded={"color"})
     assert device.pool.created == created

@@ -128,8 +128,8 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                     if socket is not None and socket.optional:
                         key = f"NPR_CONNECTED_{name.upper()}"
                         defines[key] = max(defines.get(key, held), held)
-                    elif socket is None:  # an earlier pass's result: 0 when that pass was left out (Stage.left_out)
-                        key = f"NPR_COMPUTED_{name.upper()}"
+                    elif socket is None and _made_by_a_pass_left_out(node_type, name):
+                        key = f"NPR_COMPUTED_{name.upper()}"  # 0 when that pass was left out
                         defines[key] = max(defines.get(key, held), held)
             if node_type.specialize is not None:
                 # The node's GLSL is included once for all its steps in the pass: each constant
@@ -209,6 +209,7 @@ class Executor:
         self._stage_cache: dict | None = None  # see reusing_parameter_free_passes
         self._unchanged = False  # see reusing_unchanged_passes
         self._slots: dict = {}  # reusing_unchanged_passes: a pass's slot → the key it holds now
+        self._logged: set[tuple] = set()  # the pass lists --debug has printed
 
     def passes(self, plan: Plan, encoded=frozenset(), height: int | None = None) -> list[GpuPass]:
         """The GPU passes of `plan` for images `height` pixels high (see plan_passes)."""
@@ -282,6 +283,7 @@ class Executor:
         finals = {str(ref) for ref in plan.outputs.values()}
         try:
             passes, resolved = self.resolving_passes(plan, encoded, gbuffer.frame.height, resolve)
+            self._log_passes(passes, resolved, resolve)
             for index, gpu_pass in enumerate(passes):
                 self._run_pass(gpu_pass, gbuffer, values, pooled, timings, origins, finals,
                                resolve if index == resolved else 1)
@@ -455,11 +457,24 @@ class Executor:
         unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
         return _Binding("texture", value.swizzle, f"tex_{unit}")
 
+    def _log_passes(self, passes: list[GpuPass], resolved: int | None, resolve: int) -> None:
+        """With --debug, the GPU passes a run draws (once per distinct list: a sequence's frames
+        repeat it): which there are depends on the G-buffer's height (Stage.left_out), its
+        samples (the resolve in the last pass's shader), the outputs asked for and encoded."""
+        if not log.isEnabledFor(logging.DEBUG):
+            return
+        lines = [f"pass {index + 1}: {gpu_pass.label}"
+                 + (f" (resolving {resolve}x{resolve} samples)" if index == resolved else "")
+                 for index, gpu_pass in enumerate(passes)]
+        if tuple(lines) not in self._logged:
+            self._logged.add(tuple(lines))
+            for line in lines:
+                log.debug("%s", line)
+
     def _left_out(self, step: NodeStep, name: str) -> bool:
         """Whether the earlier pass of step's node that makes `name` is one its readers can do
         without (Stage.left_out), so that its missing result means it was left out."""
-        return self.fuse and any(stage.left_out is not None and any(socket.name == name for socket in stage.outputs)
-                                 for stage in step.node.type.passes())
+        return self.fuse and _made_by_a_pass_left_out(step.node.type, name)
 
     @contextmanager
     def reusing_unchanged_passes(self):
@@ -519,6 +534,12 @@ class Executor:
         if "clip_depth" in program:
             program["clip_depth"].value = 0.0
         return program
+
+
+def _made_by_a_pass_left_out(node_type, name: str) -> bool:
+    """Whether `name` is an output of one of node_type's passes that may be left out (Stage.left_out)."""
+    return any(stage.left_out is not None and any(socket.name == name for socket in stage.outputs)
+               for stage in node_type.passes())
 
 
 def _absent(ref: Ref, gbuffer: GpuGBuffer) -> bool:

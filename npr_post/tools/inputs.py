@@ -179,7 +179,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
             decoding = reader.submit(read_exr, source, exr, relight=camera.light is not None, roles=roles,
                                      on_layout=lambda layout: header.set_result(_preparable(layout)))
-            stylizer = _stylizer(pipeline, device, fuse)
+            stylizer = Stylizer(device, fuse)
             if prepare is not None:
                 wait([header, decoding], return_when=FIRST_COMPLETED)
                 # (a file that fails before its header is checked, or one not worth it: no textures)
@@ -187,23 +187,21 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
                     size, upload_roles = header.result()
                     prepare(stylizer, size, upload_roles=upload_roles)
             gbuffer = decoding.result()
-        return LoadedInput(stylizer, _log_passes(stylizer, pipeline, stylizer.upload(gbuffer, camera.light)),
-                           source, True)
+        return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     # The mesh loads on a thread too (trimesh's parsing, the normals), while this one makes the
     # context and allocates the textures, whose sizes do not depend on the mesh. (A mesh that
     # fails to load fails after trimesh's import, so its textures are made first: such a
     # process took 0.65–0.7 → 0.8–1.2 s here, mostly freeing them at exit.)
     with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
         loading = reader.submit(load_mesh, source, camera.crease_angle)
-        stylizer = _stylizer(pipeline, device, fuse)
+        stylizer = Stylizer(device, fuse)
         if prepare is not None:
             width, _ = mesh_silhouette(pipeline, camera, silhouette_width)
             prepare(stylizer, camera.image_size, render=dict(
                 samples=DEFAULT_SAMPLES if camera.samples is None else camera.samples,
                 silhouette=width is not None, albedo="albedo" in pipeline.sources()))
         mesh = loading.result()
-    gpu = _log_passes(stylizer, pipeline, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width))
-    return LoadedInput(stylizer, gpu, source, False,
+    return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
                        mesh)
 
 
@@ -221,24 +219,6 @@ def _preparable(layout) -> tuple[tuple[int, int], set[str]] | None:
     if width * height > PREPARE_MAX_PIXELS or any(p.data_window != p.display_window for p in layout.parts):
         return None
     return layout.size, set(layout.roles)
-
-
-def _stylizer(pipeline: Pipeline, device: GpuDevice | None, fuse: bool) -> Stylizer:
-    """A Stylizer on `device` (the process's default when None)."""
-    return Stylizer(device, fuse)
-
-
-def _log_passes(stylizer: Stylizer, pipeline: Pipeline, gpu: GpuGBuffer) -> GpuGBuffer:
-    """With --debug, the GPU passes of the whole pipeline (unencoded) on this G-buffer: which
-    passes there are depends on its height (Stage.left_out) and its samples (the last pass's
-    resolve)."""
-    if log.isEnabledFor(logging.DEBUG):
-        passes, resolved = stylizer.executor.resolving_passes(pipeline.plan(), frozenset(), gpu.frame.height,
-                                                              gpu.samples)
-        for index, gpu_pass in enumerate(passes):
-            note = f" (resolving {gpu.samples}x{gpu.samples} samples)" if index == resolved else ""
-            log.debug("pass %d: %s%s", index + 1, gpu_pass.label, note)
-    return gpu
 
 
 def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: CameraOptions,
