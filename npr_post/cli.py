@@ -12,7 +12,7 @@ import os
 # One BLAS thread, unless the caller chose: npr_post's matrix products are small ones over big
 # arrays, which OpenBLAS's threads barely speed up, and those threads then spin for a while,
 # taking the cores from llvmpipe's next pass (the gradients' pass of a 1M-triangle frame took
-# 42 → 67 ms after one). Set before numpy loads OpenBLAS; pool workers inherit it.
+# 42 → 67 ms after one, hand-timed). Set before numpy loads OpenBLAS; pool workers inherit it.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse

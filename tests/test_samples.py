@@ -234,15 +234,17 @@ def test_the_screen_box_is_the_whole_image_when_a_point_is_behind_the_eye(sphere
     assert screen_box(np.zeros((0, 3), np.float32), camera) == (0, 0, 0, 0)
 
 
-@pytest.mark.parametrize("name,exact,separately", [("technical", True, []), ("comic", False, []),
-                                                    ("sketch", True, [False])])  # (its lines come before its last pass)
-def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device, name, exact, separately):
+@pytest.mark.parametrize("name,exact,separately,samples", [
+    ("technical", True, [], 2), ("comic", False, [], 2), ("technical", True, [], 4),
+    ("sketch", True, [False], 2)])  # (sketch's lines come before its last pass)
+def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device, name, exact, separately, samples):
     """Supersampled, the last pass evaluates its steps at each output pixel's N×N samples and
     writes their mean (the colour encoded after it), with no N×-size colour texture and no
     resolve pass; unfused, the separate resolve does it. The same pixels, bit for bit, except
     where a node antialiases with fwidth (toon: its neighbours are N samples away there, scaled
     by 1/N), which moves comic's band edges a little: within the golden images' rule (at most 1 %
-    of the pixels off by more than 0.016). At N = 3 (IN_SHADER_RESOLVE) both take the resolve."""
+    of the pixels off by more than 0.016; with fwidth left unscaled, 3.4 % were). At N = 3
+    (IN_SHADER_RESOLVE) both take the resolve."""
     from npr_post import load_mesh
     import npr_post.gpu.stylizer as stylizer_module
 
@@ -261,7 +263,7 @@ def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device,
         images = {}
         for fuse in (True, False):
             stylizer = Stylizer(device, fuse=fuse)
-            with stylizer.render(mesh, camera, silhouette_width="2", samples=2) as gpu:
+            with stylizer.render(mesh, camera, silhouette_width="2", samples=samples) as gpu:
                 images[fuse] = stylizer.run(pipeline, gpu, names={"color", "edges"}, encoded={"color"})
             if fuse:
                 in_shader, resolved[:] = list(resolved), []

@@ -244,7 +244,7 @@ class ContourCandidates:
             return None
         # n·x as three scaled columns, not `n @ x`: a matrix product goes to BLAS, whose threads
         # then spin for a while and took the cores from llvmpipe's next pass (the gradients'
-        # 42 → 67 ms at 1M triangles).
+        # 42 → 67 ms at 1M triangles, hand-timed with the executor's per-pass timings).
         if orthographic:  # the camera's +z, toward the viewer, in world space
             toward = rotation.T @ np.array([0.0, 0.0, 1.0])
             signs = [_dot(n, toward) for n in self.normals]

@@ -8,9 +8,10 @@ MiB, each decoded EXR channel 7.9 MiB, the PNG's buffers) came back as fresh pag
 frame, every page faulted in and cleared by the kernel, and unmapped again: system time.
 With the thresholds raised once, freed blocks stay in the heap for the next frame.
 
-Measured on this project's machine (2 cores, llvmpipe): a 12-frame 1080p sequence through comic,
-3.5–4.0 → 2.9–3.1 s, system time 1.1–1.4 → 0.4–0.5 s (the same thresholds set by
-GLIBC_TUNABLES; benchmarks/bench_sequence.py has the latest numbers). What it costs: the
+Timed by hand on this project's machine (2 cores, llvmpipe), a 12-frame 1080p sequence through
+comic: 3152 → 2943 ms (6 interleaved runs against the commit before), system time 1.1–1.4 →
+0.4–0.5 s (the same thresholds set by GLIBC_TUNABLES, two runs each). bench_sequence.py's
+24-frame numbers in the README include it. What it costs: the
 process keeps up to MAX_KEPT of freed memory for reuse instead of returning it.
 """
 

@@ -54,7 +54,8 @@ def _gl_library():
             uint, pointer = ctypes.c_uint, ctypes.POINTER(ctypes.c_uint)
             for name, argtypes, restype in (
                     ("glFinish", [], None),
-                    ("glGenTextures", [ctypes.c_int, pointer], None), ("glDeleteTextures", [ctypes.c_int, pointer], None),
+                    ("glGenTextures", [ctypes.c_int, pointer], None),
+                    ("glDeleteTextures", [ctypes.c_int, pointer], None),
                     ("glBindTexture", [uint, uint], None),
                     ("glTexImage2D", [uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, uint,
                                       uint, ctypes.c_void_p], None),
@@ -93,7 +94,7 @@ _TEXTURE_2D, _TEXTURE_2D_MULTISAMPLE = 0x0DE1, 0x9100
 def new_texture(ctx, size, components: int, dtype: str, samples: int = 0, clamp: bool = False):
     """An empty texture with NEAREST filtering (clamp-to-edge with `clamp`), allocated without
     holding the GIL: llvmpipe clears a new texture's memory, the first touch of every page
-    (about 20 ms for a 1080p RGBA32F texture here, 60–400 ms at 4K), and a thread loading the
+    (about 20 ms for a 1080p RGBA32F texture here, 60–400 ms at 4K, hand-timed), and a thread loading the
     input meanwhile (trimesh's parsing) would wait for it under moderngl. It is made through
     ctypes and wrapped by moderngl (`external_texture`), which then never deletes it: release
     it with `delete_texture`. Where no libGL loads, or its calls reach no context (no name

@@ -37,9 +37,9 @@ log = logging.getLogger("npr_post")
 TEXTURE_COMPONENTS = {"float": 1, "vec2": 2, "vec3": 4, "vec4": 4}
 _SWIZZLE = {"float": "x", "vec2": "xy", "vec3": "xyz", "vec4": "xyzw"}
 _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3": "vec4({}, 1.0)", "vec4": "{}"}
-# The N for which the last pass resolves its samples in its shader (resolving_passes). Per-pass
-# timings, comic on spot at 1080p, its last pass + the separate resolve against the in-shader
-# mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 355 → 400 (not understood; perhaps how
+# The N for which the last pass resolves its samples in its shader (resolving_passes). Hand-timed
+# with the per-pass timings, comic on spot at 1080p, its last pass + the separate resolve against
+# the in-shader mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 355 → 400 (not understood; perhaps how
 # llvmpipe's tiles read samples three texels apart), so N = 3 and the unmeasured N > 4 keep the
 # separate resolve.
 IN_SHADER_RESOLVE = (2, 4)
@@ -112,7 +112,8 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
             # passes read get helpers here too, reading 0, so that the file compiles.
             others = [*node_type.inputs, *(o for st in node_type.stages[:-1] for o in st.outputs)]
             for socket in others:
-                if socket.sampled and not (k == 0 and socket.name in stage.reads and stage.samples(node_type, socket.name)):
+                real = k == 0 and socket.name in stage.reads and stage.samples(node_type, socket.name)
+                if socket.sampled and not real:
                     head.append(f"{socket.format} {socket.name}_at(ivec2 offset) {{ return {socket.format}(0.0); }}")
                     if socket.format == "float":
                         head.append(f"vec4 {socket.name}_gather(vec2 corner) {{ return vec4(0.0); }}")

@@ -27,8 +27,8 @@ pool, takes 0.04 s.) From a mesh's second frame on, the test runs only on the
 records that can be contour edges for the camera (core.adjacency's
 ContourCandidates, from each record's two face planes, on the CPU: 8.5 ms for those
 1.5M records, 3,699 kept), which leaves the image bit for bit the same: the pass
-with the G-buffer 149 → 93 ms at 1M triangles (per-frame times in one process, the
-candidates on and off).
+with the G-buffer 149 → 93 ms at 1M triangles (hand-timed: per-frame times in one process,
+the candidates on and off).
 
 Width follows Freestyle's convention by default: `2` means 2 × height / 480
 pixels, so lines keep their share of the image at any resolution; `3px` is an

@@ -225,10 +225,10 @@ def sobel_edges_cpu(inputs, params, frame):
 
 OUTPUTS = LINE_OUTPUTS
 # The least widening reach (taps each side) at which the core is worth its own pass: the x widening
-# computed it again for each of its 2R + 1 taps. Per-pass timings, comic on llvmpipe: at 1080p
-# (reach 2) a core pass cost what it saved or more (1M-triangle sphere: gradient + core 47 → 70
-# ms, widening 17 → 9); on the 2×2-sampled 1080p frame (reach 4) gradient + x widening 302 → 202
-# ms.
+# computed it again for each of its 2R + 1 taps. Hand-timed with the executor's per-pass timings,
+# comic on llvmpipe: at 1080p (reach 2) a core pass cost what it saved or more (1M-triangle sphere:
+# gradient + core 47 → 70 ms, widening 17 → 9); on the 2×2-sampled 1080p frame (reach 4) gradient
+# + x widening 302 → 202 ms.
 CORE_PASS_REACH = 3
 
 SOBEL_EDGES = NodeType(

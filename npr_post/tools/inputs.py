@@ -173,7 +173,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     if is_exr:
         # Decode on a thread while this one makes the GL context. OpenEXR's File holds the GIL,
         # but its pool's threads and Mesa's start-up overlap: the 1080p comic process took
-        # 783 → 677 ms, with only the pipeline's roles assembled. Allocating the textures
+        # 783 → 677 ms (timed by hand), with only the pipeline's roles assembled. Allocating the textures
         # (`prepare`) overlaps it too.
         header = Future()
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
@@ -191,7 +191,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     # The mesh loads on a thread too (trimesh's parsing, the normals), while this one makes the
     # context and allocates the textures, whose sizes do not depend on the mesh. (A mesh that
     # fails to load fails after trimesh's import, so its textures are made first: such a
-    # process took 0.65–0.7 → 0.8–1.2 s here, mostly freeing them at exit.)
+    # process took 0.65–0.7 → 0.8–1.2 s here, timed by hand, mostly freeing them at exit.)
     with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
         loading = reader.submit(load_mesh, source, camera.crease_angle)
         stylizer = Stylizer(device, fuse)
