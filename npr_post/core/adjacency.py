@@ -234,6 +234,10 @@ class ContourCandidates:
         self.margins = [self.MARGIN * np.sqrt(np.einsum("ij,ij->i", n, n)) for n in normals]
         self.normals = [tuple(np.ascontiguousarray(n[:, i]) for i in range(3)) for n in normals]  # columns
         self.centre, self.radius = np.asarray(bounds[0], dtype=np.float64), float(bounds[1])
+        # Per-frame scratch (the two signs, a product), so a frame allocates only its masks; one
+        # caller at a time (the GL thread).
+        self._signs = [np.empty(len(records)), np.empty(len(records))]
+        self._scratch = np.empty(len(records))
 
     def __call__(self, world_to_camera: np.ndarray, orthographic: bool) -> np.ndarray | None:
         """Indices (int64, ascending) of the records that may be contour edges; None when some
@@ -245,20 +249,27 @@ class ContourCandidates:
         # n·x as three scaled columns, not `n @ x`: a matrix product goes to BLAS, whose threads
         # then spin for a while and took the cores from llvmpipe's next pass (the gradients'
         # 42 → 67 ms at 1M triangles, hand-timed with the executor's per-pass timings).
+        signs, scratch = self._signs, self._scratch
         if orthographic:  # the camera's +z, toward the viewer, in world space
-            toward = rotation.T @ np.array([0.0, 0.0, 1.0])
-            signs = [_dot(n, toward) for n in self.normals]
-            reach = 1.0
+            point, reach = rotation.T @ np.array([0.0, 0.0, 1.0]), 1.0
         else:
-            eye = -rotation.T @ translation
-            signs = [_dot(n, eye) - k for n, k in zip(self.normals, self.offsets)]
-            reach = float(np.linalg.norm(eye - self.centre)) + self.radius
+            point = -rotation.T @ translation  # the eye
+            reach = float(np.linalg.norm(point - self.centre)) + self.radius
+        for n, k, s in zip(self.normals, self.offsets, signs):
+            _dot_into(n, point, s, scratch)
+            if not orthographic:
+                s -= k
         keep = (signs[0] < 0) != (signs[1] < 0)
         for s, m in zip(signs, self.margins):
-            keep |= np.abs(s) <= m * reach
+            np.abs(s, out=s)
+            np.multiply(m, reach, out=scratch)
+            keep |= s <= scratch
         return np.flatnonzero(keep)
 
 
-def _dot(columns: tuple, x: np.ndarray) -> np.ndarray:
-    """Σ columns[i]·x[i]: a (R,) array of dot products with one vector, by numpy's own loops."""
-    return columns[0] * x[0] + columns[1] * x[1] + columns[2] * x[2]
+def _dot_into(columns: tuple, x: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> None:
+    """out = Σ columns[i]·x[i], (R,) dot products with one vector, by numpy's own loops, in place."""
+    np.multiply(columns[0], x[0], out=out)
+    for column, value in zip(columns[1:], x[1:]):
+        np.multiply(column, value, out=scratch)
+        out += scratch
