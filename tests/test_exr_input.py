@@ -496,3 +496,19 @@ def test_a_header_whose_data_does_not_fill_its_window_reserves_nothing(device, t
                         prepare=lambda *args, **kwargs: calls.append(args))
     loaded.gpu.release()
     assert calls == [] and loaded.gpu.size == (64, 48)
+
+
+def test_only_a_header_whose_data_fills_its_window_up_to_8k_is_prepared_for():
+    from types import SimpleNamespace
+
+    from npr_post.tools.inputs import PREPARE_MAX_PIXELS, _preparable
+
+    def layout(width, height, data=None):
+        window = (0, 0, width - 1, height - 1)
+        part = SimpleNamespace(display_window=window, data_window=data or window)
+        return SimpleNamespace(size=(width, height), parts=[part], roles={"depth": [], "silhouette": []})
+
+    assert _preparable(layout(1920, 1080)) == ((1920, 1080), {"depth", "silhouette"})
+    assert _preparable(layout(7680, 4320)) is not None and 7680 * 4320 == PREPARE_MAX_PIXELS
+    assert _preparable(layout(7681, 4320)) is None
+    assert _preparable(layout(1920, 1080, data=(0, 0, 99, 99))) is None

@@ -489,3 +489,35 @@ def test_the_contour_candidates_leave_the_silhouette_bit_for_bit_the_same(device
     full, culled = tested[0::2], tested[1::2]
     assert full == [edge_count] * len(cameras)
     assert max(culled) < edge_count / 4, (culled, edge_count)
+
+
+def test_the_contour_candidates_hold_every_contour_record_and_step_aside_near_the_eye():
+    """On the CPU alone: every record whose two faces the eye sees from opposite sides (float64
+    facing computed here from the positions, the edge test's rule) is a candidate, for cameras
+    all round a sphere and a torus; with the eye inside the bounding sphere there are none (None:
+    the GPU tests every record)."""
+    from npr_post.core.adjacency import ContourCandidates
+
+    for mesh in (_closed_meshes()["sphere"], _closed_meshes()["torus"]):
+        adjacency = edge_adjacency(mesh.positions, mesh.faces)
+        candidates = ContourCandidates(mesh.positions, adjacency.records, adjacency.bounds)
+        p = mesh.positions.astype(np.float64)
+        c, a, b, d = (p[adjacency.records[:, i]] for i in range(4))
+        centre, radius = mesh.bounding_sphere()
+        for azimuth in range(0, 360, 45):
+            for projection in ("perspective", "orthographic"):
+                camera = orbit_camera(centre, radius, size=(64, 64), azimuth=float(azimuth), elevation=25.0,
+                                      projection=projection)
+                if projection == "perspective":
+                    eye = np.linalg.inv(camera.world_to_camera)[:3, 3]
+                    s1 = np.einsum("ij,ij->i", np.cross(b - a, c - a), eye - a)
+                    s2 = np.einsum("ij,ij->i", np.cross(a - b, d - b), eye - b)
+                else:
+                    toward = camera.world_to_camera[2, :3]  # the camera's +z in world space
+                    s1, s2 = np.cross(b - a, c - a) @ toward, np.cross(a - b, d - b) @ toward
+                contour = np.flatnonzero((s1 < 0) != (s2 < 0))
+                kept = candidates(camera.world_to_camera, projection == "orthographic")
+                assert len(contour) > 20 and np.isin(contour, kept).all()
+                assert len(kept) < len(adjacency.records) / 4
+        inside = orbit_camera(centre, radius, size=(64, 64), distance=0.5)
+        assert candidates(inside.world_to_camera, False) is None
