@@ -48,7 +48,7 @@ def main() -> None:
     pipeline = load_pipeline("comic")
     gpu_mesh = stylizer.upload_mesh(mesh)
     unboxed = stylizer.upload_mesh(mesh)
-    unboxed.points = None  # no screen box: the area pass draws over the whole image
+    unboxed.box_points = None  # no screen box: the area pass draws over the whole image
 
     def built_in(n, uploaded=gpu_mesh):
         def run():

@@ -195,11 +195,11 @@ def test_a_rim_pixel_has_the_surface_colour_not_the_background_data(device, sphe
 
 @pytest.mark.parametrize("shift", [0.0, 0.9])  # centred, and half off the right edge
 def test_the_area_pass_scissored_to_the_mesh_box_changes_nothing(device, sphere, shift):
-    """The area pass draws only inside the mesh's screen box (area_pass.screen_box); the result
+    """The area pass draws only inside the mesh's screen box (core.camera.screen_box); the result
     is bit for bit that of drawing the whole image, and the box holds every covered pixel."""
     from dataclasses import replace
 
-    from npr_post.gpu.area_pass import screen_box
+    from npr_post.core.camera import screen_box
 
     mesh, camera = sphere
     small = mesh_from_arrays(mesh.positions * 0.4 + np.array([shift, 0.2, 0.0], np.float32), mesh.faces)
@@ -209,7 +209,7 @@ def test_the_area_pass_scissored_to_the_mesh_box_changes_nothing(device, sphere,
     for keep_box in (True, False):
         gpu_mesh = stylizer.upload_mesh(small)
         if not keep_box:
-            gpu_mesh.points = None  # the whole image, as before the box
+            gpu_mesh.box_points = None  # the whole image, as before the box
         with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=2) as gpu:
             outputs.append(stylizer.run(load_pipeline("comic"), gpu, names={"color", "edges"}))
         gpu_mesh.release()
@@ -225,7 +225,7 @@ def test_the_area_pass_scissored_to_the_mesh_box_changes_nothing(device, sphere,
 
 
 def test_the_screen_box_is_the_whole_image_when_a_point_is_behind_the_eye(sphere):
-    from npr_post.gpu.area_pass import screen_box
+    from npr_post.core.camera import screen_box
 
     _, camera = sphere
     eye = np.linalg.inv(camera.world_to_camera)[:3, 3]

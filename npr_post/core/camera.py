@@ -283,3 +283,57 @@ def unit_light(light) -> np.ndarray:
         raise UsageError(f"the light direction must be a finite non-zero vector, got "
                          f"{','.join(f'{c:g}' for c in vector)}")
     return vector / length
+
+
+def screen_box(points: np.ndarray, camera: Camera) -> tuple[int, int, int, int] | None:
+    """The window rectangle (x, y, width, height) that holds every fragment of triangles with
+    corners among `points`, as the geometry passes draw them (y flipped): the bounding box of
+    the projected points, a pixel wider each side for rounding; None (the whole image) when a
+    point is at or behind the eye plane (w ≤ 0), where the projection of a triangle is no
+    longer inside that of its corners. Width or height 0: nothing is on screen."""
+    width, height = camera.width, camera.height
+    if len(points) == 0:
+        return 0, 0, 0, 0
+    m = (GL_FLIP_Y @ camera.camera_to_ndc @ camera.world_to_camera)[[0, 1, 3]].astype(np.float32)
+    # float32, on the vertex buffer's own copy: a frame of a 1M-vertex mesh pays one (V, 3) product;
+    # its rounding is far inside the box's pixel of margin.
+    # (einsum's own loop: a matrix product would wake OpenBLAS's threads, which then spin and
+    # take the cores from llvmpipe's next pass)
+    clip = np.einsum("vi,ji->vj", points, m[:, :3]) + m[:, 3]
+    w = clip[:, 2]
+    if not np.isfinite(clip).all() or w.min() <= 1e-9:
+        return None
+    x, y = clip[:, 0] / w, clip[:, 1] / w  # NDC; window = (ndc · ½ + ½) · size
+    left = max(math.floor((x.min() * 0.5 + 0.5) * width) - 1, 0)
+    right = min(math.ceil((x.max() * 0.5 + 0.5) * width) + 1, width)
+    bottom = max(math.floor((y.min() * 0.5 + 0.5) * height) - 1, 0)
+    top = min(math.ceil((y.max() * 0.5 + 0.5) * height) + 1, height)
+    return left, bottom, max(right - left, 0), max(top - bottom, 0)
+
+
+# Up to this many vertices `box_points` keeps them all: screen_box then costs about 2 ms a
+# frame (hand-timed; 19 ms at 500k vertices, 2.3 for their 64-point runs' corners).
+EXACT_BOX_POINTS = 65536
+
+
+def box_points(points: np.ndarray) -> np.ndarray:
+    """Points whose `screen_box` holds that of `points` (float32): all of them, or for large
+    meshes `chunk_box_corners`, an eighth as many."""
+    points = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+    return points if len(points) <= EXACT_BOX_POINTS else chunk_box_corners(points, 64)
+
+
+def chunk_box_corners(points: np.ndarray, chunk: int) -> np.ndarray:
+    """The 8 corners of the axis-aligned box around each run of `chunk` consecutive points,
+    (8·⌈V/chunk⌉, 3) float32. Every point lies in its run's box and a box projects inside its
+    corners' projections while they are in front of the eye, so `screen_box` of the corners
+    holds that of the points; a little larger where the vertex order is coherent in space, as
+    a large mesh's usually is (a shuffled one gives a looser box, never a wrong one)."""
+    points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    if len(points) == 0:
+        return points
+    padded = np.concatenate([points, np.repeat(points[-1:], -len(points) % chunk, axis=0)])
+    runs = padded.reshape(-1, chunk, 3)
+    low, high = runs.min(axis=1), runs.max(axis=1)
+    corners = [np.where(np.array([(k >> axis) & 1 for axis in range(3)], bool), high, low) for k in range(8)]
+    return np.ascontiguousarray(np.stack(corners, axis=1).reshape(-1, 3))

@@ -22,40 +22,12 @@ to the rim fill, whose targets are the four float planes.
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
-from npr_post.core.camera import GL_FLIP_Y, Camera
+from npr_post.core.camera import Camera, screen_box
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import write_camera
 from npr_post.gpu.pool import DEPTH, MSAA4, RG16F
 from npr_post.gpu.textures import TARGETS
-
-
-def screen_box(points: np.ndarray, camera: Camera) -> tuple[int, int, int, int] | None:
-    """The window rectangle (x, y, width, height) that holds every fragment of triangles with
-    corners among `points`, as the geometry passes draw them (y flipped): the bounding box of
-    the projected points, a pixel wider each side for rounding; None (the whole image) when a
-    point is at or behind the eye plane (w ≤ 0), where the projection of a triangle is no
-    longer inside that of its corners. Width or height 0: nothing is on screen."""
-    width, height = camera.width, camera.height
-    if len(points) == 0:
-        return 0, 0, 0, 0
-    m = (GL_FLIP_Y @ camera.camera_to_ndc @ camera.world_to_camera)[[0, 1, 3]].astype(np.float32)
-    # float32, on the vertex buffer's own copy: a frame of a 1M-vertex mesh pays one (V, 3) product;
-    # its rounding is far inside the box's pixel of margin.
-    clip = points @ m[:, :3].T + m[:, 3]
-    w = clip[:, 2]
-    if not np.isfinite(clip).all() or w.min() <= 1e-9:
-        return None
-    x, y = clip[:, 0] / w, clip[:, 1] / w  # NDC; window = (ndc · ½ + ½) · size
-    left = max(math.floor((x.min() * 0.5 + 0.5) * width) - 1, 0)
-    right = min(math.ceil((x.max() * 0.5 + 0.5) * width) + 1, width)
-    bottom = max(math.floor((y.min() * 0.5 + 0.5) * height) - 1, 0)
-    top = min(math.ceil((y.max() * 0.5 + 0.5) * height) + 1, height)
-    return left, bottom, max(right - left, 0), max(top - bottom, 0)
 
 
 class AreaPass:
@@ -85,7 +57,7 @@ class AreaPass:
             vbo, ibo = gpu_mesh.buffers
             gpu_mesh.area_vao = ctx.vertex_array(self.program, [(vbo, "3f 36x", "in_position")],
                                                  index_buffer=ibo, index_element_size=4)
-        box = screen_box(gpu_mesh.points, camera) if gpu_mesh.points is not None else None
+        box = screen_box(gpu_mesh.box_points, camera) if gpu_mesh.box_points is not None else None
         multisampled = pool.acquire(size, MSAA4)
         share = pool.acquire(size, RG16F)
         rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere

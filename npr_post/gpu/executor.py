@@ -15,12 +15,14 @@ until the caller releases them. Nothing is read back between nodes.
 from __future__ import annotations
 
 import logging
+import re
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
+from npr_post.core.bbox import MARGIN, BBox, downscaled, grow, outside, union
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import ROLES_OFTEN_ABSENT, Frame
 from npr_post.core.resources import expand_includes, shader_source
@@ -43,6 +45,29 @@ _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3"
 # llvmpipe's tiles read samples three texels apart), so N = 3 and the unmeasured N > 4 keep the
 # separate resolve.
 IN_SHADER_RESOLVE = (2, 4)
+# Copies each texel outside `box` (first and last texel, inclusive) from the nearest in it.
+_FILL_SOURCE = """#version 450 core
+uniform sampler2D source;
+uniform ivec4 box;
+layout(location = 0) out vec4 value;
+void main() {
+    value = texelFetch(source, clamp(ivec2(gl_FragCoord.xy), box.xy, box.zw), 0);
+}
+"""
+_POSITION = re.compile(r"\b(gl_FragCoord|gl_SamplePosition|uv|npr_view_vector)\b")
+_READS_POSITION: dict[str, bool] = {}
+
+
+def reads_position(node_type) -> bool:
+    """Whether the node's GLSL looks at the pixel's position (gl_FragCoord, `uv`, the view
+    vector): its result over a background then changes from pixel to pixel, so no bbox holds
+    it (core.bbox). Read from the shader file, so a new node is never wrongly bounded."""
+    name = node_type.shader_file
+    if name not in _READS_POSITION:
+        _READS_POSITION[name] = bool(_POSITION.search(shader_source(name)))
+    return _READS_POSITION[name]
+
+
 # G-buffer sockets computed in the shader instead of read from a texture.
 DERIVED = {"view": "npr_view_vector(uv)"}
 
@@ -54,6 +79,10 @@ class _Binding:
     kind: str  # "texture", "derived", "constant" or "local"
     swizzle: str = ""  # components, for a texture; the DERIVED name, for a derived value
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
+    # A texture's bbox (core.bbox): outside it all is background (a role) or its edge's value
+    # (an earlier pass's result, whose reads are then `clamped` to it). None: unknown.
+    bbox: BBox | None = None
+    clamped: bool = False
 
 
 def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0,
@@ -82,11 +111,20 @@ def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], heig
                 # normal share a target) become one fetch the compiler can merge.
                 if f"uniform sampler2D {binding.sampler};" not in head:
                     head.append(f"uniform sampler2D {binding.sampler};")
-                fetch = f"texture({binding.sampler}, uv).{binding.swizzle}"
-                sampled = f"texture({binding.sampler}, uv + vec2(offset) / u_size).{binding.swizzle}"
+                at_pixel, at_offset, at_corner = "uv", "uv + vec2(offset) / u_size", "uv + corner / u_size"
+                if binding.clamped:
+                    # Reads clamped to the texture's bbox, <sampler>_box = its first and last
+                    # texel centres (uv): outside it the value is its edge's (core.bbox).
+                    box = f"{binding.sampler}_box"
+                    if f"uniform vec4 {box};" not in head:
+                        head.append(f"uniform vec4 {box};")
+                    at_pixel, at_offset = (f"clamp({coord}, {box}.xy, {box}.zw)" for coord in (at_pixel, at_offset))
+                    at_corner = f"clamp({at_corner}, {box}.xy + 0.5 / u_size, {box}.zw - 0.5 / u_size)"
+                fetch = f"texture({binding.sampler}, {at_pixel}).{binding.swizzle}"
+                sampled = f"texture({binding.sampler}, {at_offset}).{binding.swizzle}"
                 # The 2×2 texels around the pixel's corner `corner` (±0.5, ±0.5 texels from its
                 # centre), unfiltered: four such gathers read a 3×3 neighbourhood of one channel.
-                gathered = (f"textureGather({binding.sampler}, uv + corner / u_size, "
+                gathered = (f"textureGather({binding.sampler}, {at_corner}, "
                             f"{'xyzw'.index(binding.swizzle[0])})")
             elif binding.kind == "derived":
                 fetch = sampled = DERIVED[binding.swizzle]
@@ -295,6 +333,10 @@ class Executor:
             self.device.check_error("a pipeline pass")
             outputs = {name: values.get(f"{name}#srgb8") or values[str(ref)] if ref.node != SOURCE
                        else gbuffer.roles[ref.socket] for name, ref in plan.outputs.items()}
+            filled = {}  # (two outputs may share a texture)
+            for name, value in outputs.items():
+                if value.bbox is not None:
+                    outputs[name] = filled.setdefault(id(value.texture), self._filled(value))
         except BaseException:
             for texture in pooled.values():
                 self.pool.release(texture)
@@ -383,21 +425,24 @@ class Executor:
             local.update({step.key(s.name): f"n{k}_o_{s.name}" for s in step.stage.outputs})
         written = {}
         size = (gbuffer.size[0] // resolve, gbuffer.size[1] // resolve)  # (resolving: the output size)
+        box = None if gpu_pass.host else self._pass_bbox(gpu_pass, bindings, gbuffer)
+        if box is not None and resolve > 1:
+            box = downscaled(box, resolve, size)
         for value_key, socket in gpu_pass.writes:
             texture = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
             pooled[id(texture)] = texture
-            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format])
+            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format], box)
         for name, _, _ in gpu_pass.encodes:
             texture = self.pool.acquire(size, RGBA8)
             pooled[id(texture)] = texture
-            written[f"{name}#srgb8"] = TextureValue(texture, "xyzw")
+            written[f"{name}#srgb8"] = TextureValue(texture, "xyzw", box)
         values.update(written)
         start = time.perf_counter()
         if gpu_pass.host:
-            self._run_host(gpu_pass.steps[0], gbuffer, values, written)
+            self._run_host(gpu_pass.steps[0], gbuffer, values, written, self._filled)
         else:
             self._draw(gpu_pass, bindings, units, [v.texture for v in written.values()], gbuffer.frame,
-                       gbuffer.objects, resolve)
+                       gbuffer.objects, resolve, box)
         if timings is not None:
             self.ctx.finish()
             timings[gpu_pass.label] = (time.perf_counter() - start) * 1e3
@@ -413,10 +458,61 @@ class Executor:
                     for value in self._stage_cache.pop(previous).values():
                         self.pool.release(value.texture)
 
+    def _pass_bbox(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> BBox | None:
+        """The pass's bbox (core.bbox): the union of its textures' grown by how far it reads
+        them and MARGIN, so that it draws only inside it; None (the whole image) where a
+        texture's is unknown, a step looks at the pixel's position (reads_position) or reads
+        neighbours without a declared `Stage.reach`, or nothing bounds it."""
+        boxes, reach = [], 0
+        for step, binds in zip(gpu_pass.steps, bindings):
+            node_type = step.node.type
+            if reads_position(node_type):
+                return None
+            for name, binding in binds.items():
+                if binding.kind == "derived":
+                    return None  # (the view vector: a function of the position)
+                if binding.kind != "texture":
+                    continue
+                if binding.bbox is None:
+                    return None
+                boxes.append(binding.bbox)
+                if step.stage.samples(node_type, name):
+                    if step.stage.reach is None:
+                        return None
+                    reach = max(reach, int(step.stage.reach(step.node.params, gbuffer.frame.height)))
+        if not boxes:
+            return None
+        return grow(union(boxes), reach + MARGIN, gbuffer.size)
+
+    def _filled(self, value: TextureValue) -> TextureValue:
+        """`value` with every texel its own: outside its bbox each texel takes the value at
+        the nearest texel of the bbox's edge (the value there, core.bbox), drawn in place as
+        up to four strips that read only the bbox and write only outside it (disjoint
+        texels: GL 4.5 §9.3.1's first exception to the feedback-loop rule)."""
+        if value.bbox is None:
+            return value
+        texture, box = value.texture, value.bbox
+        size = tuple(texture.size)
+        program, vao = self.device.program(_FILL_SOURCE, lambda: self._compile(_FILL_SOURCE))
+        program["source"].value = 0
+        program["box"].value = (box[0], box[1], box[0] + max(box[2], 1) - 1, box[1] + max(box[3], 1) - 1)
+        texture.use(location=0)
+        framebuffer = self.device.framebuffer([texture])
+        framebuffer.use()
+        self.ctx.enable_only(0)
+        try:
+            for strip in outside(box, size):
+                framebuffer.scissor = strip
+                vao.render(vertices=3)
+        finally:
+            framebuffer.scissor = None
+        return TextureValue(texture, value.swizzle)
+
     @staticmethod
-    def _run_host(step: NodeStep, gbuffer: GpuGBuffer, values: dict, written: dict) -> None:
-        """A host pass: its reads read back (None when unconnected or absent), the stage's
-        function on them, its outputs written into the pass's textures."""
+    def _run_host(step: NodeStep, gbuffer: GpuGBuffer, values: dict, written: dict, filled) -> None:
+        """A host pass: its reads read back (None when unconnected or absent; `filled` first,
+        so that no stale texel outside a bbox is read), the stage's function on them, its
+        outputs written into the pass's textures."""
         arrays = {}
         for name in step.stage.reads:
             ref, key = step.node.inputs.get(name), step.read_key(name)
@@ -426,7 +522,7 @@ class Executor:
             if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
                 raise InputError(f"{step.node.name}.{name}: a host pass cannot read the derived role {ref.socket}")
             value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
-            arrays[name] = read_value(value, step.node.type.socket(name).format)
+            arrays[name] = read_value(filled(value), step.node.type.socket(name).format)
         results = step.stage.host(arrays, step.node.params, gbuffer.frame)
         for socket in step.stage.outputs:
             value = written.get(step.key(socket.name))
@@ -454,9 +550,12 @@ class Executor:
             return _Binding("constant")  # made by a pass left out (NPR_COMPUTED_<NAME> = 0)
         if key in local:
             return _Binding("local", sampler=local[key])
-        value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
+        role = ref is not None and ref.node == SOURCE
+        value = gbuffer.roles[ref.socket] if role else values[key]
         unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
-        return _Binding("texture", value.swizzle, f"tex_{unit}")
+        if role:
+            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=gbuffer.bbox)
+        return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=value.bbox, clamped=value.bbox is not None)
 
     def _log_passes(self, passes: list[GpuPass], resolved: int | None, resolve: int) -> None:
         """With --debug, the GPU passes a run draws (once per distinct list: a sequence's frames
@@ -507,11 +606,20 @@ class Executor:
             self._stage_cache = None
 
     def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
-              objects: int, resolve: int = 1) -> None:
+              objects: int, resolve: int = 1, box: BBox | None = None) -> None:
         source = generate_source(gpu_pass, bindings, frame.height, objects, resolve)
         program, vao = self.device.program(source, lambda: self._compile(source), evictable=True)
-        self.device.framebuffer(outputs).use()
+        framebuffer = self.device.framebuffer(outputs)
+        framebuffer.scissor = box  # (None: the whole image)
+        framebuffer.use()
         self.ctx.enable_only(0)
+        for binds in bindings:
+            for binding in binds.values():
+                if binding.clamped and f"{binding.sampler}_box" in program:
+                    x, y, width, height = binding.bbox
+                    program[f"{binding.sampler}_box"].value = (
+                        (x + 0.5) / frame.width, (y + 0.5) / frame.height,
+                        (x + max(width, 1) - 0.5) / frame.width, (y + max(height, 1) - 0.5) / frame.height)
         _set_frame_uniforms(program, frame)
         for k, step in enumerate(gpu_pass.steps):
             for param in step.node.type.params:
@@ -528,7 +636,10 @@ class Executor:
             if f"tex_{unit}" in program:
                 program[f"tex_{unit}"].value = unit
                 texture.use(location=unit)
-        vao.render(vertices=3)
+        try:
+            vao.render(vertices=3)
+        finally:
+            framebuffer.scissor = None  # (framebuffers are shared: the next user gets the whole image)
 
     def _compile(self, source: str):
         program = self.ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)

@@ -17,6 +17,7 @@ rendering: back faces are drawn with their normals flipped toward the camera.
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -24,7 +25,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from npr_post.core.adjacency import EdgeAdjacency, edge_adjacency
-from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, unit_light
+from npr_post.core.bbox import grow
+from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, box_points, screen_box, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
@@ -69,7 +71,10 @@ class GpuMesh:
     albedo_vao: object = None
     albedo_buffers: list = field(default_factory=list)  # its colour buffer, then its textures
     area_vao: object = None  # the area pass's, made on first use
-    points: object = None  # (V, 3) float32 vertex positions on the CPU: the area pass's screen box
+    points: object = None  # (V, 3) float32 vertex positions on the CPU: the contour candidates
+    # Points whose screen box holds the mesh's (core.camera.box_points): the G-buffer's
+    # bbox and the area pass's scissor. None: the whole image.
+    box_points: object = None
     records: object = None  # the edge records on the CPU, (edge_count, 4) uint32: the contour candidates
     silhouette_draws: int = 0  # frames the silhouette pass drew of it
     contour_candidates: object = None  # core.adjacency.ContourCandidates, made on its second frame
@@ -137,6 +142,15 @@ def gl_matrix(matrix: np.ndarray) -> bytes:
     return np.ascontiguousarray(matrix.T, dtype=np.float32).tobytes()
 
 
+def quad_reach(width_pixels: float, reach: float = 0.0, by_depth: tuple[float, float, float] | None = None) -> float:
+    """How far (pixels) the quads reach from their contour edge, either side and past its
+    ends (silhouette.geom's half_width): the widest line, or the proximity's reach, plus one
+    pixel of anti-aliasing fringe. No fragment of the pass lies further from the mesh."""
+    near, far, far_width = by_depth if by_depth is not None else (0.0, 0.0, 1.0)
+    widest = float(width_pixels) * (max(1.0, float(far_width)) if far > near else 1.0)
+    return max(widest, float(reach)) + 1.0
+
+
 def write_camera(program, camera: Camera) -> None:
     """A geometry program's camera uniforms: world_to_camera, and camera_to_clip with the
     image's y flipped (GL_FLIP_Y), as every geometry pass draws."""
@@ -181,7 +195,8 @@ class GBufferPass:
                        textures=list(mesh.textures), object_texture=list(mesh.object_texture),
                        object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source,
                        objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2,
-                       points=np.ascontiguousarray(mesh.positions, dtype=np.float32), records=records)
+                       points=np.ascontiguousarray(mesh.positions, dtype=np.float32), records=records,
+                       box_points=box_points(mesh.positions))
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
         """The mesh's edge adjacency, built once per mesh content: a caller that uploads the
@@ -285,4 +300,19 @@ class GBufferPass:
             roles["coverage"] = TextureValue(covered_share, "x")
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
-                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects)
+                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects,
+                          bbox=self._bbox(gpu_mesh, camera, silhouette_width, silhouette_reach, silhouette_by_depth))
+
+    @staticmethod
+    def _bbox(gpu_mesh: GpuMesh, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):
+        """Where the roles can differ from the background (core.bbox): the mesh's screen box,
+        grown by the silhouette's quads; outside it every pass here wrote background values
+        (the background triangle's, the clears' 0). None where unknown or the whole image."""
+        if gpu_mesh.box_points is None:
+            return None
+        box = screen_box(gpu_mesh.box_points, camera)
+        if box is None:
+            return None
+        reach = 0 if silhouette_width is None else math.ceil(
+            quad_reach(silhouette_width, silhouette_reach, silhouette_by_depth))
+        return grow(box, reach, (camera.width, camera.height))

@@ -45,7 +45,7 @@ from npr_post.core.adjacency import ContourCandidates
 from npr_post.core.camera import GL_FLIP_Y, Camera
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.gbuffer_pass import write_camera
+from npr_post.gpu.gbuffer_pass import quad_reach, write_camera
 
 log = logging.getLogger("npr_post")
 
@@ -162,10 +162,9 @@ class SilhouettePass:
                 write_camera(program, camera)
                 program["viewport"].value = (float(camera.width), float(camera.height))
                 near, far, far_width = by_depth if by_depth is not None else (0.0, 0.0, 1.0)
-                widest = float(width_pixels) * (max(1.0, float(far_width)) if far > near else 1.0)
                 program["width"].value = float(width_pixels)
                 program["reach"].value = float(reach)
-                program["half_width"].value = max(widest, float(reach)) + 1.0
+                program["half_width"].value = quad_reach(width_pixels, reach, by_depth)
                 surface.use(location=0)
                 # Orthographic: the eye's distance changes nothing in the picture, so the gap is a
                 # share of the depth range the clip planes hold (about the scene's size) instead.

@@ -29,6 +29,9 @@ class TextureValue:
 
     texture: object
     swizzle: str
+    # Outside this box (npr_post.core.bbox) the texture holds stale texels: the value there is
+    # its edge's, and reads clamp to it. None: every texel is the value's own.
+    bbox: tuple[int, int, int, int] | None = None
 
 
 @dataclass
@@ -46,6 +49,8 @@ class GpuGBuffer:
     samples: int = 1  # rendered with N×N samples per output pixel: the textures are N× the output size
     albedo_source: str = "default"
     objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
+    # Outside this box every role holds its background value (npr_post.core.bbox); None: unknown.
+    bbox: tuple[int, int, int, int] | None = None
 
     @property
     def size(self) -> tuple[int, int]:

@@ -81,6 +81,11 @@ class Stage:
     # of its own) and where left_out(params, height) says so (sobel_edges' core where the
     # widening reads few taps, for an image `height` pixels high).
     left_out: Callable | None = field(default=None, compare=False)
+    # How far the pass reads its sampled inputs: reach(params, height) -> the largest |offset|
+    # (texels) of its `<name>_at` reads (a `<name>_gather` reads one texel less far than its
+    # corner's ±0.5 rounds to). None: not declared, and the pass runs over the whole image
+    # (npr_post.core.bbox: a declared reach lets it run inside its inputs' bbox grown by it).
+    reach: Callable | None = field(default=None, compare=False)
 
     def param_names(self, node: "NodeType") -> list[str]:
         return [p.name for p in node.params] if self.params is None else list(self.params)

@@ -288,7 +288,7 @@ SOBEL_EDGES = NodeType(
         Stage("sobel_edges_gradient", ("depth", "normal", "id", "silhouette"),
               (Socket("gradient", "vec4", "3x3 response: g_d, crease angle, id change, nearest depth "
                       "(negative beside the background or the silhouette)", sampled=True),),
-              params=()),
+              params=(), reach=lambda params, height: 1),
         Stage("sobel_edges_core", ("gradient",),
               (Socket("core", "vec4", "thresholded core, scaled by the thin share", sampled=True),),
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
@@ -297,8 +297,9 @@ SOBEL_EDGES = NodeType(
         Stage("sobel_edges_widen_x", ("core", "gradient"),
               (Socket("partial", "vec4", "the core, widened along x", sampled=True),),
               params=("depth_edges", "depth_threshold", "normal_edges", "normal_threshold", "id_edges", "softness",
-                      "line_width") + TYPE_WIDTHS + DEPTH_WIDTH),
+                      "line_width") + TYPE_WIDTHS + DEPTH_WIDTH, reach=widen_reach),
         Stage("sobel_edges", ("silhouette", "silhouette_proximity", "partial", "gradient"), OUTPUTS,
-              params=("line_width",) + TYPE_WIDTHS + ("merge_outline", "silhouette_width") + DEPTH_WIDTH),
+              params=("line_width",) + TYPE_WIDTHS + ("merge_outline", "silhouette_width") + DEPTH_WIDTH,
+              reach=widen_reach),
     ),
 )

@@ -1,0 +1,61 @@
+"""Bounding boxes of an image's active part, as in Nuke: outside its bbox every texel of an
+image holds one and the same value (a G-buffer's background; a pass's result there).
+
+A pass whose inputs all hold their background value outside boxes B_i, that reads them at
+most r texels away and does not look at the pixel's position, gives one value outside
+union(B_i) grown by r: it runs inside that box grown by MARGIN more (a scissor), so that the
+box's outermost texels hold that value; reads of its result are clamped to its box
+(clamp-to-edge at the box), which is exact outside it, and a run's outputs get the texels
+outside their box copied from its edge. Boxes are (x, y, width, height) in
+texels, as GL's scissor and gl_FragCoord count them (the textures' own rows: no flip).
+"""
+
+from __future__ import annotations
+
+BBox = tuple[int, int, int, int]
+
+# Texels a box is grown past its pass's reach. Its edge holds the background value already
+# at 0: a texel r from its inputs' box reads no further in than their edge, which does (by
+# induction from the G-buffer's, whose box is a pixel wider than the mesh's fragments). 1
+# keeps the texels just inside the edge there too, for a clamped 2×2 textureGather.
+MARGIN = 1
+
+
+def grow(box: BBox, pixels: int, size: tuple[int, int]) -> BBox | None:
+    """`box` grown by `pixels` on each side and cut to the image; None where that is the
+    whole image (nothing to gain: the pass runs everywhere, its reads unclamped)."""
+    x, y, width, height = box
+    left, bottom = max(x - pixels, 0), max(y - pixels, 0)
+    right, top = min(x + width + pixels, size[0]), min(y + height + pixels, size[1])
+    if left == 0 and bottom == 0 and right >= size[0] and top >= size[1]:
+        return None
+    return left, bottom, max(right - left, 0), max(top - bottom, 0)
+
+
+def union(boxes) -> BBox:
+    """The smallest box holding every one of `boxes` (at least one)."""
+    boxes = list(boxes)
+    left = min(b[0] for b in boxes)
+    bottom = min(b[1] for b in boxes)
+    right = max(b[0] + b[2] for b in boxes)
+    top = max(b[1] + b[3] for b in boxes)
+    return left, bottom, right - left, top - bottom
+
+
+def downscaled(box: BBox, samples: int, size: tuple[int, int]) -> BBox | None:
+    """The box, in output pixels, of a resolve of N×N samples a pixel (`size` the output's):
+    each output pixel holds the mean of its samples, so those of pixels outside it are all
+    outside `box`; one pixel more each side keeps its edge at the background's value."""
+    x, y, width, height = box
+    left, bottom = x // samples, y // samples
+    right, top = -(-(x + width) // samples), -(-(y + height) // samples)
+    return grow((left, bottom, right - left, top - bottom), 1, size)
+
+
+def outside(box: BBox, size: tuple[int, int]) -> list[BBox]:
+    """The image outside `box` as at most four non-empty strips (below, above, left, right)."""
+    x, y, width, height = box
+    full_width, full_height = size
+    strips = [(0, 0, full_width, y), (0, y + height, full_width, full_height - y - height),
+              (0, y, x, height), (x + width, y, full_width - x - width, height)]
+    return [strip for strip in strips if strip[2] > 0 and strip[3] > 0]

@@ -1,0 +1,172 @@
+"""Passes drawn only inside their bbox (npr_post.core.bbox): bit for bit the result of drawing
+every pass over the whole image, with every texel a run does not write poisoned."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import sphere_mesh
+
+from npr_post import Stylizer, load_pipeline, orbit_camera
+from npr_post.core.bbox import downscaled, grow, outside, union
+from npr_post.core.camera import box_points, chunk_box_corners, screen_box
+from npr_post.gpu.executor import Executor, reads_position
+from npr_post.graph.pipeline import bundled_pipelines
+from npr_post.io.mesh import mesh_from_arrays
+
+
+def test_grow_clamps_to_the_image_and_gives_none_for_all_of_it():
+    assert grow((10, 20, 5, 6), 3, (100, 50)) == (7, 17, 11, 12)
+    assert grow((1, 2, 5, 6), 3, (100, 50)) == (0, 0, 9, 11)
+    assert grow((90, 40, 10, 10), 3, (100, 50)) == (87, 37, 13, 13)
+    assert grow((2, 2, 96, 46), 2, (100, 50)) is None
+    assert grow((0, 0, 0, 0), 2, (100, 50)) == (0, 0, 2, 2)
+
+
+def test_union_and_downscaled():
+    assert union([(10, 20, 5, 5), (0, 30, 2, 2)]) == (0, 20, 15, 12)
+    # Samples 8..17 of a 2× image are output pixels 4..8; one more each side: 3..9.
+    assert downscaled((8, 8, 10, 10), 2, (50, 50)) == (3, 3, 7, 7)
+    assert downscaled((9, 9, 9, 9), 2, (50, 50)) == (3, 3, 7, 7)
+
+
+@pytest.mark.parametrize("box", [(10, 20, 5, 6), (0, 0, 5, 50), (0, 0, 100, 6), (95, 44, 5, 6), (30, 10, 0, 0)])
+def test_the_strips_outside_a_box_cover_the_rest_of_the_image_once(box):
+    size = (100, 50)
+    count = np.zeros((size[1], size[0]), int)
+    x, y, w, h = box
+    count[y:y + h, x:x + w] += 1
+    for sx, sy, sw, sh in outside(box, size):
+        count[sy:sy + sh, sx:sx + sw] += 1
+    assert (count == 1).all()
+
+
+@pytest.mark.parametrize("shuffled", [False, True])
+def test_the_chunks_corners_screen_box_holds_the_points(shuffled):
+    rng = np.random.default_rng(3)
+    vertices, _ = sphere_mesh([0.2, -0.1, 0.0], 1.0, subdivisions=6)
+    points = np.asarray(vertices, np.float32)
+    if shuffled:
+        points = points[rng.permutation(len(points))]
+    camera = orbit_camera([0, 0, 0], 1.0, size=(640, 360), distance=3.0, azimuth=30)
+    x, y, w, h = screen_box(points, camera)
+    cx, cy, cw, ch = screen_box(chunk_box_corners(points, 64), camera)
+    assert cx <= x and cy <= y and cx + cw >= x + w and cy + ch >= y + h
+    assert box_points(points[:100]).shape == (100, 3)  # small meshes keep every point
+
+
+def test_which_nodes_look_at_the_pixel_position():
+    from npr_post.nodes import REGISTRY as NODE_TYPES
+
+    assert reads_position(NODE_TYPES["hatching"]) and reads_position(NODE_TYPES["paper"])
+    for name in ("sobel_edges", "toon", "composite", "gooch"):
+        assert not reads_position(NODE_TYPES[name]), name
+
+
+def _poison_free_textures(pool) -> None:
+    """Every free float or 8-bit texture of the pool set to 1000 (0xFF bytes for 8 bits): a
+    run that reads a texel it did not write then differs from one that writes all of them.
+    (Not NaN: GLSL's max, as the widening takes it, drops a NaN operand.)"""
+    import moderngl
+
+    for textures in pool._free.values():
+        for texture in textures:
+            if isinstance(texture, moderngl.Texture) and texture.samples == 0:
+                width, height = texture.size
+                if texture.dtype == "f4":
+                    texture.write(np.full(width * height * texture.components, 1000.0, np.float32).tobytes())
+                elif texture.dtype == "f1":
+                    texture.write(b"\xff" * (width * height * texture.components))
+
+
+def _runnable_on_a_mesh():
+    return [name for name in bundled_pipelines() if name != "lines_over_beauty"]  # (a foreign render's beauty)
+
+
+@pytest.mark.parametrize("samples, silhouette", [(1, "8"), (1, None), (2, "2")])
+@pytest.mark.parametrize("shift", [0.0, 1.1])  # centred, and partly off the image's right edge
+def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, samples, silhouette, shift):
+    """(Without the silhouette pass, the G-buffer's bbox is the mesh's box and a pixel: then a
+    reach declared too short, or a bbox grown too little, shows.)"""
+    vertices, faces = sphere_mesh([shift, 0.1, 0.0], 0.45, subdivisions=4)
+    mesh = mesh_from_arrays(vertices, faces)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(400, 300), distance=3.0, azimuth=20)  # (lines several px wide)
+    stylizer = Stylizer(device)
+    boxed, whole = stylizer.upload_mesh(mesh), stylizer.upload_mesh(mesh)
+    whole.box_points = None  # no bbox: every pass over the whole image, as before
+    try:
+        for name in _runnable_on_a_mesh():
+            # Lines about 6 px wide, so that the widening reads 3 texels out at this size.
+            nodes = load_pipeline(name).nodes
+            pipeline = load_pipeline(name, [f"{node}.line_width=10" for node, spec in nodes.items()
+                                            if spec.type.name == "sobel_edges"])
+            encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
+            results = []
+            for gpu_mesh in (boxed, whole):
+                with stylizer.render(gpu_mesh, camera, silhouette_width=silhouette, samples=samples,
+                                     albedo="albedo" in pipeline.sources()) as gpu:
+                    assert (gpu.bbox is None) == (gpu_mesh is whole)
+                    _poison_free_textures(device.pool)
+                    results.append(stylizer.run(pipeline, gpu, encoded=encoded))
+            for output in results[1]:
+                assert np.abs(results[1][output]).max() <= 255  # (no poisoned texel in the whole-image run)
+                np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
+    finally:
+        boxed.release()
+        whole.release()
+
+
+def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monkeypatch):
+    """The lever itself: each of comic's passes is scissored (on llvmpipe a pass pays for
+    every tile it covers), and sketch's hatching, which looks at the position, is not."""
+    vertices, faces = sphere_mesh([0.0, 0.0, 0.0], 0.4, subdivisions=4)
+    mesh = mesh_from_arrays(vertices, faces)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(200, 120), distance=3.0)
+    boxes = []
+    real = Executor._pass_bbox
+
+    def spy(self, gpu_pass, bindings, gbuffer):
+        box = real(self, gpu_pass, bindings, gbuffer)
+        boxes.append((gpu_pass.label, box))
+        return box
+
+    monkeypatch.setattr(Executor, "_pass_bbox", spy)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, silhouette_width="2") as gpu:
+        stylizer.run(load_pipeline("comic"), gpu, names={"color"})
+        assert len(boxes) >= 3
+        for label, box in boxes:
+            assert box is not None and box[2] * box[3] < 0.5 * 200 * 120, label
+        boxes.clear()
+        stylizer.run(load_pipeline("sketch"), gpu, names={"color"})
+        assert any(box is None for label, box in boxes if "hatching" in label)
+
+
+@pytest.mark.parametrize("width, reach", [("8", 0.0), ("2", 12.0)])
+def test_a_rendered_gbuffers_bbox_holds_everything_but_the_background(device, width, reach):
+    """Every texel outside the bbox, and its edge, holds SPEC §2's background values; the
+    silhouette's quads (8 px lines, or a 12 px proximity) reach past the mesh's box."""
+    from npr_post.core.gbuffer import BACKGROUND_DEPTH
+
+    vertices, faces = sphere_mesh([0.3, 0.0, 0.0], 0.5, subdivisions=4)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(240, 160), distance=3.0)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh_from_arrays(vertices, faces), camera, silhouette_width=width,
+                         silhouette_reach=reach, albedo=True) as gpu:
+        x, y, w, h = gpu.bbox
+        gbuffer = stylizer.read(gpu)
+    inside = np.zeros((160, 240), bool)
+    inside[y + 1:y + h - 1, x + 1:x + w - 1] = True  # (rows are window y: the passes flip y)
+    planes = {"coverage": gbuffer.coverage, "normal": gbuffer.normal, "ndotl": gbuffer.ndotl, "uv": gbuffer.uv,
+              "pref": gbuffer.pref, "id": gbuffer.id, "silhouette": gbuffer.silhouette,
+              "albedo": gbuffer.albedo, "depth": gbuffer.depth - BACKGROUND_DEPTH}
+    if reach:
+        planes["proximity"] = gbuffer.silhouette_proximity
+    for name, plane in planes.items():
+        assert plane is not None, name
+        assert (plane[~inside] == 0).all(), name
+    assert gbuffer.silhouette.max() > 0
+    covered_cols = np.nonzero(gbuffer.coverage.any(axis=0))[0]
+    reaching = gbuffer.silhouette_proximity if reach else gbuffer.silhouette
+    lined_cols = np.nonzero(reaching.any(axis=0))[0]
+    assert lined_cols.min() < covered_cols.min() - 2  # the quads do reach out
