@@ -170,3 +170,76 @@ def test_a_rendered_gbuffers_bbox_holds_everything_but_the_background(device, wi
     reaching = gbuffer.silhouette_proximity if reach else gbuffer.silhouette
     lined_cols = np.nonzero(reaching.any(axis=0))[0]
     assert lined_cols.min() < covered_cols.min() - 2  # the quads do reach out
+
+
+def test_of_arrays_finds_what_differs_from_the_first_texel_bit_for_bit():
+    from npr_post.core.bbox import of_arrays
+
+    size = (40, 30)
+    planes = np.zeros((30, 40, 4), np.float32)
+    plane = np.full((30, 40), np.nan, np.float32)
+    assert of_arrays([planes, plane], size) == (0, 0, 1, 1)  # all background (NaN equal to NaN)
+    planes[5, 7, 2] = 1.0
+    plane[20, 30] = 2.0
+    assert of_arrays([planes, plane], size) == (6, 4, 26, 18)  # texels 7..30 × 5..20, one more each side
+    planes[12, 3, 0] = -0.0  # another bit pattern than +0
+    assert of_arrays([planes, plane], size) == (2, 4, 30, 18)
+    planes[0, 0, 1] = 5.0  # the corner on the surface: everything else differs from it
+    assert of_arrays([planes], size) is None
+
+
+def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):
+    """An EXR's G-buffer (here one read back from a render) gets its bbox from its arrays; every
+    bundled pipeline gives the same bytes with it as over the whole image."""
+    vertices, faces = sphere_mesh([0.5, 0.2, 0.0], 0.4, subdivisions=4)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(300, 200), distance=3.0)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh_from_arrays(vertices, faces), camera, silhouette_width="2", silhouette_reach=16.0,
+                         albedo=True) as gpu:
+        gbuffer = stylizer.read(gpu)
+    # (and comic drawing the saved silhouette again, 10 px out, from its proximity)
+    for name, overrides in [(name, []) for name in _runnable_on_a_mesh()] + [("comic", ["edges.silhouette_width=24"])]:
+        pipeline = load_pipeline(name, overrides)
+        encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
+        results = []
+        for keep in (True, False):
+            with stylizer.upload(gbuffer) as gpu:
+                assert gpu.bbox is not None and gpu.bbox[2] * gpu.bbox[3] < 0.5 * 300 * 200
+                if not keep:
+                    gpu.bbox = None
+                _poison_free_textures(device.pool)
+                results.append(stylizer.run(pipeline, gpu, encoded=encoded))
+        for output in results[1]:
+            np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
+
+
+@pytest.mark.shared_data
+def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_data):
+    """Every real file of ../shared/data/exr/gbuffer that stylises, through toon and comic (and
+    lines_over_beauty where it has a beauty pass): the same bytes with the bbox of its arrays
+    as over the whole image."""
+    from test_exr_input import GBUFFER
+
+    from npr_post import read_gbuffer
+
+    stylizer = Stylizer(device)
+    bounded = 0
+    for name, (_, code, _) in sorted(GBUFFER.items()):
+        if code != 0:
+            continue
+        gbuffer = read_gbuffer(shared_data / "exr" / "gbuffer" / name)
+        if gbuffer.size[0] * gbuffer.size[1] > 2_500_000:
+            continue  # (the largest: the time, not the case)
+        names = ["toon", "comic"] + (["lines_over_beauty"] if gbuffer.beauty is not None else [])
+        for pipeline_name in names:
+            pipeline = load_pipeline(pipeline_name)
+            results = []
+            for keep in (True, False):
+                with stylizer.upload(gbuffer) as gpu:
+                    bounded += keep and gpu.bbox is not None
+                    if not keep:
+                        gpu.bbox = None
+                    _poison_free_textures(device.pool)
+                    results.append(stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"}))
+            np.testing.assert_array_equal(results[0]["color"], results[1]["color"], err_msg=f"{name} {pipeline_name}")
+    assert bounded > 0  # some of them are bounded

@@ -12,6 +12,8 @@ texels, as GL's scissor and gl_FragCoord count them (the textures' own rows: no 
 
 from __future__ import annotations
 
+import numpy as np
+
 BBox = tuple[int, int, int, int]
 
 # Texels a box is grown past its pass's reach. Its edge holds the background value already
@@ -59,3 +61,26 @@ def outside(box: BBox, size: tuple[int, int]) -> list[BBox]:
     strips = [(0, 0, full_width, y), (0, y + height, full_width, full_height - y - height),
               (0, y, x, height), (x + width, y, full_width - x - width, height)]
     return [strip for strip in strips if strip[2] > 0 and strip[3] > 0]
+
+
+def of_arrays(arrays, size: tuple[int, int]) -> BBox | None:
+    """The bbox of images uploaded as they are: outside it each of `arrays` ((H, W) or
+    (H, W, C) float32, rows = texel y) holds the value of its first texel, bit for bit (NaN
+    and −0 included), and one texel more each side keeps its edge at that value; None where
+    that is the whole image (a frame whose corner is on the surface, a beauty pass)."""
+    width, height = size
+    top = right = -1
+    bottom, left = height, width
+    for array in arrays:
+        flat = np.ascontiguousarray(array, dtype=np.float32).reshape(height, -1).view(np.uint32)
+        channels = flat.shape[1] // width
+        differs = flat != np.tile(flat[0, :channels], width)
+        rows = np.flatnonzero(differs.any(axis=1))
+        if rows.size == 0:
+            continue
+        columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels
+        bottom, top = min(bottom, int(rows[0])), max(top, int(rows[-1]))
+        left, right = min(left, int(columns[0])), max(right, int(columns[-1]))
+    if top < 0:  # every texel the background's
+        return grow((0, 0, 0, 0), 1, size)
+    return grow((left, bottom, right - left + 1, top - bottom + 1), 1, size)

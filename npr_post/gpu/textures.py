@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from npr_post.core.bbox import of_arrays
 from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import LAYOUT, PLANES, Frame, GBuffer, packed_gbuffer, select_components
@@ -132,31 +133,37 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
     except UsageError as exc:
         raise InputError(f"the G-buffer cannot be uploaded: {exc}") from None
     owned, textures = [], {}
+    uploaded = []  # the arrays as the textures hold them, for the bbox
     try:
         for name, plane in pack_targets(gbuffer).items():
             textures[name] = device.pool.acquire((width, height), 4)
             owned.append(textures[name])
             textures[name].write(plane)
+            uploaded.append(plane)
         silhouette = proximity = None
         if gbuffer.silhouette is not None:
             silhouette = device.pool.acquire((width, height), 1)
             owned.append(silhouette)
-            silhouette.write(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
+            uploaded.append(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
+            silhouette.write(uploaded[-1])
         if gbuffer.silhouette_proximity is not None:
             proximity = device.pool.acquire((width, height), 1)
             owned.append(proximity)
-            proximity.write(np.ascontiguousarray(gbuffer.silhouette_proximity, dtype=np.float32))
+            uploaded.append(np.ascontiguousarray(gbuffer.silhouette_proximity, dtype=np.float32))
+            proximity.write(uploaded[-1])
         beauty = albedo = None
         if gbuffer.beauty is not None:
             beauty = device.pool.acquire((width, height), 4)
             owned.append(beauty)
-            beauty.write(np.ascontiguousarray(gbuffer.beauty, dtype=np.float32))
+            uploaded.append(np.ascontiguousarray(gbuffer.beauty, dtype=np.float32))
+            beauty.write(uploaded[-1])
         if gbuffer.albedo is not None:  # RGB in an RGBA texture (RGB32F need not be renderable)
             albedo = device.pool.acquire((width, height), 4)
             owned.append(albedo)
             plane = np.zeros((height, width, 4), dtype=np.float32)
             plane[..., :3] = gbuffer.albedo
             albedo.write(plane)
+            uploaded.append(plane)
     except BaseException:
         for texture in owned:
             device.pool.release(texture)
@@ -165,7 +172,8 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
                       gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
-                      objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2)
+                      objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2,
+                      bbox=of_arrays(uploaded, (width, height)))
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:
