@@ -118,7 +118,8 @@ def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, s
 
 def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monkeypatch):
     """The lever itself: each of comic's passes is scissored (on llvmpipe a pass pays for
-    every tile it covers), and sketch's hatching, which looks at the position, is not."""
+    every tile it covers), and so is sketch's hatching, which looks at the position only on the
+    surface; pencil's paper, whose grain covers the background too, is not."""
     vertices, faces = sphere_mesh([0.0, 0.0, 0.0], 0.4, subdivisions=4)
     mesh = mesh_from_arrays(vertices, faces)
     camera = orbit_camera([0, 0, 0], 1.0, size=(200, 120), distance=3.0)
@@ -139,7 +140,10 @@ def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monk
             assert box is not None and box[2] * box[3] < 0.5 * 200 * 120, label
         boxes.clear()
         stylizer.run(load_pipeline("sketch"), gpu, names={"color"})
-        assert any(box is None for label, box in boxes if "hatching" in label)
+        assert [box for label, box in boxes if "hatching" in label] and all(box for _, box in boxes)
+        boxes.clear()
+        stylizer.run(load_pipeline("pencil"), gpu, names={"color"})
+        assert any(box is None for label, box in boxes if "paper" in label)
 
 
 @pytest.mark.parametrize("width, reach", [("8", 0.0), ("2", 12.0)])

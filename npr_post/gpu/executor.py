@@ -461,13 +461,15 @@ class Executor:
     def _pass_bbox(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> BBox | None:
         """The pass's bbox (core.bbox): the union of its textures' grown by how far it reads
         them and MARGIN, so that it draws only inside it; None (the whole image) where a
-        texture's is unknown, a step looks at the pixel's position (reads_position) or reads
-        neighbours without a declared `Stage.reach`, or nothing bounds it."""
+        texture's is unknown, a step looks at the pixel's position (reads_position; but see
+        NodeType.position_on_surface_only) or reads neighbours without a declared
+        `Stage.reach`, or nothing bounds it."""
         boxes, reach = [], 0
         for step, binds in zip(gpu_pass.steps, bindings):
             node_type = step.node.type
-            if reads_position(node_type):
-                return None
+            if reads_position(node_type) and not (node_type.position_on_surface_only
+                                                  and step.node.inputs.get("coverage") == Ref(SOURCE, "coverage")):
+                return None  # (off the surface, where the coverage is 0 outside every bbox, hatching's is 0)
             for name, binding in binds.items():
                 if binding.kind == "derived":
                     return None  # (the view vector: a function of the position)

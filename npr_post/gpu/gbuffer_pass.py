@@ -301,16 +301,18 @@ class GBufferPass:
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects,
-                          bbox=self._bbox(gpu_mesh, camera, silhouette_width, silhouette_reach, silhouette_by_depth))
+                          bbox_of=lambda points=gpu_mesh.box_points: self._bbox(points, camera, silhouette_width,
+                                                                      silhouette_reach, silhouette_by_depth))
 
     @staticmethod
-    def _bbox(gpu_mesh: GpuMesh, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):
-        """Where the roles can differ from the background (core.bbox): the mesh's screen box,
-        grown by the silhouette's quads; outside it every pass here wrote background values
-        (the background triangle's, the clears' 0). None where unknown or the whole image."""
-        if gpu_mesh.box_points is None:
+    def _bbox(points, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):
+        """Where the roles can differ from the background (core.bbox): the screen box of the
+        mesh's `box_points`, grown by the silhouette's quads; outside it every pass here wrote
+        background values (the background triangle's, the clears' 0). None where unknown or
+        the whole image."""
+        if points is None:
             return None
-        box = screen_box(gpu_mesh.box_points, camera)
+        box = screen_box(points, camera)
         if box is None:
             return None
         reach = 0 if silhouette_width is None else math.ceil(

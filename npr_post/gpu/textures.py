@@ -50,13 +50,25 @@ class GpuGBuffer:
     samples: int = 1  # rendered with N×N samples per output pixel: the textures are N× the output size
     albedo_source: str = "default"
     objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
-    # Outside this box every role holds its background value (npr_post.core.bbox); None: unknown.
-    bbox: tuple[int, int, int, int] | None = None
+    # Outside the box `bbox` every role holds its background value, the coverage 0
+    # (npr_post.core.bbox); None: unknown. A callable here gives it on first use (a mesh's screen box: only a pipeline
+    # run reads it, a G-buffer only saved never pays for it).
+    bbox_of: object = field(default=None, repr=False)
 
     @property
     def size(self) -> tuple[int, int]:
         """The size of the textures (N× the output size when supersampled)."""
         return self.frame.width, self.frame.height
+
+    @property
+    def bbox(self) -> tuple[int, int, int, int] | None:
+        if callable(self.bbox_of):
+            self.bbox_of = self.bbox_of()
+        return self.bbox_of
+
+    @bbox.setter
+    def bbox(self, box) -> None:
+        self.bbox_of = box
 
 
     def release(self) -> None:
@@ -173,7 +185,8 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
                       objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2,
-                      bbox=of_arrays(uploaded, (width, height)))
+                      # (a bbox also says the coverage is 0 outside it: NodeType.position_on_surface_only)
+                      bbox_of=of_arrays(uploaded, (width, height)) if gbuffer.coverage[0, 0] == 0 else None)
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:

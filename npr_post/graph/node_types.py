@@ -216,6 +216,12 @@ class NodeType:
     # A wiring of every input to G-buffer roles (`{"ndotl": "gbuffer.ndotl"}`): what the
     # tests, the benchmarks and `npr-post nodes` use to run the node on its own.
     example: dict = field(default_factory=dict, compare=False)
+    # A single-pass node's Stage.reach: how far it reads its sampled inputs (None: not declared).
+    reach: Callable | None = field(default=None, compare=False)
+    # The node looks at the pixel's position only where its `coverage` input is above 0: off
+    # the surface its result is the same everywhere (hatching's 0), so a bbox still holds it
+    # when that input is the G-buffer's coverage (npr_post.core.bbox).
+    position_on_surface_only: bool = False
 
     def __post_init__(self):
         # A node's outputs come from a shader (the executor encodes PNG colour there and reads
@@ -238,7 +244,8 @@ class NodeType:
 
     def passes(self) -> list[Stage]:
         """Every pass in order; the last writes the node's outputs."""
-        return list(self.stages) or [Stage(self.name, tuple(s.name for s in self.inputs), self.outputs)]
+        return list(self.stages) or [Stage(self.name, tuple(s.name for s in self.inputs), self.outputs,
+                                           reach=self.reach)]
 
     def socket(self, name: str) -> Socket:
         """A node input or a stage output, by name."""
