@@ -247,3 +247,35 @@ def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_da
                     results.append(stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"}))
             np.testing.assert_array_equal(results[0]["color"], results[1]["color"], err_msg=f"{name} {pipeline_name}")
     assert bounded > 0  # some of them are bounded
+
+
+FILTERS = {  # nodes in no bundled pipeline, or in one whose other passes run over the whole image
+    "kuwahara": '[nodes.filter]\ntype = "kuwahara"\ninputs = { color = "toon.color" }\nparams = { radius = 6.0 }\n',
+    "xdog": '[nodes.filter]\ntype = "xdog"\ninputs = { color = "toon.color" }\nparams = { sigma = 2.0 }\n',
+}
+
+
+@pytest.mark.parametrize("name", sorted(FILTERS))
+def test_filters_over_a_colour_give_the_same_bytes_inside_their_bboxes(device, name):
+    """(Both give 0 off the surface, so a reach declared too short would not show here: their
+    Stage.reach is their specialised loop bound, read from the shader. Reads left unclamped do.)"""
+    from npr_post.nodes import parse_pipeline
+
+    text = ('[pipeline]\nname = "t"\noutputs = { color = "filter.color" }\n'
+            '[nodes.toon]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n' + FILTERS[name])
+    pipeline = parse_pipeline(text)
+    vertices, faces = sphere_mesh([0.4, 0.1, 0.0], 0.45, subdivisions=4)
+    mesh = mesh_from_arrays(vertices, faces)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(400, 300), distance=3.0)
+    stylizer = Stylizer(device)
+    results = []
+    for keep in (True, False):
+        gpu_mesh = stylizer.upload_mesh(mesh)
+        if not keep:
+            gpu_mesh.box_points = None
+        with stylizer.render(gpu_mesh, camera) as gpu:
+            _poison_free_textures(device.pool)
+            results.append(stylizer.run(pipeline, gpu, encoded={"color"})["color"])
+        gpu_mesh.release()
+    assert results[1][..., 3].any()
+    np.testing.assert_array_equal(results[0], results[1])

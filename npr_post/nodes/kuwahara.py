@@ -146,4 +146,5 @@ KUWAHARA = NodeType(
     example={"color": "gbuffer.beauty"},
     defines={"NPR_KUWAHARA_SECTORS": SECTORS, "NPR_KUWAHARA_COLOR_MAX": f"{COLOR_MAX:.1f}"},
     specialize=_specialize,
+    reach=lambda params, height: int(np.ceil(radius_pixels(params, height) - 1e-9)),  # sector_kernels' K
 )

@@ -162,7 +162,7 @@ XDOG = NodeType(
     stages=(
         Stage("xdog_blur_x", ("color",),
               (Socket("partial", "vec4", "(Y, A) blurred along x by G_sigma, then by G_k.sigma", sampled=True),),
-              params=("sigma", "k")),
-        Stage("xdog", ("coverage", "partial"), OUTPUTS),
+              params=("sigma", "k"), reach=reach),
+        Stage("xdog", ("coverage", "partial"), OUTPUTS, reach=reach),
     ),
 )
