@@ -5,9 +5,10 @@ cv2.resize(INTER_AREA) — the issue's baseline, which skips the encoding to str
 8-bit that the built-in path does on the GPU — and the same followed by that encoding in numpy
 (`encode_srgb8`), which does the built-in path's output work. Both skip the area pass the
 built-in path runs for N > 1 (a 4x-multisampled coverage draw); the built-in path resolves on
-the GPU and reads back the output size only. For N > 1 the built-in path runs a second time with
-its area pass drawn over the whole image instead of the mesh's screen box (the lever that box
-is). The mesh is uploaded once and shared by every variant.
+the GPU and reads back the output size only. Both draw their passes inside the bbox
+(npr_post.core.bbox). For N > 1 the built-in path runs a second time without the mesh's screen
+box: its area pass and every pass drawn over the whole image (the lever that box is). The mesh
+is uploaded once and shared by every variant.
 
     python benchmarks/bench_samples.py [--size 1920x1080] [--rounds 3] [--min-samples 1] [--max-samples 4]
 """
@@ -48,7 +49,7 @@ def main() -> None:
     pipeline = load_pipeline("comic")
     gpu_mesh = stylizer.upload_mesh(mesh)
     unboxed = stylizer.upload_mesh(mesh)
-    unboxed.box_points = None  # no screen box: the area pass draws over the whole image
+    unboxed.box_points = None  # no screen box: the area pass and the bbox cover the whole image
 
     def built_in(n, uploaded=gpu_mesh):
         def run():
@@ -97,7 +98,7 @@ def main() -> None:
               f"{hand:6.0f} (ratio {ratio:.2f})   + encode_srgb8 {encoded:6.0f} (ratio {ratio_encoded:.2f})")
         if "unboxed" in samples:
             boxed = statistics.median(a / b for a, b in zip(samples["built-in"], samples["unboxed"]))
-            print(f"               area pass over the whole image {statistics.median(samples['unboxed']):6.0f}"
+            print(f"               without the mesh's box (every pass over the whole image) {statistics.median(samples['unboxed']):6.0f}"
                   f" (the box's time / this: {boxed:.2f})")
     gpu_mesh.release()
     unboxed.release()
