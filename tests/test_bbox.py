@@ -279,3 +279,24 @@ def test_filters_over_a_colour_give_the_same_bytes_inside_their_bboxes(device, n
         gpu_mesh.release()
     assert results[1][..., 3].any()
     np.testing.assert_array_equal(results[0], results[1])
+
+
+def test_three_samples_resolved_apart_give_the_same_bytes_inside_their_bboxes(device):
+    """--samples 3 resolves in a pass of its own (Executor.resolving_passes), after the run's
+    outputs got their texels outside the bbox."""
+    vertices, faces = sphere_mesh([1.1, 0.1, 0.0], 0.45, subdivisions=4)
+    mesh = mesh_from_arrays(vertices, faces)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(200, 150), distance=3.0, azimuth=20)
+    stylizer = Stylizer(device)
+    pipeline = load_pipeline("comic", ["edges.line_width=10"])
+    results = []
+    for keep in (True, False):
+        gpu_mesh = stylizer.upload_mesh(mesh)
+        if not keep:
+            gpu_mesh.box_points = None
+        with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=3) as gpu:
+            _poison_free_textures(device.pool)
+            results.append(stylizer.run(pipeline, gpu, encoded={"color"}))
+        gpu_mesh.release()
+    for output in results[1]:
+        np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=output)
