@@ -102,14 +102,14 @@ def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, s
                                             if spec.type.name == "sobel_edges"])
             encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
             results = []
-            for gpu_mesh in (boxed, whole):
+            for gpu_mesh in (whole, boxed):  # (the whole image first: the boxed run then gets its poisoned textures)
                 with stylizer.render(gpu_mesh, camera, silhouette_width=silhouette, samples=samples,
                                      albedo="albedo" in pipeline.sources()) as gpu:
                     assert (gpu.bbox is None) == (gpu_mesh is whole)
                     _poison_free_textures(device.pool)
                     results.append(stylizer.run(pipeline, gpu, encoded=encoded))
             for output in results[1]:
-                assert np.abs(results[1][output]).max() <= 255  # (no poisoned texel in the whole-image run)
+                assert np.abs(results[0][output]).max() <= 255  # (no poisoned texel in the whole-image run)
                 np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
     finally:
         boxed.release()
@@ -206,7 +206,7 @@ def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):
         pipeline = load_pipeline(name, overrides)
         encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
         results = []
-        for keep in (True, False):
+        for keep in (False, True):  # (the whole image first: the boxed run then gets its poisoned textures)
             with stylizer.upload(gbuffer) as gpu:
                 assert gpu.bbox is not None and gpu.bbox[2] * gpu.bbox[3] < 0.5 * 300 * 200
                 if not keep:
@@ -238,7 +238,7 @@ def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_da
         for pipeline_name in names:
             pipeline = load_pipeline(pipeline_name)
             results = []
-            for keep in (True, False):
+            for keep in (False, True):  # (the whole image first: the boxed run then gets its poisoned textures)
                 with stylizer.upload(gbuffer) as gpu:
                     bounded += keep and gpu.bbox is not None
                     if not keep:
@@ -269,7 +269,7 @@ def test_filters_over_a_colour_give_the_same_bytes_inside_their_bboxes(device, n
     camera = orbit_camera([0, 0, 0], 1.0, size=(400, 300), distance=3.0)
     stylizer = Stylizer(device)
     results = []
-    for keep in (True, False):
+    for keep in (False, True):  # (the whole image first: the boxed run then gets its poisoned textures)
         gpu_mesh = stylizer.upload_mesh(mesh)
         if not keep:
             gpu_mesh.box_points = None
@@ -290,7 +290,7 @@ def test_three_samples_resolved_apart_give_the_same_bytes_inside_their_bboxes(de
     stylizer = Stylizer(device)
     pipeline = load_pipeline("comic", ["edges.line_width=10"])
     results = []
-    for keep in (True, False):
+    for keep in (False, True):  # (the whole image first: the boxed run then gets its poisoned textures)
         gpu_mesh = stylizer.upload_mesh(mesh)
         if not keep:
             gpu_mesh.box_points = None
