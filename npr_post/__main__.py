@@ -1,5 +1,3 @@
-import sys
+from npr_post.cli import entry
 
-from npr_post.cli import main
-
-sys.exit(main())
+entry()

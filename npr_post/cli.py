@@ -16,11 +16,13 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import atexit
 import json
 import math
 import logging
 import signal
 import sys
+import threading
 import traceback
 import warnings
 from pathlib import Path
@@ -37,7 +39,7 @@ from npr_post.core.units import DEFAULT_LINE_WIDTH
 from npr_post.core.version import __version__
 from npr_post.graph.pipeline import PipelineError, bundled_pipelines
 from npr_post.graph.writer import pipeline_hash, pipeline_toml
-from npr_post.gpu.context import describe, get_context
+from npr_post.gpu.context import describe, get_context, release_context
 from npr_post.io.exr import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
 from npr_post.io.gbuffer_file import COMPRESSIONS, read_camera
 from npr_post.nodes import REGISTRY, load_pipeline
@@ -780,5 +782,27 @@ def _fail(message: str, code: int, debug: bool) -> int:
     return code
 
 
+def entry() -> None:
+    """The `npr-post` command (and `python -m npr_post`): main(), then a quick exit. Python's
+    own teardown (every module and object let go one by one) took 20–28 ms of a 500 ms
+    `stylize X.exr` process here (10 interleaved runs, hand-timed); the system frees it all at
+    once. Only with no other thread and no child process alive, and after what an exit must
+    still do: the GL context released (Mesa finishes writing its shader cache), the atexit
+    handlers (logging's flush, weakref finalizers such as temporary folders), stdout and
+    stderr flushed. Otherwise, or if a flush fails, the ordinary exit."""
+    code = main()
+    children = "multiprocessing" in sys.modules and sys.modules["multiprocessing"].active_children()
+    if threading.active_count() > 1 or children:
+        sys.exit(code)
+    release_context()
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        sys.exit(code)
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

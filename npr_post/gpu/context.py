@@ -37,6 +37,14 @@ def get_context():
     return _context
 
 
+def release_context() -> None:
+    """Release the process-wide context, if one was made (at exit: see cli.entry)."""
+    global _context, _context_thread
+    if _context is not None:
+        _context.release()
+        _context = _context_thread = None
+
+
 _gl = None  # libGL through ctypes (glcontext's choice of library), or False where none loads
 
 
