@@ -9,7 +9,9 @@ outputsâ€¦)` node after node, write the values later passes or the caller need â
 it once per device, and binds textures and uniforms by the declared names. Uniforms and
 locals carry a per-node prefix (`n0_p_levels`, `n1_o_color`). Intermediate textures come
 from the device's pool and go back after their last reader; the outputs stay checked out
-until the caller releases them. Nothing is read back between nodes.
+until the caller releases them. Nothing is read back between nodes. A pass whose inputs have
+a bbox (npr_post.core.bbox) draws only inside theirs grown by its reach, its results are read
+clamped to it, and the outputs get the texels outside it copied from its edge (`_filled`).
 """
 
 from __future__ import annotations
