@@ -59,7 +59,7 @@ def test_which_nodes_look_at_the_pixel_position():
     from npr_post.nodes import REGISTRY as NODE_TYPES
 
     assert reads_position(NODE_TYPES["hatching"]) and reads_position(NODE_TYPES["paper"])
-    for name in ("sobel_edges", "toon", "composite", "gooch"):
+    for name in ("sobel_edges", "toon", "composite", "gooch"):  # (gooch reads the view vector as an input)
         assert not reads_position(NODE_TYPES[name]), name
 
 
@@ -118,8 +118,8 @@ def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, s
 
 def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monkeypatch):
     """The lever itself: each of comic's passes is scissored (on llvmpipe a pass pays for
-    every tile it covers), and so is sketch's hatching, which looks at the position only on the
-    surface; pencil's paper, whose grain covers the background too, is not."""
+    every tile it covers), and so are sketch's hatching and technical's gooch, which look at the
+    position only on the surface; pencil's paper, whose grain covers the background too, is not."""
     vertices, faces = sphere_mesh([0.0, 0.0, 0.0], 0.4, subdivisions=4)
     mesh = mesh_from_arrays(vertices, faces)
     camera = orbit_camera([0, 0, 0], 1.0, size=(200, 120), distance=3.0)
@@ -138,9 +138,10 @@ def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monk
         assert len(boxes) >= 3
         for label, box in boxes:
             assert box is not None and box[2] * box[3] < 0.5 * 200 * 120, label
-        boxes.clear()
-        stylizer.run(load_pipeline("sketch"), gpu, names={"color"})
-        assert [box for label, box in boxes if "hatching" in label] and all(box for _, box in boxes)
+        for name, node in (("sketch", "hatching"), ("technical", "gooch")):  # (look at the position on the surface)
+            boxes.clear()
+            stylizer.run(load_pipeline(name), gpu, names={"color"})
+            assert [box for label, box in boxes if node in label] and all(box for _, box in boxes), name
         boxes.clear()
         stylizer.run(load_pipeline("pencil"), gpu, names={"color"})
         assert any(box is None for label, box in boxes if "paper" in label)

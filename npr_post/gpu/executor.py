@@ -469,12 +469,12 @@ class Executor:
         boxes, reach = [], 0
         for step, binds in zip(gpu_pass.steps, bindings):
             node_type = step.node.type
-            if reads_position(node_type) and not (node_type.position_on_surface_only
-                                                  and step.node.inputs.get("coverage") == Ref(SOURCE, "coverage")):
-                return None  # (off the surface, where the coverage is 0 outside every bbox, hatching's is 0)
+            # (a derived input, the view vector, is a function of the position too)
+            position = reads_position(node_type) or any(b.kind == "derived" for b in binds.values())
+            if position and not (node_type.position_on_surface_only
+                                 and step.node.inputs.get("coverage") == Ref(SOURCE, "coverage")):
+                return None  # (outside every bbox the coverage is 0: there hatching's and gooch's are 0)
             for name, binding in binds.items():
-                if binding.kind == "derived":
-                    return None  # (the view vector: a function of the position)
                 if binding.kind != "texture":
                     continue
                 if binding.bbox is None:

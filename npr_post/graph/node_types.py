@@ -218,9 +218,10 @@ class NodeType:
     example: dict = field(default_factory=dict, compare=False)
     # A single-pass node's Stage.reach: how far it reads its sampled inputs (None: not declared).
     reach: Callable | None = field(default=None, compare=False)
-    # The node looks at the pixel's position only where its `coverage` input is above 0: off
-    # the surface its result is the same everywhere (hatching's 0), so a bbox still holds it
-    # when that input is the G-buffer's coverage (npr_post.core.bbox).
+    # The node looks at the pixel's position (or the view vector) only where its `coverage`
+    # input is above 0: off the surface its result is the same everywhere (hatching's and
+    # gooch's 0), so a bbox still holds it when that input is the G-buffer's coverage
+    # (npr_post.core.bbox).
     position_on_surface_only: bool = False
 
     def __post_init__(self):

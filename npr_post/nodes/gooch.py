@@ -65,4 +65,7 @@ GOOCH = NodeType(
                                               "highlight may be several ULPs off (GLSL 4.50 §4.7.1)")},
     example={"normal": "gbuffer.normal", "ndotl": "gbuffer.ndotl", "view": "gbuffer.view",
              "coverage": "gbuffer.coverage"},
+    # The view vector enters only the specular term, which needs a normal (0 off the surface),
+    # and the colour is premultiplied by the coverage: 0 wherever that is 0.
+    position_on_surface_only=True,
 )
