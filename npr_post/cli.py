@@ -797,8 +797,9 @@ def entry() -> None:
     release_context()
     atexit._run_exitfuncs()
     try:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:  # (None where the descriptor was closed: `npr-post … >&-`)
+                stream.flush()
     except (OSError, ValueError):
         sys.exit(code)
     os._exit(code)

@@ -21,6 +21,8 @@ def test_grow_clamps_to_the_image_and_gives_none_for_all_of_it():
     assert grow((90, 40, 10, 10), 3, (100, 50)) == (87, 37, 13, 13)
     assert grow((2, 2, 96, 46), 2, (100, 50)) is None
     assert grow((0, 0, 0, 0), 2, (100, 50)) == (0, 0, 2, 2)
+    assert grow((100, 50, 0, 0), 1, (100, 50)) == (99, 49, 1, 1)  # an empty box at the far edges
+    assert grow((100, 10, 0, 5), 0, (100, 50)) == (100, 10, 0, 5)
 
 
 def test_union_and_downscaled():
@@ -301,3 +303,24 @@ def test_three_samples_resolved_apart_give_the_same_bytes_inside_their_bboxes(de
         gpu_mesh.release()
     for output in results[1]:
         np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=output)
+
+
+@pytest.mark.parametrize("target", [[-3.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, -3.0, 0.0], [0.0, 3.0, 0.0]])
+def test_a_mesh_wholly_off_the_image_leaves_it_empty_after_a_frame_that_was_not(device, target):
+    """A pan on one Stylizer: the frame on the mesh leaves its pooled textures behind, and the next
+    frame, with the mesh wholly past one edge (its box empty at that edge), must not show them."""
+    vertices, faces = sphere_mesh([0.0, 0.0, 0.0], 0.45, subdivisions=3)
+    mesh = mesh_from_arrays(vertices, faces)
+    stylizer = Stylizer(device)
+    gpu_mesh = stylizer.upload_mesh(mesh)
+    try:
+        for look_at, drawn in (([0.0, 0.0, 0.0], True), (target, False)):
+            camera = orbit_camera(look_at, 1.0, size=(96, 64), distance=3.0)
+            for name in ("comic", "cel", "sketch"):
+                with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=1) as gpu:
+                    x, y, w, h = gpu.bbox
+                    assert 0 <= x <= 96 and 0 <= y <= 64 and x + w <= 96 and y + h <= 64
+                    color = stylizer.run(load_pipeline(name), gpu, names={"color"}, encoded={"color"})["color"]
+                assert (color[..., 3] > 0).any() == drawn, name
+    finally:
+        gpu_mesh.release()

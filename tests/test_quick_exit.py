@@ -63,3 +63,10 @@ def test_with_another_thread_alive_the_exit_is_the_ordinary_one(tmp_path):
     result = _child(script, tmp_path, "pipelines")
     assert result.returncode == 0 and "comic" in result.stdout
     assert not (tmp_path / "quick").exists() and (tmp_path / "atexit-ran").read_text() == "yes"
+
+
+def test_with_stdout_or_stderr_closed_the_exit_code_stays(tmp_path):
+    for redirect in (">&-", "2>&-"):
+        command = f"{sys.executable} -m npr_post pipelines {redirect}"
+        result = subprocess.run(["sh", "-c", command], capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0 and "Traceback" not in result.stderr, (redirect, result.stderr)

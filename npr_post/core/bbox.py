@@ -27,8 +27,8 @@ def grow(box: BBox, pixels: int, size: tuple[int, int]) -> BBox | None:
     """`box` grown by `pixels` on each side and cut to the image; None where that is the
     whole image (nothing to gain: the pass runs everywhere, its reads unclamped)."""
     x, y, width, height = box
-    left, bottom = max(x - pixels, 0), max(y - pixels, 0)
-    right, top = min(x + width + pixels, size[0]), min(y + height + pixels, size[1])
+    left, bottom = min(max(x - pixels, 0), size[0]), min(max(y - pixels, 0), size[1])
+    right, top = max(min(x + width + pixels, size[0]), left), max(min(y + height + pixels, size[1]), bottom)
     if left == 0 and bottom == 0 and right >= size[0] and top >= size[1]:
         return None
     return left, bottom, max(right - left, 0), max(top - bottom, 0)

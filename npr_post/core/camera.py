@@ -304,9 +304,11 @@ def screen_box(points: np.ndarray, camera: Camera) -> tuple[int, int, int, int] 
     if not np.isfinite(clip).all() or w.min() <= 1e-9:
         return None
     x, y = clip[:, 0] / w, clip[:, 1] / w  # NDC; window = (ndc · ½ + ½) · size
-    left = max(math.floor((x.min() * 0.5 + 0.5) * width) - 1, 0)
+    # (each end inside [0, size]: a mesh wholly past the right or top edge gets an empty box
+    # at that edge, not one beyond the image)
+    left = min(max(math.floor((x.min() * 0.5 + 0.5) * width) - 1, 0), width)
     right = min(math.ceil((x.max() * 0.5 + 0.5) * width) + 1, width)
-    bottom = max(math.floor((y.min() * 0.5 + 0.5) * height) - 1, 0)
+    bottom = min(max(math.floor((y.min() * 0.5 + 0.5) * height) - 1, 0), height)
     top = min(math.ceil((y.max() * 0.5 + 0.5) * height) + 1, height)
     return left, bottom, max(right - left, 0), max(top - bottom, 0)
 

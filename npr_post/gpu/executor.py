@@ -57,17 +57,28 @@ void main() {
 }
 """
 _POSITION = re.compile(r"\b(gl_FragCoord|gl_SamplePosition|uv|npr_view_vector)\b")
-_READS_POSITION: dict[str, bool] = {}
+_DERIVATIVES = re.compile(r"\b(dFdx|dFdy|fwidth)\w*\b")
+_SHADER_USES: dict[tuple, bool] = {}
+
+
+def _shader_uses(node_type, pattern: re.Pattern) -> bool:
+    key = (node_type.shader_file, pattern.pattern)
+    if key not in _SHADER_USES:
+        _SHADER_USES[key] = bool(pattern.search(shader_source(node_type.shader_file)))
+    return _SHADER_USES[key]
 
 
 def reads_position(node_type) -> bool:
     """Whether the node's GLSL looks at the pixel's position (gl_FragCoord, `uv`, the view
     vector): its result over a background then changes from pixel to pixel, so no bbox holds
     it (core.bbox). Read from the shader file, so a new node is never wrongly bounded."""
-    name = node_type.shader_file
-    if name not in _READS_POSITION:
-        _READS_POSITION[name] = bool(_POSITION.search(shader_source(name)))
-    return _READS_POSITION[name]
+    return _shader_uses(node_type, _POSITION)
+
+
+def takes_derivatives(node_type) -> bool:
+    """Whether the node's GLSL takes screen-space derivatives (dFdx, dFdy, fwidth): they read
+    the other pixels of a 2×2 quad, a reach of 1 whatever the node declares."""
+    return _shader_uses(node_type, _DERIVATIVES)
 
 
 # G-buffer sockets computed in the shader instead of read from a texture.
@@ -474,6 +485,8 @@ class Executor:
             if position and not (node_type.position_on_surface_only
                                  and step.node.inputs.get("coverage") == Ref(SOURCE, "coverage")):
                 return None  # (outside every bbox the coverage is 0: there hatching's and gooch's are 0)
+            if takes_derivatives(node_type):
+                reach = max(reach, 1)
             for name, binding in binds.items():
                 if binding.kind != "texture":
                     continue
@@ -614,8 +627,16 @@ class Executor:
         source = generate_source(gpu_pass, bindings, frame.height, objects, resolve)
         program, vao = self.device.program(source, lambda: self._compile(source), evictable=True)
         framebuffer = self.device.framebuffer(outputs)
-        framebuffer.scissor = box  # (None: the whole image)
-        framebuffer.use()
+        try:
+            framebuffer.scissor = box  # (None: the whole image)
+            framebuffer.use()
+            self._set_uniforms(program, gpu_pass, bindings, units, frame)
+            vao.render(vertices=3)
+        finally:
+            framebuffer.scissor = None  # (framebuffers are shared: the next user gets the whole image)
+
+    def _set_uniforms(self, program, gpu_pass: GpuPass, bindings: list, units: dict, frame: Frame) -> None:
+        """The pass's boxes, frame uniforms, parameters and textures, by name."""
         self.ctx.enable_only(0)
         for binds in bindings:
             for binding in binds.values():
@@ -640,10 +661,6 @@ class Executor:
             if f"tex_{unit}" in program:
                 program[f"tex_{unit}"].value = unit
                 texture.use(location=unit)
-        try:
-            vao.render(vertices=3)
-        finally:
-            framebuffer.scissor = None  # (framebuffers are shared: the next user gets the whole image)
 
     def _compile(self, source: str):
         program = self.ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)
