@@ -284,9 +284,11 @@ def test_filters_over_a_colour_give_the_same_bytes_inside_their_bboxes(device, n
     np.testing.assert_array_equal(results[0], results[1])
 
 
-def test_three_samples_resolved_apart_give_the_same_bytes_inside_their_bboxes(device):
+@pytest.mark.parametrize("samples", [3, 4])
+def test_three_and_four_samples_give_the_same_bytes_inside_their_bboxes(device, samples):
     """--samples 3 resolves in a pass of its own (Executor.resolving_passes), after the run's
-    outputs got their texels outside the bbox."""
+    outputs got their texels outside the bbox; 4 in the last pass's shader, whose box is the
+    samples' box downscaled (core.bbox.downscaled)."""
     vertices, faces = sphere_mesh([1.1, 0.1, 0.0], 0.45, subdivisions=4)
     mesh = mesh_from_arrays(vertices, faces)
     camera = orbit_camera([0, 0, 0], 1.0, size=(200, 150), distance=3.0, azimuth=20)
@@ -297,7 +299,7 @@ def test_three_samples_resolved_apart_give_the_same_bytes_inside_their_bboxes(de
         gpu_mesh = stylizer.upload_mesh(mesh)
         if not keep:
             gpu_mesh.box_points = None
-        with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=3) as gpu:
+        with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=samples) as gpu:
             _poison_free_textures(device.pool)
             results.append(stylizer.run(pipeline, gpu, encoded={"color"}))
         gpu_mesh.release()
