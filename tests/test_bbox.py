@@ -9,7 +9,7 @@ from helpers import sphere_mesh
 
 from npr_post import Stylizer, load_pipeline, orbit_camera
 from npr_post.core.bbox import downscaled, grow, outside, union
-from npr_post.core.camera import box_points, chunk_box_corners, screen_box
+from npr_post.core.camera import ChunkedPoints, box_points, screen_box
 from npr_post.gpu.executor import Executor, reads_position
 from npr_post.graph.pipeline import bundled_pipelines
 from npr_post.io.mesh import mesh_from_arrays
@@ -44,16 +44,23 @@ def test_the_strips_outside_a_box_cover_the_rest_of_the_image_once(box):
 
 
 @pytest.mark.parametrize("shuffled", [False, True])
-def test_the_chunks_corners_screen_box_holds_the_points(shuffled):
+def test_chunked_points_give_the_exact_screen_box(shuffled):
+    """ChunkedPoints projects only the runs that can hold an extreme point, and gets the very
+    box of projecting every point, for a coherent vertex order and a shuffled one."""
     rng = np.random.default_rng(3)
-    vertices, _ = sphere_mesh([0.2, -0.1, 0.0], 1.0, subdivisions=6)
+    vertices, _ = sphere_mesh([0.2, -0.1, 0.0], 1.0, subdivisions=7)  # 163,842 vertices
     points = np.asarray(vertices, np.float32)
     if shuffled:
         points = points[rng.permutation(len(points))]
-    camera = orbit_camera([0, 0, 0], 1.0, size=(640, 360), distance=3.0, azimuth=30)
-    x, y, w, h = screen_box(points, camera)
-    cx, cy, cw, ch = screen_box(chunk_box_corners(points, 64), camera)
-    assert cx <= x and cy <= y and cx + cw >= x + w and cy + ch >= y + h
+    chunked = box_points(points)
+    assert isinstance(chunked, ChunkedPoints) and len(chunked) == -(-len(points) // 64)
+    for _ in range(24):
+        look_at = rng.uniform(-1.5, 1.5, 3) * [1, 1, 0]
+        camera = orbit_camera(look_at, 1.0, size=(640, 360), distance=rng.uniform(2.2, 5.0),
+                              azimuth=rng.uniform(0, 360), elevation=rng.uniform(-80, 80))
+        assert screen_box(chunked, camera) == screen_box(points, camera)
+    inside = orbit_camera([0, 0, 0], 1.0, size=(64, 48), distance=0.5)  # the eye inside the sphere
+    assert screen_box(chunked, inside) is None and screen_box(points, inside) is None
     assert box_points(points[:100]).shape == (100, 3)  # small meshes keep every point
 
 

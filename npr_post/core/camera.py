@@ -285,57 +285,99 @@ def unit_light(light) -> np.ndarray:
     return vector / length
 
 
-def screen_box(points: np.ndarray, camera: Camera) -> tuple[int, int, int, int] | None:
+def screen_box(points, camera: Camera) -> tuple[int, int, int, int] | None:
     """The window rectangle (x, y, width, height) that holds every fragment of triangles with
-    corners among `points`, as the geometry passes draw them (y flipped): the bounding box of
-    the projected points, a pixel wider each side for rounding; None (the whole image) when a
-    point is at or behind the eye plane (w ≤ 0), where the projection of a triangle is no
-    longer inside that of its corners. Width or height 0: nothing is on screen."""
+    corners among `points` ((V, 3) float32, or `ChunkedPoints`: the same box, sooner), as the
+    geometry passes draw them (y flipped): the bounding box of the projected points, a pixel
+    wider each side for rounding; None (the whole image) when a point is at or behind the eye
+    plane (w ≤ 0), where the projection of a triangle is no longer inside that of its corners.
+    Width or height 0: nothing is on screen."""
     width, height = camera.width, camera.height
     if len(points) == 0:
         return 0, 0, 0, 0
     m = (GL_FLIP_Y @ camera.camera_to_ndc @ camera.world_to_camera)[[0, 1, 3]].astype(np.float32)
-    # float32, on the vertex buffer's own copy: a frame of a 1M-vertex mesh pays one (V, 3) product;
-    # its rounding is far inside the box's pixel of margin.
-    # (einsum's own loop: a matrix product would wake OpenBLAS's threads, which then spin and
-    # take the cores from llvmpipe's next pass)
+    extents = points.extents(m) if isinstance(points, ChunkedPoints) else _ndc_extents(points, m)
+    if extents is None:
+        return None
+    x_min, x_max, y_min, y_max = extents  # NDC; window = (ndc · ½ + ½) · size
+    # (each end inside [0, size]: a mesh wholly past the right or top edge gets an empty box
+    # at that edge, not one beyond the image)
+    left = min(max(math.floor((x_min * 0.5 + 0.5) * width) - 1, 0), width)
+    right = min(math.ceil((x_max * 0.5 + 0.5) * width) + 1, width)
+    bottom = min(max(math.floor((y_min * 0.5 + 0.5) * height) - 1, 0), height)
+    top = min(math.ceil((y_max * 0.5 + 0.5) * height) + 1, height)
+    return left, bottom, max(right - left, 0), max(top - bottom, 0)
+
+
+def _projected(points: np.ndarray, m: np.ndarray):
+    """(x, y) in NDC of `points` under the rows (x, y, w) of a clip matrix; None where a point
+    is not finite or at or behind the eye plane."""
+    # float32, on the vertex buffer's own copy; its rounding is far inside the box's pixel of
+    # margin. (einsum's own loop: a matrix product would wake OpenBLAS's threads, which then
+    # spin and take the cores from llvmpipe's next pass)
     clip = np.einsum("vi,ji->vj", points, m[:, :3]) + m[:, 3]
     w = clip[:, 2]
     if not np.isfinite(clip).all() or w.min() <= 1e-9:
         return None
-    x, y = clip[:, 0] / w, clip[:, 1] / w  # NDC; window = (ndc · ½ + ½) · size
-    # (each end inside [0, size]: a mesh wholly past the right or top edge gets an empty box
-    # at that edge, not one beyond the image)
-    left = min(max(math.floor((x.min() * 0.5 + 0.5) * width) - 1, 0), width)
-    right = min(math.ceil((x.max() * 0.5 + 0.5) * width) + 1, width)
-    bottom = min(max(math.floor((y.min() * 0.5 + 0.5) * height) - 1, 0), height)
-    top = min(math.ceil((y.max() * 0.5 + 0.5) * height) + 1, height)
-    return left, bottom, max(right - left, 0), max(top - bottom, 0)
+    return clip[:, 0] / w, clip[:, 1] / w
 
 
-# Up to this many vertices `box_points` keeps them all: screen_box then costs about 2 ms a
-# frame (hand-timed; 19 ms at 500k vertices, 2.3 for their 64-point runs' corners).
+def _ndc_extents(points: np.ndarray, m: np.ndarray):
+    projected = _projected(points, m)
+    if projected is None:
+        return None
+    x, y = projected
+    return float(x.min()), float(x.max()), float(y.min()), float(y.max())
+
+
+# Up to this many vertices `box_points` keeps them as they are: screen_box then costs about 2
+# ms a frame (hand-timed; 19 ms at 500k vertices, 2–3 as ChunkedPoints).
 EXACT_BOX_POINTS = 65536
+RUN = 64  # points a ChunkedPoints run holds
 
 
-def box_points(points: np.ndarray) -> np.ndarray:
-    """Points whose `screen_box` holds that of `points` (float32): all of them, or for large
-    meshes `chunk_box_corners`, an eighth as many."""
+@dataclass(frozen=True)
+class ChunkedPoints:
+    """A large mesh's points in runs of RUN consecutive ones, with the 8 corners of each run's
+    axis-aligned box, for an exact screen box at a fraction of the work: every point of a run
+    projects inside its corners' projections (while they are in front of the eye), so the
+    run holding, say, the leftmost point has its corners' least x at most U, the least of all
+    runs' corners' greatest x (that point's x is at most U, and at least its corners' least).
+    Only the runs that pass such a test for one of the four sides are projected point by point
+    (a few hundred of 8,000 for a 500k-vertex sphere). A vertex order coherent in space, as
+    a large mesh's usually is, keeps them few; a shuffled one makes more, never a wrong box."""
+
+    runs: np.ndarray  # (K, RUN, 3) float32, the last run padded with its last point
+    corners: np.ndarray  # (8K, 3) float32: run k's are rows 8k … 8k + 7
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    @staticmethod
+    def of(points: np.ndarray) -> "ChunkedPoints":
+        points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        padded = np.concatenate([points, np.repeat(points[-1:], -len(points) % RUN, axis=0)])
+        runs = np.ascontiguousarray(padded.reshape(-1, RUN, 3))
+        low, high = runs.min(axis=1), runs.max(axis=1)
+        corners = [np.where(np.array([(k >> axis) & 1 for axis in range(3)], bool), high, low) for k in range(8)]
+        return ChunkedPoints(runs, np.ascontiguousarray(np.stack(corners, axis=1).reshape(-1, 3)))
+
+    def extents(self, m: np.ndarray):
+        """(x_min, x_max, y_min, y_max) in NDC of every point, exactly; None where a point is
+        not finite or at or behind the eye plane. (A corner there, with the points in front,
+        costs the projection of every point.)"""
+        projected = _projected(self.corners, m)
+        if projected is None:
+            return _ndc_extents(self.runs.reshape(-1, 3), m)
+        x, y = (c.reshape(-1, 8) for c in projected)
+        x_low, x_high, y_low, y_high = x.min(axis=1), x.max(axis=1), y.min(axis=1), y.max(axis=1)
+        candidates = ((x_low <= x_high.min()) | (x_high >= x_low.max())
+                      | (y_low <= y_high.min()) | (y_high >= y_low.max()))
+        return _ndc_extents(self.runs[candidates].reshape(-1, 3), m)
+
+
+def box_points(points: np.ndarray):
+    """What `screen_box` takes for these points: the points themselves, float32, or for a
+    large mesh its `ChunkedPoints`."""
     points = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
-    return points if len(points) <= EXACT_BOX_POINTS else chunk_box_corners(points, 64)
-
-
-def chunk_box_corners(points: np.ndarray, chunk: int) -> np.ndarray:
-    """The 8 corners of the axis-aligned box around each run of `chunk` consecutive points,
-    (8·⌈V/chunk⌉, 3) float32. Every point lies in its run's box and a box projects inside its
-    corners' projections while they are in front of the eye, so `screen_box` of the corners
-    holds that of the points; a little larger where the vertex order is coherent in space, as
-    a large mesh's usually is (a shuffled one gives a looser box, never a wrong one)."""
-    points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    if len(points) == 0:
-        return points
-    padded = np.concatenate([points, np.repeat(points[-1:], -len(points) % chunk, axis=0)])
-    runs = padded.reshape(-1, chunk, 3)
-    low, high = runs.min(axis=1), runs.max(axis=1)
-    corners = [np.where(np.array([(k >> axis) & 1 for axis in range(3)], bool), high, low) for k in range(8)]
-    return np.ascontiguousarray(np.stack(corners, axis=1).reshape(-1, 3))
+    return points if len(points) <= EXACT_BOX_POINTS else ChunkedPoints.of(points)
