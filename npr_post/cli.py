@@ -784,9 +784,9 @@ def _fail(message: str, code: int, debug: bool) -> int:
 
 def entry() -> None:
     """The `npr-post` command (and `python -m npr_post`): main(), then a quick exit. Python's
-    own teardown (every module and object let go one by one) took 20–28 ms of a 500 ms
-    `stylize X.exr` process here (10 interleaved runs, hand-timed); the system frees it all at
-    once. Only with no other thread and no child process alive, and after what an exit must
+    own teardown (every module and object let go one by one) took 20–37 ms of a 500 ms
+    `stylize X.exr` process here (10–13 interleaved runs, hand-timed); the system frees it all
+    at once. Only with no other thread and no child process alive, and after what an exit must
     still do: the GL context released (Mesa finishes writing its shader cache), the atexit
     handlers (logging's flush, weakref finalizers such as temporary folders), stdout and
     stderr flushed. Otherwise, or if a flush fails, the ordinary exit."""
@@ -794,7 +794,10 @@ def entry() -> None:
     children = "multiprocessing" in sys.modules and sys.modules["multiprocessing"].active_children()
     if threading.active_count() > 1 or children:
         sys.exit(code)
-    release_context()
+    try:
+        release_context()
+    except Exception:  # (whatever GL says now, the ordinary exit still ends the run)
+        sys.exit(code)
     atexit._run_exitfuncs()
     try:
         for stream in (sys.stdout, sys.stderr):

@@ -51,8 +51,8 @@ class GpuGBuffer:
     albedo_source: str = "default"
     objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
     # Outside the box `bbox` every role holds its background value, the coverage 0
-    # (npr_post.core.bbox); None: unknown. A callable here gives it on first use (a mesh's screen box: only a pipeline
-    # run reads it, a G-buffer only saved never pays for it).
+    # (npr_post.core.bbox); None: unknown. A callable here gives it on first use (a mesh's
+    # screen box: only a pipeline run reads it, a G-buffer only saved never pays for it).
     bbox_of: object = field(default=None, repr=False)
 
     @property
