@@ -127,8 +127,9 @@ def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, s
 
 def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monkeypatch):
     """The lever itself: each of comic's passes is scissored (on llvmpipe a pass pays for
-    every tile it covers), and so are sketch's hatching and technical's gooch, which look at the
-    position only on the surface; pencil's paper, whose grain covers the background too, is not."""
+    every tile it covers), and so are sketch's hatching, technical's gooch and cel's highlights,
+    which look at the position only where their result is not 0 (NodeType.zero_where); pencil's
+    paper, whose grain covers the background too, is not."""
     vertices, faces = sphere_mesh([0.0, 0.0, 0.0], 0.4, subdivisions=4)
     mesh = mesh_from_arrays(vertices, faces)
     camera = orbit_camera([0, 0, 0], 1.0, size=(200, 120), distance=3.0)
@@ -147,7 +148,8 @@ def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monk
         assert len(boxes) >= 3
         for label, box in boxes:
             assert box is not None and box[2] * box[3] < 0.5 * 200 * 120, label
-        for name, node in (("sketch", "hatching"), ("technical", "gooch")):  # (look at the position on the surface)
+        # (nodes that look at the position, but give 0 where their coverage or base is 0)
+        for name, node in (("sketch", "hatching"), ("technical", "gooch"), ("cel", "highlights")):
             boxes.clear()
             stylizer.run(load_pipeline(name), gpu, names={"color"})
             assert [box for label, box in boxes if node in label] and all(box for _, box in boxes), name

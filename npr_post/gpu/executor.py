@@ -96,6 +96,9 @@ class _Binding:
     # (an earlier pass's result, whose reads are then `clamped` to it). None: unknown.
     bbox: BBox | None = None
     clamped: bool = False
+    # 0 wherever the G-buffer's coverage is 0 outside its bbox: the coverage itself, or a
+    # texture that is (TextureValue.zero_outside)
+    zero_outside: bool = False
 
 
 def generate_source(gpu_pass: GpuPass, bindings: list[dict[str, _Binding]], height: int = 0,
@@ -441,10 +444,11 @@ class Executor:
         box = None if gpu_pass.host else self._pass_bbox(gpu_pass, bindings, gbuffer)
         if box is not None and resolve > 1:
             box = downscaled(box, resolve, size)
+        zeros = set() if gpu_pass.host else self._zero_outside(gpu_pass, bindings)
         for value_key, socket in gpu_pass.writes:
             texture = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
             pooled[id(texture)] = texture
-            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format], box)
+            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format], box, value_key in zeros)
         for name, _, _ in gpu_pass.encodes:
             texture = self.pool.acquire(size, RGBA8)
             pooled[id(texture)] = texture
@@ -474,17 +478,16 @@ class Executor:
     def _pass_bbox(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> BBox | None:
         """The pass's bbox (core.bbox): the union of its textures' grown by how far it reads
         them and MARGIN, so that it draws only inside it; None (the whole image) where a
-        texture's is unknown, a step looks at the pixel's position (reads_position; but see
-        NodeType.position_on_surface_only) or reads neighbours without a declared
-        `Stage.reach`, or nothing bounds it."""
+        texture's is unknown, a step looks at the pixel's position (reads_position, or a derived
+        input) but for where its output is 0 (NodeType.zero_where), reads neighbours without a
+        declared `Stage.reach`, or nothing bounds it."""
         boxes, reach = [], 0
+        zeros = self._zero_outside(gpu_pass, bindings)
         for step, binds in zip(gpu_pass.steps, bindings):
             node_type = step.node.type
-            # (a derived input, the view vector, is a function of the position too)
             position = reads_position(node_type) or any(b.kind == "derived" for b in binds.values())
-            if position and not (node_type.position_on_surface_only
-                                 and step.node.inputs.get("coverage") == Ref(SOURCE, "coverage")):
-                return None  # (outside every bbox the coverage is 0: there hatching's and gooch's are 0)
+            if position and not any(step.key(s.name) in zeros for s in step.stage.outputs):
+                return None
             if takes_derivatives(node_type):
                 reach = max(reach, 1)
             for name, binding in binds.items():
@@ -500,6 +503,21 @@ class Executor:
         if not boxes:
             return None
         return grow(union(boxes), reach + MARGIN, gbuffer.size)
+
+    @staticmethod
+    def _zero_outside(gpu_pass: GpuPass, bindings: list) -> set[str]:
+        """The value keys of the pass's step outputs that are 0 wherever the G-buffer's
+        coverage is 0 outside its bbox: a step's whose `NodeType.zero_where` input is the
+        G-buffer's coverage or such a value (an earlier step's here, or a texture's)."""
+        zeros: set[str] = set()
+        for step, binds in zip(gpu_pass.steps, bindings):
+            name = step.node.type.zero_where
+            if name is None or name not in binds:
+                continue
+            binding = binds[name]
+            if binding.zero_outside or (binding.kind == "local" and step.read_key(name) in zeros):
+                zeros.update(step.key(socket.name) for socket in step.stage.outputs)
+        return zeros
 
     def _filled(self, value: TextureValue) -> TextureValue:
         """`value` with every texel its own: outside its bbox each texel takes the value at
@@ -571,8 +589,10 @@ class Executor:
         value = gbuffer.roles[ref.socket] if role else values[key]
         unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
         if role:
-            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=gbuffer.bbox)
-        return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=value.bbox, clamped=value.bbox is not None)
+            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=gbuffer.bbox,
+                            zero_outside=ref.socket == "coverage")
+        return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=value.bbox, clamped=value.bbox is not None,
+                        zero_outside=value.zero_outside)
 
     def _log_passes(self, passes: list[GpuPass], resolved: int | None, resolve: int) -> None:
         """With --debug, the GPU passes a run draws (once per distinct list: a sequence's frames

@@ -33,6 +33,8 @@ class TextureValue:
     # Outside this box (npr_post.core.bbox) the texture holds stale texels: the value there is
     # its edge's, and reads clamp to it. None: every texel is the value's own.
     bbox: tuple[int, int, int, int] | None = None
+    # 0 wherever the G-buffer's coverage is 0 outside its bbox (NodeType.zero_where)
+    zero_outside: bool = False
 
 
 @dataclass
@@ -185,7 +187,7 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
                       objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2,
-                      # (a bbox also says the coverage is 0 outside it: NodeType.position_on_surface_only)
+                      # (a bbox also says the coverage is 0 outside it: NodeType.zero_where)
                       bbox_of=of_arrays(uploaded, (width, height)) if gbuffer.coverage[0, 0] == 0 else None)
 
 

@@ -218,11 +218,11 @@ class NodeType:
     example: dict = field(default_factory=dict, compare=False)
     # A single-pass node's Stage.reach: how far it reads its sampled inputs (None: not declared).
     reach: Callable | None = field(default=None, compare=False)
-    # The node looks at the pixel's position (or the view vector) only where its `coverage`
-    # input is above 0: off the surface its result is the same everywhere (hatching's and
-    # gooch's 0), so a bbox still holds it when that input is the G-buffer's coverage
-    # (npr_post.core.bbox).
-    position_on_surface_only: bool = False
+    # An input where whose 0 (every component) the node's outputs are 0 too, whatever the
+    # pixel's position (toon, gooch and hatching premultiply by their `coverage`; highlights
+    # keeps a `base` of 0): fed the G-buffer's coverage, 0 outside every bbox, or another such
+    # output, the node may look at the position and still be bounded (npr_post.core.bbox).
+    zero_where: str | None = None
 
     def __post_init__(self):
         # A node's outputs come from a shader (the executor encodes PNG colour there and reads

@@ -65,7 +65,5 @@ GOOCH = NodeType(
                                               "highlight may be several ULPs off (GLSL 4.50 §4.7.1)")},
     example={"normal": "gbuffer.normal", "ndotl": "gbuffer.ndotl", "view": "gbuffer.view",
              "coverage": "gbuffer.coverage"},
-    # The view vector enters only the specular term, which needs a normal (0 off the surface),
-    # and the colour is premultiplied by the coverage: 0 wherever that is 0.
-    position_on_surface_only=True,
+    zero_where="coverage",  # (its colour is premultiplied by it, the view vector's specular too)
 )

@@ -296,5 +296,5 @@ HATCHING = NodeType(
     tolerance={"color": Tolerance(2e-3, 0.0, 0.02, "llvmpipe, seeds 0-1, all three directions: measured below")},
     example={"uv": "gbuffer.uv", "ndotl": "gbuffer.ndotl", "pref": "gbuffer.pref", "coverage": "gbuffer.coverage"},
     reach=lambda params, height: 1,  # the derivatives' neighbours
-    position_on_surface_only=True,  # the strokes; where the coverage is 0 the colour is 0
+    zero_where="coverage",  # (its colour is premultiplied by it)
 )

@@ -104,4 +104,6 @@ HIGHLIGHTS = NodeType(
     tolerance={"color": Tolerance(1e-5, 1e-5, 0.01, "llvmpipe, seeds 0-3: at most 3e-6 away from the rim and band "
                                                "edges; a step's edge may round either way, hence the budget")},
     example={"base": "gbuffer.beauty", "normal": "gbuffer.normal", "view": "gbuffer.view"},
+    # A base of 0 gives mix(0 + 0·rim, 0·spec_color, spec) = 0 and alpha 0, whatever N·V.
+    zero_where="base",
 )

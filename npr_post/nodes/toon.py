@@ -103,4 +103,5 @@ TOON = NodeType(
     tolerance={"color": Tolerance(1e-5, 0.0, 0.002, "llvmpipe, seeds 0-3: 0 everywhere; floor(N·L·levels) may round "
                                                 "either way exactly on a band edge, hence the budget")},
     example={"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage"},
+    zero_where="coverage",  # (its colour is premultiplied by it)
 )
