@@ -335,3 +335,27 @@ def test_a_mesh_wholly_off_the_image_leaves_it_empty_after_a_frame_that_was_not(
                 assert (color[..., 3] > 0).any() == drawn, name
     finally:
         gpu_mesh.release()
+
+
+@pytest.mark.parametrize("type_name", sorted(n for n, t in __import__("npr_post.nodes", fromlist=["REGISTRY"])
+                                             .REGISTRY.items() if t.zero_where))
+def test_a_zero_where_declaration_holds_on_the_gpu(device, type_name):
+    """NodeType.zero_where: with that input 0 everywhere and every other input random (NaN and
+    Inf in places), every output of the node is 0, as the bbox takes it to be."""
+    from dataclasses import replace
+
+    from node_harness import beauty_gbuffer, random_gbuffer, run_gpu
+
+    from npr_post.nodes import REGISTRY
+
+    node_type = REGISTRY[type_name]
+    gbuffer = random_gbuffer(61, 37, seed=5, background_share=0.0)
+    wired = node_type.example[node_type.zero_where].split(".")[1]
+    if wired == "beauty":
+        gbuffer = beauty_gbuffer(np.zeros(4, np.float32), 61, 37)
+    else:
+        gbuffer = replace(gbuffer, **{wired: np.zeros_like(getattr(gbuffer, wired))})
+    gbuffer.normal[3, 5] = np.nan
+    gbuffer.ndotl[7, 9] = np.inf
+    for name, value in run_gpu(device, gbuffer, type_name).items():
+        assert (value == 0).all(), (type_name, name, np.abs(value).max())
