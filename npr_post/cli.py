@@ -34,7 +34,7 @@ from npr_post.core import budget
 from npr_post.core.console import ConsoleHandler
 from npr_post.core.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_SIZE, PROJECTIONS
 from npr_post.core.errors import BatchFailed, GLContextError, NprError, UsageError, first_line
-from npr_post.core.frames import FramePattern, Ramp
+from npr_post.core.frames import FramePattern, Ramp, is_sequence
 from npr_post.core.units import DEFAULT_LINE_WIDTH
 from npr_post.core.version import __version__
 from npr_post.graph.pipeline import PipelineError, bundled_pipelines
@@ -43,13 +43,9 @@ from npr_post.gpu.context import describe, get_context, release_context
 from npr_post.io.exr import DEPTH_CONVENTIONS, MAX_MEGAPIXELS, NORMAL_SPACES
 from npr_post.io.gbuffer_file import COMPRESSIONS, read_camera
 from npr_post.nodes import REGISTRY, load_pipeline
-from npr_post.tools import check_edges as check_edges_tool
-from npr_post.tools import sequence
 from npr_post.tools import tune as tune_tool
 from npr_post.tools.inputs import DEFAULT_SAMPLES, MAX_SAMPLES, CameraOptions, ExrOptions, FileCamera, parse_mapping
-from npr_post.tools.frame_worker import BatchSpec
 from npr_post.tools.inspect import inspect_file, report_lines
-from npr_post.tools.progress import Progress
 from npr_post.tools.render import render
 from npr_post.tools.stylize import output_targets, stylize
 
@@ -472,7 +468,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _render(args) -> int:
     targets = {"gbuffer": args.output}
-    if sequence.is_sequence(args.mesh, targets, args.frames):
+    if is_sequence(args.mesh, targets, args.frames):
+        from npr_post.tools import sequence
+        from npr_post.tools.frame_worker import BatchSpec
+
         if FramePattern.find(args.mesh) is not None and args.mesh.lower().endswith(".exr"):
             raise UsageError(f"render takes a mesh; '{args.mesh}' is a G-buffer sequence (use stylize)")
         if not args.output.lower().endswith(".exr"):
@@ -494,7 +493,10 @@ def _stylize(args) -> int:
     for name in pipeline.culled:
         log.warning("warning: node '%s' reaches no output and is skipped", name)
     targets = output_targets(pipeline, args.output, args.extra_outputs)
-    if sequence.is_sequence(args.input, targets, args.frames):
+    if is_sequence(args.input, targets, args.frames):
+        from npr_post.tools import sequence
+        from npr_post.tools.frame_worker import BatchSpec
+
         camera = _camera_options(args)
         jobs = sequence.plan_frames(args.input, {k: str(v) for k, v in targets.items()}, args.frames, camera,
                                     _camera_ramps(args, True))
@@ -523,8 +525,13 @@ def _refuse_sequence_flags(args) -> None:
                          "and the outputs, or --frames)")
 
 
-def _run_sequence(args, command: str, spec: BatchSpec, jobs, pipeline_digest: str | None) -> int:
-    """Run a sequence's frames (SPEC §4) and report; exit 1 when any frame failed."""
+def _run_sequence(args, command: str, spec, jobs, pipeline_digest: str | None) -> int:
+    """Run a sequence's frames (SPEC §4) and report; exit 1 when any frame failed. (The batch
+    machinery, with multiprocessing and the frame workers, is imported by the commands that
+    run one: a single frame's process does not pay for it.)"""
+    from npr_post.tools import sequence
+    from npr_post.tools.progress import Progress
+
     if args.workers and args.scheduler is not None:
         raise UsageError("--workers and --scheduler both choose where the frames run; give one")
     if args.workers == 0 and args.scheduler is None:
@@ -560,8 +567,10 @@ def _run_sequence(args, command: str, spec: BatchSpec, jobs, pipeline_digest: st
 
 
 def _check_edges(args) -> int:
+    from npr_post.tools import check_edges as check_edges_tool
+
     pipeline = load_pipeline(args.pipeline, args.overrides)
-    if sequence.is_sequence(args.input, {}, args.frames):
+    if is_sequence(args.input, {}, args.frames):
         return _check_edges_sequence(args, pipeline)
     _camera_ramps(args, False)
     _log_driver(args)
@@ -577,6 +586,9 @@ def _check_edges(args) -> int:
 
 def _check_edges_sequence(args, pipeline) -> int:
     """check-edges on every frame: a report per frame, exit 1 when any frame fails or is unreadable."""
+    from npr_post.tools import check_edges as check_edges_tool
+    from npr_post.tools import sequence
+
     jobs = sequence.plan_frames(args.input, {}, args.frames, _camera_options(args), _camera_ramps(args, True))
     save = Path(args.save) if args.save else None
     if save is not None and save.exists() and not save.is_dir():
@@ -634,9 +646,9 @@ def _serve(args) -> int:
     pipeline = load_pipeline(args.pipeline, args.overrides)
     for name in pipeline.culled:
         log.warning("warning: node '%s' reaches no output and is skipped", name)
-    is_sequence = sequence.is_sequence(args.input, {}, args.frames)
+    sequenced = is_sequence(args.input, {}, args.frames)
     camera = _camera_options(args)
-    ramps = _camera_ramps(args, is_sequence)
+    ramps = _camera_ramps(args, sequenced)
     sock = serve_tool.open_socket(args.host or "127.0.0.1", args.port)  # a port in use fails before any GL work
     try:
         session = serve_tool.Session(args.input, pipeline, camera, _exr_options(args), args.fuse, args.frames, ramps)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import glob
 import re
 from dataclasses import dataclass
+from pathlib import Path
 
 from npr_post.core.errors import UsageError
 
@@ -120,3 +121,11 @@ class Ramp:
         t = k / n if n > 0 else 0.0
         value = tuple(a + (b - a) * t for a, b in zip(self.start, self.end))
         return value[0] if len(value) == 1 else value
+
+
+def is_sequence(input_text: str, outputs: dict[str, str], frames_text: str | None) -> bool:
+    """A sequence run: --frames, a frame pattern in an output, or one in INPUT that is not
+    simply the name of an existing file ("take #2.exr" is that file)."""
+    if frames_text is not None or any(FramePattern.find(str(path)) is not None for path in outputs.values()):
+        return True
+    return FramePattern.find(input_text) is not None and not Path(input_text).exists()

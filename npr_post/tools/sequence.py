@@ -51,14 +51,6 @@ MAX_CHUNK = 8  # frames per Dask task: enough to overlap decode and encode, smal
 POOL_RETRIES = 2  # times a frame is resubmitted after its worker process died
 
 
-def is_sequence(input_text: str, outputs: dict[str, str], frames_text: str | None) -> bool:
-    """A sequence run: --frames, a frame pattern in an output, or one in INPUT that is not
-    simply the name of an existing file ("take #2.exr" is that file)."""
-    if frames_text is not None or any(FramePattern.find(str(path)) is not None for path in outputs.values()):
-        return True
-    return FramePattern.find(input_text) is not None and not Path(input_text).exists()
-
-
 def plan_frames(input_text: str, outputs: dict[str, str], frames_text: str | None, camera: CameraOptions,
                 ramps: dict[str, Ramp] | None = None, exr_only: bool = False) -> list[FrameJob]:
     """The frames of a sequence run, each with its input, outputs and camera, checked before any

@@ -42,6 +42,7 @@ from urllib.parse import parse_qs
 import numpy as np
 
 from npr_post.core.errors import InputError, UsageError
+from npr_post.core.frames import is_sequence
 from npr_post.core.resources import resource_dir
 from npr_post.graph.pipeline import Pipeline
 from npr_post.graph.writer import pipeline_toml
@@ -89,7 +90,7 @@ class Session:
         self.base = pipeline
         self.exr = exr
         self.fuse = fuse
-        if sequence.is_sequence(input_text, {}, frames_text):
+        if is_sequence(input_text, {}, frames_text):
             self.jobs = {job.frame: job for job in sequence.plan_frames(input_text, {}, frames_text, camera, ramps)}
         else:
             source, is_exr = input_path(input_text)
