@@ -264,6 +264,8 @@ def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_da
 FILTERS = {  # nodes in no bundled pipeline, or in one whose other passes run over the whole image
     "kuwahara": '[nodes.filter]\ntype = "kuwahara"\ninputs = { color = "toon.color" }\nparams = { radius = 6.0 }\n',
     "xdog": '[nodes.filter]\ntype = "xdog"\ninputs = { color = "toon.color" }\nparams = { sigma = 2.0 }\n',
+    "anisotropic_kuwahara": '[nodes.filter]\ntype = "anisotropic_kuwahara"\ninputs = { color = "toon.color" }\n'
+                            'params = { radius = 5.0 }\n',
 }
 
 

@@ -155,6 +155,13 @@ def _specialize(params, height, objects):
             "NPR_AK_TENSOR_WEIGHTS": "float[](" + ", ".join(f"{w:.9e}" for w in weights) + ")"}
 
 
+def _reach(params, height: int) -> int:
+    """How far the tensor's smoothing and the filter read (Stage.reach): the larger of K and
+    the tensor kernel's reach, the loop bounds specialize gives the shader."""
+    constants = _specialize(params, height, 1)
+    return max(constants["NPR_AK_REACH"], constants["NPR_AK_TENSOR_REACH"])
+
+
 OUTPUTS = (Socket("color", "vec4", "the filtered colour, premultiplied", color=True),)
 
 ANISOTROPIC_KUWAHARA = NodeType(
@@ -186,12 +193,12 @@ ANISOTROPIC_KUWAHARA = NodeType(
         Stage("anisotropic_kuwahara_tensor", ("color",),
               (Socket("tensor", "vec4", "structure tensor (E, F, G) of the colour, from Sobel; w: the "
                       "3x3's largest colour component", sampled=True),),
-              params=()),
+              params=(), reach=lambda params, height: 1),
         # radius and alpha set the reach of the w channel (the shader's early return).
         Stage("anisotropic_kuwahara_tensor_x", ("tensor",),
               (Socket("tensor_x", "vec4", "the tensor smoothed along x; w: the largest of tensor.w within "
                       "K along x", sampled=True),),
-              params=("radius", "alpha", "tensor_sigma")),
-        Stage("anisotropic_kuwahara", ("color", "tensor_x"), OUTPUTS),
+              params=("radius", "alpha", "tensor_sigma"), reach=_reach),
+        Stage("anisotropic_kuwahara", ("color", "tensor_x"), OUTPUTS, reach=_reach),
     ),
 )
