@@ -442,17 +442,20 @@ class Executor:
         written = {}
         size = (gbuffer.size[0] // resolve, gbuffer.size[1] // resolve)  # (resolving: the output size)
         box = None if gpu_pass.host else self._pass_bbox(gpu_pass, bindings, gbuffer)
-        if box is not None and resolve > 1:
-            box = downscaled(box, resolve, size)
+        boxes = {} if gpu_pass.host else self._step_boxes(gpu_pass, bindings, gbuffer)
+        if resolve > 1:
+            box = None if box is None else downscaled(box, resolve, size)
+            boxes = {key: None if b is None else downscaled(b, resolve, size) for key, b in boxes.items()}
         zeros = set() if gpu_pass.host else self._zero_outside(gpu_pass, bindings)
         for value_key, socket in gpu_pass.writes:
             texture = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
             pooled[id(texture)] = texture
-            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format], box, value_key in zeros)
-        for name, _, _ in gpu_pass.encodes:
+            written[value_key] = TextureValue(texture, _SWIZZLE[socket.format], boxes.get(value_key),
+                                              value_key in zeros)
+        for name, colour_key, _ in gpu_pass.encodes:
             texture = self.pool.acquire(size, RGBA8)
             pooled[id(texture)] = texture
-            written[f"{name}#srgb8"] = TextureValue(texture, "xyzw", box)
+            written[f"{name}#srgb8"] = TextureValue(texture, "xyzw", boxes.get(colour_key))
         values.update(written)
         start = time.perf_counter()
         if gpu_pass.host:
@@ -476,33 +479,48 @@ class Executor:
                         self.pool.release(value.texture)
 
     def _pass_bbox(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> BBox | None:
-        """The pass's bbox (core.bbox): the union of its textures' grown by how far it reads
-        them and MARGIN, so that it draws only inside it; None (the whole image) where a
-        texture's is unknown, a step looks at the pixel's position (reads_position, or a derived
-        input) but for where its output is 0 (NodeType.zero_where), reads neighbours without a
-        declared `Stage.reach`, or nothing bounds it."""
-        boxes, reach = [], 0
+        """The pass's bbox (core.bbox), where it draws: the union of the boxes of the values it
+        writes (`_step_boxes`); None (the whole image) where one of them has none."""
+        boxes = self._step_boxes(gpu_pass, bindings, gbuffer)
+        written = [key for key, _ in gpu_pass.writes] + [key for _, key, _ in gpu_pass.encodes]
+        if not written or any(boxes.get(key) is None for key in written):
+            return None
+        return union(boxes[key] for key in written)
+
+    def _step_boxes(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> dict:
+        """Each step output's bbox, by value key: the union of the boxes of what the step reads
+        (textures, and the earlier steps' values it takes from registers) grown by how far it
+        reads them and MARGIN; None where a box is unknown, the step looks at the pixel's
+        position (reads_position, or a derived input) but for where its output is 0
+        (NodeType.zero_where), reads neighbours without a declared `Stage.reach`, or reads
+        nothing that bounds it. (A step that reads only the G-buffer keeps its own box in a
+        pass whose other steps have none: toon's colour after clean_strokes' mask.)"""
+        boxes: dict[str, BBox | None] = {}
         zeros = self._zero_outside(gpu_pass, bindings)
         for step, binds in zip(gpu_pass.steps, bindings):
+            boxes.update({step.key(socket.name): None for socket in step.stage.outputs})
             node_type = step.node.type
             position = reads_position(node_type) or any(b.kind == "derived" for b in binds.values())
             if position and not any(step.key(s.name) in zeros for s in step.stage.outputs):
-                return None
-            if takes_derivatives(node_type):
-                reach = max(reach, 1)
+                continue
+            reach, inputs = (1 if takes_derivatives(node_type) else 0), []
             for name, binding in binds.items():
-                if binding.kind != "texture":
-                    continue
-                if binding.bbox is None:
-                    return None
-                boxes.append(binding.bbox)
-                if step.stage.samples(node_type, name):
+                box = binding.bbox if binding.kind == "texture" else (
+                    boxes.get(step.read_key(name)) if binding.kind == "local" else ())
+                if box == ():
+                    continue  # (a constant)
+                if box is None:
+                    break
+                inputs.append(box)
+                if binding.kind == "texture" and step.stage.samples(node_type, name):
                     if step.stage.reach is None:
-                        return None
+                        break
                     reach = max(reach, int(step.stage.reach(step.node.params, gbuffer.frame.height)))
-        if not boxes:
-            return None
-        return grow(union(boxes), reach + MARGIN, gbuffer.size)
+            else:
+                if inputs:
+                    box = grow(union(inputs), reach + MARGIN, gbuffer.size)
+                    boxes.update({step.key(socket.name): box for socket in step.stage.outputs})
+        return boxes
 
     @staticmethod
     def _zero_outside(gpu_pass: GpuPass, bindings: list) -> set[str]:
