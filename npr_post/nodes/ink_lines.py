@@ -179,17 +179,18 @@ INK_LINES = NodeType(
     stages=(
         Stage("ink_lines_fill_x", ("pref", "coverage"),
               (Socket("filled", "vec4", "nearest covered Pref along x, and whether one was found", sampled=True),),
-              params=()),
+              params=(), reach=fill_reach),
         Stage("ink_lines_field", ("filled",),
               (Socket("noise_field", "vec4", "pressure noise, wobble offset, found", sampled=True),),
-              params=("noise_scale", "wobble", "wobble_scale", "seed")),
+              params=("noise_scale", "wobble", "wobble_scale", "seed"), reach=fill_reach),
         Stage("ink_lines_near", ("edge_type",),
               (Socket("near", "float", "the strongest line within the brush's reach along x (the GPU's "
                       "shortcut: where none is near, the brush reads only zeros)", sampled=True),),
-              params=()),
+              params=(), reach=dilate_reach),
         Stage("ink_lines_dilate", ("edge_type", "noise_field", "near"),
               (Socket("grown", "vec4", "each line type grown by its pressure", sampled=True),),
-              params=("width", "pressure")),
+              params=("width", "pressure"), reach=dilate_reach),
+        # (no reach: it reads `grown` at offsets its wobble noise sets, so it runs over the whole image)
         Stage("ink_lines", ("noise_field", "grown"), (OUTPUT,), params=("opacity",)),
     ),
     tolerance={"lines": Tolerance(2e-3, 0.0, 0.002, "llvmpipe, seeds 0-3: measured below")},
