@@ -22,7 +22,7 @@ to the rim fill, whose targets are the four float planes.
 
 from __future__ import annotations
 
-from npr_post.core.camera import Camera, screen_box
+from npr_post.core.camera import Camera
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.gbuffer_pass import write_camera
@@ -47,17 +47,16 @@ class AreaPass:
         return self.device.program(source, lambda: self.ctx.program(
             vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source))
 
-    def draw(self, gpu_mesh, camera: Camera, textures: dict, albedo=None):
+    def draw(self, gpu_mesh, camera: Camera, textures: dict, albedo=None, box=None):
         """The covered-share texture (RG16F, exact for its k/4 and 0/1: share, centre covered),
         a pooled texture the caller owns. The planes in `textures` (and `albedo`) get their rim
-        texels filled in place."""
+        texels filled in place. box: the mesh's `screen_box` (None: the whole image)."""
         device, ctx, pool = self.device, self.ctx, self.device.pool
         size = (camera.width, camera.height)
         if gpu_mesh.area_vao is None:
             vbo, ibo = gpu_mesh.buffers
             gpu_mesh.area_vao = ctx.vertex_array(self.program, [(vbo, "3f 36x", "in_position")],
                                                  index_buffer=ibo, index_element_size=4)
-        box = screen_box(gpu_mesh.box_points, camera) if gpu_mesh.box_points is not None else None
         multisampled = pool.acquire(size, MSAA4)
         share = pool.acquire(size, RG16F)
         rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere

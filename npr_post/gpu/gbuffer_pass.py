@@ -17,6 +17,7 @@ rendering: back faces are drawn with their normals flipped toward the camera.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from dataclasses import dataclass, field
@@ -242,6 +243,10 @@ class GBufferPass:
         depth = pool.acquire(size, DEPTH)
         silhouette = proximity = albedo_target = None
         culls = gpu_mesh.culls(camera)
+        # The mesh's box on screen, worked out once, when the area pass or a run first needs it
+        # (the G-buffer keeps this, not the mesh).
+        points = gpu_mesh.box_points
+        screen = functools.cache(lambda: None if points is None else screen_box(points, camera))
         try:
             framebuffer = device.framebuffer([textures[n] for n in TARGETS], depth)
             write_camera(self.program, camera)
@@ -285,7 +290,7 @@ class GBufferPass:
                                         culls)
             covered_share = None
             if area:
-                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target)
+                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target, screen())
                 owned.append(covered_share)
         except BaseException:
             for texture in owned:
@@ -301,18 +306,15 @@ class GBufferPass:
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects,
-                          bbox_of=lambda points=gpu_mesh.box_points: self._bbox(points, camera, silhouette_width,
-                                                                      silhouette_reach, silhouette_by_depth))
+                          bbox_of=lambda: self._bbox(screen(), camera, silhouette_width, silhouette_reach,
+                                                     silhouette_by_depth))
 
     @staticmethod
-    def _bbox(points, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):
-        """Where the roles can differ from the background (core.bbox): the screen box of the
-        mesh's `box_points`, grown by the silhouette's quads; outside it every pass here wrote
-        background values (the background triangle's, the clears' 0). None where unknown or
-        the whole image."""
-        if points is None:
-            return None
-        box = screen_box(points, camera)
+    def _bbox(box, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):
+        """Where the roles can differ from the background (core.bbox): the mesh's screen box
+        `box`, grown by the silhouette's quads; outside it every pass here wrote background
+        values (the background triangle's, the clears' 0). None where unknown or the whole
+        image."""
         if box is None:
             return None
         reach = 0 if silhouette_width is None else math.ceil(
