@@ -136,12 +136,12 @@ def test_comic_draws_every_pass_inside_a_box_smaller_than_the_image(device, monk
     boxes = []
     real = Executor._pass_bbox
 
-    def spy(self, gpu_pass, bindings, gbuffer):
-        box = real(self, gpu_pass, bindings, gbuffer)
+    def spy(gpu_pass, step_boxes):
+        box = real(gpu_pass, step_boxes)
         boxes.append((gpu_pass.label, box))
         return box
 
-    monkeypatch.setattr(Executor, "_pass_bbox", spy)
+    monkeypatch.setattr(Executor, "_pass_bbox", staticmethod(spy))
     stylizer = Stylizer(device)
     with stylizer.render(mesh, camera, silhouette_width="2") as gpu:
         stylizer.run(load_pipeline("comic"), gpu, names={"color"})

@@ -47,15 +47,8 @@ _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3"
 # llvmpipe's tiles read samples three texels apart), so N = 3 and the unmeasured N > 4 keep the
 # separate resolve.
 IN_SHADER_RESOLVE = (2, 4)
-# Copies each texel outside `box` (first and last texel, inclusive) from the nearest in it.
-_FILL_SOURCE = """#version 450 core
-uniform sampler2D source;
-uniform ivec4 box;
-layout(location = 0) out vec4 value;
-void main() {
-    value = texelFetch(source, clamp(ivec2(gl_FragCoord.xy), box.xy, box.zw), 0);
-}
-"""
+# What marks a node's GLSL as looking at the pixel's position, or taking derivatives (both
+# change its bbox, see Executor._step_boxes).
 _POSITION = re.compile(r"\b(gl_FragCoord|gl_SamplePosition|uv|npr_view_vector)\b")
 _DERIVATIVES = re.compile(r"\b(dFdx|dFdy|fwidth)\w*\b")
 _SHADER_USES: dict[tuple, bool] = {}
@@ -441,12 +434,11 @@ class Executor:
             local.update({step.key(s.name): f"n{k}_o_{s.name}" for s in step.stage.outputs})
         written = {}
         size = (gbuffer.size[0] // resolve, gbuffer.size[1] // resolve)  # (resolving: the output size)
-        box = None if gpu_pass.host else self._pass_bbox(gpu_pass, bindings, gbuffer)
-        boxes = {} if gpu_pass.host else self._step_boxes(gpu_pass, bindings, gbuffer)
+        boxes, zeros = ({}, set()) if gpu_pass.host else self._step_boxes(gpu_pass, bindings, gbuffer)
+        box = None if gpu_pass.host else self._pass_bbox(gpu_pass, boxes)
         if resolve > 1:
             box = None if box is None else downscaled(box, resolve, size)
             boxes = {key: None if b is None else downscaled(b, resolve, size) for key, b in boxes.items()}
-        zeros = set() if gpu_pass.host else self._zero_outside(gpu_pass, bindings)
         for value_key, socket in gpu_pass.writes:
             texture = self.pool.acquire(size, TEXTURE_COMPONENTS[socket.format])
             pooled[id(texture)] = texture
@@ -478,18 +470,19 @@ class Executor:
                     for value in self._stage_cache.pop(previous).values():
                         self.pool.release(value.texture)
 
-    def _pass_bbox(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> BBox | None:
+    @staticmethod
+    def _pass_bbox(gpu_pass: GpuPass, boxes: dict) -> BBox | None:
         """The pass's bbox (core.bbox), where it draws: the union of the boxes of the values it
-        writes (`_step_boxes`); None (the whole image) where one of them has none."""
-        boxes = self._step_boxes(gpu_pass, bindings, gbuffer)
+        writes (`boxes`, from `_step_boxes`); None (the whole image) where one of them has none."""
         written = [key for key, _ in gpu_pass.writes] + [key for _, key, _ in gpu_pass.encodes]
         if not written or any(boxes.get(key) is None for key in written):
             return None
         return union(boxes[key] for key in written)
 
-    def _step_boxes(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> dict:
-        """Each step output's bbox, by value key: the union of the boxes of what the step reads
-        (textures, and the earlier steps' values it takes from registers) grown by how far it
+    def _step_boxes(self, gpu_pass: GpuPass, bindings: list, gbuffer: GpuGBuffer) -> tuple[dict, set[str]]:
+        """(Each step output's bbox by value key, the keys `_zero_outside` gives). A box: the
+        union of the boxes of what the step reads (textures, and the earlier steps' values it
+        takes from registers) grown by how far it
         reads them and MARGIN; None where a box is unknown, the step looks at the pixel's
         position (reads_position, or a derived input) but for where its output is 0
         (NodeType.zero_where), reads neighbours without a declared `Stage.reach`, or reads
@@ -520,7 +513,7 @@ class Executor:
                 if inputs:
                     box = grow(union(inputs), reach + MARGIN, gbuffer.size)
                     boxes.update({step.key(socket.name): box for socket in step.stage.outputs})
-        return boxes
+        return boxes, zeros
 
     @staticmethod
     def _zero_outside(gpu_pass: GpuPass, bindings: list) -> set[str]:
@@ -546,7 +539,8 @@ class Executor:
             return value
         texture, box = value.texture, value.bbox
         size = tuple(texture.size)
-        program, vao = self.device.program(_FILL_SOURCE, lambda: self._compile(_FILL_SOURCE))
+        source = shader_source("fill_outside.frag")
+        program, vao = self.device.program(source, lambda: self._compile(source))
         program["source"].value = 0
         program["box"].value = (box[0], box[1], box[0] + max(box[2], 1) - 1, box[1] + max(box[3], 1) - 1)
         texture.use(location=0)
