@@ -58,10 +58,12 @@ def sphere(naive, triangles: int):
 
 
 def interleaved(functions: dict, rounds: int) -> dict[str, list[float]]:
-    """{name: [ms per round]}; one warm-up round, the order rotated every round."""
+    """{name: [ms per round]}; two warm-up rounds (a mesh's contour candidates are built on its
+    second frame), the order rotated every round."""
     names = list(functions)
-    for name in names:
-        functions[name]()
+    for _ in range(2):
+        for name in names:
+            functions[name]()
     samples = {name: [] for name in names}
     for index in range(rounds):
         order = names[index % len(names):] + names[:index % len(names)]

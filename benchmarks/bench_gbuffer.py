@@ -19,11 +19,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 from common import summary, timed, timed_pair  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 from npr_post.core.camera import orbit_camera  # noqa: E402
 from npr_post.gpu.device import GpuDevice  # noqa: E402

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import compileall
+import os
 import statistics
 import time
 from pathlib import Path
+
+# One BLAS thread, as the npr-post command sets it (npr_post/cli.py: OpenBLAS's spinning threads
+# slow llvmpipe's next pass): the in-process benchmarks time what the command runs. Set before
+# numpy loads, so import this module first.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def byte_compile_npr_post() -> None:
