@@ -423,3 +423,28 @@ def test_reserving_a_mesh_render_allocates_what_render_and_run_take_and_no_more(
     reserved = pool.created
     render_and_run(size)
     assert pool.created == reserved
+
+
+@pytest.mark.parametrize("name, samples", [("comic", 1), ("comic", None), ("comic_textured", 2)])
+def test_stylizing_a_mesh_allocates_nothing_after_the_reservation(device, tmp_path, monkeypatch, name, samples):
+    """The whole path (tools.stylize on spot): what load_input reserves while the mesh loads is
+    all the render and the run take. The size is one no other test uses, so the pool holds
+    none of it before."""
+    from npr_post.tools.inputs import CameraOptions
+    from npr_post.tools.stylize import stylize
+
+    pool = device.pool
+    after_reserve = []
+    real = Stylizer.reserve
+
+    def spy(self, *args, **kwargs):
+        before = pool.created
+        real(self, *args, **kwargs)
+        after_reserve.append((before, pool.created))
+
+    monkeypatch.setattr(Stylizer, "reserve", spy)
+    stylize("spot", load_pipeline(name), {"color": tmp_path / "out.png"},
+            CameraOptions(size=(203, 117), samples=samples), device=device)
+    (before, reserved), = after_reserve
+    assert reserved > before  # it did allocate ahead
+    assert pool.created == reserved, "the render or the run allocated what the reservation left out"

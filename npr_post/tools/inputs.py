@@ -196,10 +196,9 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         loading = reader.submit(load_mesh, source, camera.crease_angle)
         stylizer = Stylizer(device, fuse)
         if prepare is not None:
-            width, _ = mesh_silhouette(pipeline, camera, silhouette_width)
-            prepare(stylizer, camera.image_size, render=dict(
-                samples=DEFAULT_SAMPLES if camera.samples is None else camera.samples,
-                silhouette=width is not None, albedo="albedo" in pipeline.sources()))
+            width, _, samples, albedo = _render_choices(pipeline, camera, silhouette_width)
+            prepare(stylizer, camera.image_size,
+                    render=dict(samples=samples, silhouette=width is not None, albedo=albedo))
         mesh = loading.result()
     return LoadedInput(stylizer, render_mesh(stylizer, mesh, pipeline, camera, silhouette_width), source, False,
                        mesh)
@@ -227,10 +226,17 @@ def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: Came
     pipeline reads it (or `silhouette_width` is given), the albedo pass when it reads that, at
     the camera's samples (DEFAULT_SAMPLES when None). `gpu_mesh`: the mesh already uploaded
     (a turntable draws it once per frame)."""
+    silhouette_width, by_depth, samples, albedo = _render_choices(pipeline, camera, silhouette_width)
+    return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
+                           samples, albedo=albedo, silhouette_by_depth=by_depth)
+
+
+def _render_choices(pipeline: Pipeline, camera: CameraOptions, silhouette_width: str | None):
+    """(silhouette width or None, its width by depth, samples, albedo): how render_mesh draws a
+    mesh for `pipeline`, which load_input's reservation allocates for before the mesh loads."""
     silhouette_width, by_depth = mesh_silhouette(pipeline, camera, silhouette_width)
     samples = DEFAULT_SAMPLES if camera.samples is None else camera.samples
-    return stylizer.render(gpu_mesh or mesh, camera.camera(mesh), camera.light or DEFAULT_LIGHT, silhouette_width,
-                           samples, albedo="albedo" in pipeline.sources(), silhouette_by_depth=by_depth)
+    return silhouette_width, by_depth, samples, "albedo" in pipeline.sources()
 
 
 def mesh_silhouette(pipeline: Pipeline, camera: CameraOptions, silhouette_width: str | None = None) \
