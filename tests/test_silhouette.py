@@ -521,3 +521,36 @@ def test_the_contour_candidates_hold_every_contour_record_and_step_aside_near_th
                 assert len(kept) < len(adjacency.records) / 4
         inside = orbit_camera(centre, radius, size=(64, 64), distance=0.5)
         assert candidates(inside.world_to_camera, False) is None
+
+
+def test_a_face_within_the_margin_of_edge_on_keeps_its_record():
+    """ContourCandidates keeps a record whose faces' signs agree when one face is within MARGIN
+    of edge-on (its float32 screen area on the GPU may come out either way), and drops it when
+    that face is clearly front-facing: the margin itself is what the first case tests."""
+    from npr_post.core.adjacency import ContourCandidates
+
+    eye, target = np.array([0.5, -3.0, 3.0]), np.zeros(3)
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rotation = np.stack([right, up, -forward])
+    world_to_camera = np.eye(4)
+    world_to_camera[:3, :3], world_to_camera[:3, 3] = rotation, -rotation @ eye
+
+    def kept(tilt):
+        # Face (a, b, c) flat in z = 0, its neighbour (b, a, d) through the edge a-b and d,
+        # whose plane holds the eye when tilt is 0.
+        a, b, c = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0]
+        d = [0.5, -1.0, 1.0 + tilt]
+        positions = np.array([a, b, c, d])
+        records = np.array([[2, 0, 1, 3]], np.uint32)
+        candidates = ContourCandidates(positions, records, (positions.mean(axis=0), 1.5))
+        signs = [np.dot(np.cross(np.subtract(b, a), np.subtract(c, a)), eye - a),
+                 np.dot(np.cross(np.subtract(a, b), np.subtract(d, b)), eye - np.asarray(b))]
+        return candidates(world_to_camera, False).tolist() == [0], signs
+
+    for tilt in (1e-5, 0.8):  # just off edge-on, and clearly turned
+        # (of the two sides, the one where the signs agree: no contour, unless the margin keeps it)
+        keep, signs = next((k, sg) for k, sg in (kept(tilt), kept(-tilt)) if sg[0] * sg[1] > 0)
+        assert keep == (tilt < 1e-3), tilt
