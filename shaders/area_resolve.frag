@@ -15,6 +15,8 @@ void main() {
         covered += texelFetch(multisampled, p, i).x;
     }
     share_centre = vec2(0.25 * covered, texelFetch(pref_coverage, p, 0).w);
-    // The rim mask for area_spread.frag: covered in part, centre missed.
-    gl_FragDepth = (share_centre.y < 0.5 && covered > 0.0) ? 1.0 : 0.0;
+    // The rim mask, as depth: 1 where covered in part with the centre missed (area_spread.frag
+    // fills those), 0.75 where the centre is covered but not all of it (area_lines.frag), else 0.
+    bool centre = share_centre.y > 0.5;
+    gl_FragDepth = (!centre && covered > 0.0) ? 1.0 : (centre && covered < 4.0) ? 0.75 : 0.0;
 }

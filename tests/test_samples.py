@@ -92,6 +92,23 @@ def test_lines_keep_their_width_in_output_pixels(device, sphere):
         assert abs(widths[samples] / widths[1] - 1) < 0.15, widths
 
 
+@pytest.mark.parametrize("samples", [1, DEFAULT_SAMPLES, 3, 4])
+def test_the_outline_closes_the_rim_no_pinholes(device, sphere, samples):
+    """comic's 3 px outline lies outside the rim and the fill inside it, so together they cover
+    every pixel the sphere touches (analytic covered area > 0): alpha 1 there, over any plate.
+    A supersample covered at its centre but not wholly hides the line (depth-tested at the
+    centre); without area_lines.frag its uncovered part held nothing, and the resolve left
+    pinholes of alpha 0.8–0.95 between fill and outline (277 of these pixels at N = 2, 481 at 4)."""
+    mesh, camera = sphere
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, silhouette_width="3px", samples=samples) as gpu:
+        alpha = stylizer.run(load_pipeline("comic"), gpu, names={"color"})["color"][..., 3]
+    touched = covered_area(camera) > 0
+    assert touched.sum() > 10_000
+    holes = touched & (alpha < 254 / 255)
+    assert holes.sum() == 0, (holes.sum(), alpha[holes].min())
+
+
 def test_the_built_in_path_beats_rendering_bigger_and_area_downscaling(device, sphere):
     """What a user would do by hand — render N× and cv2.resize with INTER_AREA — gives the same
     colour inside the surface; at the rim the built-in path's alpha is nearer the covered area,

@@ -14,7 +14,15 @@ rim texels and reads only covered ones, and the flags it tests come from the res
 target, so its reads and writes touch disjoint texels (GL 4.5 §9.3.1's first exception to
 the feedback-loop rule). The G-buffer's 0/1 coverage (the data channel `A`) stays 0 there.
 
-All three draws are scissored to the mesh's box on screen (`screen_box`): outside it no
+A texel covered at its centre but not wholly lies on the outline against the background. The
+silhouette line, depth-tested at the centre, is hidden there, so its uncovered part would hold
+neither surface nor line: after the resolve, a pinhole of alpha 0.8–0.95 between the fill and
+its outline (about 130 of them on spot at 960×540, N = 2). `area_lines.frag` gives such a texel
+the line coverage of its centre-missed neighbours, blended with MAX into the silhouette target:
+lines over the surface then cover it, as they do at N = 1. The line grows inward by at most
+that texel (1/N output pixels); its reads and writes are disjoint as the rim fill's are.
+
+All four draws are scissored to the mesh's box on screen (`screen_box`): outside it no
 triangle reaches, the share is 0 and there is no rim. On llvmpipe a full-screen draw pays for
 every tile of its targets even where the depth test rejects each fragment, so this matters most
 to the rim fill, whose targets are the four float planes.
@@ -47,10 +55,12 @@ class AreaPass:
         return self.device.program(source, lambda: self.ctx.program(
             vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source))
 
-    def draw(self, gpu_mesh, camera: Camera, textures: dict, albedo=None, box=None):
+    def draw(self, gpu_mesh, camera: Camera, textures: dict, albedo=None, box=None, silhouette=None):
         """The covered-share texture (RG16F, exact for its k/4 and 0/1: share, centre covered),
         a pooled texture the caller owns. The planes in `textures` (and `albedo`) get their rim
-        texels filled in place. box: the mesh's `screen_box` (None: the whole image)."""
+        texels filled in place, and `silhouette` (the silhouette pass's target, None: none) its
+        line at the outline's partly covered texels. box: the mesh's `screen_box` (None: the
+        whole image)."""
         device, ctx, pool = self.device, self.ctx, self.device.pool
         size = (camera.width, camera.height)
         if gpu_mesh.area_vao is None:
@@ -67,7 +77,7 @@ class AreaPass:
             scissored.append(framebuffer)
             framebuffer.use()
 
-        spread_target = None
+        masked = []  # framebuffers drawn over the rim mask without writing it
         try:
             write_camera(self.program, camera)
             target = device.framebuffer([multisampled])
@@ -98,21 +108,38 @@ class AreaPass:
             for unit, (name, texture) in enumerate(zip([*names, "share"], [*planes, share])):
                 program[name].value = unit
                 texture.use(location=unit)
-            # The triangle at depth 0.5 passes `<` only over the rim mask's 1s, so llvmpipe
+            # The triangle at depth 0.875 passes `<` only over the rim mask's 1s, so llvmpipe
             # skips shading and storing the four float targets everywhere else.
-            program["clip_depth"].value = 0.0
+            program["clip_depth"].value = 0.75
             spread_target = device.framebuffer(planes, rim_mask)
             spread_target.depth_mask = False
+            masked.append(spread_target)
             use(spread_target, box)
             ctx.depth_func = "<"
             vao.render(vertices=3)
+
+            if silhouette is not None:
+                # At depth 0.25 over the mask's 0.75s and 1s; the shader keeps the 0.75s.
+                program, vao = self._fullscreen("area_lines.frag")
+                program["share"].value = 0
+                program["silhouette"].value = 1
+                share.use(location=0)
+                silhouette.use(location=1)
+                program["clip_depth"].value = -0.5
+                lines_target = device.framebuffer([silhouette], rim_mask)
+                lines_target.depth_mask = False
+                masked.append(lines_target)
+                use(lines_target, box)
+                ctx.enable_only(ctx.DEPTH_TEST | ctx.BLEND)
+                ctx.blend_equation = ctx.MAX
+                vao.render(vertices=3)
             device.check_error("the area pass")
         except BaseException:
             pool.release(share)
             raise
         finally:
-            if spread_target is not None:
-                spread_target.depth_mask = True
+            for framebuffer in masked:
+                framebuffer.depth_mask = True
             for framebuffer in scissored:
                 framebuffer.scissor = None
             pool.release(multisampled)

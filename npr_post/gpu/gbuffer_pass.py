@@ -290,7 +290,8 @@ class GBufferPass:
                                         culls)
             covered_share = None
             if area:
-                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target, screen())
+                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target, screen(),
+                                                      silhouette)
                 owned.append(covered_share)
         except BaseException:
             for texture in owned:
