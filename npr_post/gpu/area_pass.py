@@ -69,7 +69,7 @@ class AreaPass:
                                                  index_buffer=ibo, index_element_size=4)
         multisampled = pool.acquire(size, MSAA4)
         share = pool.acquire(size, RG16F)
-        rim_mask = pool.acquire(size, DEPTH)  # depth 1 at rim texels, 0 elsewhere
+        rim_mask = pool.acquire(size, DEPTH)  # depth 1: rim fill, 0.75: rim line, 0 elsewhere (area_resolve.frag)
         scissored = []  # framebuffers are cached: each gets its scissor back in `finally`
 
         def use(framebuffer, scissor):
