@@ -11,6 +11,7 @@ from npr_post import Stylizer, load_pipeline, orbit_camera
 from npr_post.core.bbox import downscaled, grow, outside, union
 from npr_post.core.camera import ChunkedPoints, box_points, screen_box
 from npr_post.gpu.executor import Executor, reads_position
+from npr_post.gpu.textures import read_value
 from npr_post.graph.pipeline import bundled_pipelines
 from npr_post.io.mesh import mesh_from_arrays
 
@@ -112,6 +113,7 @@ def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, s
             encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
             results = []
             for gpu_mesh in (whole, boxed):  # (the whole image first: the boxed run then gets its poisoned textures)
+                _poison_free_textures(device.pool)  # (the G-buffer's own texels outside its box too)
                 with stylizer.render(gpu_mesh, camera, silhouette_width=silhouette, samples=samples,
                                      albedo="albedo" in pipeline.sources()) as gpu:
                     assert (gpu.bbox is None) == (gpu_mesh is whole)
@@ -120,6 +122,37 @@ def test_every_bundled_pipeline_gives_the_same_bytes_inside_its_bboxes(device, s
             for output in results[1]:
                 assert np.abs(results[0][output]).max() <= 255  # (no poisoned texel in the whole-image run)
                 np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
+    finally:
+        boxed.release()
+        whole.release()
+
+
+@pytest.mark.parametrize("samples", [1, 2])
+def test_a_rendered_gbuffer_reads_back_whole(device, samples):
+    """The G-buffer pass draws only inside its box and leaves the texels outside stale (here
+    poisoned); a read-back fills them first (GpuGBuffer.complete), so every role, the
+    supersampled coverage included, reads back as a render over the whole image gives it."""
+    vertices, faces = sphere_mesh([0.3, 0.1, 0.0], 0.45, subdivisions=4)
+    mesh = mesh_from_arrays(vertices, faces)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(200, 150), distance=3.0, azimuth=20)
+    stylizer = Stylizer(device)
+    boxed, whole = stylizer.upload_mesh(mesh), stylizer.upload_mesh(mesh)
+    whole.box_points = None
+    try:
+        results = []
+        for gpu_mesh in (whole, boxed):
+            _poison_free_textures(device.pool)
+            with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=samples, albedo=True) as gpu:
+                assert (gpu.bbox is None) == (gpu_mesh is whole)
+                if gpu_mesh is boxed:  # a read that skips the fill is refused, not wrong
+                    with pytest.raises(ValueError, match="stale"):
+                        read_value(gpu.roles["depth"], "float")
+                coverage = stylizer.coverage(gpu)
+                results.append((stylizer.read(gpu), coverage))
+        (whole_gbuffer, whole_coverage), (boxed_gbuffer, boxed_coverage) = results
+        np.testing.assert_array_equal(whole_coverage, boxed_coverage)
+        for role in ("depth", "normal", "pref", "uv", "ndotl", "id", "coverage", "silhouette", "albedo"):
+            np.testing.assert_array_equal(getattr(whole_gbuffer, role), getattr(boxed_gbuffer, role), err_msg=role)
     finally:
         boxed.release()
         whole.release()

@@ -17,13 +17,15 @@ the feedback-loop rule). The G-buffer's 0/1 coverage (the data channel `A`) stay
 A texel covered at its centre but not wholly lies on the outline against the background. The
 silhouette line, depth-tested at the centre, is hidden there, so its uncovered part would hold
 neither surface nor line: after the resolve, a pinhole of alpha 0.8–0.95 between the fill and
-its outline (about 130 of them on spot at 960×540, N = 2). `area_lines.frag` gives such a texel
+its outline (857 on spot at 960×540, N = 2). `area_lines.frag` gives such a texel
 the line coverage of its centre-missed neighbours, blended with MAX into the silhouette target:
 lines over the surface then cover it, as they do at N = 1. The line grows inward by at most
 that texel (1/N output pixels); its reads and writes are disjoint as the rim fill's are.
 
-All four draws are scissored to the mesh's box on screen (`screen_box`): outside it no
-triangle reaches, the share is 0 and there is no rim. On llvmpipe a full-screen draw pays for
+All four draws are scissored to the mesh's box on screen (`screen_box`) grown by a texel:
+outside it no triangle reaches, the share would be 0 and there is no rim. The share is left
+stale there, as the G-buffer's planes are (gbuffer_pass.py); its reads clamp to the box, whose
+edge holds 0. On llvmpipe a full-screen draw pays for
 every tile of its targets even where the depth test rejects each fragment, so this matters most
 to the rim fill, whose targets are the four float planes.
 """
@@ -59,8 +61,8 @@ class AreaPass:
         """The covered-share texture (RG16F, exact for its k/4 and 0/1: share, centre covered),
         a pooled texture the caller owns. The planes in `textures` (and `albedo`) get their rim
         texels filled in place, and `silhouette` (the silhouette pass's target, None: none) its
-        line at the outline's partly covered texels. box: the mesh's `screen_box` (None: the
-        whole image)."""
+        line at the outline's partly covered texels. box: the mesh's `screen_box` grown by a
+        texel (None: the whole image); the share is stale outside it."""
         device, ctx, pool = self.device, self.ctx, self.device.pool
         size = (camera.width, camera.height)
         if gpu_mesh.area_vao is None:
@@ -93,11 +95,8 @@ class AreaPass:
             multisampled.use(location=0)
             textures["pref_coverage"].use(location=1)
             program["clip_depth"].value = 0.0
-            resolve_target = device.framebuffer([share], rim_mask)
-            use(resolve_target, None)
-            if box is not None:
-                resolve_target.clear(0.0, 0.0, 0.0, 0.0, depth=0.0)  # no share, no rim outside the box
-                use(resolve_target, box)
+            # Outside the box the share is left stale, and the rim mask: nothing here draws there.
+            use(device.framebuffer([share], rim_mask), box)
             ctx.enable_only(ctx.DEPTH_TEST)
             ctx.depth_func = "1"  # always: the resolve writes the rim mask as its depth
             vao.render(vertices=3)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from npr_post.core.bbox import MARGIN, BBox, downscaled, grow, outside, union
+from npr_post.core.bbox import MARGIN, BBox, downscaled, grow, union
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import ROLES_OFTEN_ABSENT, Frame
 from npr_post.core.resources import expand_includes, shader_source
@@ -32,6 +32,7 @@ from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
 from npr_post.graph.node_types import PARAM_KINDS, RAMP_STOPS, ramp_uniform
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
+from npr_post.gpu.fill import fill_outside
 from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.textures import GpuGBuffer, TextureValue, read_value
 
@@ -85,8 +86,9 @@ class _Binding:
     kind: str  # "texture", "derived", "constant" or "local"
     swizzle: str = ""  # components, for a texture; the DERIVED name, for a derived value
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
-    # A texture's bbox (core.bbox): outside it all is background (a role) or its edge's value
-    # (an earlier pass's result, whose reads are then `clamped` to it). None: unknown.
+    # A texture's bbox (core.bbox): outside it all is background (an uploaded role) or its
+    # edge's value (an earlier pass's result or a rendered role, whose reads are then `clamped`
+    # to it). None: unknown.
     bbox: BBox | None = None
     clamped: bool = False
     # 0 wherever the G-buffer's coverage is 0 outside its bbox: the coverage itself, or a
@@ -531,29 +533,8 @@ class Executor:
         return zeros
 
     def _filled(self, value: TextureValue) -> TextureValue:
-        """`value` with every texel its own: outside its bbox each texel takes the value at
-        the nearest texel of the bbox's edge (the value there, core.bbox), drawn in place as
-        up to four strips that read only the bbox and write only outside it (disjoint
-        texels: GL 4.5 §9.3.1's first exception to the feedback-loop rule)."""
-        if value.bbox is None:
-            return value
-        texture, box = value.texture, value.bbox
-        size = tuple(texture.size)
-        source = shader_source("fill_outside.frag")
-        program, vao = self.device.program(source, lambda: self._compile(source))
-        program["source"].value = 0
-        program["box"].value = (box[0], box[1], box[0] + max(box[2], 1) - 1, box[1] + max(box[3], 1) - 1)
-        texture.use(location=0)
-        framebuffer = self.device.framebuffer([texture])
-        framebuffer.use()
-        self.ctx.enable_only(0)
-        try:
-            for strip in outside(box, size):
-                framebuffer.scissor = strip
-                vao.render(vertices=3)
-        finally:
-            framebuffer.scissor = None
-        return TextureValue(texture, value.swizzle)
+        """`value` with every texel its own (gpu.fill.fill_outside)."""
+        return fill_outside(self.device, value)
 
     @staticmethod
     def _run_host(step: NodeStep, gbuffer: GpuGBuffer, values: dict, written: dict, filled) -> None:
@@ -601,8 +582,10 @@ class Executor:
         value = gbuffer.roles[ref.socket] if role else values[key]
         unit, _ = units.setdefault(id(value.texture), (len(units), value.texture))
         if role:
-            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=gbuffer.bbox,
-                            zero_outside=ref.socket == "coverage")
+            # A rendered role is stale outside its own box (GBufferPass.draw draws only inside
+            # it): read clamped to it, as a pass's result.
+            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=gbuffer.bbox if value.bbox is None else value.bbox,
+                            clamped=value.bbox is not None, zero_outside=ref.socket == "coverage")
         return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=value.bbox, clamped=value.bbox is not None,
                         zero_outside=value.zero_outside)
 

@@ -7,6 +7,13 @@ buffer is cleared; the background texels are filled afterwards by one full-scree
 triangle that passes the depth test only where no surface was drawn
 (shaders/gbuffer_background.frag).
 
+Every draw here is scissored to the G-buffer's bbox (npr_post.core.bbox: the mesh's
+screen box grown by the silhouette quads' reach) grown by a texel, whose edge then
+holds the background: the texels outside are left stale, as a pass's result outside
+its box is, so pipeline passes read the roles clamped to that box and read-backs fill
+them first (GpuGBuffer.complete). The background triangle over four RGBA32F targets
+cost 55 ms of a 4K frame's G-buffer (1080p, --samples 2; spot covers half of it).
+
 Back faces are culled when the mesh is closed (every edge between two faces wound
 in opposite directions, every object's volume positive: npr_post/core/adjacency.py)
 and the whole mesh lies beyond the near plane: then every surface point the camera
@@ -20,17 +27,18 @@ from __future__ import annotations
 import functools
 import math
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from npr_post.core.adjacency import EdgeAdjacency, edge_adjacency
-from npr_post.core.bbox import grow
+from npr_post.core.bbox import MARGIN, grow
 from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, box_points, screen_box, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
+from npr_post.gpu.fill import fill_outside
 from npr_post.gpu.pool import DEPTH, MSAA4, RG16F
 from npr_post.gpu.textures import TARGETS, GpuGBuffer, TextureValue, check_size, role_values
 
@@ -243,16 +251,24 @@ class GBufferPass:
         depth = pool.acquire(size, DEPTH)
         silhouette = proximity = albedo_target = None
         culls = gpu_mesh.culls(camera)
-        # The mesh's box on screen, worked out once, when the area pass or a run first needs it
-        # (the G-buffer keeps this, not the mesh).
-        points = gpu_mesh.box_points
-        screen = functools.cache(lambda: None if points is None else screen_box(points, camera))
+        # The mesh's box on screen (the G-buffer keeps this, not the mesh), the G-buffer's bbox,
+        # and where the draws here go: a texel more, so that each box's edge is background.
+        screen = None if gpu_mesh.box_points is None else screen_box(gpu_mesh.box_points, camera)
+        bbox = self._bbox(screen, camera, silhouette_width, silhouette_reach, silhouette_by_depth)
+        drawn = None if bbox is None else grow(bbox, MARGIN, size)
+        scissored = []  # framebuffers are cached: each gets its scissor back in `finally`
+
+        def scissor(framebuffer, box=drawn):
+            framebuffer.scissor = box
+            scissored.append(framebuffer)
+            return framebuffer
+
         try:
-            framebuffer = device.framebuffer([textures[n] for n in TARGETS], depth)
+            framebuffer = scissor(device.framebuffer([textures[n] for n in TARGETS], depth))
             write_camera(self.program, camera)
             self.program["light"].value = tuple(float(c) for c in light)
             self.program["orthographic"].value = camera.orthographic
-            device.framebuffer([], depth).clear(depth=1.0)  # depth only: the background pass fills colour
+            scissor(device.framebuffer([], depth)).clear(depth=1.0)  # depth only: the background pass fills colour
             framebuffer.use()
             # Open meshes are two-sided; closed ones seen from outside show only front faces.
             ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if culls else 0))
@@ -279,18 +295,19 @@ class GBufferPass:
                     proximity = pool.acquire(size, 1)
                     owned.append(proximity)
                     targets.append(proximity)
-                device.silhouette_pass.draw(gpu_mesh, camera, device.framebuffer(targets, depth),
+                device.silhouette_pass.draw(gpu_mesh, camera, scissor(device.framebuffer(targets, depth)),
                                             textures["normal_depth"], silhouette_width, silhouette_method,
                                             reach=silhouette_reach if proximity is not None else 0.0,
                                             by_depth=silhouette_by_depth)
             if albedo:
                 albedo_target = pool.acquire(size, 4)
                 owned.append(albedo_target)
-                device.albedo_pass.draw(gpu_mesh, camera, device.framebuffer([albedo_target], depth),
+                device.albedo_pass.draw(gpu_mesh, camera, scissor(device.framebuffer([albedo_target], depth)),
                                         culls)
             covered_share = None
+            area_box = None if screen is None else grow(screen, MARGIN, size)
             if area:
-                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target, screen(),
+                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target, area_box,
                                                       silhouette)
                 owned.append(covered_share)
         except BaseException:
@@ -298,17 +315,19 @@ class GBufferPass:
                 pool.release(texture)
             raise
         finally:
+            for framebuffer in scissored:
+                framebuffer.scissor = None
             restore_state(ctx)
             pool.release(depth)  # only the passes here test against it
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
-        roles = role_values(textures, silhouette, albedo=albedo_target, proximity=proximity)
+        roles = {name: replace(value, bbox=drawn)
+                 for name, value in role_values(textures, silhouette, albedo=albedo_target, proximity=proximity).items()}
         if area:
-            roles["coverage"] = TextureValue(covered_share, "x")
+            roles["coverage"] = TextureValue(covered_share, "x", bbox=area_box)
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
-                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects,
-                          bbox_of=lambda: self._bbox(screen(), camera, silhouette_width, silhouette_reach,
-                                                     silhouette_by_depth))
+                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox_of=bbox,
+                          fill=functools.partial(fill_outside, device))
 
     @staticmethod
     def _bbox(box, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):

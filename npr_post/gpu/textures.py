@@ -53,9 +53,12 @@ class GpuGBuffer:
     albedo_source: str = "default"
     objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
     # Outside the box `bbox` every role holds its background value, the coverage 0
-    # (npr_post.core.bbox); None: unknown. A callable here gives it on first use (a mesh's
-    # screen box: only a pipeline run reads it, a G-buffer only saved never pays for it).
+    # (npr_post.core.bbox); None: unknown. A callable here gives it on first use.
     bbox_of: object = field(default=None, repr=False)
+    # A rendered G-buffer's roles are drawn only inside their boxes (TextureValue.bbox): the
+    # texels outside are stale, and `complete` fills them (with gpu.fill.fill_outside, given
+    # here) before anything reads a role back whole.
+    fill: object = field(default=None, repr=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -72,6 +75,16 @@ class GpuGBuffer:
     def bbox(self, box) -> None:
         self.bbox_of = box
 
+
+    def complete(self) -> "GpuGBuffer":
+        """Every role with every texel its own: the stale texels outside a role's box filled
+        with its edge's (the background) value, once per texture. Before a read-back."""
+        filled = {}
+        for name, value in self.roles.items():
+            if value.bbox is not None:
+                self.roles[name] = TextureValue(filled.setdefault(id(value.texture), self.fill(value)).texture,
+                                                value.swizzle)
+        return self
 
     def release(self) -> None:
         """Hand the textures back to the pool; the roles are unusable afterwards."""
@@ -194,6 +207,9 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:
     """Read one socket's texture back: (H, W) for float, (H, W, C) otherwise; top row first.
     An 8-bit encoded colour output comes back as it is stored: (H, W, 4) uint8 sRGB + alpha."""
+    if value.bbox is not None:
+        raise ValueError("a value with a bbox holds stale texels outside it: fill it first "
+                         "(Executor._filled, GpuGBuffer.complete)")
     texture = value.texture
     width, height = texture.size
     wait_for_gpu(texture.ctx)  # the wait without the GIL; read_into then only copies
@@ -215,6 +231,7 @@ def read_gbuffer_back(gpu: GpuGBuffer) -> GBuffer:
     three read planes (no copies), so uploading it again copies the planes as they are."""
     width, height = gpu.size
     planes = {}
+    gpu.complete()
     wait_for_gpu(next(iter(gpu.roles.values())).texture.ctx)
     for role, (target, _) in LAYOUT.items():
         if target not in planes:

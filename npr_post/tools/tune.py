@@ -264,6 +264,7 @@ def choose_reference(requested: str | None, gpu, source: Path, mesh=None,
     `silhouette+creases` adds the mesh's visible crease edges (tools/crease_reference.py),
     faces more than `crease_angle` degrees apart: it needs the mesh."""
     reference = requested or "silhouette"
+    gpu.complete()  # its roles are read back here
     if reference == "silhouette+creases":
         if mesh is None or "silhouette" not in gpu.roles:
             raise InputError(f"--reference silhouette+creases needs a mesh input: '{source}' holds no dihedral "
@@ -621,7 +622,7 @@ def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder:
         target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source, loaded.mesh,
                                                          camera.crease_angle)
         progress = Progress(math.prod(len(s.values) for s in sweeps))
-        subject = subject_box(read_value(loaded.gpu.roles["coverage"], "float"))
+        subject = subject_box(read_value(loaded.gpu.complete().roles["coverage"], "float"))
         result = run_sweeps(loaded.stylizer, pipeline, loaded.gpu, sweeps, target, name, tolerance,
                             drop_silhouette, progress, subject=subject)
         size = list(loaded.gpu.size)

@@ -1,0 +1,39 @@
+"""Filling a texture outside its bbox (npr_post.core.bbox): every texel there takes the value
+of the nearest texel of the box's edge, which holds the value the texture has everywhere
+outside it (a pass's result over the background, a G-buffer role's background value).
+
+Drawn in place as up to four scissored strips (shaders/fill_outside.frag) that read only the
+box and write only outside it: disjoint texels, GL 4.5 §9.3.1's first exception to the
+feedback-loop rule.
+"""
+
+from __future__ import annotations
+
+from npr_post.core.bbox import outside
+from npr_post.core.resources import shader_source
+from npr_post.gpu.textures import TextureValue
+
+
+def fill_outside(device, value: TextureValue) -> TextureValue:
+    """`value` with every texel its own (its texture filled in place; None bbox: as it is)."""
+    if value.bbox is None:
+        return value
+    ctx, texture, box = device.ctx, value.texture, value.bbox
+    source = shader_source("fill_outside.frag")
+    program, vao = device.program(source, lambda: ctx.program(vertex_shader=shader_source("fullscreen.vert"),
+                                                              fragment_shader=source))
+    if "clip_depth" in program:
+        program["clip_depth"].value = 0.0
+    program["source"].value = 0
+    program["box"].value = (box[0], box[1], box[0] + max(box[2], 1) - 1, box[1] + max(box[3], 1) - 1)
+    texture.use(location=0)
+    framebuffer = device.framebuffer([texture])
+    framebuffer.use()
+    ctx.enable_only(0)
+    try:
+        for strip in outside(box, tuple(texture.size)):
+            framebuffer.scissor = strip
+            vao.render(vertices=3)
+    finally:
+        framebuffer.scissor = None
+    return TextureValue(texture, value.swizzle)
