@@ -4,29 +4,25 @@
 // uncovered part held neither surface nor line: a pinhole in the outline's alpha after the
 // resolve. It takes the largest line coverage of its 3x3 neighbours whose centre the surface
 // misses (the line's own texels), so lines over the surface close it: alpha 1, as at N = 1.
-// It reads only texels whose centre is missed and writes only covered ones (see area_pass.py).
-// CPU twin: none (tests/test_samples.py measures the outline's alpha).
+// It reads the lines only at texels whose centre is missed and writes only covered ones (see
+// area_pass.py). CPU twin: none (tests/test_samples.py measures the outline's alpha).
 #version 450 core
+#include "area_common.glsl"
 
-layout(early_fragment_tests) in;  // the rim mask's depth test culls the rest before shading
-
-uniform sampler2D share;  // x: covered share, y: centre covered
 uniform sampler2D silhouette;
 
 layout(location = 0) out vec4 line;
 
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
-    vec2 own = texelFetch(share, p, 0).xy;
-    if (own.y < 0.5 || own.x >= 1.0) {
+    if (!npr_centre_covered(p) || npr_covered_share(p) >= 1.0) {
         discard;  // centre missed (the rim fill's texels) or wholly covered
     }
-    ivec2 last = textureSize(share, 0) - 1;
     float coverage = 0.0;
     for (int j = -1; j <= 1; ++j) {
         for (int i = -1; i <= 1; ++i) {
-            ivec2 q = clamp(p + ivec2(i, j), ivec2(0), last);
-            if (texelFetch(share, q, 0).y < 0.5) {
+            ivec2 q = npr_neighbour(p, ivec2(i, j));
+            if (!npr_centre_covered(q)) {
                 coverage = max(coverage, texelFetch(silhouette, q, 0).x);
             }
         }

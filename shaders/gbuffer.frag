@@ -2,6 +2,7 @@
 //   normal_depth     = (N.x, N.y, N.z, Z)   Z = −z_camera (planar depth)
 //   pref_coverage    = (Pref.x, Pref.y, Pref.z, A = 1)
 //   uv_ndotl_id      = (U, V, N·L, id)
+//   centre           = 1 (the area pass's flag: this texel's centre is covered; R8)
 // N faces the camera: back faces (open meshes) flip it, and interpolated normals
 // that still point away at a smooth rim are bent onto the plane ⟂ to the view
 // vector V, n ← normalize(n − (n·V) V), so shading stays continuous there.
@@ -20,6 +21,7 @@ flat in float v_id;
 layout(location = 0) out vec4 normal_depth;
 layout(location = 1) out vec4 pref_coverage;
 layout(location = 2) out vec4 uv_ndotl_id;
+layout(location = 3) out float centre;  // the area pass's flags (a target only with --samples > 1)
 
 void main() {
     vec3 view = orthographic ? vec3(0.0, 0.0, 1.0) : normalize(-v_position);
@@ -41,4 +43,5 @@ void main() {
     normal_depth = vec4(n, -v_position.z);
     pref_coverage = vec4(v_rest, 1.0);
     uv_ndotl_id = vec4(v_uv, dot(n, light), v_id);
+    centre = 1.0;
 }

@@ -9,9 +9,11 @@ uniform float background_depth;
 layout(location = 0) out vec4 normal_depth;
 layout(location = 1) out vec4 pref_coverage;
 layout(location = 2) out vec4 uv_ndotl_id;
+layout(location = 3) out float centre;  // (a target only with --samples > 1)
 
 void main() {
     normal_depth = vec4(0.0, 0.0, 0.0, background_depth);
     pref_coverage = vec4(0.0);
     uv_ndotl_id = vec4(0.0);
+    centre = 0.0;
 }

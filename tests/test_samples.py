@@ -11,7 +11,7 @@ import pytest
 from conftest import assert_one_line_error
 from helpers import sphere_mesh
 
-from npr_post import Stylizer, load_pipeline, orbit_camera
+from npr_post import Stylizer, load_mesh, load_pipeline, orbit_camera
 from npr_post.io.mesh import mesh_from_arrays
 from npr_post.tools.inputs import DEFAULT_SAMPLES
 
@@ -109,6 +109,79 @@ def test_the_outline_closes_the_rim_no_pinholes(device, sphere, samples):
     assert holes.sum() == 0, (holes.sum(), alpha[holes].min())
 
 
+def _shapes():
+    import trimesh
+
+    torus = trimesh.creation.torus(major_radius=0.6, minor_radius=0.25, major_sections=64, minor_sections=32)
+    vertices, faces = sphere_mesh([0, 0, 0], 1.0, subdivisions=5)
+    centres = vertices[faces].mean(axis=1)
+    flipped = faces.copy()
+    band = np.abs(centres[:, 0]) < 0.2
+    flipped[band] = flipped[band][:, ::-1]  # inconsistently wound: one-face records, not contour edges
+    return {"sphere": mesh_from_arrays(vertices, faces),
+            "torus": mesh_from_arrays(np.asarray(torus.vertices, np.float32), np.asarray(torus.faces, np.int64)),
+            "spot": load_mesh("spot"),
+            "open": mesh_from_arrays(vertices, faces[centres[:, 1] < 0.6]),  # its top cut off: a boundary outline
+            "flipped": mesh_from_arrays(vertices, flipped),
+            "sheet": _wavy_sheet()}
+
+
+def _wavy_sheet(n: int = 40):
+    """A wavy square sheet, an open mesh whose outline is its front-facing boundary."""
+    u, v = np.meshgrid(np.linspace(-1, 1, n), np.linspace(-1, 1, n))
+    vertices = np.stack([u, v, 0.15 * np.sin(3 * u) * np.cos(2 * v)], -1).reshape(-1, 3).astype(np.float32)
+    index = np.arange(n * n).reshape(n, n)
+    a, b, c, d = index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, 1:].ravel(), index[1:, :-1].ravel()
+    return mesh_from_arrays(vertices, np.concatenate([np.stack([a, b, c], -1), np.stack([a, c, d], -1)]))
+
+
+@pytest.mark.parametrize("samples", [2, 3])
+@pytest.mark.parametrize("shape", ["sphere", "torus", "spot", "open", "flipped", "sheet"])
+def test_the_rim_drawn_over_the_outline_edges_is_the_rim_drawn_over_the_box(device, monkeypatch, shape, samples):
+    """Where no clip plane cuts the mesh, the area pass's rim draws (fill, lines, shares) are
+    quads around the edges the picture's outline lies on — contour edges and one-face edges —
+    instead of the mesh's screen box, so every partly covered texel is within their reach. The
+    coverage, colour and lines are bit for bit the box's: the torus's hole has an outline too,
+    spot's ears and horns edge-on slivers, the open sphere's top a boundary outline of back
+    faces, the flipped band inconsistently wound edges, the sheet's outline its front faces'
+    boundary (area_pass.OUTLINE_REACH 0.25 instead of 1 fails, and so does leaving out the
+    one-face edges the silhouette's test does not append)."""
+    from npr_post.gpu.gbuffer_pass import GpuMesh
+
+    mesh = _shapes()[shape]
+    camera = orbit_camera(*mesh.bounding_sphere(), size=(200, 150), azimuth=35, elevation=25)
+    stylizer = Stylizer(device)
+    pipeline = load_pipeline("comic")
+    results = []
+    with stylizer.upload_mesh(mesh) as gpu_mesh:
+        assert gpu_mesh.unclipped(camera)
+        assert (gpu_mesh.edge_count > gpu_mesh.paired) == (shape in ("open", "flipped", "sheet"))
+        for on_edges in (True, False):
+            if not on_edges:
+                monkeypatch.setattr(GpuMesh, "unclipped", lambda self, camera: False)
+            with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=samples) as gpu:
+                coverage = stylizer.coverage(gpu)
+                results.append((coverage, stylizer.run(pipeline, gpu, names={"color", "edges"})))
+    (quads, images), (box, box_images) = results
+    rim = (box > 0) & (box < 1)
+    assert rim.sum() > 200
+    np.testing.assert_array_equal(quads, box)
+    for name in images:
+        np.testing.assert_array_equal(images[name], box_images[name], err_msg=name)
+
+
+def test_the_rim_is_drawn_over_the_box_where_a_clip_plane_cuts_the_mesh(device):
+    """A clip plane cuts an outline of its own into the picture, on no edge of the mesh."""
+    from dataclasses import replace
+
+    vertices, faces = sphere_mesh([0, 0, 0], 1.0, subdivisions=3)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(64, 64), distance=3.0)
+    with Stylizer(device).upload_mesh(mesh_from_arrays(vertices, faces)) as gpu_mesh:
+        assert gpu_mesh.unclipped(camera)
+        assert not gpu_mesh.unclipped(replace(camera, near=2.5))
+        assert not gpu_mesh.unclipped(replace(camera, far=3.5))
+
+
 def test_the_built_in_path_beats_rendering_bigger_and_area_downscaling(device, sphere):
     """What a user would do by hand — render N× and cv2.resize with INTER_AREA — gives the same
     colour inside the surface; at the rim the built-in path's alpha is nearer the covered area,
@@ -140,8 +213,8 @@ def test_the_built_in_path_beats_rendering_bigger_and_area_downscaling(device, s
 
 
 def test_the_supersamples_shares_read_back_and_box_to_the_output_alpha(device, sphere):
-    """With --samples 2 the coverage role holds each supersample's share of 4 (half floats on
-    the GPU): read back, it is one of 0, ¼, ½, ¾, 1 at the texture size, fractional at the rim,
+    """With --samples 2 the coverage role holds each supersample's share of 4 (the area pass
+    writes it into pref_coverage's A): read back, it is one of 0, ¼, ½, ¾, 1 at the texture size, fractional at the rim,
     and its 2×2 means (cv2.resize INTER_AREA) are the output alpha of a shading node."""
     mesh, camera = sphere
     stylizer = Stylizer(device)

@@ -94,8 +94,7 @@ def wait_for_gpu(ctx) -> None:
 # (dtype, components) → (internal format, pixel format, pixel type): moderngl's own choices.
 _GL_FORMATS = {("f4", 1): (0x822E, 0x1903, 0x1406), ("f4", 2): (0x8230, 0x8227, 0x1406),
                ("f4", 3): (0x8815, 0x1907, 0x1406), ("f4", 4): (0x8814, 0x1908, 0x1406),
-               ("f2", 2): (0x822F, 0x8227, 0x140B), ("f1", 1): (0x8229, 0x1903, 0x1401),
-               ("f1", 4): (0x8058, 0x1908, 0x1401)}
+               ("f1", 1): (0x8229, 0x1903, 0x1401), ("f1", 4): (0x8058, 0x1908, 0x1401)}
 _TEXTURE_2D, _TEXTURE_2D_MULTISAMPLE = 0x0DE1, 0x9100
 
 

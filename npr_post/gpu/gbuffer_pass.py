@@ -39,8 +39,8 @@ from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
 from npr_post.gpu.fill import fill_outside
-from npr_post.gpu.pool import DEPTH, MSAA4, RG16F
-from npr_post.gpu.textures import TARGETS, GpuGBuffer, TextureValue, check_size, role_values
+from npr_post.gpu.pool import DEPTH, MSAA4, R8
+from npr_post.gpu.textures import TARGETS, GpuGBuffer, check_size, role_values
 
 if TYPE_CHECKING:  # the pass reads a mesh's arrays; it does not load files
     from npr_post.io.mesh import Mesh
@@ -85,6 +85,8 @@ class GpuMesh:
     # bbox and the area pass's scissor. None: the whole image.
     box_points: object = None
     records: object = None  # the edge records on the CPU, (edge_count, 4) uint32: the contour candidates
+    paired: int = 0  # records joining two faces (the first ones; the rest stand for one face each)
+    boundaries: object = None  # the one-face records' edges (a, b) on the GPU, made on first use
     silhouette_draws: int = 0  # frames the silhouette pass drew of it
     contour_candidates: object = None  # core.adjacency.ContourCandidates, made on its second frame
 
@@ -95,6 +97,16 @@ class GpuMesh:
                 vao.release()
         for buffer in (*self.buffers, self.positions, self.edges, *self.albedo_buffers):
             buffer.release()
+        if self.boundaries is not None:
+            self.boundaries.release()
+
+    def unclipped(self, camera: Camera) -> bool:
+        """Whether no clip plane cuts the mesh (its bounding sphere lies between the near and
+        far planes): then the outline of its picture lies on its contour edges (where a front
+        face meets a back face) and its one-face edges (open boundaries and the like)."""
+        centre, radius = self.bounds
+        depth = -float((camera.world_to_camera @ np.append(centre, 1.0))[2])
+        return camera.near <= depth - radius and depth + radius <= camera.far
 
     def culls(self, camera: Camera) -> bool:
         """Whether the G-buffer pass culls back faces from this camera: the mesh is closed
@@ -205,6 +217,7 @@ class GBufferPass:
                        object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source,
                        objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2,
                        points=np.ascontiguousarray(mesh.positions, dtype=np.float32), records=records,
+                       paired=adjacency.paired,
                        box_points=box_points(mesh.positions))
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
@@ -222,9 +235,9 @@ class GBufferPass:
     def keys(silhouette: bool = False, proximity: bool = False, albedo: bool = False, area: bool = False) -> list:
         """The pool keys `draw` takes, all held at once at its peak (Stylizer.reserve): the
         target planes and the depth, the silhouette (and its proximity), the albedo, and the
-        area pass's multisampled coverage, shares and rim mask."""
+        area pass's centre flags and multisampled coverage."""
         keys = [4] * len(TARGETS) + [DEPTH] + [1] * (silhouette + (silhouette and proximity)) + [4] * albedo
-        return keys + ([MSAA4, RG16F, DEPTH] if area else [])
+        return keys + ([R8, MSAA4] if area else [])
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None, silhouette_method: str = "adjacency",
@@ -250,6 +263,8 @@ class GBufferPass:
         owned = list(textures.values())
         depth = pool.acquire(size, DEPTH)
         silhouette = proximity = albedo_target = None
+        # The area pass's flags: 1 where this pass covers a texel's centre (gbuffer.frag), 0 else.
+        centre = pool.acquire(size, R8) if area else None
         culls = gpu_mesh.culls(camera)
         # The mesh's box on screen (the G-buffer keeps this, not the mesh), the G-buffer's bbox,
         # and where the draws here go: a texel more, so that each box's edge is background.
@@ -264,7 +279,8 @@ class GBufferPass:
             return framebuffer
 
         try:
-            framebuffer = scissor(device.framebuffer([textures[n] for n in TARGETS], depth))
+            framebuffer = scissor(device.framebuffer([textures[n] for n in TARGETS] + ([centre] if area else []),
+                                                     depth))
             write_camera(self.program, camera)
             self.program["light"].value = tuple(float(c) for c in light)
             self.program["orthographic"].value = camera.orthographic
@@ -304,12 +320,11 @@ class GBufferPass:
                 owned.append(albedo_target)
                 device.albedo_pass.draw(gpu_mesh, camera, scissor(device.framebuffer([albedo_target], depth)),
                                         culls)
-            covered_share = None
-            area_box = None if screen is None else grow(screen, MARGIN, size)
             if area:
-                covered_share = device.area_pass.draw(gpu_mesh, camera, textures, albedo_target, area_box,
-                                                      silhouette)
-                owned.append(covered_share)
+                # Where the outline lies on known edges, the rim is drawn as quads over them.
+                outline = device.silhouette_pass.outline_quads(gpu_mesh, camera) if gpu_mesh.unclipped(camera) else None
+                device.area_pass.draw(gpu_mesh, camera, textures, centre, albedo_target,
+                                      None if screen is None else grow(screen, MARGIN, size), silhouette, outline)
         except BaseException:
             for texture in owned:
                 pool.release(texture)
@@ -318,12 +333,12 @@ class GBufferPass:
             for framebuffer in scissored:
                 framebuffer.scissor = None
             restore_state(ctx)
-            pool.release(depth)  # only the passes here test against it
+            pool.release(depth)  # only the passes here test against it (and the area pass reads the flags)
+            if centre is not None:
+                pool.release(centre)
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
         roles = {name: replace(value, bbox=drawn)
                  for name, value in role_values(textures, silhouette, albedo=albedo_target, proximity=proximity).items()}
-        if area:
-            roles["coverage"] = TextureValue(covered_share, "x", bbox=area_box)
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox_of=bbox,

@@ -13,7 +13,7 @@ from npr_post.gpu.context import delete_texture, new_texture
 DEPTH = "depth"  # the pool's key for 24-bit depth renderbuffers
 RGBA8 = "rgba8"  # the pool's key for 8-bit RGBA textures (encoded colour outputs)
 MSAA4 = "msaa4"  # the pool's key for 4x multisampled R8 textures (the area pass: 0 or 1 a sample)
-RG16F = "rg16f"  # the pool's key for two-channel half-float textures (the area pass: k/4 shares, 0/1 flags)
+R8 = "r8"  # the pool's key for one-channel 8-bit textures (the area pass: the centre flags, 0 or 1)
 
 
 class TexturePool:
@@ -41,8 +41,8 @@ class TexturePool:
                 # Read by texelFetch(sampler2DMS); 8 bits hold the 0 or 1 each sample stores exactly,
                 # and clearing and writing a quarter of R32F's bytes took the 4K area pass 248 → 185 ms.
                 texture = new_texture(self.ctx, key[0], 1, "f1", samples=4)
-            elif components == RG16F:
-                texture = new_texture(self.ctx, key[0], 2, "f2", clamp=True)
+            elif components == R8:
+                texture = new_texture(self.ctx, key[0], 1, "f1", clamp=True)
             elif components == RGBA8:
                 texture = new_texture(self.ctx, key[0], 4, "f1")
             else:  # float data: clamp-to-edge, as the CPU twins' borders

@@ -38,6 +38,7 @@ absolute width in pixels.
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -77,6 +78,29 @@ def _vertex_stage(define: str | None) -> str:
     return source if define is None else with_define(source, define)
 
 
+@dataclass
+class OutlineQuads:
+    """silhouette.vert's quads over the edges a mesh's outline lies on (the area pass's rim):
+    the contour edges the edge test appended (drawn by `command`), and the `boundary_count`
+    edges of one face each (open boundaries, non-manifold and inconsistently wound edges),
+    which can be on the outline whatever their face's facing."""
+
+    positions: object
+    command: object
+    contours: object
+    boundaries: object
+    boundary_count: int
+
+    def render(self, ctx, vao) -> None:
+        """Draw the quads with `vao` (a program whose vertex stage is silhouette.vert's quads)."""
+        self.positions.bind_to_storage_buffer(0)
+        self.contours.bind_to_storage_buffer(3)
+        vao.render_indirect(self.command, mode=ctx.TRIANGLES, count=1)
+        if self.boundary_count:
+            self.boundaries.bind_to_storage_buffer(3)
+            vao.render(mode=ctx.TRIANGLES, vertices=6 * self.boundary_count)
+
+
 class SilhouettePass:
     """The silhouette pass's programs on one device (made by `GpuDevice.silhouette_pass`):
     the edge test and the quad expansion, and the brute-force program compiled on first use."""
@@ -100,6 +124,7 @@ class SilhouettePass:
             self.edge_test["front_sign"].value = self.front_sign
             self.program["depth_bias"].value = DEPTH_BIAS
         self._drawn = None  # the appended edges, grown to the largest edge list drawn
+        self._appended = None  # (mesh, camera) whose contour edges `_drawn` holds
         self._candidates = None  # the records a frame tests (ContourCandidates), grown likewise
         self._brute = None
 
@@ -109,7 +134,7 @@ class SilhouettePass:
             if thing is not None:
                 thing.release()
         self.edge_test = self.records = self.program = self.quads = self.command = None
-        self._drawn = self._candidates = self._brute = None
+        self._drawn = self._candidates = self._brute = self._appended = None
 
     def brute_program(self):
         """The slides' geometry-shader program (silhouette.vert with BRUTE_FORCE, silhouette.geom)."""
@@ -187,6 +212,20 @@ class SilhouettePass:
             restore_state(ctx)
         self.device.check_error("the silhouette pass")
 
+    def outline_quads(self, gpu_mesh, camera: Camera) -> "OutlineQuads | None":
+        """The edges the outline of the mesh's picture lies on, seen from `camera` when no clip
+        plane cuts the mesh (GpuMesh.unclipped): its contour edges and every one-face edge; None
+        where the edge test cannot run here. The contour edges the silhouette pass appended for
+        the same mesh and camera object are drawn again, else the test runs now."""
+        if not self.fits(gpu_mesh) or gpu_mesh.edge_count == 0:
+            return None
+        if self._appended is None or self._appended[0] is not gpu_mesh or self._appended[1] is not camera:
+            self._append_contour_edges(gpu_mesh, camera)
+        single = gpu_mesh.edge_count - gpu_mesh.paired
+        if single and gpu_mesh.boundaries is None:
+            gpu_mesh.boundaries = self.ctx.buffer(np.ascontiguousarray(gpu_mesh.records[gpu_mesh.paired:, 1:3]))
+        return OutlineQuads(gpu_mesh.positions, self.command, self._drawn, gpu_mesh.boundaries, single)
+
     def _append_contour_edges(self, gpu_mesh, camera: Camera) -> None:
         """Test every edge record (silhouette.vert's EDGE_TEST): the contour edges land in
         `_drawn` and their vertex count in `command`, ready for the indirect draw."""
@@ -200,6 +239,7 @@ class SilhouettePass:
         test["viewport"].value = (float(camera.width), float(camera.height))
         test["capacity"].value = capacity
         self.command.write(_FRESH_COMMAND)
+        self._appended = (gpu_mesh, camera)
         records, total = self._tested_records(gpu_mesh, camera)
         if total == 0:
             return  # no record can be a contour edge: the command draws nothing

@@ -217,10 +217,6 @@ def read_value(value: TextureValue, fmt: str) -> np.ndarray:
         encoded = np.empty((height, width, 4), dtype=np.uint8)
         texture.read_into(encoded)
         return encoded
-    if texture.dtype == "f2":  # half floats (the area pass's shares), widened to float32
-        halves = np.empty((height, width, texture.components), dtype=np.float16)
-        texture.read_into(halves)
-        return select_components(halves.astype(np.float32), value.swizzle[:FORMATS[fmt]])
     buffer = np.empty((height, width, texture.components), dtype=np.float32)
     texture.read_into(buffer)
     return select_components(buffer, value.swizzle[:FORMATS[fmt]])
