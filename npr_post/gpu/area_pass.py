@@ -3,7 +3,8 @@
 N×N supersampling alone estimates a pixel's covered area from a regular grid of N² points,
 which stair-steps along edges near the axes (mean error 0.022 at N = 4 on a sphere's rim).
 Here the mesh is drawn once more into a 4x multisampled R8 texture — GL's rotated-grid
-sample pattern, no depth test: the union of the triangles — and the mean of a texel's 4
+sample pattern, no depth test: the union of the triangles (of the front faces where the
+G-buffer pass culls, which cover the same) — and the mean of a texel's 4
 samples is the share of it the surface covers (area_common.glsl). `gbuffer.coverage`
 (pref_coverage's A) becomes that share, the alpha the shading nodes premultiply by, and the
 output resolve then averages 4N² well-spread samples. The G-buffer pass wrote 0 or 1 there, for
@@ -35,7 +36,8 @@ thousand fragments instead of the mesh's screen box. For a mesh cut by the near 
 shades the whole box, slower than the rim mask that used to let them skip it. Measured on spot
 at 1080p with N = 2 (4K supersamples, hand-timed, interleaved), the whole area pass: 32 ms
 when the shares were resolved into their own texture over the box (with a rim mask that let
-the later draws skip the rest), 14–16 ms with the quads.
+the later draws skip the rest), 14–16 ms with the quads, 11.5 with the multisampled draw
+culled (7.6 → 3.8 ms).
 
 All the draws are scissored to the mesh's box on screen (`screen_box`) grown by a texel:
 outside it no triangle reaches, and the multisampled texture is left stale there.
@@ -118,8 +120,12 @@ class AreaPass:
             target = use(device.framebuffer([multisampled]))
             ctx.viewport = (0, 0, *size)
             target.clear(0.0, 0.0, 0.0, 0.0)  # the box only: nothing is drawn outside it
-            ctx.enable_only(0)
+            # A closed mesh seen from outside: its front faces cover what all of them do.
+            ctx.enable_only(ctx.CULL_FACE if gpu_mesh.culls(camera) else 0)
+            ctx.cull_face = "back"
+            ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding, as in the G-buffer pass
             gpu_mesh.area_vao.render()
+            ctx.front_face = "ccw"
 
             planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
             names = [*TARGETS] + (["albedo"] if albedo is not None else [])
