@@ -325,16 +325,15 @@ def test_the_screen_box_is_the_whole_image_when_a_point_is_behind_the_eye(sphere
 
 
 @pytest.mark.parametrize("name,exact,separately,samples", [
-    ("technical", True, [], 2), ("comic", False, [], 2), ("technical", True, [], 4),
-    ("sketch", True, [False], 2)])  # (sketch's lines come before its last pass)
+    ("technical", True, [], 2), ("comic", False, [], 2), ("technical", True, [], 3), ("comic", False, [], 3),
+    ("technical", True, [], 4), ("sketch", True, [False], 2)])  # (sketch's lines come before its last pass)
 def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device, name, exact, separately, samples):
     """Supersampled, the last pass evaluates its steps at each output pixel's N×N samples and
     writes their mean (the colour encoded after it), with no N×-size colour texture and no
     resolve pass; unfused, the separate resolve does it. The same pixels, bit for bit, except
     where a node antialiases with fwidth (toon: its neighbours are N samples away there, scaled
     by 1/N), which moves comic's band edges a little: within the golden images' rule (at most 1 %
-    of the pixels off by more than 0.016; with fwidth left unscaled, 3.4 % were). At N = 3
-    (IN_SHADER_RESOLVE) both take the resolve."""
+    of the pixels off by more than 0.016; with fwidth left unscaled, 3.4 % were)."""
     from npr_post import load_mesh
     import npr_post.gpu.stylizer as stylizer_module
 
@@ -371,12 +370,14 @@ def test_the_last_pass_resolves_its_samples_as_the_separate_resolve_does(device,
     assert images[True]["color"][..., 3].max() == 255
 
 
-def test_three_samples_keep_the_separate_resolve(device):
-    """N = 3 measured slower resolved in the last pass's shader, so it keeps the resolve pass."""
+def test_more_than_four_samples_keep_the_separate_resolve(device):
+    """N = 2–4 resolve in the last pass's shader (measured faster); N > 4, never measured, keeps
+    the resolve pass."""
     from npr_post.gpu.executor import IN_SHADER_RESOLVE
 
     plan = load_pipeline("comic").plan()
     executor = Stylizer(device).executor
-    assert executor.resolving_passes(plan, {"color"}, 720, 2)[1] is not None
-    passes, resolved = executor.resolving_passes(plan, {"color"}, 1080, 3)
-    assert 3 not in IN_SHADER_RESOLVE and resolved is None and not any(p.encodes for p in passes)
+    for samples in (2, 3, 4):
+        assert executor.resolving_passes(plan, {"color"}, 720, samples)[1] is not None
+    passes, resolved = executor.resolving_passes(plan, {"color"}, 1080, 5)
+    assert 5 not in IN_SHADER_RESOLVE and resolved is None and not any(p.encodes for p in passes)

@@ -44,10 +44,10 @@ _SWIZZLE = {"float": "x", "vec2": "xy", "vec3": "xyz", "vec4": "xyzw"}
 _PAD = {"float": "vec4({}, 0.0, 0.0, 1.0)", "vec2": "vec4({}, 0.0, 1.0)", "vec3": "vec4({}, 1.0)", "vec4": "{}"}
 # The N for which the last pass resolves its samples in its shader (resolving_passes). Hand-timed
 # with the per-pass timings, comic on spot at 1080p, its last pass + the separate resolve against
-# the in-shader mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 355 → 400 (not understood; perhaps how
-# llvmpipe's tiles read samples three texels apart), so N = 3 and the unmeasured N > 4 keep the
-# separate resolve.
-IN_SHADER_RESOLVE = (2, 4)
+# the in-shader mean: N = 2 122 → 111 ms, N = 4 678 → 629; N = 3 first 355 → 400, then, once the
+# G-buffer and area passes drew less, whole frames 436–442 → 411–415 ms (interleaved). The
+# unmeasured N > 4 keep the separate resolve.
+IN_SHADER_RESOLVE = (2, 3, 4)
 # What marks a node's GLSL as looking at the pixel's position, or taking derivatives (both
 # change its bbox, see Executor._step_boxes).
 _POSITION = re.compile(r"\b(gl_FragCoord|gl_SamplePosition|uv|npr_view_vector)\b")
