@@ -52,8 +52,9 @@ class GpuGBuffer:
     samples: int = 1  # rendered with N×N samples per output pixel: the textures are N× the output size
     albedo_source: str = "default"
     objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
-    # Outside the box `bbox` every role holds its background value, the coverage 0
-    # (npr_post.core.bbox); None: unknown. A callable here gives it on first use.
+    # Outside the box `bbox` every role's value is its background value, the coverage 0
+    # (npr_post.core.bbox; a rendered role's texels there are stale, see `fill`); None: unknown.
+    # A callable here gives it on first use.
     bbox_of: object = field(default=None, repr=False)
     # A rendered G-buffer's roles are drawn only inside their boxes (TextureValue.bbox): the
     # texels outside are stale, and `complete` fills them (with gpu.fill.fill_outside, given
