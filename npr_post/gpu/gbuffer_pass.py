@@ -341,7 +341,7 @@ class GBufferPass:
                  for name, value in role_values(textures, silhouette, albedo=albedo_target, proximity=proximity).items()}
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
-                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox_of=bbox,
+                          albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox=bbox,
                           fill=functools.partial(fill_outside, device))
 
     @staticmethod

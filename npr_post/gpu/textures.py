@@ -54,8 +54,7 @@ class GpuGBuffer:
     objects: int = 2  # 1 when it holds one object (no id boundary can exist), else 2 (one or more)
     # Outside the box `bbox` every role's value is its background value, the coverage 0
     # (npr_post.core.bbox; a rendered role's texels there are stale, see `fill`); None: unknown.
-    # A callable here gives it on first use.
-    bbox_of: object = field(default=None, repr=False)
+    bbox: tuple[int, int, int, int] | None = None
     # A rendered G-buffer's roles are drawn only inside their boxes (TextureValue.bbox): the
     # texels outside are stale, and `complete` fills them (with gpu.fill.fill_outside, given
     # here) before anything reads a role back whole.
@@ -65,17 +64,6 @@ class GpuGBuffer:
     def size(self) -> tuple[int, int]:
         """The size of the textures (N× the output size when supersampled)."""
         return self.frame.width, self.frame.height
-
-    @property
-    def bbox(self) -> tuple[int, int, int, int] | None:
-        if callable(self.bbox_of):
-            self.bbox_of = self.bbox_of()
-        return self.bbox_of
-
-    @bbox.setter
-    def bbox(self, box) -> None:
-        self.bbox_of = box
-
 
     def complete(self) -> "GpuGBuffer":
         """Every role with every texel its own: the stale texels outside a role's box filled
@@ -202,7 +190,7 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
                       objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2,
                       # (a bbox also says the coverage is 0 outside it: NodeType.zero_where)
-                      bbox_of=of_arrays(uploaded, (width, height)) if gbuffer.coverage[0, 0] == 0 else None)
+                      bbox=of_arrays(uploaded, (width, height)) if gbuffer.coverage[0, 0] == 0 else None)
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:
