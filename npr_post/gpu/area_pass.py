@@ -40,7 +40,9 @@ the later draws skip the rest), 14–16 ms with the quads, 11.5 with the multisa
 culled (7.6 → 3.8 ms).
 
 All the draws are scissored to the mesh's box on screen (`screen_box`) grown by a texel:
-outside it no triangle reaches, and the multisampled texture is left stale there.
+outside it no triangle reaches, and the multisampled texture is left stale there. With the
+quads it is cleared only under quads a texel wider (`area_clear.frag`), the only texels the rim
+draws read it at: 15.2 → 13.4 ms for the whole area pass in the measurement above.
 """
 
 from __future__ import annotations
@@ -89,6 +91,15 @@ class AreaPass:
             self._quads[source] = (program, self.ctx.vertex_array(program, []))  # corners from gl_VertexID
         return self._quads[source]
 
+    def _draw_quads(self, program, vao, camera: Camera, outline, reach: float) -> None:
+        """Draw `outline`'s quads reaching `reach` texels with `program` (silhouette.vert's quads)."""
+        write_camera(program, camera)
+        program["viewport"].value = (float(camera.width), float(camera.height))
+        program["half_width"].value = reach
+        if "depth_bias" in program:
+            program["depth_bias"].value = 0.0
+        outline.render(self.ctx, vao)
+
     def draw(self, gpu_mesh, camera: Camera, textures: dict, centre, albedo=None, box=None, silhouette=None,
              outline=None) -> None:
         """Make `textures["pref_coverage"]`'s A each texel's covered share, and fill the rim
@@ -119,7 +130,12 @@ class AreaPass:
             write_camera(self.program, camera)
             target = use(device.framebuffer([multisampled]))
             ctx.viewport = (0, 0, *size)
-            target.clear(0.0, 0.0, 0.0, 0.0)  # the box only: nothing is drawn outside it
+            if outline is None:
+                target.clear(0.0, 0.0, 0.0, 0.0)  # the box only: nothing is drawn outside it
+            else:  # only where the rim draws read it, a texel wider than they reach
+                program, vao = self._program("area_clear.frag", False, True)
+                ctx.enable_only(0)
+                self._draw_quads(program, vao, camera, outline, OUTLINE_REACH + 1.0)
             # A closed mesh seen from outside: its front faces cover what all of them do.
             ctx.enable_only(ctx.CULL_FACE if gpu_mesh.culls(camera) else 0)
             ctx.cull_face = "back"
@@ -147,12 +163,7 @@ class AreaPass:
                     program["clip_depth"].value = 0.0
                     vao.render(vertices=3)
                 else:
-                    write_camera(program, camera)
-                    program["viewport"].value = (float(camera.width), float(camera.height))
-                    program["half_width"].value = OUTLINE_REACH
-                    if "depth_bias" in program:
-                        program["depth_bias"].value = 0.0
-                    outline.render(ctx, vao)
+                    self._draw_quads(program, vao, camera, outline, OUTLINE_REACH)
             device.check_error("the area pass")
         finally:
             for framebuffer in scissored:
