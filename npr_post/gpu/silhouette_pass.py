@@ -38,6 +38,7 @@ absolute width in pixels.
 from __future__ import annotations
 
 import logging
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,7 +125,9 @@ class SilhouettePass:
             self.edge_test["front_sign"].value = self.front_sign
             self.program["depth_bias"].value = DEPTH_BIAS
         self._drawn = None  # the appended edges, grown to the largest edge list drawn
-        self._appended = None  # (mesh, camera) whose contour edges `_drawn` holds
+        # Weak references to the mesh and camera whose contour edges `_drawn` holds (a mesh
+        # released since is not kept alive for them: its CPU arrays can be large).
+        self._appended = None
         self._candidates = None  # the records a frame tests (ContourCandidates), grown likewise
         self._brute = None
 
@@ -219,7 +222,7 @@ class SilhouettePass:
         the same mesh and camera object are drawn again, else the test runs now."""
         if not self.fits(gpu_mesh) or gpu_mesh.edge_count == 0:
             return None
-        if self._appended is None or self._appended[0] is not gpu_mesh or self._appended[1] is not camera:
+        if self._appended is None or self._appended[0]() is not gpu_mesh or self._appended[1]() is not camera:
             self._append_contour_edges(gpu_mesh, camera)
         single = gpu_mesh.edge_count - gpu_mesh.paired
         if single and gpu_mesh.boundaries is None:
@@ -239,7 +242,7 @@ class SilhouettePass:
         test["viewport"].value = (float(camera.width), float(camera.height))
         test["capacity"].value = capacity
         self.command.write(_FRESH_COMMAND)
-        self._appended = (gpu_mesh, camera)
+        self._appended = (weakref.ref(gpu_mesh), weakref.ref(camera))
         records, total = self._tested_records(gpu_mesh, camera)
         if total == 0:
             return  # no record can be a contour edge: the command draws nothing
