@@ -164,16 +164,17 @@ def main() -> None:
         print(f"CPU of the sequence process (user + sys, start-up included): {per_frame * 1e3:.0f} ms a frame, "
               f"{statistics.median(c / t for c, t in zip(cpu, times['sequence'])):.0%} of one core over the run; "
               f"on {cores} cores a frame cannot take less than {per_frame / cores * 1e3:.0f} ms")
-        exrs = [work / f"gb.{frame:04d}.exr" for frame in range(1, 5)]
+        exrs = [work / f"gb.{frame:04d}.exr" for frame in range(1, min(n, 4) + 1)]  # (fewer with --frames < 4)
         OpenEXR.set_global_thread_count(0)  # each decode on its caller's thread alone: does it hold the GIL?
         one, two = threads_versus_one(decode, exrs)
-        print(f"GIL: 4 EXR decodes (no OpenEXR pool) {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "
+        print(f"GIL: {len(exrs)} EXR decodes (no OpenEXR pool) {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "
               f"({one / two:.2f}×)")
         OpenEXR.set_global_thread_count(threads)
         single = min(threads_versus_one(decode, exrs[:1])[0] for _ in range(3))
         print(f"one EXR decode on OpenEXR's pool of {threads} threads: {single * 1e3:.0f} ms")
-        one, two = threads_versus_one(lambda i: encode(images[i], work / f"gil{i}.png"), range(4))
-        print(f"GIL: 4 PNG encodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two ({one / two:.2f}×)")
+        one, two = threads_versus_one(lambda i: encode(images[i], work / f"gil{i}.png"), range(len(exrs)))
+        print(f"GIL: {len(exrs)} PNG encodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "
+              f"({one / two:.2f}×)")
         if cluster is not None:
             cluster.close()
     finally:

@@ -33,7 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     width, height = parse_size(args.size)
     ctx, stylizer, gpu, _, _ = spot_on_gpu((width, height), "1px")
-    reference = read_value(gpu.roles["silhouette"], "float")
+    reference = read_value(gpu.complete().roles["silhouette"], "float")  # (filled outside its box first)
     pipeline = load_pipeline("comic")
 
     full = timed(lambda: stylizer.run(pipeline, gpu, names={"color"}), 5, warmup=1)

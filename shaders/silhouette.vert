@@ -1,4 +1,5 @@
-// Silhouette pass, vertex stages: three programs from this file (npr_post/gpu/silhouette_pass.py).
+// Silhouette pass, vertex stages: three programs from this file (npr_post/gpu/silhouette_pass.py);
+// the area pass draws its rim with the default one's quads too (npr_post/gpu/area_pass.py).
 //
 // EDGE_TEST — which edges are drawn this frame. One vertex (a point, rasterizer discarded)
 // per edge record (c, a, b, d) of npr_post/core/adjacency.py: the edge a → b, the face

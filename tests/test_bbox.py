@@ -328,10 +328,10 @@ def test_filters_over_a_colour_give_the_same_bytes_inside_their_bboxes(device, n
     np.testing.assert_array_equal(results[0], results[1])
 
 
-@pytest.mark.parametrize("samples", [3, 4])
-def test_three_and_four_samples_give_the_same_bytes_inside_their_bboxes(device, samples):
-    """--samples 3 resolves in a pass of its own (Executor.resolving_passes), after the run's
-    outputs got their texels outside the bbox; 4 in the last pass's shader, whose box is the
+@pytest.mark.parametrize("samples", [3, 5])
+def test_three_and_five_samples_give_the_same_bytes_inside_their_bboxes(device, samples):
+    """--samples 5 resolves in a pass of its own (Executor.resolving_passes), after the run's
+    outputs got their texels outside the bbox; 3 in the last pass's shader, whose box is the
     samples' box downscaled (core.bbox.downscaled)."""
     vertices, faces = sphere_mesh([1.1, 0.1, 0.0], 0.45, subdivisions=4)
     mesh = mesh_from_arrays(vertices, faces)

@@ -42,7 +42,8 @@ culled (7.6 → 3.8 ms).
 All the draws are scissored to the mesh's box on screen (`screen_box`) grown by a texel:
 outside it no triangle reaches, and the multisampled texture is left stale there. With the
 quads it is cleared only under quads a texel wider (`area_clear.frag`), the only texels the rim
-draws read it at: 15.2 → 13.4 ms for the whole area pass in the measurement above.
+draws read it at: the whole area pass 15.2 → 13.4 ms in a later interleaved run (the machine's
+speed drifts between runs, hence its 11.5 above).
 """
 
 from __future__ import annotations
@@ -169,6 +170,8 @@ class AreaPass:
             for framebuffer in scissored:
                 framebuffer.scissor = None
             for framebuffer in masked:
+                # (moderngl's setter only stores the mask, so `use` puts it back in GL's state too)
                 framebuffer.color_mask = (True, True, True, True)
+                framebuffer.use()
             pool.release(multisampled)
             restore_state(ctx)

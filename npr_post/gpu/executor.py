@@ -347,7 +347,9 @@ class Executor:
             filled = {}  # (two outputs may share a texture)
             for name, value in outputs.items():
                 if value.bbox is not None:
-                    outputs[name] = filled.setdefault(id(value.texture), self._filled(value))
+                    if id(value.texture) not in filled:
+                        filled[id(value.texture)] = self._filled(value)
+                    outputs[name] = TextureValue(value.texture, value.swizzle)
         except BaseException:
             for texture in pooled.values():
                 self.pool.release(texture)

@@ -1,8 +1,9 @@
 """The G-buffer geometry pass: one draw of the mesh into three RGBA32F targets.
 
 Targets (see shaders/gbuffer.frag and `textures.LAYOUT`): normal_depth,
-pref_coverage, uv_ndotl_id, plus a depth renderbuffer for visibility and the
-silhouette pass's R32F target, all taken from the device's pool. Only the depth
+pref_coverage, uv_ndotl_id, plus a depth renderbuffer for visibility, the
+silhouette pass's R32F target and, with --samples > 1, the R8 centre flags the
+area pass reads, all taken from the device's pool. Only the depth
 buffer is cleared; the background texels are filled afterwards by one full-screen
 triangle that passes the depth test only where no surface was drawn
 (shaders/gbuffer_background.frag).

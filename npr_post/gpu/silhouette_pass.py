@@ -242,9 +242,10 @@ class SilhouettePass:
         test["viewport"].value = (float(camera.width), float(camera.height))
         test["capacity"].value = capacity
         self.command.write(_FRESH_COMMAND)
-        self._appended = (weakref.ref(gpu_mesh), weakref.ref(camera))
+        self._appended = None  # (until the test below is in)
         records, total = self._tested_records(gpu_mesh, camera)
         if total == 0:
+            self._appended = (weakref.ref(gpu_mesh), weakref.ref(camera))
             return  # no record can be a contour edge: the command draws nothing
         gpu_mesh.positions.bind_to_storage_buffer(0)
         self.command.bind_to_storage_buffer(2)
@@ -259,6 +260,7 @@ class SilhouettePass:
             self.records.render(mode=ctx.POINTS, vertices=count)
         ctx.enable_only(0)
         ctx.memory_barrier(ctx.SHADER_STORAGE_BARRIER_BIT | ctx.COMMAND_BARRIER_BIT)
+        self._appended = (weakref.ref(gpu_mesh), weakref.ref(camera))
 
     def _tested_records(self, gpu_mesh, camera: Camera) -> tuple[object, int]:
         """The buffer of records the edge test runs on this frame and their count: from a mesh's

@@ -68,11 +68,13 @@ class GpuGBuffer:
     def complete(self) -> "GpuGBuffer":
         """Every role with every texel its own: the stale texels outside a role's box filled
         with its edge's (the background) value, once per texture. Before a read-back."""
-        filled = {}
+        filled = set()
         for name, value in self.roles.items():
             if value.bbox is not None:
-                self.roles[name] = TextureValue(filled.setdefault(id(value.texture), self.fill(value)).texture,
-                                                value.swizzle)
+                if id(value.texture) not in filled:
+                    self.fill(value)
+                    filled.add(id(value.texture))
+                self.roles[name] = TextureValue(value.texture, value.swizzle)
         return self
 
     def release(self) -> None:
