@@ -64,6 +64,8 @@ OUTLINE_REACH = 1.0
 
 
 class AreaPass:
+    """The area pass's programs on one device (made by `GpuDevice.area_pass`)."""
+
     def __init__(self, device):
         self.device = device
         self.ctx = device.ctx
@@ -79,7 +81,7 @@ class AreaPass:
         self._quads.clear()
 
     def _program(self, name: str, with_albedo: bool, quads: bool):
-        """(program, vertex array) of one rim draw: over the contour quads, or a full-screen
+        """(program, vertex array) of one rim draw: over the outline's quads, or a full-screen
         triangle (the device's table keeps those)."""
         source = shader_source(name)
         if with_albedo:

@@ -12,7 +12,7 @@ Every draw here is scissored to the G-buffer's bbox (npr_post.core.bbox: the mes
 screen box grown by the silhouette quads' reach) grown by a texel, whose edge then
 holds the background: the texels outside are left stale, as a pass's result outside
 its box is, so pipeline passes read the roles clamped to that box and read-backs fill
-them first (GpuGBuffer.complete). The background triangle over four RGBA32F targets
+them first (GpuGBuffer.complete). The background triangle over three RGBA32F targets
 cost 55 ms of a 4K frame's G-buffer (1080p, --samples 2; spot covers half of it).
 
 Back faces are culled when the mesh is closed (every edge between two faces wound
@@ -260,18 +260,18 @@ class GBufferPass:
         check_size(ctx, *size)
         light = unit_light(light)
         pool = device.pool
-        textures = {name: pool.acquire(size, 4) for name in TARGETS}
-        owned = list(textures.values())
-        depth = pool.acquire(size, DEPTH)
-        silhouette = proximity = albedo_target = None
-        # The area pass's flags: 1 where this pass covers a texel's centre (gbuffer.frag), 0 else.
-        centre = pool.acquire(size, R8) if area else None
         culls = gpu_mesh.culls(camera)
         # The mesh's box on screen (the G-buffer keeps this, not the mesh), the G-buffer's bbox,
         # and where the draws here go: a texel more, so that each box's edge is background.
         screen = None if gpu_mesh.box_points is None else screen_box(gpu_mesh.box_points, camera)
         bbox = self._bbox(screen, camera, silhouette_width, silhouette_reach, silhouette_by_depth)
         drawn = None if bbox is None else grow(bbox, MARGIN, size)
+        textures = {name: pool.acquire(size, 4) for name in TARGETS}
+        owned = list(textures.values())
+        depth = pool.acquire(size, DEPTH)
+        silhouette = proximity = albedo_target = None
+        # The area pass's flags: 1 where this pass covers a texel's centre (gbuffer.frag), 0 else.
+        centre = pool.acquire(size, R8) if area else None
         scissored = []  # framebuffers are cached: each gets its scissor back in `finally`
 
         def scissor(framebuffer, box=drawn):
@@ -323,7 +323,8 @@ class GBufferPass:
                                         culls)
             if area:
                 # Where the outline lies on known edges, the rim is drawn as quads over them.
-                outline = device.silhouette_pass.outline_quads(gpu_mesh, camera) if gpu_mesh.unclipped(camera) else None
+                outline = device.silhouette_pass.outline_quads(gpu_mesh, camera) \
+                    if gpu_mesh.unclipped(camera) else None
                 device.area_pass.draw(gpu_mesh, camera, textures, centre, albedo_target,
                                       None if screen is None else grow(screen, MARGIN, size), silhouette, outline)
         except BaseException:
@@ -334,9 +335,9 @@ class GBufferPass:
             for framebuffer in scissored:
                 framebuffer.scissor = None
             restore_state(ctx)
-            pool.release(depth)  # only the passes here test against it (and the area pass reads the flags)
+            pool.release(depth)  # only the passes here test against it
             if centre is not None:
-                pool.release(centre)
+                pool.release(centre)  # only the area pass reads the flags
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
         roles = {name: replace(value, bbox=drawn)
                  for name, value in role_values(textures, silhouette, albedo=albedo_target, proximity=proximity).items()}

@@ -226,7 +226,8 @@ class SilhouettePass:
             self._append_contour_edges(gpu_mesh, camera)
         single = gpu_mesh.edge_count - gpu_mesh.paired
         if single and gpu_mesh.boundaries is None:
-            gpu_mesh.boundaries = self.ctx.buffer(np.ascontiguousarray(gpu_mesh.records[gpu_mesh.paired:, 1:3]))
+            edges = gpu_mesh.records[gpu_mesh.paired:, 1:3]  # (a, b) of each one-face record
+            gpu_mesh.boundaries = self.ctx.buffer(np.ascontiguousarray(edges))
         return OutlineQuads(gpu_mesh.positions, self.command, self._drawn, gpu_mesh.boundaries, single)
 
     def _append_contour_edges(self, gpu_mesh, camera: Camera) -> None:
