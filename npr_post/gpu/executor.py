@@ -344,11 +344,12 @@ class Executor:
             self.device.check_error("a pipeline pass")
             outputs = {name: values.get(f"{name}#srgb8") or values[str(ref)] if ref.node != SOURCE
                        else gbuffer.roles[ref.socket] for name, ref in plan.outputs.items()}
-            filled = {}  # (two outputs may share a texture)
+            filled = set()  # (two outputs may share a texture: it is filled once)
             for name, value in outputs.items():
                 if value.bbox is not None:
                     if id(value.texture) not in filled:
-                        filled[id(value.texture)] = self._filled(value)
+                        self._filled(value)
+                        filled.add(id(value.texture))
                     outputs[name] = TextureValue(value.texture, value.swizzle)
         except BaseException:
             for texture in pooled.values():
@@ -586,8 +587,9 @@ class Executor:
         if role:
             # A rendered role is stale outside its own box (GBufferPass.draw draws only inside
             # it): read clamped to it, as a pass's result.
-            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=gbuffer.bbox if value.bbox is None else value.bbox,
-                            clamped=value.bbox is not None, zero_outside=ref.socket == "coverage")
+            box = gbuffer.bbox if value.bbox is None else value.bbox
+            return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=box, clamped=value.bbox is not None,
+                            zero_outside=ref.socket == "coverage")
         return _Binding("texture", value.swizzle, f"tex_{unit}", bbox=value.bbox, clamped=value.bbox is not None,
                         zero_outside=value.zero_outside)
 
