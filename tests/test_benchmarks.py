@@ -26,6 +26,7 @@ RUNS = {
     "bench_sequence.py": ["--size", "64x36", "--frames", "2", "--rounds", "1"],
     "bench_serve.py": ["--size", "64x36", "--moves", "2"],
 }
+NEED_BASELINES = {"bench_frame.py", "bench_process.py"}  # (bench_process renders the baselines' sphere)
 CHROMIUM = Path("/usr/bin/chromium")
 
 
@@ -35,8 +36,8 @@ def test_every_benchmark_is_listed():
 
 @pytest.mark.parametrize("script", sorted(RUNS))
 def test_the_benchmark_runs_at_a_tiny_size(script, tmp_path):
-    if script == "bench_frame.py" and not (BASELINES / "naive.py").is_file():
-        pytest.skip(f"the baselines bench_frame compares with are not at {BASELINES}")
+    if script in NEED_BASELINES and not (BASELINES / "naive.py").is_file():
+        pytest.skip(f"the baselines {script} draws are not at {BASELINES}")
     if script == "bench_serve.py":
         pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install '.[test]')")
         pytest.importorskip("starlette", reason="the serve extra is not installed: pip install '.[serve]'")
