@@ -87,8 +87,7 @@ class AreaPass:
         if with_albedo:
             source = with_define(source, "NPR_ALBEDO")
         if not quads:
-            return self.device.program(source, lambda: self.ctx.program(
-                vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source))
+            return self.device.fullscreen_program(source)
         if source not in self._quads:
             program = self.ctx.program(vertex_shader=shader_source("silhouette.vert"), fragment_shader=source)
             self._quads[source] = (program, self.ctx.vertex_array(program, []))  # corners from gl_VertexID
@@ -163,7 +162,6 @@ class AreaPass:
                 ctx.enable_only(ctx.BLEND if name == "area_lines.frag" else 0)
                 ctx.blend_equation = ctx.MAX  # (the lines only: the others do not blend)
                 if outline is None:
-                    program["clip_depth"].value = 0.0
                     vao.render(vertices=3)
                 else:
                     self._draw_quads(program, vao, camera, outline, OUTLINE_REACH)

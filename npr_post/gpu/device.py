@@ -18,6 +18,7 @@ from collections import OrderedDict
 from typing import Callable
 
 from npr_post.core.errors import GLContextError
+from npr_post.core.resources import shader_source
 from npr_post.gpu.context import get_context
 from npr_post.gpu.albedo_pass import AlbedoPass
 from npr_post.gpu.area_pass import AreaPass
@@ -69,6 +70,17 @@ class GpuDevice:
                 old_vao.release()
                 old_program.release()
         return self._programs[key]
+
+    def fullscreen_program(self, fragment_source: str, key: str | None = None, evictable: bool = False,
+                           clip_depth: float = 0.0):
+        """`program` for a full-screen pass: shaders/fullscreen.vert's one triangle, at NDC depth
+        `clip_depth`, with `fragment_source`; keyed by the source unless `key` names it."""
+        def build():
+            program = self.ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=fragment_source)
+            if "clip_depth" in program:
+                program["clip_depth"].value = clip_depth
+            return program
+        return self.program(fragment_source if key is None else key, build, evictable)
 
     @property
     def program_count(self) -> int:

@@ -644,7 +644,7 @@ class Executor:
     def _draw(self, gpu_pass: GpuPass, bindings: list, units: dict, outputs: list, frame: Frame,
               objects: int, resolve: int = 1, box: BBox | None = None) -> None:
         source = generate_source(gpu_pass, bindings, frame.height, objects, resolve)
-        program, vao = self.device.program(source, lambda: self._compile(source), evictable=True)
+        program, vao = self.device.fullscreen_program(source, evictable=True)
         framebuffer = self.device.framebuffer(outputs)
         try:
             framebuffer.scissor = box  # (None: the whole image)
@@ -680,12 +680,6 @@ class Executor:
             if f"tex_{unit}" in program:
                 program[f"tex_{unit}"].value = unit
                 texture.use(location=unit)
-
-    def _compile(self, source: str):
-        program = self.ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)
-        if "clip_depth" in program:
-            program["clip_depth"].value = 0.0
-        return program
 
 
 def _made_by_a_pass_left_out(node_type, name: str) -> bool:

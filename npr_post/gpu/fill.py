@@ -19,11 +19,7 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
     if value.bbox is None:
         return value
     ctx, texture, box = device.ctx, value.texture, value.bbox
-    source = shader_source("fill_outside.frag")
-    program, vao = device.program(source, lambda: ctx.program(vertex_shader=shader_source("fullscreen.vert"),
-                                                              fragment_shader=source))
-    if "clip_depth" in program:
-        program["clip_depth"].value = 0.0
+    program, vao = device.fullscreen_program(shader_source("fill_outside.frag"))
     program["source"].value = 0
     program["box"].value = (box[0], box[1], box[0] + max(box[2], 1) - 1, box[1] + max(box[3], 1) - 1)
     texture.use(location=0)

@@ -188,9 +188,8 @@ class GBufferPass:
         ctx = device.ctx
         self.program = ctx.program(vertex_shader=shader_source("gbuffer.vert"),
                                    fragment_shader=shader_source("gbuffer.frag"))
-        self.background, self.fullscreen = device.program("gbuffer_background", lambda: ctx.program(
-            vertex_shader=shader_source("fullscreen.vert"), fragment_shader=shader_source("gbuffer_background.frag")))
-        self.background["clip_depth"].value = 1.0
+        self.background, self.fullscreen = device.fullscreen_program(
+            shader_source("gbuffer_background.frag"), "gbuffer_background", clip_depth=1.0)
         self.background["background_depth"].value = BACKGROUND_DEPTH
         self._last_adjacency = None  # (key, EdgeAdjacency) of the last mesh uploaded
 

@@ -20,8 +20,7 @@ def resolve(device, value: TextureValue, samples: int, mode: int, encode: bool =
     source = shader_source("resolve.frag")
     for name, define in (("NPR_SAMPLES", samples), ("NPR_POINT", int(mode == POINT)), ("NPR_ENCODE", int(encode))):
         source = with_define(source, name, str(define))
-    program, vao = device.program(f"resolve {samples} {mode} {encode}", lambda: device.ctx.program(
-        vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source), evictable=True)
+    program, vao = device.fullscreen_program(source, f"resolve {samples} {mode} {encode}", evictable=True)
     width, height = value.texture.size
     size = (width // samples, height // samples)
     components = RGBA8 if encode else value.texture.components
@@ -29,7 +28,6 @@ def resolve(device, value: TextureValue, samples: int, mode: int, encode: bool =
     try:
         device.framebuffer([target]).use()
         device.ctx.enable_only(0)
-        program["clip_depth"].value = 0.0
         program["source"].value = 0
         value.texture.use(location=0)
         vao.render(vertices=3)
