@@ -71,27 +71,23 @@ class AreaPass:
         self.ctx = device.ctx
         self.program = self.ctx.program(vertex_shader=shader_source("area.vert"),
                                         fragment_shader=shader_source("area.frag"))
-        self._quads = {}  # fragment source → (program, vertex array) over silhouette.vert's quads
 
     def release(self) -> None:
-        self.program.release()
-        for program, vao in self._quads.values():
-            vao.release()
-            program.release()
-        self._quads.clear()
+        self.program.release()  # the rim draws' programs belong to the device's table
 
     def _program(self, name: str, with_albedo: bool, quads: bool):
-        """(program, vertex array) of one rim draw: over the outline's quads, or a full-screen
-        triangle (the device's table keeps those)."""
-        source = shader_source(name)
-        if with_albedo:
-            source = with_define(source, "NPR_ALBEDO")
+        """(program, vertex array) of one rim draw, from the device's table: over the outline's
+        quads (silhouette.vert's), or a full-screen triangle. The source is built only on the
+        first call."""
+        def source() -> str:
+            text = shader_source(name)
+            return with_define(text, "NPR_ALBEDO") if with_albedo else text
+
+        key = f"area {name} albedo={with_albedo} quads={quads}"
         if not quads:
-            return self.device.fullscreen_program(source)
-        if source not in self._quads:
-            program = self.ctx.program(vertex_shader=shader_source("silhouette.vert"), fragment_shader=source)
-            self._quads[source] = (program, self.ctx.vertex_array(program, []))  # corners from gl_VertexID
-        return self._quads[source]
+            return self.device.fullscreen_program(source, key)
+        return self.device.program(key, lambda: self.ctx.program(vertex_shader=shader_source("silhouette.vert"),
+                                                                 fragment_shader=source()))
 
     def _draw_quads(self, program, vao, camera: Camera, outline, reach: float) -> None:
         """Draw `outline`'s quads reaching `reach` texels with `program` (silhouette.vert's quads)."""
@@ -102,11 +98,12 @@ class AreaPass:
             program["depth_bias"].value = 0.0
         outline.render(self.ctx, vao)
 
-    def draw(self, gpu_mesh, camera: Camera, textures: dict, centre, albedo=None, box=None, silhouette=None,
-             outline=None) -> None:
+    def draw(self, gpu_mesh, camera: Camera, textures: dict, centre, culls: bool, albedo=None, box=None,
+             silhouette=None, outline=None) -> None:
         """Make `textures["pref_coverage"]`'s A each texel's covered share, and fill the rim
         texels of the planes in `textures` (and `albedo`) and of `silhouette` (the silhouette
-        pass's target; None: none) in place. centre: the G-buffer pass's flags target. box: the
+        pass's target; None: none) in place. centre: the G-buffer pass's flags target. culls:
+        whether that pass culled back faces (GpuMesh.culls), which the union draw does too. box: the
         mesh's `screen_box` grown by a texel (None: the whole image). outline: the quads over
         the edges the mesh's outline lies on (SilhouettePass.outline_quads); None: draw over
         the box."""
@@ -139,7 +136,7 @@ class AreaPass:
                 ctx.enable_only(0)
                 self._draw_quads(program, vao, camera, outline, OUTLINE_REACH + 1.0)
             # A closed mesh seen from outside: its front faces cover what all of them do.
-            ctx.enable_only(ctx.CULL_FACE if gpu_mesh.culls(camera) else 0)
+            ctx.enable_only(ctx.CULL_FACE if culls else 0)
             ctx.cull_face = "back"
             ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding, as in the G-buffer pass
             gpu_mesh.area_vao.render()

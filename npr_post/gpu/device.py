@@ -71,12 +71,14 @@ class GpuDevice:
                 old_program.release()
         return self._programs[key]
 
-    def fullscreen_program(self, fragment_source: str, key: str | None = None, evictable: bool = False,
-                           clip_depth: float = 0.0):
+    def fullscreen_program(self, fragment_source: "str | Callable[[], str]", key: str | None = None,
+                           evictable: bool = False, clip_depth: float = 0.0):
         """`program` for a full-screen pass: shaders/fullscreen.vert's one triangle, at NDC depth
-        `clip_depth`, with `fragment_source`; keyed by the source unless `key` names it."""
+        `clip_depth`, with `fragment_source` (or what it returns, called only to compile: then
+        `key` names it); keyed by the source unless `key` names it."""
         def build():
-            program = self.ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=fragment_source)
+            source = fragment_source() if callable(fragment_source) else fragment_source
+            program = self.ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)
             if "clip_depth" in program:
                 program["clip_depth"].value = clip_depth
             return program

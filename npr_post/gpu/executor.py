@@ -32,7 +32,7 @@ from npr_post.graph.fusion import GpuPass, NodeStep, plan_passes
 from npr_post.graph.node_types import PARAM_KINDS, RAMP_STOPS, ramp_uniform
 from npr_post.graph.pipeline import SOURCE, Plan, Ref
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.fill import fill_outside
+from npr_post.gpu.fill import fill_all, fill_outside
 from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.textures import GpuGBuffer, TextureValue, read_value
 
@@ -342,15 +342,11 @@ class Executor:
                     if value is not None and id(value.texture) in pooled:
                         self.pool.release(pooled.pop(id(value.texture)))
             self.device.check_error("a pipeline pass")
-            outputs = {name: values.get(f"{name}#srgb8") or values[str(ref)] if ref.node != SOURCE
-                       else gbuffer.roles[ref.socket] for name, ref in plan.outputs.items()}
-            filled = set()  # (two outputs may share a texture: it is filled once)
-            for name, value in outputs.items():
-                if value.bbox is not None:
-                    if id(value.texture) not in filled:
-                        self._filled(value)
-                        filled.add(id(value.texture))
-                    outputs[name] = TextureValue(value.texture, value.swizzle)
+            if any(ref.node == SOURCE for ref in plan.outputs.values()):
+                gbuffer.complete()  # a role as an output: filled once, for this run and the next
+            outputs = fill_all(self.device, {
+                name: values.get(f"{name}#srgb8") or values[str(ref)] if ref.node != SOURCE
+                else gbuffer.roles[ref.socket] for name, ref in plan.outputs.items()})
         except BaseException:
             for texture in pooled.values():
                 self.pool.release(texture)

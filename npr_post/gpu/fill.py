@@ -33,3 +33,16 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
     finally:
         framebuffer.scissor = None
     return TextureValue(texture, value.swizzle)
+
+
+def fill_all(device, values: dict) -> dict:
+    """`values` (name → TextureValue) with every texel their own: each texture filled once, however
+    many values share it (a G-buffer's depth and normal, two outputs of one pass)."""
+    filled = set()
+    whole = {}
+    for name, value in values.items():
+        if value.bbox is not None and id(value.texture) not in filled:
+            fill_outside(device, value)
+            filled.add(id(value.texture))
+        whole[name] = value if value.bbox is None else TextureValue(value.texture, value.swizzle)
+    return whole

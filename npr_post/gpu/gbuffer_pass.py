@@ -39,7 +39,7 @@ from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, box_points, s
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
 from npr_post.gpu.context import restore_state
-from npr_post.gpu.fill import fill_outside
+from npr_post.gpu.fill import fill_all
 from npr_post.gpu.pool import DEPTH, MSAA4, R8
 from npr_post.gpu.textures import TARGETS, GpuGBuffer, check_size, role_values
 
@@ -101,23 +101,24 @@ class GpuMesh:
         if self.boundaries is not None:
             self.boundaries.release()
 
+    def depth_span(self, camera: Camera) -> tuple[float, float]:
+        """The planar depths (camera space, −z) of the bounding sphere's nearest and farthest points."""
+        centre, radius = self.bounds
+        depth = -float((camera.world_to_camera @ np.append(centre, 1.0))[2])
+        return depth - radius, depth + radius
+
     def unclipped(self, camera: Camera) -> bool:
         """Whether no clip plane cuts the mesh (its bounding sphere lies between the near and
         far planes): then the outline of its picture lies on its contour edges (where a front
         face meets a back face) and its one-face edges (open boundaries and the like)."""
-        centre, radius = self.bounds
-        depth = -float((camera.world_to_camera @ np.append(centre, 1.0))[2])
-        return camera.near <= depth - radius and depth + radius <= camera.far
+        nearest, farthest = self.depth_span(camera)
+        return camera.near <= nearest and farthest <= camera.far
 
     def culls(self, camera: Camera) -> bool:
         """Whether the G-buffer pass culls back faces from this camera: the mesh is closed
         and its bounding sphere lies wholly beyond the near plane, so the camera is outside
         the mesh and no opening clipped by the near plane shows its inside."""
-        if not self.closed:
-            return False
-        centre, radius = self.bounds
-        depth = -float((camera.world_to_camera @ np.append(centre, 1.0))[2])  # planar, camera space
-        return depth - radius >= camera.near
+        return self.closed and self.depth_span(camera)[0] >= camera.near
 
     def __enter__(self) -> "GpuMesh":
         return self
@@ -209,16 +210,17 @@ class GBufferPass:
                                index_buffer=ibo, index_element_size=4)
         adjacency = self._adjacency(mesh)
         records = adjacency.records
-        positions = ctx.buffer(np.ascontiguousarray(mesh.positions, dtype=np.float32))
+        points = np.ascontiguousarray(mesh.positions, dtype=np.float32)  # (the contour candidates' and box's too)
+        positions = ctx.buffer(points)
         edges = ctx.buffer(records) if len(records) else ctx.buffer(reserve=16)
         return GpuMesh(vao, (vbo, ibo), mesh.triangle_count, mesh.uv_source, len(mesh.positions), positions,
                        edges, len(records), adjacency.closed, adjacency.bounds, albedo=mesh.albedo,
                        textures=list(mesh.textures), object_texture=list(mesh.object_texture),
                        object_faces=list(mesh.object_faces), albedo_source=mesh.albedo_source,
                        objects=1 if float(mesh.object_id.min(initial=0)) == float(mesh.object_id.max(initial=0)) else 2,
-                       points=np.ascontiguousarray(mesh.positions, dtype=np.float32), records=records,
+                       points=points, records=records,
                        paired=adjacency.paired,
-                       box_points=box_points(mesh.positions))
+                       box_points=box_points(points))
 
     def _adjacency(self, mesh: "Mesh") -> EdgeAdjacency:
         """The mesh's edge adjacency, built once per mesh content: a caller that uploads the
@@ -324,7 +326,7 @@ class GBufferPass:
                 # Where the outline lies on known edges, the rim is drawn as quads over them.
                 outline = device.silhouette_pass.outline_quads(gpu_mesh, camera) \
                     if gpu_mesh.unclipped(camera) else None
-                device.area_pass.draw(gpu_mesh, camera, textures, centre, albedo_target,
+                device.area_pass.draw(gpu_mesh, camera, textures, centre, culls, albedo_target,
                                       None if screen is None else grow(screen, MARGIN, size), silhouette, outline)
         except BaseException:
             for texture in owned:
@@ -343,7 +345,7 @@ class GBufferPass:
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox=bbox,
-                          fill=functools.partial(fill_outside, device))
+                          fill=functools.partial(fill_all, device))
 
     @staticmethod
     def _bbox(box, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):

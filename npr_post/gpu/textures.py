@@ -56,8 +56,8 @@ class GpuGBuffer:
     # (npr_post.core.bbox; a rendered role's texels there are stale, see `fill`); None: unknown.
     bbox: tuple[int, int, int, int] | None = None
     # A rendered G-buffer's roles are drawn only inside their boxes (TextureValue.bbox): the
-    # texels outside are stale, and `complete` fills them (with gpu.fill.fill_outside, given
-    # here) before anything reads a role back whole.
+    # texels outside are stale, and `complete` fills them (with gpu.fill.fill_all, given here)
+    # before anything reads a role back whole.
     fill: object = field(default=None, repr=False)
 
     @property
@@ -68,13 +68,8 @@ class GpuGBuffer:
     def complete(self) -> "GpuGBuffer":
         """Every role with every texel its own: the stale texels outside a role's box filled
         with its edge's (the background) value, once per texture. Before a read-back."""
-        filled = set()
-        for name, value in self.roles.items():
-            if value.bbox is not None:
-                if id(value.texture) not in filled:
-                    self.fill(value)
-                    filled.add(id(value.texture))
-                self.roles[name] = TextureValue(value.texture, value.swizzle)
+        if self.fill is not None:
+            self.roles.update(self.fill(self.roles))
         return self
 
     def release(self) -> None:
