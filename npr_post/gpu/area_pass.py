@@ -50,7 +50,7 @@ from __future__ import annotations
 
 from npr_post.core.camera import Camera
 from npr_post.core.resources import shader_source, with_define
-from npr_post.gpu.context import restore_state
+from npr_post.gpu.context import restore_state, scissoring
 from npr_post.gpu.gbuffer_pass import write_camera
 from npr_post.gpu.pool import MSAA4
 from npr_post.gpu.textures import TARGETS
@@ -114,61 +114,46 @@ class AreaPass:
             gpu_mesh.area_vao = ctx.vertex_array(self.program, [(vbo, "3f 36x", "in_position")],
                                                  index_buffer=ibo, index_element_size=4)
         multisampled = pool.acquire(size, MSAA4)
-        scissored, masked = [], []  # cached framebuffers: each gets its scissor and mask back in `finally`
-
-        def use(framebuffer, mask=None):
-            framebuffer.scissor = box
-            scissored.append(framebuffer)
-            if mask is not None:
-                framebuffer.color_mask = mask
-                masked.append(framebuffer)
-            framebuffer.use()
-            return framebuffer
-
         try:
-            write_camera(self.program, camera)
-            target = use(device.framebuffer([multisampled]))
-            ctx.viewport = (0, 0, *size)
-            if outline is None:
-                target.clear(0.0, 0.0, 0.0, 0.0)  # the box only: nothing is drawn outside it
-            else:  # only where the rim draws read it, a texel wider than they reach
-                program, vao = self._program("area_clear.frag", False, True)
-                ctx.enable_only(0)
-                self._draw_quads(program, vao, camera, outline, OUTLINE_REACH + 1.0)
-            # A closed mesh seen from outside: its front faces cover what all of them do.
-            ctx.enable_only(ctx.CULL_FACE if culls else 0)
-            ctx.cull_face = "back"
-            ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding, as in the G-buffer pass
-            gpu_mesh.area_vao.render()
-            ctx.front_face = "ccw"
-
-            planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
-            names = [*TARGETS] + (["albedo"] if albedo is not None else [])
-            draws = [("area_spread.frag", planes, dict(zip(names, planes)), None)]
-            if silhouette is not None:
-                draws.append(("area_lines.frag", [silhouette], {"silhouette": silhouette}, None))
-            draws.append(("area_share.frag", [textures["pref_coverage"]], {}, (False, False, False, True)))
-            for name, targets, reads, mask in draws:
-                program, vao = self._program(name, name == "area_spread.frag" and albedo is not None,
-                                             outline is not None)
-                for unit, (uniform, texture) in enumerate([("multisampled", multisampled), ("centre", centre),
-                                                          *reads.items()]):
-                    program[uniform].value = unit
-                    texture.use(location=unit)
-                use(device.framebuffer(targets), mask)
-                ctx.enable_only(ctx.BLEND if name == "area_lines.frag" else 0)
-                ctx.blend_equation = ctx.MAX  # (the lines only: the others do not blend)
+            with scissoring() as scissor:  # (framebuffers are cached: they get the whole image back)
+                write_camera(self.program, camera)
+                target = scissor(device.framebuffer([multisampled]), box)
+                target.use()
+                ctx.viewport = (0, 0, *size)
                 if outline is None:
-                    vao.render(vertices=3)
-                else:
-                    self._draw_quads(program, vao, camera, outline, OUTLINE_REACH)
-            device.check_error("the area pass")
+                    target.clear(0.0, 0.0, 0.0, 0.0)  # the box only: nothing is drawn outside it
+                else:  # only where the rim draws read it, a texel wider than they reach
+                    program, vao = self._program("area_clear.frag", False, True)
+                    ctx.enable_only(0)
+                    self._draw_quads(program, vao, camera, outline, OUTLINE_REACH + 1.0)
+                # A closed mesh seen from outside: its front faces cover what all of them do.
+                ctx.enable_only(ctx.CULL_FACE if culls else 0)
+                ctx.cull_face = "back"
+                ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding, as in the G-buffer pass
+                gpu_mesh.area_vao.render()
+                ctx.front_face = "ccw"
+
+                planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
+                names = [*TARGETS] + (["albedo"] if albedo is not None else [])
+                draws = [("area_spread.frag", planes, dict(zip(names, planes)), None)]
+                if silhouette is not None:
+                    draws.append(("area_lines.frag", [silhouette], {"silhouette": silhouette}, None))
+                draws.append(("area_share.frag", [textures["pref_coverage"]], {}, (False, False, False, True)))
+                for name, targets, reads, mask in draws:
+                    program, vao = self._program(name, name == "area_spread.frag" and albedo is not None,
+                                                 outline is not None)
+                    for unit, (uniform, texture) in enumerate([("multisampled", multisampled), ("centre", centre),
+                                                              *reads.items()]):
+                        program[uniform].value = unit
+                        texture.use(location=unit)
+                    scissor(device.framebuffer(targets), box, mask).use()
+                    ctx.enable_only(ctx.BLEND if name == "area_lines.frag" else 0)
+                    ctx.blend_equation = ctx.MAX  # (the lines only: the others do not blend)
+                    if outline is None:
+                        vao.render(vertices=3)
+                    else:
+                        self._draw_quads(program, vao, camera, outline, OUTLINE_REACH)
+                device.check_error("the area pass")
         finally:
-            for framebuffer in scissored:
-                framebuffer.scissor = None
-            for framebuffer in masked:
-                # (moderngl's setter only stores the mask, so `use` puts it back in GL's state too)
-                framebuffer.color_mask = (True, True, True, True)
-                framebuffer.use()
             pool.release(multisampled)
             restore_state(ctx)

@@ -15,6 +15,7 @@ import ctypes
 import ctypes.util
 import os
 import threading
+from contextlib import contextmanager
 
 import moderngl
 
@@ -193,6 +194,33 @@ def max_framebuffer_size(ctx) -> tuple[int, int]:
     rbo = int(info.get("GL_MAX_RENDERBUFFER_SIZE", tex))
     vp_w, vp_h = (int(v) for v in info["GL_MAX_VIEWPORT_DIMS"])
     return min(tex, rbo, vp_w), min(tex, rbo, vp_h)
+
+
+@contextmanager
+def scissoring():
+    """`scissor(framebuffer, box, mask=None)`, which sets a framebuffer's scissor (None: the
+    whole image) and colour mask and returns it; on leaving, every framebuffer so set gets the
+    whole image and all its channels back. Framebuffers are cached and shared (GpuDevice.framebuffer):
+    the next user must not inherit either. (moderngl's colour-mask setter only stores the mask;
+    `use` puts the full one back in GL's state too.)"""
+    scissored, masked = [], []
+
+    def scissor(framebuffer, box, mask=None):
+        framebuffer.scissor = box
+        scissored.append(framebuffer)
+        if mask is not None:
+            framebuffer.color_mask = mask
+            masked.append(framebuffer)
+        return framebuffer
+
+    try:
+        yield scissor
+    finally:
+        for framebuffer in scissored:
+            framebuffer.scissor = None
+        for framebuffer in masked:
+            framebuffer.color_mask = (True, True, True, True)
+            framebuffer.use()
 
 
 def restore_state(ctx) -> None:

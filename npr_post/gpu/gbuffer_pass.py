@@ -38,7 +38,7 @@ from npr_post.core.bbox import MARGIN, grow
 from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, box_points, screen_box, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
-from npr_post.gpu.context import restore_state
+from npr_post.gpu.context import restore_state, scissoring
 from npr_post.gpu.fill import fill_all
 from npr_post.gpu.pool import DEPTH, MSAA4, R8
 from npr_post.gpu.textures import TARGETS, GpuGBuffer, check_size, role_values
@@ -273,75 +273,68 @@ class GBufferPass:
         silhouette = proximity = albedo_target = None
         # The area pass's flags: 1 where this pass covers a texel's centre (gbuffer.frag), 0 else.
         centre = pool.acquire(size, R8) if area else None
-        scissored = []  # framebuffers are cached: each gets its scissor back in `finally`
-
-        def scissor(framebuffer, box=drawn):
-            framebuffer.scissor = box
-            scissored.append(framebuffer)
-            return framebuffer
-
-        try:
-            framebuffer = scissor(device.framebuffer([textures[n] for n in TARGETS] + ([centre] if area else []),
-                                                     depth))
-            write_camera(self.program, camera)
-            self.program["light"].value = tuple(float(c) for c in light)
-            self.program["orthographic"].value = camera.orthographic
-            scissor(device.framebuffer([], depth)).clear(depth=1.0)  # depth only: the background pass fills colour
-            framebuffer.use()
-            # Open meshes are two-sided; closed ones seen from outside show only front faces.
-            ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if culls else 0))
-            ctx.cull_face = "back"
-            ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding of counter-clockwise front faces
-            ctx.depth_func = "<"
-            gpu_mesh.vao.render()
-            # Background: far-plane triangle, passes where depth is still the cleared 1.0
-            # (never culled: its winding is not the mesh's business).
-            ctx.enable_only(ctx.DEPTH_TEST)
-            ctx.depth_func = "<="
-            framebuffer.depth_mask = False
+        with scissoring() as scissor:  # (framebuffers are cached: they get the whole image back)
             try:
-                self.fullscreen.render(vertices=3)
+                planes = [textures[n] for n in TARGETS] + ([centre] if area else [])
+                framebuffer = scissor(device.framebuffer(planes, depth), drawn)
+                write_camera(self.program, camera)
+                self.program["light"].value = tuple(float(c) for c in light)
+                self.program["orthographic"].value = camera.orthographic
+                # Depth only: the background pass fills colour.
+                scissor(device.framebuffer([], depth), drawn).clear(depth=1.0)
+                framebuffer.use()
+                # Open meshes are two-sided; closed ones seen from outside show only front faces.
+                ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if culls else 0))
+                ctx.cull_face = "back"
+                ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding of counter-clockwise front faces
+                ctx.depth_func = "<"
+                gpu_mesh.vao.render()
+                # Background: far-plane triangle, passes where depth is still the cleared 1.0
+                # (never culled: its winding is not the mesh's business).
+                ctx.enable_only(ctx.DEPTH_TEST)
+                ctx.depth_func = "<="
+                framebuffer.depth_mask = False
+                try:
+                    self.fullscreen.render(vertices=3)
+                finally:
+                    framebuffer.depth_mask = True
+                restore_state(ctx)
+                device.check_error("the G-buffer pass")
+                if silhouette_width is not None:
+                    silhouette = pool.acquire(size, 1)
+                    owned.append(silhouette)
+                    targets = [silhouette]
+                    if silhouette_reach > 0:
+                        proximity = pool.acquire(size, 1)
+                        owned.append(proximity)
+                        targets.append(proximity)
+                    device.silhouette_pass.draw(gpu_mesh, camera, scissor(device.framebuffer(targets, depth), drawn),
+                                                textures["normal_depth"], silhouette_width, silhouette_method,
+                                                reach=silhouette_reach if proximity is not None else 0.0,
+                                                by_depth=silhouette_by_depth)
+                if albedo:
+                    albedo_target = pool.acquire(size, 4)
+                    owned.append(albedo_target)
+                    target = scissor(device.framebuffer([albedo_target], depth), drawn)
+                    device.albedo_pass.draw(gpu_mesh, camera, target, culls)
+                if area:
+                    # Where the outline lies on known edges, the rim is drawn as quads over them.
+                    outline = device.silhouette_pass.outline_quads(gpu_mesh, camera) \
+                        if gpu_mesh.unclipped(camera) else None
+                    device.area_pass.draw(gpu_mesh, camera, textures, centre, culls, albedo_target,
+                                          None if screen is None else grow(screen, MARGIN, size), silhouette, outline)
+            except BaseException:
+                for texture in owned:
+                    pool.release(texture)
+                raise
             finally:
-                framebuffer.depth_mask = True
-            restore_state(ctx)
-            device.check_error("the G-buffer pass")
-            if silhouette_width is not None:
-                silhouette = pool.acquire(size, 1)
-                owned.append(silhouette)
-                targets = [silhouette]
-                if silhouette_reach > 0:
-                    proximity = pool.acquire(size, 1)
-                    owned.append(proximity)
-                    targets.append(proximity)
-                device.silhouette_pass.draw(gpu_mesh, camera, scissor(device.framebuffer(targets, depth)),
-                                            textures["normal_depth"], silhouette_width, silhouette_method,
-                                            reach=silhouette_reach if proximity is not None else 0.0,
-                                            by_depth=silhouette_by_depth)
-            if albedo:
-                albedo_target = pool.acquire(size, 4)
-                owned.append(albedo_target)
-                device.albedo_pass.draw(gpu_mesh, camera, scissor(device.framebuffer([albedo_target], depth)),
-                                        culls)
-            if area:
-                # Where the outline lies on known edges, the rim is drawn as quads over them.
-                outline = device.silhouette_pass.outline_quads(gpu_mesh, camera) \
-                    if gpu_mesh.unclipped(camera) else None
-                device.area_pass.draw(gpu_mesh, camera, textures, centre, culls, albedo_target,
-                                      None if screen is None else grow(screen, MARGIN, size), silhouette, outline)
-        except BaseException:
-            for texture in owned:
-                pool.release(texture)
-            raise
-        finally:
-            for framebuffer in scissored:
-                framebuffer.scissor = None
-            restore_state(ctx)
-            pool.release(depth)  # only the passes here test against it
-            if centre is not None:
-                pool.release(centre)  # only the area pass reads the flags
+                restore_state(ctx)
+                pool.release(depth)  # only the passes here test against it
+                if centre is not None:
+                    pool.release(centre)  # only the area pass reads the flags
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
-        roles = {name: replace(value, bbox=drawn)
-                 for name, value in role_values(textures, silhouette, albedo=albedo_target, proximity=proximity).items()}
+        roles = role_values(textures, silhouette, albedo=albedo_target, proximity=proximity)
+        roles = {name: replace(value, bbox=drawn) for name, value in roles.items()}
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox=bbox,
