@@ -34,6 +34,13 @@ def grow(box: BBox, pixels: int, size: tuple[int, int]) -> BBox | None:
     return left, bottom, max(right - left, 0), max(top - bottom, 0)
 
 
+def edge_texels(box: BBox) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): the first and last texel of `box`, inclusive, where reads outside it
+    clamp to (an empty box reads its corner texel)."""
+    x, y, width, height = box
+    return x, y, x + max(width, 1) - 1, y + max(height, 1) - 1
+
+
 def union(boxes) -> BBox:
     """The smallest box holding every one of `boxes` (at least one)."""
     boxes = list(boxes)

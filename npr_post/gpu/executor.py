@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from npr_post.core.bbox import MARGIN, BBox, downscaled, grow, union
+from npr_post.core.bbox import MARGIN, BBox, downscaled, edge_texels, grow, union
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import ROLES_OFTEN_ABSENT, Frame
 from npr_post.core.resources import expand_includes, shader_source
@@ -656,10 +656,10 @@ class Executor:
         for binds in bindings:
             for binding in binds.values():
                 if binding.clamped and f"{binding.sampler}_box" in program:
-                    x, y, width, height = binding.bbox
+                    x0, y0, x1, y1 = edge_texels(binding.bbox)  # their centres, in uv
                     program[f"{binding.sampler}_box"].value = (
-                        (x + 0.5) / frame.width, (y + 0.5) / frame.height,
-                        (x + max(width, 1) - 0.5) / frame.width, (y + max(height, 1) - 0.5) / frame.height)
+                        (x0 + 0.5) / frame.width, (y0 + 0.5) / frame.height,
+                        (x1 + 0.5) / frame.width, (y1 + 0.5) / frame.height)
         _set_frame_uniforms(program, frame)
         for k, step in enumerate(gpu_pass.steps):
             for param in step.node.type.params:

@@ -9,7 +9,7 @@ feedback-loop rule.
 
 from __future__ import annotations
 
-from npr_post.core.bbox import outside
+from npr_post.core.bbox import edge_texels, outside
 from npr_post.core.resources import shader_source
 from npr_post.gpu.textures import TextureValue
 
@@ -21,7 +21,7 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
     ctx, texture, box = device.ctx, value.texture, value.bbox
     program, vao = device.fullscreen_program(shader_source("fill_outside.frag"))
     program["source"].value = 0
-    program["box"].value = (box[0], box[1], box[0] + max(box[2], 1) - 1, box[1] + max(box[3], 1) - 1)
+    program["box"].value = edge_texels(box)
     texture.use(location=0)
     framebuffer = device.framebuffer([texture])
     framebuffer.use()
