@@ -158,8 +158,7 @@ def _specialize(params, height, objects):
 def _reach(params, height: int) -> int:
     """How far the tensor's smoothing and the filter read (Stage.reach): the larger of K and
     the tensor kernel's reach, the loop bounds specialize gives the shader."""
-    constants = _specialize(params, height, 1)
-    return max(constants["NPR_AK_REACH"], constants["NPR_AK_TENSOR_REACH"])
+    return max(reach(params, height), len(tensor_kernel(params, height)) - 1)  # (the weights' text unformatted)
 
 
 OUTPUTS = (Socket("color", "vec4", "the filtered colour, premultiplied", color=True),)
