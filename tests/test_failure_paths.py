@@ -332,6 +332,20 @@ def test_our_file_with_a_wider_display_window_has_no_nan(tmp_path):
     for role, array in back.roles().items():
         assert np.isfinite(array).all(), role
     assert back.depth.shape == (28, 32) and (back.depth[20:] == 1e10).all() and (back.coverage[20:] == 0).all()
+    assert (back.depth[:, 24:] == 1e10).all() and (back.normal[:, 24:] == 0).all()
+
+    # NaN inside the data window is background too (Inf in a role outside the packed planes
+    # becomes the largest float, as np.nan_to_num makes it), and the rest is as stored.
+    channels = {name: channel.pixels.copy() for name, channel in source.channels().items()}
+    channels["Z"][3, 4] = np.nan
+    channels["silhouette"][5, 6], channels["silhouette"][7, 8] = np.nan, np.inf
+    OpenEXR.File(header, channels).write(str(tmp_path / "holes.exr"))
+    holes = read_gbuffer(tmp_path / "holes.exr")
+    assert holes.depth[3, 4] == 1e10 and holes.silhouette[5, 6] == 0
+    assert holes.silhouette[7, 8] == np.finfo(np.float32).max
+    kept = np.ones((28, 32), bool)
+    kept[3, 4] = False
+    np.testing.assert_array_equal(holes.depth[kept], back.depth[kept])
 
 
 # ------------------------------------------------------------------ the memory budget

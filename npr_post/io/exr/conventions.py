@@ -14,7 +14,7 @@ import numpy as np
 from npr_post.core.camera import from_exr_matrices
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, LAYOUT, PLANES, ROLES, GBuffer, packed_gbuffer
-from npr_post.io.exr.decode import Layout
+from npr_post.io.exr.decode import ChannelInfo, Layout, outside, window_in_display
 
 DEPTH_CONVENTIONS = ("planar", "euclidean", "ndc", "inverse")
 
@@ -49,6 +49,11 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         # the planes the GPU packs them in (an upload then copies nothing more).
         if assumptions is not None:
             assumptions.extend(notes)
+        windowed = any(part.data_window != part.display_window for part in layout.parts)
+        if windowed:  # pixels of the display window outside the data are background (SPEC §2: never NaN)
+            for name, chans in layout.roles.items():
+                for channel in chans:
+                    _background_outside_data(planes[channel.qualified], layout, channel, name)
         components = {name: [None] * 4 for name in PLANES}
         for name, (target, swizzle) in LAYOUT.items():
             first = "xyzw".index(swizzle[0])
@@ -59,14 +64,6 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         packed = {name: cv2.merge(arrays) for name, arrays in components.items()}
         silhouette, beauty, albedo = role("silhouette"), role("beauty"), role("albedo")
         proximity = role("silhouette_proximity")
-        if any(part.data_window != part.display_window for part in layout.parts):
-            # Pixels of the display window outside the data are background (SPEC §2: never NaN).
-            for name, (target, swizzle) in LAYOUT.items():
-                first, count = "xyzw".index(swizzle[0]), len(swizzle)
-                view = packed[target][..., first:first + count]
-                view[np.isnan(view)] = ROLES[name][1]
-            silhouette, beauty, albedo, proximity = (None if a is None else np.nan_to_num(a, nan=0.0)
-                                                     for a in (silhouette, beauty, albedo, proximity))
         return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
                               silhouette_proximity=_proximity(proximity),
                               albedo_source=str(header.get("npr_post/albedoSource", "default")),
@@ -147,6 +144,25 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         attributes=attributes,
     )
 
+
+
+def _background_outside_data(array: np.ndarray, layout: Layout, channel: ChannelInfo, role: str) -> None:
+    """In place: a channel of `role` as placed in the display window (NaN outside its part's
+    data window) with the role's background outside the window and for NaN inside; a role outside the packed
+    planes (silhouette, albedo, …) also has ±Inf made finite there, as np.nan_to_num does.
+    Only the window is searched for NaN: the rest is known (a full search cost 25 ms a plane)."""
+    background = ROLES[role][1]
+    display = layout.parts[0].display_window
+    data = layout.parts[channel.part].data_window
+    for rows, columns in outside(data, display):
+        array[rows, columns] = background
+    inside = window_in_display(data, display)
+    if inside is not None:
+        window = array[inside]
+        if role in LAYOUT:
+            np.copyto(window, np.float32(background), where=np.isnan(window))
+        else:
+            np.nan_to_num(window, copy=False, nan=background)
 
 def _numbers(value, shape, name: str, layout) -> np.ndarray:
     """A header attribute as float64 numbers of `shape` (None: any), else InputError: a string

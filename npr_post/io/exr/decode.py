@@ -489,10 +489,37 @@ def _to_display(pixels: np.ndarray, data, display) -> np.ndarray:
     if tuple(data) == tuple(display):
         return pixels
     dx0, dy0, dx1, dy1 = display
-    out = np.full((dy1 - dy0 + 1, dx1 - dx0 + 1), np.nan, dtype=np.float32)
-    x0, y0, x1, y1 = data
-    sx0, sy0 = max(x0, dx0), max(y0, dy0)
-    sx1, sy1 = min(x1, dx1), min(y1, dy1)
-    if sx0 <= sx1 and sy0 <= sy1:
-        out[sy0 - dy0:sy1 - dy0 + 1, sx0 - dx0:sx1 - dx0 + 1] = pixels[sy0 - y0:sy1 - y0 + 1, sx0 - x0:sx1 - x0 + 1]
+    out = np.empty((dy1 - dy0 + 1, dx1 - dx0 + 1), dtype=np.float32)
+    for rows, columns in outside(data, display):
+        out[rows, columns] = np.nan  # (each texel written once: a full NaN fill first cost as much again)
+    inside = window_in_display(data, display)
+    if inside is not None:
+        x0, y0 = data[:2]
+        (rows, columns), (sx0, sy0, sx1, sy1) = inside, _clip(data, display)
+        out[rows, columns] = pixels[sy0 - y0:sy1 - y0 + 1, sx0 - x0:sx1 - x0 + 1]
     return out
+
+
+def _clip(data, display) -> tuple[int, int, int, int]:
+    return max(data[0], display[0]), max(data[1], display[1]), min(data[2], display[2]), min(data[3], display[3])
+
+
+def window_in_display(data, display) -> tuple[slice, slice] | None:
+    """(rows, columns) of the display-window array that the data window covers; None if none."""
+    sx0, sy0, sx1, sy1 = _clip(data, display)
+    if sx0 > sx1 or sy0 > sy1:
+        return None
+    return slice(sy0 - display[1], sy1 - display[1] + 1), slice(sx0 - display[0], sx1 - display[0] + 1)
+
+
+def outside(data, display) -> list[tuple[slice, slice]]:
+    """(rows, columns) of the display-window array outside the data window: at most four
+    rectangles (above, below, left, right), none overlapping."""
+    height, width = display[3] - display[1] + 1, display[2] - display[0] + 1
+    inside = window_in_display(data, display)
+    if inside is None:
+        return [(slice(0, height), slice(0, width))]
+    rows, columns = inside
+    boxes = [(slice(0, rows.start), slice(0, width)), (slice(rows.stop, height), slice(0, width)),
+             (rows, slice(0, columns.start)), (rows, slice(columns.stop, width))]
+    return [(r, c) for r, c in boxes if r.stop > r.start and c.stop > c.start]
