@@ -126,3 +126,44 @@ def test_a_warning_takes_the_bar_off_its_line_first():
     stream.write("npr-post: warning: assumed: something\n")
     progress.update({"frame": 2, "status": "done", "seconds": 0.1})
     assert "\x1b[K" + "npr-post: warning" in stream.text.replace("\r", "")
+
+
+def test_progress_never_waits_for_a_decode_that_has_the_console():
+    """The GPU stage's thread reports each frame; while another thread's EXR decode holds
+    CONSOLE (its stdout and stderr redirected), the report waits in memory instead of the
+    thread, and comes out in order with the next write that gets the console."""
+    import threading
+
+    from npr_post.core.console import CONSOLE
+    from npr_post.tools.progress import Progress
+
+    stream = _Terminal(False)
+    progress = Progress(stream)
+    progress.start(3, 0)
+    held, release = threading.Event(), threading.Event()
+
+    def decode():
+        with CONSOLE:
+            held.set()
+            release.wait(10)
+
+    decoder = threading.Thread(target=decode)
+    decoder.start()
+    held.wait(10)
+    try:
+        finished = threading.Event()
+        reporter = threading.Thread(target=lambda: (progress.update({"frame": 1, "status": "done", "seconds": 0.1}),
+                                                    progress.update({"frame": 2, "status": "failed", "error": "bad"}),
+                                                    finished.set()))
+        reporter.start()
+        assert finished.wait(5), "update() waited for the console"
+        assert stream.text == ""
+    finally:
+        release.set()
+        decoder.join()
+        reporter.join()
+    progress.update({"frame": 3, "status": "done", "seconds": 0.1})
+    progress.finish()
+    lines = stream.text.splitlines()
+    assert [line.split(" (")[0] for line in lines] == [
+        "npr-post: frame 1 done in 0.10 s", "npr-post: frame 2 failed: bad", "npr-post: frame 3 done in 0.10 s"]

@@ -24,6 +24,7 @@ class Progress:
         self.total = self.finished = self.failed = self.skipped = 0
         self.started = 0.0
         self._drawn = False
+        self._pending: list[str] = []  # what update() could not write yet: a decode had the console
 
     def start(self, total: int, skipped: int) -> None:
         self.total, self.skipped, self.finished = total, skipped, skipped
@@ -41,14 +42,16 @@ class Progress:
         left = (self.total - self.finished) / rate if rate > 0 else 0.0
         status = f"{self.finished}/{self.total} frames, {rate:.2f} frames/s, {_duration(left)} left" + (
             f", {self.failed} failed" if self.failed else "")
+        # The caller is the thread that runs the GPU stage: it must not wait for the console
+        # while the next frame's decode has it redirected (a whole decode, 50–200 ms a frame).
         if failed:
-            self._line(f"frame {result['frame']} failed: {result.get('error', '')}")
+            self._line(f"frame {result['frame']} failed: {result.get('error', '')}", wait=False)
         if self.terminal:
             filled = round(BAR * self.finished / max(self.total, 1))
-            self._write(f"\r[{'#' * filled}{'.' * (BAR - filled)}] {status}\x1b[K")
+            self._write(f"\r[{'#' * filled}{'.' * (BAR - filled)}] {status}\x1b[K", wait=False)
             self._drawn = True
         elif not failed:
-            self._line(f"frame {result['frame']} done in {result.get('seconds', 0.0):.2f} s ({status})")
+            self._line(f"frame {result['frame']} done in {result.get('seconds', 0.0):.2f} s ({status})", wait=False)
 
     def clear(self) -> bool:
         """Take the bar off its line (before another message is written there); True, so that
@@ -59,21 +62,27 @@ class Progress:
         return True
 
     def finish(self) -> None:
-        if self._drawn:
-            self._write("\n")
-            self._drawn = False
-
-    def _line(self, text: str) -> None:
-        text = "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)  # one line
-        self._write(("\r\x1b[K" if self._drawn else "") + f"npr-post: {text}\n")
+        self._write("\n" if self._drawn else "")
         self._drawn = False
 
-    def _write(self, text: str) -> None:
-        """Write and flush while no decode has the console redirected (a line written then
-        would vanish into the decoder's capture)."""
-        with CONSOLE:
-            self.stream.write(text)
+    def _line(self, text: str, wait: bool = True) -> None:
+        text = "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)  # one line
+        self._write(("\r\x1b[K" if self._drawn else "") + f"npr-post: {text}\n", wait)
+        self._drawn = False
+
+    def _write(self, text: str, wait: bool = True) -> None:
+        """Write and flush, after what is pending, while no decode has the console redirected
+        (a line written then would vanish into the decoder's capture). Without `wait`, a busy
+        console keeps the text pending for the next write; finish() waits for it."""
+        self._pending.append(text)
+        if not CONSOLE.acquire(blocking=wait):
+            return
+        try:
+            self.stream.write("".join(self._pending))
+            self._pending.clear()
             self.stream.flush()
+        finally:
+            CONSOLE.release()
 
 
 def _duration(seconds: float) -> str:
