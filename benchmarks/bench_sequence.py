@@ -13,9 +13,11 @@ interleaved; medians over rounds and the median of per-round ratios. Then where 
 one frame goes (the sequence's --json stage medians) and whether OpenEXR's decode and
 OpenCV's PNG encode release the GIL (four files in one thread against two threads).
 
-The input is a 24-frame turntable of spot rendered by `npr-post render` first (not timed).
+The input is a 24-frame turntable of spot rendered by `npr-post render` first (not timed):
+every texel stored, as Blender writes its EXRs, or with `--autocrop` only the box around the
+model (the data window Arnold's and Nuke's autocrop write), which decodes in proportion.
 
-    python benchmarks/bench_sequence.py [--size 1920x1080] [--frames 24] [--rounds 3]
+    python benchmarks/bench_sequence.py [--size 1920x1080] [--frames 24] [--rounds 3] [--autocrop]
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--no-dask", action="store_true", help="skip the LocalCluster run")
+    parser.add_argument("--autocrop", action="store_true", help="render the input with render --autocrop")
     args = parser.parse_args()
     import cv2
     import numpy as np
@@ -96,7 +99,8 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="npr-bench-seq-"))
     try:
         subprocess.run(NPR_POST + ["render", "spot", "-o", str(work / "gb.####.exr"), "--frames", f"1-{n}",
-                                   "--azimuth", "0:360", "--size", args.size], check=True, capture_output=True)
+                                   "--azimuth", "0:360", "--size", args.size] + ["--autocrop"] * args.autocrop,
+                       check=True, capture_output=True)
         cluster = None
         if not args.no_dask:
             from distributed import LocalCluster
@@ -149,7 +153,8 @@ def main() -> None:
                                        - cv2.imread(str(reference / f"c.{f:04d}.png"), cv2.IMREAD_UNCHANGED)).max())
                             for f in differ)
                 print(f"WARNING: {name} frames {differ} differ from the sequence's (largest difference {worst} codes)")
-        print(f"{n} frames of {args.size} spot turntable through comic, {args.rounds} rounds "
+        print(f"{n} frames of {args.size} spot turntable through comic"
+              + (" (autocropped EXRs)" if args.autocrop else " (every texel stored)") + f", {args.rounds} rounds "
               "(frames/s, median; ratio: median of per-round ratios)")
         rates = {name: [n / t for t in samples] for name, samples in times.items()}
         for name, samples in rates.items():

@@ -375,6 +375,10 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("-o", "--output", required=True, metavar="OUT.exr", help="EXR file to write")
     render.add_argument("--compression", choices=COMPRESSIONS, default="zip",
                         help="lossless EXR compression (default zip)")
+    render.add_argument("--autocrop", action="store_true",
+                        help="store only the box around what is not background (the EXR's data window, as "
+                             "Arnold and Nuke do): smaller files, decoded in proportion; npr_post reads them back "
+                             "bit for bit, but most other tools read 0 outside the box, Z included")
     render.set_defaults(run=_render)
 
     inputs = [common, _camera_flags(), _exr_flags()]
@@ -478,11 +482,11 @@ def _render(args) -> int:
             raise UsageError(f"render writes EXR files; '{args.output}' does not end in .exr")
         camera = _camera_options(args)
         jobs = sequence.plan_frames(args.mesh, targets, args.frames, camera, _camera_ramps(args, True))
-        return _run_sequence(args, "render", BatchSpec("render", compression=args.compression), jobs, None)
+        return _run_sequence(args, "render", BatchSpec("render", compression=args.compression, autocrop=args.autocrop), jobs, None)
     _camera_ramps(args, False)
     _refuse_sequence_flags(args)
     _log_driver(args)
-    report = render(args.mesh, args.output, _camera_options(args), args.compression)
+    report = render(args.mesh, args.output, _camera_options(args), args.compression, autocrop=args.autocrop)
     print(f"wrote {report.path} ({report.width}x{report.height}, {report.triangles} triangles, "
           f"{report.coverage:.0%} covered)")
     return 0

@@ -23,7 +23,7 @@ RUNS = {
     "bench_frame.py": ["--size", "64x36", "--rounds", "1", "--triangles", "2000"],
     "bench_process.py": ["--size", "64x36", "--rounds", "1"],
     "bench_scene.py": ["--size", "64x36", "--instances", "2"],
-    "bench_sequence.py": ["--size", "64x36", "--frames", "2", "--rounds", "1"],
+    "bench_sequence.py": ["--size", "64x36", "--frames", "2", "--rounds", "1", "--autocrop"],
     "bench_serve.py": ["--size", "64x36", "--moves", "2"],
 }
 NEED_BASELINES = {"bench_frame.py", "bench_process.py"}  # (bench_process renders the baselines' sphere)

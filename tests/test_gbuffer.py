@@ -181,6 +181,58 @@ def test_other_lossless_compressions_round_trip(ctx, tmp_path, compression):
         np.testing.assert_array_equal(back.channels()[name], array, err_msg=name)
 
 
+# SPEC §2's background values, channel by channel (Z's is Blender's sentinel).
+BACKGROUND = {"Z": BACKGROUND_DEPTH}
+
+
+def test_autocrop_stores_the_foreground_box_and_reads_back_bit_for_bit(ctx, tmp_path):
+    """write_gbuffer(autocrop=True): the data window is the smallest box outside which every
+    channel holds its background (found here with numpy from the full-window file), the
+    display window is the image; reading it back gives the full file's G-buffer bit for bit."""
+    import OpenEXR
+
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    centre, radius = mesh.bounding_sphere()
+    g = render_gbuffer(mesh, orbit_camera(centre, radius * 2.5, size=(200, 150), azimuth=30))
+    full = read_gbuffer(write_gbuffer(g, tmp_path / "full.exr"))
+    cropped_path = write_gbuffer(g, tmp_path / "crop.exr", autocrop=True)
+
+    foreground = np.zeros((150, 200), bool)
+    for name, array in full.channels().items():
+        foreground |= array != BACKGROUND.get(name, 0.0)
+    rows, columns = np.nonzero(foreground)
+    box = (columns.min(), rows.min(), columns.max(), rows.max())
+    assert 0 < box[0] and box[2] < 199 and 0 < box[1] and box[3] < 149, box  # a margin the crop removes
+    header = OpenEXR.File(str(cropped_path), separate_channels=True, header_only=True).header()
+    assert tuple(map(int, np.concatenate(header["dataWindow"]))) == tuple(map(int, box))
+    assert tuple(map(int, np.concatenate(header["displayWindow"]))) == (0, 0, 199, 149)
+
+    back = read_gbuffer(cropped_path)
+    assert back.size == full.size
+    for name, array in full.channels().items():
+        np.testing.assert_array_equal(back.channels()[name].view(np.uint32), array.view(np.uint32), err_msg=name)
+
+
+def test_autocrop_of_an_empty_frame_keeps_one_background_texel(ctx, tmp_path):
+    """Nothing in view: EXR has no empty data window, so one texel (the top-left) is stored."""
+    import OpenEXR
+
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    centre, radius = mesh.bounding_sphere()
+    g = render_gbuffer(mesh, orbit_camera(centre + np.array([50.0 * radius, 0.0, 0.0]), radius, size=(30, 20)))
+    assert not g.coverage.any()
+    path = write_gbuffer(g, tmp_path / "empty.exr", autocrop=True)
+    header = OpenEXR.File(str(path), separate_channels=True, header_only=True).header()
+    assert tuple(map(int, np.concatenate(header["dataWindow"]))) == (0, 0, 0, 0)
+    back = read_gbuffer(path)
+    for name, array in g.channels().items():
+        np.testing.assert_array_equal(back.channels()[name], np.full((20, 30), BACKGROUND.get(name, 0.0)), err_msg=name)
+
+
 def test_a_second_render_leaves_the_first_gbuffer_alone(device):
     """A rendered G-buffer belongs to its caller until released: rendering another view
     must not overwrite it, and released targets are handed out again."""

@@ -213,6 +213,26 @@ def test_local_workers_give_the_same_bytes(cli, exr_sequence, single_frame_outpu
     assert len(workers) == 2 and f":{os.getpid()}" not in " ".join(workers)
 
 
+def test_an_autocropped_sequence_gives_the_same_bytes(cli, exr_sequence, single_frame_outputs, tmp_path):
+    """`render --autocrop` stores only the box around the model; stylised, its frames are the
+    full frames' byte for byte. The option is part of a frame's record: rendering again
+    without it redoes every frame."""
+    args = ["render", "spot", "-o", tmp_path / "gb.####.exr", "--frames", f"1-{FRAMES}", "--azimuth", "0:360",
+            "--elevation", "10:40", "--size", SIZE]
+    code, _, err = cli(*args, "--autocrop")
+    assert code == 0, err
+    assert (tmp_path / "gb.0001.exr").stat().st_size < (exr_sequence / "gb.0001.exr").stat().st_size
+    code, out, err = cli("stylize", tmp_path / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png", "--json")
+    assert code == 0, err
+    _assert_same_frames(tmp_path, single_frame_outputs, range(1, FRAMES + 1))
+    code, out, err = cli(*args, "--json")
+    assert code == 0, err
+    assert json.loads(out)["done"] == list(range(1, FRAMES + 1))
+    for frame in (1, FRAMES):
+        name = f"gb.{frame:04d}.exr"
+        assert (tmp_path / name).read_bytes() == (exr_sequence / name).read_bytes(), name
+
+
 def test_a_mesh_sequence(cli, tmp_path):
     """anim/mesh.####.obj: a mesh a frame, each rendered from its own bounding sphere."""
     from helpers import sphere_mesh, write_obj

@@ -1,6 +1,10 @@
 """The G-buffer EXR file that npr_post writes and reads back (SPEC §2).
 
-One scanline part, every channel FLOAT, lossless compression (ZIP by default).
+One scanline part, every channel FLOAT, lossless compression (ZIP by default). The data
+window is the display window, or with `autocrop` the smallest box holding every texel that is
+not its channel's background (Arnold's and Nuke's autocrop): a reader places it in the display
+window, npr_post with SPEC §2's backgrounds around it (bit for bit the full file's G-buffer),
+most other tools with 0 — Z included, where SPEC §2 says 1e10.
 Matrices are stored with OpenEXR's meaning (camera.to_exr_matrices: RenderMan's
 left-handed +z-forward camera, NDC (0, 0) upper left to (1, 1) lower right) as M44f
 in Imath's row-vector convention, p' = p · M: the transposes of column-vector matrices.
@@ -21,7 +25,7 @@ from npr_post.core.camera import camera_problem, from_exr_matrices, to_exr_matri
 from npr_post.io.atomic import atomic_output
 from npr_post.io.exr import load_gbuffer
 from npr_post.io.exr.decode import MAX_MEGAPIXELS, is_exr_file, read_header
-from npr_post.core.gbuffer import Frame, GBuffer
+from npr_post.core.gbuffer import CHANNELS, ROLES, Frame, GBuffer
 
 # Lossless codecs only: data passes must survive bit for bit.
 COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")
@@ -38,8 +42,10 @@ def _compression(name: str):
     return table[name]
 
 
-def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", inputs=()) -> Path:
-    """Write `gbuffer` as SPEC §2's EXR, atomically; returns the path."""
+def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", inputs=(),
+                  autocrop: bool = False) -> Path:
+    """Write `gbuffer` as SPEC §2's EXR, atomically; returns the path. `autocrop` stores only
+    the box of texels that differ from their channel's background (see the module doc)."""
     import OpenEXR
 
     world_to_camera, world_to_ndc = to_exr_matrices(gbuffer.world_to_camera, gbuffer.world_to_ndc)
@@ -56,13 +62,41 @@ def write_gbuffer(gbuffer: GBuffer, path: str | Path, compression: str = "zip", 
         "npr_post/albedoSource": gbuffer.albedo_source,
         "npr_post/projection": "orthographic" if Frame.of(gbuffer).orthographic else "perspective",
     }
+    channels = gbuffer.channels()
+    if autocrop:
+        width, height = gbuffer.size
+        x0, y0, x1, y1 = _foreground_window(channels)
+        header["displayWindow"] = (np.array([0, 0], dtype=np.int32), np.array([width - 1, height - 1], dtype=np.int32))
+        header["dataWindow"] = (np.array([x0, y0], dtype=np.int32), np.array([x1, y1], dtype=np.int32))
+        channels = {name: np.ascontiguousarray(array[y0:y1 + 1, x0:x1 + 1]) for name, array in channels.items()}
     path = Path(path)
     with atomic_output(path, inputs) as temp:
         try:
-            OpenEXR.File(header, gbuffer.channels()).write(str(temp))
+            OpenEXR.File(header, channels).write(str(temp))
         except (RuntimeError, ValueError) as exc:  # the binding reports write failures so
             raise UsageError(f"cannot write '{path}': {first_line(exc)}") from exc
     return path
+
+
+def _foreground_window(channels: dict[str, np.ndarray]) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1), inclusive, rows top first: the smallest box outside which every
+    channel holds its role's background bit for bit (−0 and NaN count as foreground); the
+    top-left texel when there is none (EXR has no empty data window)."""
+    top = left = None
+    bottom = right = -1
+    for name, array in channels.items():
+        background = np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32)
+        differs = array.view(np.uint32) != background
+        rows = np.flatnonzero(differs.any(axis=1))
+        if rows.size == 0:
+            continue
+        columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0))
+        top = rows[0] if top is None else min(top, rows[0])
+        left = columns[0] if left is None else min(left, columns[0])
+        bottom, right = max(bottom, rows[-1]), max(right, columns[-1])
+    if top is None:
+        return 0, 0, 0, 0
+    return int(left), int(top), int(right), int(bottom)
 
 
 def _imath_matrix(matrix: np.ndarray) -> np.ndarray:

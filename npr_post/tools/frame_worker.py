@@ -53,6 +53,7 @@ class BatchSpec:
     exr: ExrOptions = field(default_factory=ExrOptions)
     fuse: bool = True
     compression: str = "zip"  # render's EXR compression
+    autocrop: bool = False  # render's data window: the foreground's box (write_gbuffer)
 
     @property
     def key(self) -> str:
@@ -197,7 +198,8 @@ class FrameWorker:
         targets = {name: Path(path) for name, path in job.outputs.items()}
         try:
             if self.spec.command == "render":
-                write_gbuffer(images, targets["gbuffer"], self.spec.compression, inputs=inputs)
+                write_gbuffer(images, targets["gbuffer"], self.spec.compression, inputs=inputs,
+                              autocrop=self.spec.autocrop)
             else:
                 write_images(self.pipeline, targets, images, encoded_outputs(self.pipeline, targets), inputs)
             states = {name: dict(path=str(path), **file_state(path)) for name, path in targets.items()}

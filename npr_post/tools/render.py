@@ -27,7 +27,7 @@ class RenderReport:
 
 
 def render(mesh_name: str, output: str | Path, camera: CameraOptions = CameraOptions(),
-           compression: str = "zip", device=None) -> RenderReport:
+           compression: str = "zip", device=None, autocrop: bool = False) -> RenderReport:
     """Render the mesh (a path or a bundled name) and write its G-buffer, silhouette included."""
     output = Path(output)
     if output.suffix.lower() != ".exr":
@@ -49,5 +49,5 @@ def render(mesh_name: str, output: str | Path, camera: CameraOptions = CameraOpt
         mesh = loading.result()
     view = camera.camera(mesh)
     gbuffer = render_gbuffer(mesh, view, camera.light or DEFAULT_LIGHT, device, camera.silhouette_width)
-    write_gbuffer(gbuffer, output, compression, inputs=[mesh_path])
+    write_gbuffer(gbuffer, output, compression, inputs=[mesh_path], autocrop=autocrop)
     return RenderReport(output, view.width, view.height, mesh.triangle_count, float(gbuffer.coverage.mean()))

@@ -121,10 +121,12 @@ def _check_outputs(jobs: list[FrameJob]) -> None:
 
 def options_hash(spec: BatchSpec, job: FrameJob) -> str:
     """What a frame depends on besides its input and the pipeline: the command, its camera,
-    the EXR options, fusion and compression."""
+    the EXR options, fusion, compression and autocrop."""
     camera = asdict(job.camera)
     document = {"command": spec.command, "camera": camera, "exr": asdict(spec.exr), "fuse": spec.fuse,
                 "compression": spec.compression if spec.command == "render" else None}
+    if spec.command == "render" and spec.autocrop:  # (only when on: the records of full-window renders keep their hash)
+        document["autocrop"] = True
     text = json.dumps(document, sort_keys=True, default=_plain)
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
