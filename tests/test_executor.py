@@ -448,3 +448,24 @@ def test_stylizing_a_mesh_allocates_nothing_after_the_reservation(device, tmp_pa
     (before, reserved), = after_reserve
     assert reserved > before  # it did allocate ahead
     assert pool.created == reserved, "the render or the run allocated what the reservation left out"
+
+
+@pytest.mark.parametrize("software", [True, False])
+def test_each_draw_waits_first_only_on_a_cpu_rasteriser(device, monkeypatch, software):
+    """On llvmpipe a draw that samples the last pass's target waits for it inside moderngl's
+    call, which holds the GIL; the executor and the fill wait first, through ctypes, once per
+    draw call. On a GPU a draw is only queued: no wait (it would stall the pipeline)."""
+    import npr_post.gpu.device as device_module
+    from npr_post.gpu.executor import Executor
+
+    assert device.software == ("llvmpipe" in device.ctx.info["GL_RENDERER"].lower())
+    waits, draws = [], []
+    monkeypatch.setattr(device_module, "wait_for_gpu", lambda ctx: waits.append(ctx))
+    original = Executor._draw
+    monkeypatch.setattr(Executor, "_draw", lambda self, *a, **k: (draws.append(1), original(self, *a, **k)))
+    monkeypatch.setattr(device, "software", software)
+    stylizer = Stylizer(device, fuse=False)
+    with stylizer.upload(random_gbuffer(40, 30, seed=3)) as gpu:
+        stylizer.run(load_pipeline("comic"), gpu)
+    assert len(draws) >= 3
+    assert len(waits) >= len(draws) if software else waits == []

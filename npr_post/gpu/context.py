@@ -78,6 +78,12 @@ def _gl_library():
     return _gl
 
 
+def software_rasterizer(ctx) -> bool:
+    """Whether the context's GL runs on the CPU (Mesa's llvmpipe or softpipe)."""
+    renderer = str(ctx.info.get("GL_RENDERER", "")).lower()
+    return "llvmpipe" in renderer or "softpipe" in renderer
+
+
 def wait_for_gpu(ctx) -> None:
     """Block until the GPU has run every command issued, without holding Python's GIL.
 

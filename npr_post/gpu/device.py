@@ -19,7 +19,7 @@ from typing import Callable
 
 from npr_post.core.errors import GLContextError
 from npr_post.core.resources import shader_source
-from npr_post.gpu.context import get_context
+from npr_post.gpu.context import get_context, software_rasterizer, wait_for_gpu
 from npr_post.gpu.albedo_pass import AlbedoPass
 from npr_post.gpu.area_pass import AreaPass
 from npr_post.gpu.gbuffer_pass import GBufferPass
@@ -44,7 +44,17 @@ class GpuDevice:
         self._framebuffers: dict[tuple, object] = {}
         self._idle = None
         self._passes: dict[type, object] = {}  # pass class → its one instance, made on first use
+        self.software = software_rasterizer(self.ctx)
         self.closed = False
+
+    def wait_before_draw(self) -> None:
+        """Call before a draw that samples what an earlier draw wrote. On a CPU rasteriser
+        (llvmpipe) that draw call itself waits for the earlier pass, holding Python's GIL, as
+        moderngl holds it through its calls: a sequence's reader thread then cannot decode the
+        next frame meanwhile. Here the wait is made without the GIL (context.wait_for_gpu). On
+        a GPU the draw is only queued, and a wait would stall the pipeline: this does nothing."""
+        if self.software:
+            wait_for_gpu(self.ctx)
 
     # --- programs -----------------------------------------------------------------
 

@@ -646,6 +646,7 @@ class Executor:
             framebuffer.scissor = box  # (None: the whole image)
             framebuffer.use()
             self._set_uniforms(program, gpu_pass, bindings, units, frame)
+            self.device.wait_before_draw()
             vao.render(vertices=3)
         finally:
             framebuffer.scissor = None  # (framebuffers are shared: the next user gets the whole image)

@@ -26,6 +26,7 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
     framebuffer = device.framebuffer([texture])
     framebuffer.use()
     ctx.enable_only(0)
+    device.wait_before_draw()
     try:
         for strip in outside(box, tuple(texture.size)):
             framebuffer.scissor = strip
