@@ -512,3 +512,39 @@ def test_only_a_header_whose_data_fills_its_window_up_to_8k_is_prepared_for():
     assert _preparable(layout(7680, 4320)) is not None and 7680 * 4320 == PREPARE_MAX_PIXELS
     assert _preparable(layout(7681, 4320)) is None
     assert _preparable(layout(1920, 1080, data=(0, 0, 99, 99))) is None
+
+
+@pytest.mark.parametrize("second_window", [(3, 2, 12, 9), (5, 4, 16, 13)])
+def test_our_windowed_planes_are_the_placed_channels_with_background_for_nan(second_window):
+    """_packed_windows (our own windowed files) against placing each channel in the display
+    window and replacing NaN there by the role's background, component by component: one
+    window for every channel (merged in one pass), and the depth and UVs in a second part
+    with a window of their own (placed component by component)."""
+    from types import SimpleNamespace
+
+    from npr_post.core.gbuffer import LAYOUT, ROLES
+    from npr_post.io.exr.conventions import _packed_windows
+    from npr_post.io.exr.decode import DisplayChannels
+
+    display, first = (0, 0, 17, 13), (3, 2, 12, 9)
+    rng = np.random.default_rng(5)
+    windows, roles = {}, {}
+    for role, (plane, swizzle) in LAYOUT.items():
+        part = 1 if role in ("depth", "uv") else 0
+        data = second_window if part else first
+        roles[role] = []
+        for component in swizzle:
+            name = f"{role}.{component}"
+            pixels = rng.random((data[3] - data[1] + 1, data[2] - data[0] + 1), dtype=np.float32)
+            pixels[rng.random(pixels.shape) < 0.1] = np.nan
+            windows[name] = (pixels, data)
+            roles[role].append(SimpleNamespace(part=part, qualified=name))
+    layout = SimpleNamespace(roles=roles)
+    packed = _packed_windows(layout, DisplayChannels(display, windows))
+    placed = DisplayChannels(display, windows)
+    for role, (plane, swizzle) in LAYOUT.items():
+        first_component = "xyzw".index(swizzle[0])
+        for offset, channel in enumerate(roles[role]):
+            expected = np.where(np.isnan(placed[channel.qualified]), ROLES[role][1], placed[channel.qualified])
+            np.testing.assert_array_equal(packed[plane][..., first_component + offset], expected,
+                                          err_msg=channel.qualified)

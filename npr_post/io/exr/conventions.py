@@ -14,7 +14,7 @@ import numpy as np
 from npr_post.core.camera import from_exr_matrices
 from npr_post.core.errors import InputError
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, LAYOUT, PLANES, ROLES, GBuffer, packed_gbuffer
-from npr_post.io.exr.decode import ChannelInfo, Layout, outside, window_in_display
+from npr_post.io.exr.decode import DisplayChannels, Layout
 
 DEPTH_CONVENTIONS = ("planar", "euclidean", "ndc", "inverse")
 
@@ -49,19 +49,19 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         # the planes the GPU packs them in (an upload then copies nothing more).
         if assumptions is not None:
             assumptions.extend(notes)
-        windowed = any(part.data_window != part.display_window for part in layout.parts)
-        if windowed:  # pixels of the display window outside the data are background (SPEC §2: never NaN)
-            for name, chans in layout.roles.items():
-                for channel in chans:
-                    _background_outside_data(planes[channel.qualified], layout, channel, name)
-        components = {name: [None] * 4 for name in PLANES}
-        for name, (target, swizzle) in LAYOUT.items():
-            first = "xyzw".index(swizzle[0])
-            for offset, channel in enumerate(layout.roles[name]):
-                components[target][first + offset] = np.ascontiguousarray(planes[channel.qualified])
-        # cv2.merge interleaves the four channels of a plane in one SIMD pass: 6–9 ms for the
-        # three 1080p planes, where writing each channel into every fourth float took 23 ms.
-        packed = {name: cv2.merge(arrays) for name, arrays in components.items()}
+        if any(part.data_window != part.display_window for part in layout.parts):
+            # Pixels of the display window outside the data are background (SPEC §2: never NaN).
+            packed = _packed_windows(layout, planes)
+            role = _role_with_background(layout, planes)
+        else:
+            components = {name: [None] * 4 for name in PLANES}
+            for name, (target, swizzle) in LAYOUT.items():
+                first = "xyzw".index(swizzle[0])
+                for offset, channel in enumerate(layout.roles[name]):
+                    components[target][first + offset] = np.ascontiguousarray(planes[channel.qualified])
+            # cv2.merge interleaves the four channels of a plane in one SIMD pass: 6–9 ms for
+            # the three 1080p planes, where writing each channel into every fourth float took 23.
+            packed = {name: cv2.merge(arrays) for name, arrays in components.items()}
         silhouette, beauty, albedo = role("silhouette"), role("beauty"), role("albedo")
         proximity = role("silhouette_proximity")
         return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
@@ -146,23 +146,72 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
 
 
 
-def _background_outside_data(array: np.ndarray, layout: Layout, channel: ChannelInfo, role: str) -> None:
-    """In place: a channel of `role` as placed in the display window (NaN outside its part's
-    data window) with the role's background outside the window and for NaN inside; a role outside the packed
-    planes (silhouette, albedo, …) also has ±Inf made finite there, as np.nan_to_num does.
-    Only the window is searched for NaN: the rest is known (a full search cost 25 ms a plane)."""
-    background = ROLES[role][1]
-    display = layout.parts[0].display_window
-    data = layout.parts[channel.part].data_window
-    for rows, columns in outside(data, display):
-        array[rows, columns] = background
-    inside = window_in_display(data, display)
-    if inside is not None:
-        window = array[inside]
-        if role in LAYOUT:
-            np.copyto(window, np.float32(background), where=np.isnan(window))
+def _packed_windows(layout: Layout, planes: DisplayChannels) -> dict[str, np.ndarray]:
+    """The LAYOUT planes of a windowed file of ours: each filled with its roles' backgrounds,
+    then its channels' data windows merged in, NaN there made background too. Placing every
+    channel in the image first, filling around it and merging whole images took 29 ms where
+    this takes 13 (spot's 1080p frame cropped to a third, with the silhouette roles)."""
+    display = planes.display
+    shape = (display[3] - display[1] + 1, display[2] - display[0] + 1, 4)
+    packed = {}
+    for plane in PLANES:
+        background = np.zeros(4, np.float32)
+        windows: list = [None] * 4
+        for role, (target, swizzle) in LAYOUT.items():
+            if target != plane:
+                continue
+            first = "xyzw".index(swizzle[0])
+            for offset, channel in enumerate(layout.roles[role]):
+                background[first + offset] = ROLES[role][1]
+                windows[first + offset] = planes.window(channel.qualified)
+        out = np.empty(shape, np.float32)
+        out[0] = background
+        out[1:] = out[0]  # (row by row: broadcasting the 4-vector over the image took 4× longer)
+        places = {None if inside is None else tuple((s.start, s.stop) for s in inside) for _, inside in windows}
+        if len(places) == 1:  # one part, or parts with one window: merged in one pass
+            inside = windows[0][1]
+            if inside is not None:
+                out[inside] = _nan_as(cv2.merge([pixels for pixels, _ in windows]), background)
         else:
-            np.nan_to_num(window, copy=False, nan=background)
+            for component, (pixels, inside) in enumerate(windows):
+                if inside is not None:
+                    out[inside + (component,)] = _nan_as(pixels, background[component])
+        packed[plane] = out
+    return packed
+
+
+def _role_with_background(layout: Layout, planes: DisplayChannels):
+    """role(name) for a windowed file of ours: the role's background outside each channel's data
+    window and for NaN inside it; ±Inf made finite there, as np.nan_to_num does (these roles
+    lie outside the packed planes: silhouette, its proximity, albedo, beauty)."""
+    display = planes.display
+    shape = (display[3] - display[1] + 1, display[2] - display[0] + 1)
+
+    def role(name):
+        chans = layout.roles.get(name)
+        if not chans:
+            return None
+        background = ROLES[name][1]
+        arrays = []
+        for channel in chans:
+            pixels, inside = planes.window(channel.qualified)
+            out = np.full(shape, background, np.float32)
+            if inside is not None:
+                out[inside] = np.nan_to_num(pixels, nan=background)
+            arrays.append(out)
+        return arrays[0] if len(arrays) == 1 else np.stack(arrays, axis=-1)
+
+    return role
+
+
+def _nan_as(pixels: np.ndarray, background) -> np.ndarray:
+    """`pixels` with NaN replaced by `background` (a value, or one a component): a copy only if any."""
+    nan = np.isnan(pixels)
+    if not nan.any():
+        return pixels
+    pixels = pixels.copy()
+    pixels[nan] = np.broadcast_to(np.asarray(background, np.float32), pixels.shape)[nan]
+    return pixels
 
 def _numbers(value, shape, name: str, layout) -> np.ndarray:
     """A header attribute as float64 numbers of `shape` (None: any), else InputError: a string

@@ -15,6 +15,7 @@ import io
 import os
 import sys
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -362,8 +363,43 @@ def check_limits(layout: Layout, max_megapixels: float) -> None:
             "raise --max-memory, or read fewer channels (--map) of a smaller file", InputError)
 
 
-def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.ndarray]:
-    """Decode the file and return {qualified name: float32 (H, W) in the display window}.
+class DisplayChannels(Mapping):
+    """read_pixels' result: {qualified name: float32 (H, W) in the display window, NaN outside
+    the channel's data window}, each placed when first asked for. `window` gives a channel's
+    stored pixels and where they go without placing them: our own windowed files are packed
+    straight from those (npr_post.io.exr.conventions)."""
+
+    def __init__(self, display, windows: dict[str, tuple[np.ndarray, tuple]]):
+        self.display = display
+        self._windows = windows  # name → (pixels, data window)
+        self._placed: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._placed:
+            pixels, data = self._windows[name]
+            self._placed[name] = _to_display(pixels, data, self.display)
+        return self._placed[name]
+
+    def __iter__(self):
+        return iter(self._windows)
+
+    def __len__(self) -> int:
+        return len(self._windows)
+
+    def window(self, name: str) -> tuple[np.ndarray, tuple[slice, slice] | None]:
+        """(the channel's stored pixels that fall in the display window, the (rows, columns)
+        of the display-window array they fill; None when none do)."""
+        pixels, data = self._windows[name]
+        inside = window_in_display(data, self.display)
+        if inside is None:
+            return pixels[:0, :0], None
+        sx0, sy0, sx1, sy1 = _clip(data, self.display)
+        return pixels[sy0 - data[1]:sy1 - data[1] + 1, sx0 - data[0]:sx1 - data[0] + 1], inside
+
+
+def read_pixels(layout: Layout, every_channel: bool = False) -> DisplayChannels:
+    """Decode the file and return {qualified name: float32 (H, W) in the display window}
+    (a DisplayChannels).
 
     The role channels are kept (every channel of the view with `every_channel`, which
     `inspect` uses to find damage); each must have arrived whole.
@@ -391,7 +427,6 @@ def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.nda
         raise
     except Exception as exc:
         raise InputError(f"'{layout.path}' is damaged: {_reason(exc, said)}") from None
-    display = layout.parts[0].display_window
     out = {}
     for key, channel in wanted.items():
         pixels = arrived.get(key)
@@ -402,8 +437,8 @@ def read_pixels(layout: Layout, every_channel: bool = False) -> dict[str, np.nda
             detail = next((line for line in said if "Exception" in line or "EXR_ERR" in line), "")
             raise InputError(f"'{layout.path}' is damaged: channel '{channel.name}' of part {channel.part} did not "
                              f"arrive in full" + (f" ({detail.strip()[:160]})" if detail else ""))
-        out[channel.qualified] = _to_display(pixels.astype(np.float32, copy=False), part.data_window, display)
-    return out
+        out[channel.qualified] = (pixels.astype(np.float32, copy=False), part.data_window)
+    return DisplayChannels(layout.parts[0].display_window, out)
 
 
 def flatten_deep(layout: Layout, index: int, channels: dict) -> dict[str, np.ndarray]:
@@ -495,8 +530,8 @@ def _to_display(pixels: np.ndarray, data, display) -> np.ndarray:
     inside = window_in_display(data, display)
     if inside is not None:
         x0, y0 = data[:2]
-        (rows, columns), (sx0, sy0, sx1, sy1) = inside, _clip(data, display)
-        out[rows, columns] = pixels[sy0 - y0:sy1 - y0 + 1, sx0 - x0:sx1 - x0 + 1]
+        sx0, sy0, sx1, sy1 = _clip(data, display)
+        out[inside] = pixels[sy0 - y0:sy1 - y0 + 1, sx0 - x0:sx1 - x0 + 1]
     return out
 
 
