@@ -52,7 +52,7 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         if any(part.data_window != part.display_window for part in layout.parts):
             # Pixels of the display window outside the data are background (SPEC §2: never NaN).
             packed = _packed_windows(layout, planes)
-            role = _role_with_background(layout, planes)
+            extra = _role_with_background(layout, planes)
         else:
             components = {name: [None] * 4 for name in PLANES}
             for name, (target, swizzle) in LAYOUT.items():
@@ -62,8 +62,9 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
             # cv2.merge interleaves the four channels of a plane in one SIMD pass: 6–9 ms for
             # the three 1080p planes, where writing each channel into every fourth float took 23.
             packed = {name: cv2.merge(arrays) for name, arrays in components.items()}
-        silhouette, beauty, albedo = role("silhouette"), role("beauty"), role("albedo")
-        proximity = role("silhouette_proximity")
+            extra = role
+        silhouette, beauty, albedo = extra("silhouette"), extra("beauty"), extra("albedo")
+        proximity = extra("silhouette_proximity")
         return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
                               silhouette_proximity=_proximity(proximity),
                               albedo_source=str(header.get("npr_post/albedoSource", "default")),
