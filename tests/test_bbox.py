@@ -237,6 +237,66 @@ def test_of_arrays_finds_what_differs_from_the_first_texel_bit_for_bit():
     assert of_arrays([planes], size) is None
 
 
+def test_of_arrays_searches_only_where_values_may_differ_when_told():
+    """`known`: outside it every array holds its first texel's value (an autocropped file's
+    data window), so only it is searched; the answer is the full search's. A known box that
+    holds the first texel is no help (the value to compare with is then unknown): ignored."""
+    from npr_post.core.bbox import of_arrays
+
+    rng = np.random.default_rng(7)
+    size = (50, 40)
+    planes = np.zeros((40, 50, 4), np.float32)
+    plane = np.zeros((40, 50), np.float32)
+    planes[10:25, 12:30] = rng.random((15, 18, 4), dtype=np.float32)
+    plane[8, 33] = 1.0
+    full = of_arrays([planes, plane], size)
+    assert full == (11, 7, 24, 19)
+    assert of_arrays([planes, plane], size, known=(12, 8, 33, 24)) == full
+    assert of_arrays([planes, plane], size, known=(5, 3, 45, 35)) == full
+    assert of_arrays([planes, plane], size, known=(12, 8, 29, 24)) != full  # told wrong, it believes it
+    assert of_arrays([planes, plane], size, known=(0, 0, 29, 24)) == full  # holds texel (0, 0): searched whole
+
+
+def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch):
+    """An upload writes each texture only inside the bbox of its arrays; the texels outside
+    (here poisoned) are stale, each role says so (TextureValue.bbox), reads clamp to the box
+    and a read-back fills them first: every role reads back as uploaded, and every bundled
+    pipeline gives the bytes of an upload that writes every texel."""
+    import npr_post.gpu.textures as textures
+
+    vertices, faces = sphere_mesh([0.5, 0.2, 0.0], 0.4, subdivisions=4)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(300, 200), distance=3.0)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh_from_arrays(vertices, faces), camera, silhouette_width="2", silhouette_reach=16.0,
+                         albedo=True) as gpu:
+        gbuffer = stylizer.read(gpu)
+    _poison_free_textures(device.pool)
+    with stylizer.upload(gbuffer) as gpu:
+        box = gpu.bbox
+        assert box is not None and box[2] * box[3] < 0.5 * 300 * 200
+        assert {value.bbox for value in gpu.roles.values()} == {box}
+        with pytest.raises(ValueError, match="stale"):
+            read_value(gpu.roles["depth"], "float")
+        back = stylizer.read(gpu)
+    for role in ("depth", "normal", "pref", "uv", "ndotl", "id", "coverage", "silhouette", "albedo",
+                 "silhouette_proximity"):
+        np.testing.assert_array_equal(getattr(back, role), getattr(gbuffer, role), err_msg=role)
+    for name in _runnable_on_a_mesh():
+        pipeline = load_pipeline(name)
+        encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
+        results = []
+        for whole in (True, False):
+            with monkeypatch.context() as patch:
+                if whole:
+                    patch.setattr(textures, "of_arrays", lambda arrays, size, known=None: None)
+                _poison_free_textures(device.pool)
+                with stylizer.upload(gbuffer) as gpu:
+                    assert (gpu.bbox is None) == whole
+                    results.append(stylizer.run(pipeline, gpu, encoded=encoded))
+        for output in results[1]:
+            np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
+
+
 def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):
     """An EXR's G-buffer (here one read back from a render) gets its bbox from its arrays; every
     bundled pipeline gives the same bytes with it as over the whole image."""

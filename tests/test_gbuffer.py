@@ -215,6 +215,26 @@ def test_autocrop_stores_the_foreground_box_and_reads_back_bit_for_bit(ctx, tmp_
         np.testing.assert_array_equal(back.channels()[name].view(np.uint32), array.view(np.uint32), err_msg=name)
 
 
+def test_an_autocropped_file_says_where_its_foreground_is_until_a_role_changes(ctx, tmp_path):
+    """GBuffer.known_foreground: the data window of an autocropped file of ours (the upload
+    then searches only it for the bbox); unknown for a full file, and once a role is replaced."""
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+    from npr_post.gpu.stylizer import relight
+
+    mesh = load_mesh("spot")
+    centre, radius = mesh.bounding_sphere()
+    g = render_gbuffer(mesh, orbit_camera(centre, radius * 2.5, size=(200, 150), azimuth=30))
+    assert read_gbuffer(write_gbuffer(g, tmp_path / "full.exr")).known_foreground() is None
+    cropped = read_gbuffer(write_gbuffer(g, tmp_path / "crop.exr", autocrop=True))
+    import OpenEXR
+
+    header = OpenEXR.File(str(tmp_path / "crop.exr"), separate_channels=True, header_only=True).header()
+    assert cropped.known_foreground() == tuple(map(int, np.concatenate(header["dataWindow"])))
+    assert relight(cropped, (0.0, 1.0, 0.0)).known_foreground() is None
+    cropped.silhouette = cropped.silhouette.copy()
+    assert cropped.known_foreground() is None
+
+
 def test_autocrop_of_an_empty_frame_keeps_one_background_texel(ctx, tmp_path):
     """Nothing in view: EXR has no empty data window, so one texel (the top-left) is stored."""
     import OpenEXR

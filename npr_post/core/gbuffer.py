@@ -119,6 +119,10 @@ class GBuffer:
     attributes: dict = field(default_factory=dict)  # other header attributes, kept on load
     # The packed planes the role arrays are views of, when they are (packed_gbuffer).
     planes: dict | None = field(default=None, repr=False, compare=False)
+    # (box, roles): outside box = (x0, y0, x1, y1), inclusive, every role held its background
+    # when the G-buffer was made from the arrays `roles` names (an autocropped file's data
+    # window, npr_post.io.exr.conventions); see known_foreground.
+    foreground: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -128,6 +132,17 @@ class GBuffer:
     def roles(self) -> dict[str, np.ndarray]:
         """The role arrays that are present, by role name."""
         return {name: getattr(self, name) for name in ROLES if getattr(self, name) is not None}
+
+    def known_foreground(self) -> tuple[int, int, int, int] | None:
+        """The box outside which every role is known to be its background, while that still
+        holds: the packed planes and every other role the arrays it was made with (a role
+        replaced since, e.g. by re-lighting, means unknown: None)."""
+        if self.foreground is None or self.packed_planes() is None:
+            return None
+        box, made_with = self.foreground
+        if any(getattr(self, role) is not array for role, array in made_with.items()):
+            return None
+        return box
 
     def packed_planes(self) -> dict[str, np.ndarray] | None:
         """The three LAYOUT planes, if every role array still is the view into them that

@@ -492,29 +492,34 @@ class Executor:
         boxes: dict[str, BBox | None] = {}
         zeros = self._zero_outside(gpu_pass, bindings)
         for step, binds in zip(gpu_pass.steps, bindings):
-            boxes.update({step.key(socket.name): None for socket in step.stage.outputs})
-            node_type = step.node.type
-            position = reads_position(node_type) or any(b.kind == "derived" for b in binds.values())
-            if position and not any(step.key(s.name) in zeros for s in step.stage.outputs):
-                continue
-            reach, inputs = (1 if takes_derivatives(node_type) else 0), []
-            for name, binding in binds.items():
-                box = binding.bbox if binding.kind == "texture" else (
-                    boxes.get(step.read_key(name)) if binding.kind == "local" else ())
-                if box == ():
-                    continue  # (a constant)
-                if box is None:
-                    break
-                inputs.append(box)
-                if binding.kind == "texture" and step.stage.samples(node_type, name):
-                    if step.stage.reach is None:
-                        break
-                    reach = max(reach, int(step.stage.reach(step.node.params, gbuffer.frame.height)))
-            else:
-                if inputs:
-                    box = grow(union(inputs), reach + MARGIN, gbuffer.size)
-                    boxes.update({step.key(socket.name): box for socket in step.stage.outputs})
+            keys = [step.key(socket.name) for socket in step.stage.outputs]
+            position = reads_position(step.node.type) or any(b.kind == "derived" for b in binds.values())
+            unbounded = position and not any(key in zeros for key in keys)
+            boxes.update(dict.fromkeys(keys, None if unbounded else self._step_box(step, binds, boxes, gbuffer)))
         return boxes, zeros
+
+    @staticmethod
+    def _step_box(step: NodeStep, binds: dict, boxes: dict, gbuffer: GpuGBuffer) -> BBox | None:
+        """One step's box for _step_boxes: its inputs' boxes (`boxes` holds the earlier steps')
+        united and grown by its reach and MARGIN; None if an input has none or is read around
+        without a declared reach."""
+        node_type = step.node.type
+        reach, inputs = (1 if takes_derivatives(node_type) else 0), []
+        for name, binding in binds.items():
+            if binding.kind == "texture":
+                box = binding.bbox
+            elif binding.kind == "local":
+                box = boxes.get(step.read_key(name))
+            else:
+                continue  # a constant (or a derived value: the position test above) bounds nothing
+            if box is None:
+                return None
+            inputs.append(box)
+            if binding.kind == "texture" and step.stage.samples(node_type, name):
+                if step.stage.reach is None:
+                    return None
+                reach = max(reach, int(step.stage.reach(step.node.params, gbuffer.frame.height)))
+        return grow(union(inputs), reach + MARGIN, gbuffer.size) if inputs else None
 
     @staticmethod
     def _zero_outside(gpu_pass: GpuPass, bindings: list) -> set[str]:

@@ -7,7 +7,8 @@ render never overwrites a G-buffer somebody still holds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import functools
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -139,55 +140,58 @@ def upload_keys(roles) -> list[int]:
 
 
 def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
-    """Upload a CPU G-buffer into pooled textures, in the layout the pass renders."""
+    """Upload a CPU G-buffer into pooled textures, in the layout the pass renders.
+
+    Only the bbox (core.bbox.of_arrays: outside it each array holds its first texel's value)
+    is written: the texels outside it are stale, as a rendered G-buffer's are, and each role's
+    TextureValue.bbox says so (reads clamp to the box; GpuGBuffer.complete fills them)."""
     width, height = gbuffer.size
     try:
         check_size(device.ctx, width, height)
     except UsageError as exc:
         raise InputError(f"the G-buffer cannot be uploaded: {exc}") from None
-    owned, textures = [], {}
-    uploaded = []  # the arrays as the textures hold them, for the bbox
-    try:
-        for name, plane in pack_targets(gbuffer).items():
-            textures[name] = device.pool.acquire((width, height), 4)
-            owned.append(textures[name])
-            textures[name].write(plane)
-            uploaded.append(plane)
-        silhouette = proximity = None
-        if gbuffer.silhouette is not None:
-            silhouette = device.pool.acquire((width, height), 1)
-            owned.append(silhouette)
-            uploaded.append(np.ascontiguousarray(gbuffer.silhouette, dtype=np.float32))
-            silhouette.write(uploaded[-1])
-        if gbuffer.silhouette_proximity is not None:
-            proximity = device.pool.acquire((width, height), 1)
-            owned.append(proximity)
-            uploaded.append(np.ascontiguousarray(gbuffer.silhouette_proximity, dtype=np.float32))
-            proximity.write(uploaded[-1])
-        beauty = albedo = None
-        if gbuffer.beauty is not None:
-            beauty = device.pool.acquire((width, height), 4)
-            owned.append(beauty)
-            uploaded.append(np.ascontiguousarray(gbuffer.beauty, dtype=np.float32))
-            beauty.write(uploaded[-1])
-        if gbuffer.albedo is not None:  # RGB in an RGBA texture (RGB32F need not be renderable)
-            albedo = device.pool.acquire((width, height), 4)
-            owned.append(albedo)
+    arrays = dict(pack_targets(gbuffer))  # texture name → the (H, W, C) array it holds
+    for role in UPLOAD_KEYS:
+        array = getattr(gbuffer, role)
+        if array is None:
+            continue
+        if role == "albedo":  # RGB in an RGBA texture (RGB32F need not be renderable)
             plane = np.zeros((height, width, 4), dtype=np.float32)
-            plane[..., :3] = gbuffer.albedo
-            albedo.write(plane)
-            uploaded.append(plane)
+            plane[..., :3] = array
+            arrays[role] = plane
+        else:
+            arrays[role] = np.ascontiguousarray(array, dtype=np.float32)
+    known = gbuffer.known_foreground()
+    box = of_arrays(list(arrays.values()), (width, height), known)
+    owned, textures = [], {}
+    try:
+        for name, array in arrays.items():
+            textures[name] = device.pool.acquire((width, height), 4 if name in TARGETS else UPLOAD_KEYS[name])
+            owned.append(textures[name])
+            if box is None:
+                textures[name].write(array)
+            else:  # (a box of a third of the image: a third of the copy, which holds the GIL)
+                x, y, w, h = box
+                textures[name].write(np.ascontiguousarray(array[y:y + h, x:x + w]), viewport=box)
     except BaseException:
         for texture in owned:
             device.pool.release(texture)
         raise
-    return GpuGBuffer(Frame.of(gbuffer), role_values(textures, silhouette, beauty, albedo, proximity),
+    roles = role_values({name: textures[name] for name in TARGETS}, textures.get("silhouette"),
+                        textures.get("beauty"), textures.get("albedo"), textures.get("silhouette_proximity"))
+    if box is not None:
+        roles = {name: replace(value, bbox=box) for name, value in roles.items()}
+    from npr_post.gpu.fill import fill_all  # (gpu.fill imports this module)
+
+    ids = gbuffer.id if known is None else gbuffer.id[known[1]:known[3] + 1, known[0]:known[2] + 1]
+    return GpuGBuffer(Frame.of(gbuffer), roles,
                       gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
-                      objects=1 if float(np.nanmax(gbuffer.id, initial=0.0)) <= 1.0 else 2,
+                      objects=1 if float(np.nanmax(ids, initial=0.0)) <= 1.0 else 2,
                       # (a bbox also says the coverage is 0 outside it: NodeType.zero_where)
-                      bbox=of_arrays(uploaded, (width, height)) if gbuffer.coverage[0, 0] == 0 else None)
+                      bbox=box if gbuffer.coverage[0, 0] == 0 else None,
+                      fill=None if box is None else functools.partial(fill_all, device))
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:

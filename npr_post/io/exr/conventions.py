@@ -64,9 +64,11 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
             packed = {name: cv2.merge(arrays) for name, arrays in components.items()}
             extra = role
         silhouette, beauty, albedo = extra("silhouette"), extra("beauty"), extra("albedo")
-        proximity = extra("silhouette_proximity")
+        proximity = _proximity(extra("silhouette_proximity"))
+        others = {"silhouette": silhouette, "beauty": beauty, "albedo": albedo, "silhouette_proximity": proximity}
         return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
-                              silhouette_proximity=_proximity(proximity),
+                              silhouette_proximity=proximity,
+                              foreground=(_foreground(layout), others) if extra is not role else None,
                               albedo_source=str(header.get("npr_post/albedoSource", "default")),
                               world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
                               world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
@@ -179,6 +181,16 @@ def _packed_windows(layout: Layout, planes: DisplayChannels) -> dict[str, np.nda
                     out[inside + (component,)] = _nan_as(pixels, background[component])
         packed[plane] = out
     return packed
+
+
+def _foreground(layout: Layout) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1), display-window indices, inclusive: the union of the role channels'
+    data windows, outside which a windowed file of ours is background (GBuffer.foreground)."""
+    display = layout.parts[0].display_window
+    windows = [layout.parts[c.part].data_window for chans in layout.roles.values() for c in chans]
+    x0, y0 = max(min(w[0] for w in windows), display[0]), max(min(w[1] for w in windows), display[1])
+    x1, y1 = min(max(w[2] for w in windows), display[2]), min(max(w[3] for w in windows), display[3])
+    return x0 - display[0], y0 - display[1], x1 - display[0], y1 - display[1]
 
 
 def _role_with_background(layout: Layout, planes: DisplayChannels):
