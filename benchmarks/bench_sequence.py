@@ -62,16 +62,24 @@ def encode(image, path: Path) -> None:
     path.write_bytes(data.tobytes())
 
 
-def threads_versus_one(function, items) -> tuple[float, float]:
-    """(seconds in one thread, seconds in two threads) for function over items."""
-    start = time.perf_counter()
+def threads_versus_one(function, items, repeats: int = 3) -> tuple[float, float]:
+    """(seconds in one thread, seconds in two threads) for function over items: medians of
+    `repeats` interleaved rounds after one untimed round. (Timed once and cold, four 1080p
+    decodes took 1.4–1.6× longer in two threads than in one; after a round, about half as
+    long. Each decode allocates about 140 MB: the first round's page faults, not the GIL.)"""
     for item in items:
         function(item)
-    one = time.perf_counter() - start
-    start = time.perf_counter()
+    ones, twos = [], []
     with ThreadPoolExecutor(2) as pool:
-        list(pool.map(function, items))
-    return one, time.perf_counter() - start
+        for _ in range(repeats):
+            start = time.perf_counter()
+            for item in items:
+                function(item)
+            ones.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            list(pool.map(function, items))
+            twos.append(time.perf_counter() - start)
+    return statistics.median(ones), statistics.median(twos)
 
 
 def main() -> None:
@@ -175,7 +183,7 @@ def main() -> None:
         print(f"GIL: {len(exrs)} EXR decodes (no OpenEXR pool) {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "
               f"({one / two:.2f}×)")
         OpenEXR.set_global_thread_count(threads)
-        single = min(threads_versus_one(decode, exrs[:1])[0] for _ in range(3))
+        single = threads_versus_one(decode, exrs[:1])[0]
         print(f"one EXR decode on OpenEXR's pool of {threads} threads: {single * 1e3:.0f} ms")
         one, two = threads_versus_one(lambda i: encode(images[i], work / f"gil{i}.png"), range(len(exrs)))
         print(f"GIL: {len(exrs)} PNG encodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "

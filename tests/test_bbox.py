@@ -237,10 +237,10 @@ def test_of_arrays_finds_what_differs_from_the_first_texel_bit_for_bit():
     assert of_arrays([planes], size) is None
 
 
-def test_of_arrays_searches_only_where_values_may_differ_when_told():
-    """`known`: outside it every array holds its first texel's value (an autocropped file's
-    data window), so only it is searched; the answer is the full search's. A known box that
-    holds the first texel is no help (the value to compare with is then unknown): ignored."""
+def test_of_arrays_takes_a_known_foreground_box_without_searching():
+    """`known`: outside it every array holds one value a channel (an autocropped file's data
+    window): the box is it grown by a texel, unsearched. A known box that holds the first
+    texel says nothing of that value: the arrays are searched."""
     from npr_post.core.bbox import of_arrays
 
     rng = np.random.default_rng(7)
@@ -252,9 +252,9 @@ def test_of_arrays_searches_only_where_values_may_differ_when_told():
     full = of_arrays([planes, plane], size)
     assert full == (11, 7, 24, 19)
     assert of_arrays([planes, plane], size, known=(12, 8, 33, 24)) == full
-    assert of_arrays([planes, plane], size, known=(5, 3, 45, 35)) == full
-    assert of_arrays([planes, plane], size, known=(12, 8, 29, 24)) != full  # told wrong, it believes it
-    assert of_arrays([planes, plane], size, known=(0, 0, 29, 24)) == full  # holds texel (0, 0): searched whole
+    assert of_arrays([planes, plane], size, known=(5, 3, 45, 35)) == (4, 2, 43, 35)
+    assert of_arrays([planes, plane], size, known=(5, 3, 60, 35)) == (4, 2, 46, 35)  # clipped to the image
+    assert of_arrays([planes, plane], size, known=(0, 0, 29, 24)) == full  # holds texel (0, 0): searched
 
 
 def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch):

@@ -469,3 +469,29 @@ def test_each_draw_waits_first_only_on_a_cpu_rasteriser(device, monkeypatch, sof
         stylizer.run(load_pipeline("comic"), gpu)
     assert len(draws) >= 3
     assert len(waits) >= len(draws) if software else waits == []
+
+
+@pytest.mark.parametrize("through_ctypes", [True, False])
+@pytest.mark.parametrize("components", [1, 4])
+def test_write_texels_writes_the_box_and_only_it(ctx, monkeypatch, through_ctypes, components):
+    """context.write_texels: the texels of the box from the array as it is (GL reads the
+    rectangle with the array's row length, through ctypes; or moderngl's write of a copy
+    where no libGL loads), the rest of the texture untouched."""
+    import npr_post.gpu.context as context
+
+    if not through_ctypes:
+        monkeypatch.setattr(context, "_gl_library", lambda: False)
+    elif not context._gl_library():
+        pytest.skip("no libGL loads here: the ctypes path cannot run")
+    width, height = 37, 23
+    texture = ctx.texture((width, height), components, dtype="f4")
+    texture.write(np.full((height, width, components), 7.0, np.float32))
+    array = np.random.default_rng(4).random((height, width, components), dtype=np.float32)
+    box = (5, 3, 20, 11)
+    context.write_texels(texture, array if components > 1 else array[..., 0].copy(), box)
+    back = np.frombuffer(texture.read(), np.float32).reshape(height, width, components)
+    x, y, w, h = box
+    expected = np.full_like(array, 7.0)
+    expected[y:y + h, x:x + w] = array[y:y + h, x:x + w]
+    np.testing.assert_array_equal(back, expected)
+    texture.release()

@@ -77,26 +77,26 @@ def of_arrays(arrays, size: tuple[int, int], known: tuple[int, int, int, int] | 
     that is the whole image (a frame whose corner is on the surface, a beauty pass).
 
     known: (x0, y0, x1, y1), inclusive array indices, outside which every array is known to
-    hold one value a channel (GBuffer.known_foreground: an autocropped file's data window).
-    When the first texel lies outside it, only it is searched."""
+    hold one value a channel (GBuffer.known_foreground: an autocropped file's data window,
+    already tight). When the first texel lies outside it, the box is it grown by a texel,
+    without a search."""
     width, height = size
-    x0, y0, x1, y1 = 0, 0, width - 1, height - 1
     if known is not None and not (known[0] <= 0 <= known[2] and known[1] <= 0 <= known[3]):
         x0, y0 = max(known[0], 0), max(known[1], 0)
         x1, y1 = min(known[2], width - 1), min(known[3], height - 1)
+        if x0 > x1 or y0 > y1:
+            return grow((0, 0, 0, 0), 1, size)
+        return grow((x0, y0, x1 - x0 + 1, y1 - y0 + 1), 1, size)
     top = right = -1
     bottom, left = height, width
     for array in arrays:
         flat = np.ascontiguousarray(array, dtype=np.float32).reshape(height, -1).view(np.uint32)
         channels = flat.shape[1] // width
-        first = flat[0, :channels]
-        region = flat[y0:y1 + 1, x0 * channels:(x1 + 1) * channels]
-        differs = region != np.tile(first, region.shape[1] // channels)
+        differs = flat != np.tile(flat[0, :channels], width)
         rows = np.flatnonzero(differs.any(axis=1))
         if rows.size == 0:
             continue
-        columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels + x0
-        rows += y0
+        columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels
         bottom, top = min(bottom, int(rows[0])), max(top, int(rows[-1]))
         left, right = min(left, int(columns[0])), max(right, int(columns[-1]))
     if top < 0:  # every texel the background's

@@ -18,6 +18,7 @@ import threading
 from contextlib import contextmanager
 
 import moderngl
+import numpy as np
 
 from npr_post.core.errors import GLContextError, UsageError
 
@@ -69,7 +70,10 @@ def _gl_library():
                     ("glTexImage2D", [uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, uint,
                                       uint, ctypes.c_void_p], None),
                     ("glTexImage2DMultisample", [uint, ctypes.c_int, uint, ctypes.c_int, ctypes.c_int, ctypes.c_ubyte],
-                     None)):
+                     None),
+                    ("glPixelStorei", [uint, ctypes.c_int], None),
+                    ("glTexSubImage2D", [uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                         uint, uint, ctypes.c_void_p], None)):
                 function = getattr(library, name)
                 function.argtypes, function.restype = argtypes, restype
             _gl = library
@@ -103,6 +107,32 @@ _GL_FORMATS = {("f4", 1): (0x822E, 0x1903, 0x1406), ("f4", 2): (0x8230, 0x8227, 
                ("f4", 3): (0x8815, 0x1907, 0x1406), ("f4", 4): (0x8814, 0x1908, 0x1406),
                ("f1", 1): (0x8229, 0x1903, 0x1401), ("f1", 4): (0x8058, 0x1908, 0x1401)}
 _TEXTURE_2D, _TEXTURE_2D_MULTISAMPLE = 0x0DE1, 0x9100
+_UNPACK_ROW_LENGTH, _UNPACK_ALIGNMENT = 0x0CF2, 0x0CF5
+
+
+def write_texels(texture, array: np.ndarray, box=None) -> None:
+    """Write `array` ((H, W) or (H, W, C) of the texture's size, components and dtype, rows =
+    texel y) into the texture: only the texels of `box` = (x, y, w, h), None for all. Through
+    ctypes, GL reads the rectangle straight out of the array (GL_UNPACK_ROW_LENGTH: nothing is
+    copied out first) without holding the GIL, which moderngl's write holds through its copy
+    (a sequence's decoder waits meanwhile). Where no libGL loads: moderngl's write of a copy."""
+    width, height = texture.size
+    x, y, w, h = box if box is not None else (0, 0, width, height)
+    gl, key = _gl_library(), (texture.dtype, texture.components)
+    if not gl or key not in _GL_FORMATS or texture.samples or not array.flags.c_contiguous:
+        texture.write(np.ascontiguousarray(array[y:y + h, x:x + w]), viewport=(x, y, w, h))
+        return
+    _, pixel_format, pixel_type = _GL_FORMATS[key]
+    first = (y * width + x) * texture.components * array.itemsize  # byte offset of texel (x, y)
+    gl.glBindTexture(_TEXTURE_2D, texture.glo)
+    gl.glPixelStorei(_UNPACK_ROW_LENGTH, width)
+    gl.glPixelStorei(_UNPACK_ALIGNMENT, 1)
+    try:
+        gl.glTexSubImage2D(_TEXTURE_2D, 0, x, y, w, h, pixel_format, pixel_type,
+                           ctypes.c_void_p(array.ctypes.data + first))
+    finally:
+        gl.glPixelStorei(_UNPACK_ROW_LENGTH, 0)
+        gl.glBindTexture(_TEXTURE_2D, 0)
 
 
 def new_texture(ctx, size, components: int, dtype: str, samples: int = 0, clamp: bool = False):

@@ -17,7 +17,7 @@ from npr_post.core.budget import require
 from npr_post.core.errors import InputError, UsageError
 from npr_post.core.gbuffer import LAYOUT, PLANES, Frame, GBuffer, packed_gbuffer, select_components
 from npr_post.graph.node_types import FORMATS
-from npr_post.gpu.context import max_framebuffer_size, wait_for_gpu
+from npr_post.gpu.context import max_framebuffer_size, wait_for_gpu, write_texels
 
 TARGETS = PLANES  # the pass's three RGBA32F render targets hold core.gbuffer's packed planes
 # Bytes per pixel a rendered G-buffer allocates: three RGBA32F targets, the silhouette's
@@ -168,11 +168,7 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
         for name, array in arrays.items():
             textures[name] = device.pool.acquire((width, height), 4 if name in TARGETS else UPLOAD_KEYS[name])
             owned.append(textures[name])
-            if box is None:
-                textures[name].write(array)
-            else:  # (a box of a third of the image: a third of the copy, which holds the GIL)
-                x, y, w, h = box
-                textures[name].write(np.ascontiguousarray(array[y:y + h, x:x + w]), viewport=box)
+            write_texels(textures[name], array, box)
     except BaseException:
         for texture in owned:
             device.pool.release(texture)
