@@ -148,7 +148,6 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
     )
 
 
-
 def _packed_windows(layout: Layout, planes: DisplayChannels) -> dict[str, np.ndarray]:
     """The LAYOUT planes of a windowed file of ours: each filled with its roles' backgrounds,
     then its channels' data windows merged in, NaN there made background too. Placing every
@@ -225,6 +224,7 @@ def _nan_as(pixels: np.ndarray, background) -> np.ndarray:
     pixels = pixels.copy()
     pixels[nan] = np.broadcast_to(np.asarray(background, np.float32), pixels.shape)[nan]
     return pixels
+
 
 def _numbers(value, shape, name: str, layout) -> np.ndarray:
     """A header attribute as float64 numbers of `shape` (None: any), else InputError: a string

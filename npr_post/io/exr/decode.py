@@ -390,11 +390,7 @@ class DisplayChannels(Mapping):
         """(the channel's stored pixels that fall in the display window, the (rows, columns)
         of the display-window array they fill; None when none do)."""
         pixels, data = self._windows[name]
-        inside = window_in_display(data, self.display)
-        if inside is None:
-            return pixels[:0, :0], None
-        sx0, sy0, sx1, sy1 = _clip(data, self.display)
-        return pixels[sy0 - data[1]:sy1 - data[1] + 1, sx0 - data[0]:sx1 - data[0] + 1], inside
+        return _stored_in_display(pixels, data, self.display)
 
 
 def read_pixels(layout: Layout, every_channel: bool = False) -> DisplayChannels:
@@ -525,33 +521,29 @@ def _to_display(pixels: np.ndarray, data, display) -> np.ndarray:
         return pixels
     dx0, dy0, dx1, dy1 = display
     out = np.empty((dy1 - dy0 + 1, dx1 - dx0 + 1), dtype=np.float32)
-    for rows, columns in outside(data, display):
+    stored, inside = _stored_in_display(pixels, data, display)
+    for rows, columns in _around(inside, out.shape):
         out[rows, columns] = np.nan  # (each texel written once: a full NaN fill first cost as much again)
-    inside = window_in_display(data, display)
     if inside is not None:
-        x0, y0 = data[:2]
-        sx0, sy0, sx1, sy1 = _clip(data, display)
-        out[inside] = pixels[sy0 - y0:sy1 - y0 + 1, sx0 - x0:sx1 - x0 + 1]
+        out[inside] = stored
     return out
 
 
-def _clip(data, display) -> tuple[int, int, int, int]:
-    return max(data[0], display[0]), max(data[1], display[1]), min(data[2], display[2]), min(data[3], display[3])
-
-
-def window_in_display(data, display) -> tuple[slice, slice] | None:
-    """(rows, columns) of the display-window array that the data window covers; None if none."""
-    sx0, sy0, sx1, sy1 = _clip(data, display)
+def _stored_in_display(pixels: np.ndarray, data, display) -> tuple[np.ndarray, tuple[slice, slice] | None]:
+    """(the pixels of data window `data` that fall in the display window, the (rows, columns)
+    of the display-window array they fill; None when none do)."""
+    sx0, sy0 = max(data[0], display[0]), max(data[1], display[1])
+    sx1, sy1 = min(data[2], display[2]), min(data[3], display[3])
     if sx0 > sx1 or sy0 > sy1:
-        return None
-    return slice(sy0 - display[1], sy1 - display[1] + 1), slice(sx0 - display[0], sx1 - display[0] + 1)
+        return pixels[:0, :0], None
+    inside = slice(sy0 - display[1], sy1 - display[1] + 1), slice(sx0 - display[0], sx1 - display[0] + 1)
+    return pixels[sy0 - data[1]:sy1 - data[1] + 1, sx0 - data[0]:sx1 - data[0] + 1], inside
 
 
-def outside(data, display) -> list[tuple[slice, slice]]:
-    """(rows, columns) of the display-window array outside the data window: at most four
-    rectangles (above, below, left, right), none overlapping."""
-    height, width = display[3] - display[1] + 1, display[2] - display[0] + 1
-    inside = window_in_display(data, display)
+def _around(inside: tuple[slice, slice] | None, shape) -> list[tuple[slice, slice]]:
+    """(rows, columns) of an array of `shape` outside its part (rows, columns) `inside`: at most
+    four rectangles (above, below, left, right), none overlapping."""
+    height, width = shape
     if inside is None:
         return [(slice(0, height), slice(0, width))]
     rows, columns = inside
