@@ -233,6 +233,52 @@ def test_an_autocropped_sequence_gives_the_same_bytes(cli, exr_sequence, single_
         assert (tmp_path / name).read_bytes() == (exr_sequence / name).read_bytes(), name
 
 
+@pytest.mark.parametrize("prepared", [True, False])
+def test_the_first_frames_textures_are_allocated_while_it_decodes(exr_sequence, tmp_path, monkeypatch, prepared):
+    """The worker reads the first frame's header, starts its decode, then makes the context and
+    allocates the textures a frame takes (FrameWorker._prepare), as a single frame's run does:
+    the first upload allocates nothing. Without the header's size, it does."""
+    from npr_post.graph.writer import pipeline_toml
+    from npr_post.gpu.device import GpuDevice
+    from npr_post.gpu.stylizer import Stylizer
+    from npr_post.nodes import load_pipeline
+    from npr_post.tools.frame_worker import BatchSpec, FrameJob, FrameWorker
+    from npr_post.tools.inputs import CameraOptions
+
+    if not prepared:
+        monkeypatch.setattr(FrameWorker, "_first_size", lambda self, job: None)
+    pipeline = load_pipeline("comic")
+    spec = BatchSpec("stylize", pipeline_toml(pipeline), str(pipeline.source))
+    jobs = [FrameJob(frame, str(exr_sequence / f"gb.{frame:04d}.exr"), {"color": str(tmp_path / f"c.{frame:04d}.png")},
+                     CameraOptions(), True) for frame in (1, 2)]
+    created = []
+    upload = Stylizer.upload
+
+    def counting(self, *args, **kwargs):
+        before = self.device.pool.created
+        gpu = upload(self, *args, **kwargs)
+        created.append(self.device.pool.created - before)
+        return gpu
+
+    monkeypatch.setattr(Stylizer, "upload", counting)
+    device = GpuDevice()  # (a pool of its own: the process's may hold these textures already)
+
+    def stylizer(self):
+        if self._stylizer is None:
+            self._stylizer = Stylizer(device)
+        return self._stylizer
+
+    monkeypatch.setattr(FrameWorker, "stylizer", property(stylizer))
+    worker = FrameWorker(spec)
+    try:
+        assert [result["status"] for result in worker.run(jobs)] == ["done", "done"]
+    finally:
+        worker.close()
+        device.close()
+    assert created[1] == 0  # the second frame's textures are the first's
+    assert (created[0] == 0) == prepared, created
+
+
 def test_a_mesh_sequence(cli, tmp_path):
     """anim/mesh.####.obj: a mesh a frame, each rendered from its own bounding sphere."""
     from helpers import sphere_mesh, write_obj

@@ -39,7 +39,8 @@ from npr_post.io.batch_record import file_state
 from npr_post.io.gbuffer_file import write_gbuffer
 from npr_post.io.mesh import load_mesh
 from npr_post.nodes import REGISTRY
-from npr_post.tools.inputs import CameraOptions, ExrOptions, read_exr, render_mesh
+from npr_post.io.exr import EXTRA_ROLES, read_layout
+from npr_post.tools.inputs import PREPARE_MAX_PIXELS, CameraOptions, ExrOptions, read_exr, render_mesh
 from npr_post.tools.stylize import encoded_outputs, write_images
 
 
@@ -111,7 +112,9 @@ class FrameWorker:
             return
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader, \
                 ThreadPoolExecutor(1, thread_name_prefix="npr-write") as writer:
+            first = self._first_size(jobs[0])  # (before the decode holds the console: see _read)
             next_read = reader.submit(self._read, jobs[0])
+            self._prepare(jobs[0], first)
             pending = None  # (result, write future) of the frame before
             try:
                 for index, job in enumerate(jobs):
@@ -139,6 +142,34 @@ class FrameWorker:
             finally:
                 if next_read is not None:
                     next_read.cancel()
+
+    def _first_size(self, job: FrameJob):
+        """(size, roles) of the first frame's G-buffer, from its header, when a stylize batch
+        will upload it and its textures are worth allocating ahead; else None (a header that
+        cannot be read fails that frame in its read)."""
+        if self.spec.command != "stylize" or not job.is_exr or self._stylizer is not None:
+            return None
+        exr = self.spec.exr
+        try:
+            layout = read_layout(job.input, exr.view, exr.mapping, exr.max_megapixels)
+        except (NprError, OSError):
+            return None
+        width, height = layout.size
+        if width * height > PREPARE_MAX_PIXELS:
+            return None
+        sources = self.pipeline.sources()
+        return layout.size, {role for role in layout.roles if role not in EXTRA_ROLES or role in sources}
+
+    def _prepare(self, job: FrameJob, first) -> None:
+        """While the first frame is read: make the GL context and, given the first frame's
+        (size, roles), allocate the textures a frame takes, as a single frame's run does
+        (tools/inputs.load_input). The pool keeps them for the frames after."""
+        stylizer = self.stylizer
+        if first is not None:
+            size, roles = first
+            targets = {name: Path(path) for name, path in job.outputs.items()}
+            stylizer.reserve(self.pipeline, size, set(targets), encoded_outputs(self.pipeline, targets),
+                             upload_roles=roles)
 
     def _read(self, job: FrameJob):
         """(payload, input state, seconds): a decoded G-buffer, or the mesh and its upload."""
