@@ -257,6 +257,16 @@ def test_of_arrays_takes_a_known_foreground_box_without_searching():
     assert of_arrays([planes, plane], size, known=(0, 0, 29, 24)) == full  # holds texel (0, 0): searched
 
 
+def _sphere_gbuffer(stylizer):
+    """A CPU G-buffer as an EXR's would be (read back from a render): a sphere off centre at
+    300×200, its silhouette and proximity (16 px out) and albedo."""
+    vertices, faces = sphere_mesh([0.5, 0.2, 0.0], 0.4, subdivisions=4)
+    camera = orbit_camera([0, 0, 0], 1.0, size=(300, 200), distance=3.0)
+    with stylizer.render(mesh_from_arrays(vertices, faces), camera, silhouette_width="2", silhouette_reach=16.0,
+                         albedo=True) as gpu:
+        return stylizer.read(gpu)
+
+
 def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch):
     """An upload writes each texture only inside the bbox of its arrays; the texels outside
     (here poisoned) are stale, each role says so (TextureValue.bbox), reads clamp to the box
@@ -264,12 +274,8 @@ def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch)
     pipeline gives the bytes of an upload that writes every texel."""
     import npr_post.gpu.textures as textures
 
-    vertices, faces = sphere_mesh([0.5, 0.2, 0.0], 0.4, subdivisions=4)
-    camera = orbit_camera([0, 0, 0], 1.0, size=(300, 200), distance=3.0)
     stylizer = Stylizer(device)
-    with stylizer.render(mesh_from_arrays(vertices, faces), camera, silhouette_width="2", silhouette_reach=16.0,
-                         albedo=True) as gpu:
-        gbuffer = stylizer.read(gpu)
+    gbuffer = _sphere_gbuffer(stylizer)
     _poison_free_textures(device.pool)
     with stylizer.upload(gbuffer) as gpu:
         box = gpu.bbox
@@ -300,12 +306,8 @@ def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch)
 def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):
     """An EXR's G-buffer (here one read back from a render) gets its bbox from its arrays; every
     bundled pipeline gives the same bytes with it as over the whole image."""
-    vertices, faces = sphere_mesh([0.5, 0.2, 0.0], 0.4, subdivisions=4)
-    camera = orbit_camera([0, 0, 0], 1.0, size=(300, 200), distance=3.0)
     stylizer = Stylizer(device)
-    with stylizer.render(mesh_from_arrays(vertices, faces), camera, silhouette_width="2", silhouette_reach=16.0,
-                         albedo=True) as gpu:
-        gbuffer = stylizer.read(gpu)
+    gbuffer = _sphere_gbuffer(stylizer)
     # (and comic drawing the saved silhouette again, 10 px out, from its proximity)
     for name, overrides in [(name, []) for name in _runnable_on_a_mesh()] + [("comic", ["edges.silhouette_width=24"])]:
         pipeline = load_pipeline(name, overrides)

@@ -92,8 +92,9 @@ def wait_for_gpu(ctx) -> None:
     """Block until the GPU has run every command issued, without holding Python's GIL.
 
     moderngl holds the GIL through its calls, so a read-back waiting there for llvmpipe's
-    threads stalls every Python thread: a sequence's reader could not decode the next frame
-    meanwhile (OpenEXR's decode holds the GIL too). ctypes lets go of it for the call; where
+    threads stalls every Python thread: a sequence's reader could not go on with the next
+    frame meanwhile (the decode itself lets go of the GIL, but not the rest of the read).
+    ctypes lets go of it for the call; where
     no libGL loads, ctx.finish() does the same wait."""
     gl = _gl_library()
     if gl:

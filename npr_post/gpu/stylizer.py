@@ -16,6 +16,7 @@ G-buffer belongs to its caller until released (or its `with` block ends).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -28,6 +29,7 @@ from npr_post.core.units import DEFAULT_LINE_WIDTH, line_width_pixels
 from npr_post.graph.pipeline import SOURCE, Pipeline
 from npr_post.gpu.device import GpuDevice, default_device
 from npr_post.gpu.executor import TEXTURE_COMPONENTS, Executor
+from npr_post.gpu.fill import fill_all
 from npr_post.gpu.gbuffer_pass import GpuMesh
 from npr_post.gpu.pool import RGBA8
 from npr_post.gpu.resolve import BOX, POINT, resolve
@@ -87,7 +89,7 @@ class Stylizer:
         """Upload a CPU G-buffer; `light` re-lights it: N·L is recomputed from its normals."""
         if light is not None:
             gbuffer = relight(gbuffer, light)
-        return upload_gbuffer(self.device, gbuffer)
+        return upload_gbuffer(self.device, gbuffer, functools.partial(fill_all, self.device))
 
     def reserve(self, pipeline: Pipeline, size: tuple[int, int], names=None, encoded=frozenset(), *,
                 upload_roles=None, render: dict | None = None) -> None:

@@ -7,7 +7,6 @@ render never overwrites a G-buffer somebody still holds.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -139,12 +138,13 @@ def upload_keys(roles) -> list[int]:
     return [4] * len(TARGETS) + [UPLOAD_KEYS[role] for role in UPLOAD_KEYS if role in roles]
 
 
-def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
+def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
     """Upload a CPU G-buffer into pooled textures, in the layout the pass renders.
 
     Only the bbox (core.bbox.of_arrays: outside it each array holds its first texel's value)
     is written: the texels outside it are stale, as a rendered G-buffer's are, and each role's
-    TextureValue.bbox says so (reads clamp to the box; GpuGBuffer.complete fills them)."""
+    TextureValue.bbox says so (reads clamp to the box; GpuGBuffer.complete fills them with
+    `fill`, gpu.fill.fill_all given the device)."""
     width, height = gbuffer.size
     try:
         check_size(device.ctx, width, height)
@@ -177,8 +177,6 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
                         textures.get("beauty"), textures.get("albedo"), textures.get("silhouette_proximity"))
     if box is not None:
         roles = {name: replace(value, bbox=box) for name, value in roles.items()}
-    from npr_post.gpu.fill import fill_all  # (gpu.fill imports this module)
-
     ids = gbuffer.id if known is None else gbuffer.id[known[1]:known[3] + 1, known[0]:known[2] + 1]
     return GpuGBuffer(Frame.of(gbuffer), roles,
                       gbuffer.world_to_camera,
@@ -187,7 +185,7 @@ def upload_gbuffer(device, gbuffer: GBuffer) -> GpuGBuffer:
                       objects=1 if float(np.nanmax(ids, initial=0.0)) <= 1.0 else 2,
                       # (a bbox also says the coverage is 0 outside it: NodeType.zero_where)
                       bbox=box if gbuffer.coverage[0, 0] == 0 else None,
-                      fill=None if box is None else functools.partial(fill_all, device))
+                      fill=None if box is None else fill)
 
 
 def read_value(value: TextureValue, fmt: str) -> np.ndarray:

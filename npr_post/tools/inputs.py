@@ -171,8 +171,8 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
     if is_exr and camera.samples not in (None, 1):
         raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample per pixel")
     if is_exr:
-        # Decode on a thread while this one makes the GL context. OpenEXR's File holds the GIL,
-        # but its pool's threads and Mesa's start-up overlap: the 1080p comic process took
+        # Decode on a thread while this one makes the GL context (OpenEXR's File lets go of the
+        # GIL while it decodes: README, "Benchmarks"): the 1080p comic process took
         # 783 → 677 ms (timed by hand), with only the pipeline's roles assembled. Allocating the textures
         # (`prepare`) overlaps it too.
         header = Future()
