@@ -214,3 +214,29 @@ def test_pixels_without_lines_keep_nothing_whether_or_not_a_speck_went(speck):
         out = run_cpu(g, "clean_strokes", {"min_length": min_length}, INPUTS)
         assert out["edge_type"][lines == 0].max() == 0
         assert (out["edge_type"][20:22, 5:75, 1] == 0.5).all()
+
+
+def test_a_host_pass_reads_a_rendered_role_whole(device):
+    """A G-buffer role fed straight to clean_strokes' host pass (here the silhouette of a
+    render, which is drawn only inside its box, the rest stale): the pass reads it filled
+    (GpuGBuffer.complete), so the map is the one from the same G-buffer read back whole and
+    uploaded, and the stale texels never reach the host."""
+    import npr_post
+    from npr_post.core.resources import bundled_mesh
+    from npr_post.gpu.stylizer import Stylizer
+    from npr_post.nodes import parse_pipeline
+
+    pipeline = parse_pipeline('[pipeline]\nname = "t"\noutputs = { edges = "clean.edges" }\n'
+                              '[nodes.clean]\ntype = "clean_strokes"\ninputs = { lines = "gbuffer.silhouette" }\n'
+                              'params = { min_length = 3.0 }\n')
+    mesh = npr_post.load_mesh(bundled_mesh("spot"))
+    camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(240, 180), azimuth=200)
+    stylizer = Stylizer(device)
+    with stylizer.render(mesh, camera, silhouette_width="2", samples=1) as gpu:
+        assert gpu.roles["silhouette"].bbox is not None  # (drawn inside its box only)
+        rendered = stylizer.run(pipeline, gpu)["edges"]
+        gbuffer = stylizer.read(gpu)
+    with stylizer.upload(gbuffer) as gpu:
+        uploaded = stylizer.run(pipeline, gpu)["edges"]
+    assert rendered.max() > 0.5
+    np.testing.assert_array_equal(rendered, uploaded)

@@ -542,9 +542,9 @@ class Executor:
 
     @staticmethod
     def _run_host(step: NodeStep, gbuffer: GpuGBuffer, values: dict, written: dict, filled) -> None:
-        """A host pass: its reads read back (None when unconnected or absent; `filled` first,
-        so that no stale texel outside a bbox is read), the stage's function on them, its
-        outputs written into the pass's textures."""
+        """A host pass: its reads read back (None when unconnected or absent; an earlier pass's
+        value `filled` first and the G-buffer completed, so that no stale texel outside a bbox
+        is read), the stage's function on them, its outputs written into the pass's textures."""
         arrays = {}
         for name in step.stage.reads:
             ref, key = step.node.inputs.get(name), step.read_key(name)
@@ -553,8 +553,11 @@ class Executor:
                 continue
             if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
                 raise InputError(f"{step.node.name}.{name}: a host pass cannot read the derived role {ref.socket}")
-            value = gbuffer.roles[ref.socket] if ref is not None and ref.node == SOURCE else values[key]
-            arrays[name] = read_value(filled(value), step.node.type.socket(name).format)
+            if ref is not None and ref.node == SOURCE:  # (filled once, for this run and the next: tune's many)
+                value = gbuffer.complete().roles[ref.socket]
+            else:
+                value = filled(values[key])
+            arrays[name] = read_value(value, step.node.type.socket(name).format)
         results = step.stage.host(arrays, step.node.params, gbuffer.frame)
         for socket in step.stage.outputs:
             value = written.get(step.key(socket.name))
