@@ -495,3 +495,14 @@ def test_write_texels_writes_the_box_and_only_it(ctx, monkeypatch, through_ctype
     expected[y:y + h, x:x + w] = array[y:y + h, x:x + w]
     np.testing.assert_array_equal(back, expected)
     texture.release()
+
+
+def test_write_texels_refuses_an_array_of_another_size(ctx):
+    """(GL would read past the array's end.)"""
+    from npr_post.gpu.context import write_texels
+
+    texture = ctx.texture((8, 6), 4, dtype="f4")
+    for wrong in (np.zeros((6, 8, 3), np.float32), np.zeros((6, 7, 4), np.float32), np.zeros((6, 8, 4), np.float16)):
+        with pytest.raises(ValueError, match="texture"):
+            write_texels(texture, wrong, (0, 0, 4, 4))
+    texture.release()

@@ -498,20 +498,22 @@ def test_a_header_whose_data_does_not_fill_its_window_reserves_nothing(device, t
     assert calls == [] and loaded.gpu.size == (64, 48)
 
 
-def test_only_a_header_whose_data_fills_its_window_up_to_8k_is_prepared_for():
+def test_a_header_up_to_8k_is_prepared_for_if_its_data_fills_its_window_or_in_a_batch():
     from types import SimpleNamespace
 
-    from npr_post.tools.inputs import PREPARE_MAX_PIXELS, _preparable
+    from npr_post.tools.inputs import PREPARE_MAX_PIXELS, preparable
 
     def layout(width, height, data=None):
         window = (0, 0, width - 1, height - 1)
         part = SimpleNamespace(display_window=window, data_window=data or window)
         return SimpleNamespace(size=(width, height), parts=[part], roles={"depth": [], "silhouette": []})
 
-    assert _preparable(layout(1920, 1080)) == ((1920, 1080), {"depth", "silhouette"})
-    assert _preparable(layout(7680, 4320)) is not None and 7680 * 4320 == PREPARE_MAX_PIXELS
-    assert _preparable(layout(7681, 4320)) is None
-    assert _preparable(layout(1920, 1080, data=(0, 0, 99, 99))) is None
+    assert preparable(layout(1920, 1080)) == ((1920, 1080), {"depth", "silhouette"})
+    assert preparable(layout(7680, 4320)) is not None and 7680 * 4320 == PREPARE_MAX_PIXELS
+    assert preparable(layout(7681, 4320)) is None
+    assert preparable(layout(1920, 1080, data=(0, 0, 99, 99))) is None
+    assert preparable(layout(1920, 1080, data=(0, 0, 99, 99)), windowed=True) == ((1920, 1080), {"depth", "silhouette"})
+    assert preparable(layout(7681, 4320, data=(0, 0, 99, 99)), windowed=True) is None
 
 
 @pytest.mark.parametrize("second_window", [(3, 2, 12, 9), (5, 4, 16, 13)])

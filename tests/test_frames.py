@@ -131,10 +131,10 @@ def test_a_warning_takes_the_bar_off_its_line_first():
 def test_progress_never_waits_for_a_decode_that_has_the_console():
     """The GPU stage's thread reports each frame; while another thread's EXR decode holds
     CONSOLE (its stdout and stderr redirected), the report waits in memory instead of the
-    thread, and comes out in order with the next write that gets the console."""
+    thread, and comes out, in order, as soon as the decode's capture ends."""
     import threading
 
-    from npr_post.core.console import CONSOLE
+    from npr_post.io.exr.decode import captured_output
     from npr_post.tools.progress import Progress
 
     stream = _Terminal(False)
@@ -143,7 +143,7 @@ def test_progress_never_waits_for_a_decode_that_has_the_console():
     held, release = threading.Event(), threading.Event()
 
     def decode():
-        with CONSOLE:
+        with captured_output():
             held.set()
             release.wait(10)
 
@@ -162,6 +162,8 @@ def test_progress_never_waits_for_a_decode_that_has_the_console():
         release.set()
         decoder.join()
         reporter.join()
+    assert [line.split(" (")[0] for line in stream.text.splitlines()] == [
+        "npr-post: frame 1 done in 0.10 s", "npr-post: frame 2 failed: bad"]  # (out with the capture's end)
     progress.update({"frame": 3, "status": "done", "seconds": 0.1})
     progress.finish()
     lines = stream.text.splitlines()

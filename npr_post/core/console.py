@@ -27,3 +27,25 @@ class ConsoleHandler(logging.StreamHandler):
     def emit(self, record: logging.LogRecord) -> None:
         with CONSOLE:
             super().emit(record)
+
+
+_held: list = []  # writers' flushes held back while a capture had the console (hold)
+_held_lock = threading.Lock()
+
+
+def hold(flush) -> None:
+    """Have `flush()` called once the capture that has the console now ends (it then still
+    holds CONSOLE, the streams back): a writer that would not wait for the console (the
+    progress of a sequence's GPU stage) gets its text out as soon as the decode is done."""
+    with _held_lock:
+        if flush not in _held:
+            _held.append(flush)
+
+
+def flush_held() -> None:
+    """Call what `hold` was given (the capture's end, holding CONSOLE)."""
+    with _held_lock:
+        flushes = _held[:]
+        _held.clear()
+    for flush in flushes:
+        flush()

@@ -118,6 +118,10 @@ def write_texels(texture, array: np.ndarray, box=None) -> None:
     copied out first) without holding the GIL, which moderngl's write holds through its copy
     (a sequence's decoder waits meanwhile). Where no libGL loads: moderngl's write of a copy."""
     width, height = texture.size
+    if array.shape[:2] != (height, width) or array.size != width * height * texture.components \
+            or array.itemsize != {"f1": 1, "f2": 2}.get(texture.dtype, 4):
+        raise ValueError(f"an array of {array.shape} {array.dtype} for a {width}x{height} texture of "
+                         f"{texture.components} {texture.dtype} components")  # (GL would read past its end)
     x, y, w, h = box if box is not None else (0, 0, width, height)
     gl, key = _gl_library(), (texture.dtype, texture.components)
     if not gl or key not in _GL_FORMATS or texture.samples or not array.flags.c_contiguous:

@@ -86,9 +86,9 @@ class _Binding:
     kind: str  # "texture", "derived", "constant" or "local"
     swizzle: str = ""  # components, for a texture; the DERIVED name, for a derived value
     sampler: str = ""  # the sampler uniform (sockets reading one texture share it); the local, for "local"
-    # A texture's bbox (core.bbox): outside it all is background (an uploaded role) or its
-    # edge's value (an earlier pass's result or a rendered role, whose reads are then `clamped`
-    # to it). None: unknown.
+    # A texture's bbox (core.bbox): outside it all is its edge's value (an earlier pass's
+    # result, a rendered or uploaded role, whose texels there are stale: reads are `clamped` to
+    # it), or background (a role whole, with the G-buffer's box). None: unknown.
     bbox: BBox | None = None
     clamped: bool = False
     # 0 wherever the G-buffer's coverage is 0 outside its bbox: the coverage itself, or a

@@ -55,9 +55,9 @@ class GpuGBuffer:
     # Outside the box `bbox` every role's value is its background value, the coverage 0
     # (npr_post.core.bbox; a rendered role's texels there are stale, see `fill`); None: unknown.
     bbox: tuple[int, int, int, int] | None = None
-    # A rendered G-buffer's roles are drawn only inside their boxes (TextureValue.bbox): the
-    # texels outside are stale, and `complete` fills them (with gpu.fill.fill_all, given here)
-    # before anything reads a role back whole.
+    # A rendered G-buffer's roles are drawn only inside their boxes, an uploaded one's written
+    # only inside its bbox (TextureValue.bbox): the texels outside are stale, and `complete`
+    # fills them (with gpu.fill.fill_all, given here) before anything reads a role back whole.
     fill: object = field(default=None, repr=False)
 
     @property
@@ -141,10 +141,12 @@ def upload_keys(roles) -> list[int]:
 def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
     """Upload a CPU G-buffer into pooled textures, in the layout the pass renders.
 
-    Only the bbox (core.bbox.of_arrays: outside it each array holds its first texel's value)
-    is written: the texels outside it are stale, as a rendered G-buffer's are, and each role's
-    TextureValue.bbox says so (reads clamp to the box; GpuGBuffer.complete fills them with
-    `fill`, gpu.fill.fill_all given the device)."""
+    When the corner texel is off the surface, only the bbox (core.bbox.of_arrays: outside it
+    each array holds its first texel's value, the coverage 0) is written: the texels outside
+    are stale, as a rendered G-buffer's are, and each role's TextureValue.bbox says so (reads
+    clamp to the box; GpuGBuffer.complete fills them with `fill`, gpu.fill.fill_all given the
+    device). A covered corner (a backdrop, a beauty pass) uploads every texel: the executor
+    takes a role's box for "the coverage is 0 outside", which would not hold."""
     width, height = gbuffer.size
     try:
         check_size(device.ctx, width, height)
@@ -162,7 +164,7 @@ def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
         else:
             arrays[role] = np.ascontiguousarray(array, dtype=np.float32)
     known = gbuffer.known_foreground()
-    box = of_arrays(list(arrays.values()), (width, height), known)
+    box = of_arrays(list(arrays.values()), (width, height), known) if gbuffer.coverage[0, 0] == 0 else None
     owned, textures = [], {}
     try:
         for name, array in arrays.items():
@@ -183,8 +185,7 @@ def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
                       device.pool, owned, albedo_source=gbuffer.albedo_source,
                       objects=1 if float(np.nanmax(ids, initial=0.0)) <= 1.0 else 2,
-                      # (a bbox also says the coverage is 0 outside it: NodeType.zero_where)
-                      bbox=box if gbuffer.coverage[0, 0] == 0 else None,
+                      bbox=box,  # (a bbox also says the coverage is 0 outside it: NodeType.zero_where)
                       fill=None if box is None else fill)
 
 

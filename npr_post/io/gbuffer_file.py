@@ -3,8 +3,8 @@
 One scanline part, every channel FLOAT, lossless compression (ZIP by default). The data
 window is the display window, or with `autocrop` the smallest box holding every texel that is
 not its channel's background (Arnold's and Nuke's autocrop): a reader places it in the display
-window, npr_post with SPEC §2's backgrounds around it (bit for bit the full file's G-buffer),
-most other tools with 0 — Z included, where SPEC §2 says 1e10.
+window, npr_post with SPEC §2's backgrounds around it (bit for bit the full file's G-buffer,
+which holds no NaN or Inf), most other tools with 0 — Z included, where SPEC §2 says 1e10.
 Matrices are stored with OpenEXR's meaning (camera.to_exr_matrices: RenderMan's
 left-handed +z-forward camera, NDC (0, 0) upper left to (1, 1) lower right) as M44f
 in Imath's row-vector convention, p' = p · M: the transposes of column-vector matrices.

@@ -39,8 +39,8 @@ from npr_post.io.batch_record import file_state
 from npr_post.io.gbuffer_file import write_gbuffer
 from npr_post.io.mesh import load_mesh
 from npr_post.nodes import REGISTRY
-from npr_post.io.exr import EXTRA_ROLES, read_layout
-from npr_post.tools.inputs import PREPARE_MAX_PIXELS, CameraOptions, ExrOptions, read_exr, render_mesh
+from npr_post.io.exr import keep_roles, read_layout
+from npr_post.tools.inputs import CameraOptions, ExrOptions, preparable, read_exr, render_mesh
 from npr_post.tools.stylize import encoded_outputs, write_images
 
 
@@ -112,11 +112,11 @@ class FrameWorker:
             return
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader, \
                 ThreadPoolExecutor(1, thread_name_prefix="npr-write") as writer:
-            first = self._first_size(jobs[0])  # (before the decode holds the console: see _read)
+            first = self._first_size(jobs[0])  # (before a decode holds the console: decode.captured_output)
             next_read = reader.submit(self._read, jobs[0])
-            self._prepare(jobs[0], first)
             pending = None  # (result, write future) of the frame before
             try:
+                self._prepare(jobs[0], first)
                 for index, job in enumerate(jobs):
                     read = next_read
                     next_read = reader.submit(self._read, jobs[index + 1]) if index + 1 < len(jobs) else None
@@ -154,11 +154,8 @@ class FrameWorker:
             layout = read_layout(job.input, exr.view, exr.mapping, exr.max_megapixels)
         except (NprError, OSError):
             return None
-        width, height = layout.size
-        if width * height > PREPARE_MAX_PIXELS:
-            return None
-        sources = self.pipeline.sources()
-        return layout.size, {role for role in layout.roles if role not in EXTRA_ROLES or role in sources}
+        keep_roles(layout, self.pipeline.sources())  # (as read_exr keeps them)
+        return preparable(layout, windowed=True)
 
     def _prepare(self, job: FrameJob, first) -> None:
         """While the first frame is read: make the GL context and, given the first frame's

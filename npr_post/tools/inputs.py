@@ -178,7 +178,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
         header = Future()
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader:
             decoding = reader.submit(read_exr, source, exr, relight=camera.light is not None, roles=roles,
-                                     on_layout=lambda layout: header.set_result(_preparable(layout)))
+                                     on_layout=lambda layout: header.set_result(preparable(layout)))
             stylizer = Stylizer(device, fuse)
             if prepare is not None:
                 wait([header, decoding], return_when=FIRST_COMPLETED)
@@ -210,12 +210,14 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
 PREPARE_MAX_PIXELS = 7680 * 4320
 
 
-def _preparable(layout) -> tuple[tuple[int, int], set[str]] | None:
-    """(size, roles) of a header whose textures load_input may allocate ahead: every part's data
-    fills its display window (a renderer's file; a header that claims a window its data does not
-    fill is not trusted that far) and the image is at most PREPARE_MAX_PIXELS."""
+def preparable(layout, windowed: bool = False) -> tuple[tuple[int, int], set[str]] | None:
+    """(size, roles) of a header whose textures may be allocated ahead: the image is at most
+    PREPARE_MAX_PIXELS and every part's data fills its display window (a renderer's file; a
+    header that claims a window its data does not fill is not trusted that far), or, with
+    `windowed` (a batch, whose later frames take the same textures), any windows."""
     width, height = layout.size
-    if width * height > PREPARE_MAX_PIXELS or any(p.data_window != p.display_window for p in layout.parts):
+    if width * height > PREPARE_MAX_PIXELS or (
+            not windowed and any(p.data_window != p.display_window for p in layout.parts)):
         return None
     return layout.size, set(layout.roles)
 

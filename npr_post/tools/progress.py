@@ -10,9 +10,10 @@ per frame otherwise (a log file, a farm's job output). A failed frame is always 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
-from npr_post.core.console import CONSOLE
+from npr_post.core.console import CONSOLE, hold
 
 BAR = 24  # characters
 
@@ -25,6 +26,7 @@ class Progress:
         self.started = 0.0
         self._drawn = False
         self._pending: list[str] = []  # what update() could not write yet: a decode had the console
+        self._pending_lock = threading.Lock()  # (a log line's clear() may drain it from another thread)
 
     def start(self, total: int, skipped: int) -> None:
         self.total, self.skipped, self.finished = total, skipped, skipped
@@ -73,16 +75,26 @@ class Progress:
     def _write(self, text: str, wait: bool = True) -> None:
         """Write and flush, after what is pending, while no decode has the console redirected
         (a line written then would vanish into the decoder's capture). Without `wait`, a busy
-        console keeps the text pending for the next write; finish() waits for it."""
-        self._pending.append(text)
+        console keeps the text pending until the capture ends (console.hold) or the next write."""
+        with self._pending_lock:
+            self._pending.append(text)
         if not CONSOLE.acquire(blocking=wait):
-            return
+            hold(self._flush)
+            if not CONSOLE.acquire(blocking=False):  # (unless the capture ended meanwhile)
+                return
         try:
-            self.stream.write("".join(self._pending))
-            self._pending.clear()
-            self.stream.flush()
+            self._flush()
         finally:
             CONSOLE.release()
+
+    def _flush(self) -> None:
+        """Write what is pending (holding CONSOLE)."""
+        with self._pending_lock:
+            text = "".join(self._pending)
+            self._pending.clear()
+        if text:
+            self.stream.write(text)
+            self.stream.flush()
 
 
 def _duration(seconds: float) -> str:

@@ -23,7 +23,7 @@ import numpy as np
 import OpenEXR
 
 from npr_post.core.budget import require
-from npr_post.core.console import CONSOLE
+from npr_post.core.console import CONSOLE, flush_held
 from npr_post.core.errors import InputError, first_line
 
 # OpenEXR decodes a file's chunks on its global thread pool, which has no threads unless asked:
@@ -133,6 +133,7 @@ def captured_output():
             sink.seek(0)
             text = sink.read(64 * 1024).decode("utf-8", "replace") + python_out.getvalue() + python_err.getvalue()
             lines.extend(text.splitlines())
+            flush_held()  # what our writers held back meanwhile (still holding CONSOLE)
 
 
 def _box(value) -> tuple[int, int, int, int]:
