@@ -169,3 +169,28 @@ def test_progress_never_waits_for_a_decode_that_has_the_console():
     lines = stream.text.splitlines()
     assert [line.split(" (")[0] for line in lines] == [
         "npr-post: frame 1 done in 0.10 s", "npr-post: frame 2 failed: bad", "npr-post: frame 3 done in 0.10 s"]
+
+
+def test_the_batch_record_serialises_each_entry_once(tmp_path, monkeypatch):
+    """The record is rewritten after every frame; each frame's entry is turned into JSON once
+    (a frame recorded again, again), so a save does not grow with the whole shot's encoding.
+    What it writes reads back as the frames it holds."""
+    import json
+
+    import npr_post.io.batch_record as batch_record
+    from npr_post.io.batch_record import BatchRecord
+
+    dumped = []
+    dumps = json.dumps
+    monkeypatch.setattr(batch_record.json, "dumps", lambda value, **kw: (dumped.append(value), dumps(value, **kw))[1])
+    record = BatchRecord(tmp_path / batch_record.RECORD_NAME)
+    for frame in range(1, 6):
+        record.frames[f"/shot/c.{frame:04d}.png"] = {"frame": frame, "status": "done", "outputs": {"color": "x"}}
+        record.save()
+    entries = [value for value in dumped if isinstance(value, dict)]
+    assert len(entries) == 5  # one per frame, not 1 + 2 + … + 5
+    record.frames["/shot/c.0003.png"] = {"frame": 3, "status": "failed", "error": "bad"}
+    record.save()
+    assert [value for value in dumped if isinstance(value, dict)][-1]["status"] == "failed"
+    assert BatchRecord.load(tmp_path).frames == record.frames
+    assert json.loads((tmp_path / batch_record.RECORD_NAME).read_text())["format"] == batch_record.FORMAT

@@ -64,6 +64,9 @@ def same_file(path: str | Path, recorded: dict | None) -> bool:
 class BatchRecord:
     path: Path
     frames: dict[str, dict] = field(default_factory=dict)
+    # key → (entry, its JSON line): each frame's entry is serialised once, not at every save
+    # (a 1000-frame record took 45 ms to dump, after each frame: quadratic over a shot).
+    _lines: dict[str, tuple[dict, str]] = field(default_factory=dict, repr=False, compare=False)
 
     @staticmethod
     def load(folder: str | Path) -> "BatchRecord":
@@ -83,7 +86,15 @@ class BatchRecord:
         return BatchRecord(path, frames)
 
     def save(self) -> None:
-        text = json.dumps({"format": FORMAT, "frames": dict(sorted(self.frames.items()))}, indent=1)
+        """Write the record new, one frame a line, and rename it over the old one."""
+        lines = []
+        for key in sorted(self.frames):
+            entry = self.frames[key]
+            cached = self._lines.get(key)
+            if cached is None or cached[0] is not entry:  # (a frame recorded again: a new entry)
+                cached = self._lines[key] = (entry, f" {json.dumps(key)}: {json.dumps(entry)}")
+            lines.append(cached[1])
+        text = f'{{"format": {FORMAT}, "frames": {{\n' + ",\n".join(lines) + "\n}}"
         with atomic_output(self.path) as temp:
             with open(temp, "w") as handle:
                 handle.write(text + "\n")
