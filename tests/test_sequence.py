@@ -235,9 +235,9 @@ def test_an_autocropped_sequence_gives_the_same_bytes(cli, exr_sequence, single_
 
 @pytest.mark.parametrize("prepared", [True, False])
 def test_the_first_frames_textures_are_allocated_while_it_decodes(exr_sequence, tmp_path, monkeypatch, prepared):
-    """The worker reads the first frame's header, starts its decode, then makes the context and
-    allocates the textures a frame takes (FrameWorker._prepare), as a single frame's run does:
-    the first upload allocates nothing. Without the header's size, it does."""
+    """While the first frame decodes, the worker makes the context and, given the header the
+    reader has just checked, allocates the textures a frame takes (FrameWorker._prepare), as a
+    single frame's run does: the first upload allocates nothing. Without the header's size, it does."""
     from npr_post.graph.writer import pipeline_toml
     from npr_post.gpu.device import GpuDevice
     from npr_post.gpu.stylizer import Stylizer
@@ -246,7 +246,9 @@ def test_the_first_frames_textures_are_allocated_while_it_decodes(exr_sequence, 
     from npr_post.tools.inputs import CameraOptions
 
     if not prepared:
-        monkeypatch.setattr(FrameWorker, "_first_size", lambda self, job: None)
+        import npr_post.tools.frame_worker as frame_worker
+
+        monkeypatch.setattr(frame_worker, "preparable", lambda layout, windowed=False: None)
     pipeline = load_pipeline("comic")
     spec = BatchSpec("stylize", pipeline_toml(pipeline), str(pipeline.source))
     jobs = [FrameJob(frame, str(exr_sequence / f"gb.{frame:04d}.exr"), {"color": str(tmp_path / f"c.{frame:04d}.png")},

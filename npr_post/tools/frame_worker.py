@@ -23,7 +23,7 @@ import os
 import pickle
 import socket
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,7 +39,6 @@ from npr_post.io.batch_record import file_state
 from npr_post.io.gbuffer_file import write_gbuffer
 from npr_post.io.mesh import load_mesh
 from npr_post.nodes import REGISTRY
-from npr_post.io.exr import keep_roles, read_layout
 from npr_post.tools.inputs import CameraOptions, ExrOptions, preparable, read_exr, render_mesh
 from npr_post.tools.stylize import encoded_outputs, write_images
 
@@ -112,11 +111,11 @@ class FrameWorker:
             return
         with ThreadPoolExecutor(1, thread_name_prefix="npr-read") as reader, \
                 ThreadPoolExecutor(1, thread_name_prefix="npr-write") as writer:
-            first = self._first_size(jobs[0])  # (before a decode holds the console: decode.captured_output)
-            next_read = reader.submit(self._read, jobs[0])
+            header = Future()  # the first frame's (size, roles), once its header is read
+            next_read = reader.submit(self._read, jobs[0], header)
             pending = None  # (result, write future) of the frame before
             try:
-                self._prepare(jobs[0], first)
+                self._prepare(jobs[0], header, next_read)
                 for index, job in enumerate(jobs):
                     read = next_read
                     next_read = reader.submit(self._read, jobs[index + 1]) if index + 1 < len(jobs) else None
@@ -143,41 +142,34 @@ class FrameWorker:
                 if next_read is not None:
                     next_read.cancel()
 
-    def _first_size(self, job: FrameJob):
-        """(size, roles) of the first frame's G-buffer, from its header, when a stylize batch
-        will upload it and its textures are worth allocating ahead; else None (a header that
-        cannot be read fails that frame in its read)."""
-        if self.spec.command != "stylize" or not job.is_exr or self._stylizer is not None:
-            return None
-        exr = self.spec.exr
-        try:
-            layout = read_layout(job.input, exr.view, exr.mapping, exr.max_megapixels)
-        except (NprError, OSError):
-            return None
-        keep_roles(layout, self.pipeline.sources())  # (as read_exr keeps them)
-        return preparable(layout, windowed=True)
-
-    def _prepare(self, job: FrameJob, first) -> None:
-        """While the first frame is read: make the GL context and, given the first frame's
-        (size, roles), allocate the textures a frame takes, as a single frame's run does
-        (tools/inputs.load_input). The pool keeps them for the frames after."""
+    def _prepare(self, job: FrameJob, header: Future, read) -> None:
+        """While the first frame is read: make the GL context and, once the reader has its
+        header (`header`: (size, roles), or None when not worth it), allocate the textures a
+        frame takes, as a single frame's run does (tools/inputs.load_input). The pool keeps
+        them for the frames after."""
         stylizer = self.stylizer
-        if first is not None:
-            size, roles = first
+        if self.spec.command != "stylize" or not job.is_exr:
+            return
+        wait([header, read], return_when=FIRST_COMPLETED)
+        if header.done() and header.result() is not None:  # (a file that failed first: no textures)
+            size, roles = header.result()
             targets = {name: Path(path) for name, path in job.outputs.items()}
             stylizer.reserve(self.pipeline, size, set(targets), encoded_outputs(self.pipeline, targets),
                              upload_roles=roles)
 
-    def _read(self, job: FrameJob):
-        """(payload, input state, seconds): a decoded G-buffer, or the mesh and its upload."""
+    def _read(self, job: FrameJob, header: Future | None = None):
+        """(payload, input state, seconds): a decoded G-buffer, or the mesh and its upload.
+        `header` gets the G-buffer's (size, roles) as soon as its header is read (preparable)."""
         started = time.perf_counter()
         if not os.path.isfile(job.input):
             raise _FrameFailed(f"input '{job.input}' does not exist")
         try:
             if job.is_exr:
                 state = file_state(job.input)
+                on_layout = None if header is None else (
+                    lambda layout: header.set_result(preparable(layout, windowed=True)))
                 payload = read_exr(Path(job.input), self.spec.exr, relight=job.camera.light is not None,
-                                   roles=self.pipeline.sources())
+                                   roles=self.pipeline.sources(), on_layout=on_layout)
             else:
                 if job.input not in self._states:
                     self._states[job.input] = file_state(job.input)
