@@ -62,6 +62,12 @@ def encode(image, path: Path) -> None:
     path.write_bytes(data.tobytes())
 
 
+def _seconds(function, *args) -> float:
+    start = time.perf_counter()
+    function(*args)
+    return time.perf_counter() - start
+
+
 def threads_versus_one(function, items, repeats: int = 3) -> tuple[float, float]:
     """(seconds in one thread, seconds in two threads) for function over items: medians of
     `repeats` interleaved rounds after one untimed round. (Timed once and cold, four 1080p
@@ -183,7 +189,8 @@ def main() -> None:
         print(f"GIL: {len(exrs)} EXR decodes (no OpenEXR pool) {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "
               f"({one / two:.2f}×)")
         OpenEXR.set_global_thread_count(threads)
-        single = threads_versus_one(decode, exrs[:1])[0]
+        decode(exrs[0])  # (warm-up, untimed)
+        single = statistics.median(_seconds(decode, exrs[0]) for _ in range(3))
         print(f"one EXR decode on OpenEXR's pool of {threads} threads: {single * 1e3:.0f} ms")
         one, two = threads_versus_one(lambda i: encode(images[i], work / f"gil{i}.png"), range(len(exrs)))
         print(f"GIL: {len(exrs)} PNG encodes {one * 1e3:.0f} ms in one thread, {two * 1e3:.0f} ms in two "

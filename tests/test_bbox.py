@@ -303,16 +303,14 @@ def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch)
             np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
 
 
-def test_a_covered_border_uploads_whole(device, monkeypatch):
+def test_a_covered_border_uploads_whole(device):
     """A G-buffer whose border is on the surface and the same everywhere (an opaque backdrop
     facing the camera, no UVs or rest positions): a box of what differs would say nothing of
     the coverage outside it, and gooch (whose specular turns with the view vector pixel by
     pixel) and hatching (strokes across the screen) must shade the whole backdrop. The upload
-    writes every texel, with no box, and gives the bytes of an upload that never looks for one.
-    (Found in review: the box had been taken for "the coverage is 0 outside".)"""
-    from node_harness import random_gbuffer
-
-    import npr_post.gpu.textures as textures
+    writes every texel, with no box, and each node agrees with its numpy twin over the whole
+    image. (Found in review: the box had been taken for "the coverage is 0 outside".)"""
+    from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
 
     gbuffer = random_gbuffer(40, 30, seed=2, background_share=0.0)
     gbuffer.beauty = gbuffer.albedo = gbuffer.silhouette = gbuffer.silhouette_proximity = None
@@ -323,18 +321,10 @@ def test_a_covered_border_uploads_whole(device, monkeypatch):
         array[...] = array[0, 0]
         array[inside] = patch
     assert (gbuffer.coverage == 1).all()
-    stylizer = Stylizer(device)
+    with Stylizer(device).upload(gbuffer) as gpu:
+        assert gpu.bbox is None and all(value.bbox is None for value in gpu.roles.values())
     for name in ("gooch", "hatching"):
-        pipeline = load_pipeline(name)
-        results = []
-        for search in (True, False):
-            with monkeypatch.context() as patch:
-                if not search:
-                    patch.setattr(textures, "of_arrays", lambda arrays, size, known=None: None)
-                with stylizer.upload(gbuffer) as gpu:
-                    assert gpu.bbox is None and all(value.bbox is None for value in gpu.roles.values())
-                    results.append(stylizer.run(pipeline, gpu)["color"])
-        np.testing.assert_array_equal(results[0], results[1], err_msg=name)
+        assert_twins_agree(run_gpu(device, gbuffer, name)["color"], run_cpu(gbuffer, name)["color"], name)
 
 
 def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):

@@ -518,8 +518,8 @@ def test_a_header_up_to_8k_is_prepared_for_if_its_data_fills_its_window_or_in_a_
 
 @pytest.mark.parametrize("second_window", [(3, 2, 12, 9), (5, 4, 16, 13)])
 def test_our_windowed_planes_are_the_placed_channels_with_background_for_nan(second_window):
-    """_packed_windows (our own windowed files) against placing each channel in the display
-    window and replacing NaN there by the role's background, component by component: one
+    """_packed_windows (our own windowed files) against each channel placed in the display
+    window by hand (numpy), NaN and the outside made the role's background: one
     window for every channel (merged in one pass), and the depth and UVs in a second part
     with a window of their own (placed component by component)."""
     from types import SimpleNamespace
@@ -543,10 +543,11 @@ def test_our_windowed_planes_are_the_placed_channels_with_background_for_nan(sec
             roles[role].append(SimpleNamespace(part=part, qualified=name))
     layout = SimpleNamespace(roles=roles)
     packed = _packed_windows(layout, DisplayChannels(display, windows))
-    placed = DisplayChannels(display, windows)
     for role, (plane, swizzle) in LAYOUT.items():
         first_component = "xyzw".index(swizzle[0])
         for offset, channel in enumerate(roles[role]):
-            expected = np.where(np.isnan(placed[channel.qualified]), ROLES[role][1], placed[channel.qualified])
+            pixels, (x0, y0, x1, y1) = windows[channel.qualified]  # (inside the display, whose origin is 0, 0)
+            expected = np.full((display[3] + 1, display[2] + 1), ROLES[role][1], np.float32)
+            expected[y0:y1 + 1, x0:x1 + 1] = np.where(np.isnan(pixels), ROLES[role][1], pixels)
             np.testing.assert_array_equal(packed[plane][..., first_component + offset], expected,
                                           err_msg=channel.qualified)
