@@ -119,7 +119,7 @@ def write_texels(texture, array: np.ndarray, box=None) -> None:
     (a sequence's decoder waits meanwhile). Where no libGL loads: moderngl's write of a copy."""
     width, height = texture.size
     if array.shape[:2] != (height, width) or array.size != width * height * texture.components \
-            or array.itemsize != {"f1": 1, "f2": 2}.get(texture.dtype, 4):
+            or array.itemsize != (1 if texture.dtype == "f1" else 4):
         raise ValueError(f"an array of {array.shape} {array.dtype} for a {width}x{height} texture of "
                          f"{texture.components} {texture.dtype} components")  # (GL would read past its end)
     x, y, w, h = box if box is not None else (0, 0, width, height)

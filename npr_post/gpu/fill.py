@@ -9,6 +9,8 @@ feedback-loop rule.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from npr_post.core.bbox import edge_texels, outside
 from npr_post.core.resources import shader_source
 from npr_post.gpu.textures import TextureValue
@@ -19,7 +21,7 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
     if value.bbox is None:
         return value
     ctx, texture, box = device.ctx, value.texture, value.bbox
-    program, vao = device.fullscreen_program(shader_source("fill_outside.frag"))
+    program, vao = device.fullscreen_program(lambda: shader_source("fill_outside.frag"), key="fill_outside.frag")
     program["source"].value = 0
     program["box"].value = edge_texels(box)
     texture.use(location=0)
@@ -33,7 +35,7 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
             vao.render(vertices=3)
     finally:
         framebuffer.scissor = None
-    return TextureValue(texture, value.swizzle)
+    return replace(value, bbox=None)
 
 
 def fill_all(device, values: dict) -> dict:
@@ -45,5 +47,5 @@ def fill_all(device, values: dict) -> dict:
         if value.bbox is not None and id(value.texture) not in filled:
             fill_outside(device, value)
             filled.add(id(value.texture))
-        whole[name] = value if value.bbox is None else TextureValue(value.texture, value.swizzle)
+        whole[name] = replace(value, bbox=None)
     return whole

@@ -28,7 +28,7 @@ from __future__ import annotations
 import functools
 import math
 import zlib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -333,8 +333,7 @@ class GBufferPass:
                 if centre is not None:
                     pool.release(centre)  # only the area pass reads the flags
         frame = Frame.from_matrices(camera.width, camera.height, light, camera.world_to_camera, camera.world_to_ndc)
-        roles = role_values(textures, silhouette, albedo=albedo_target, proximity=proximity)
-        roles = {name: replace(value, bbox=drawn) for name, value in roles.items()}
+        roles = role_values(textures, silhouette, albedo=albedo_target, proximity=proximity, bbox=drawn)
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox=bbox,

@@ -7,7 +7,7 @@ render never overwrites a G-buffer somebody still holds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -113,18 +113,15 @@ def pack_targets(gbuffer: GBuffer) -> dict[str, np.ndarray]:
     return planes
 
 
-def role_values(textures: dict, silhouette=None, beauty=None, albedo=None, proximity=None) -> dict[str, TextureValue]:
+def role_values(textures: dict, silhouette=None, beauty=None, albedo=None, proximity=None,
+                bbox=None) -> dict[str, TextureValue]:
     """Each role as (target texture, swizzle), per LAYOUT; the silhouette (and its proximity),
-    beauty and albedo if there are."""
-    roles = {role: TextureValue(textures[target], swizzle) for role, (target, swizzle) in LAYOUT.items()}
-    if silhouette is not None:
-        roles["silhouette"] = TextureValue(silhouette, "x")
-    if proximity is not None:
-        roles["silhouette_proximity"] = TextureValue(proximity, "x")
-    if beauty is not None:
-        roles["beauty"] = TextureValue(beauty, "xyzw")
-    if albedo is not None:
-        roles["albedo"] = TextureValue(albedo, "xyz")
+    beauty and albedo if there are; each stale outside `bbox` (TextureValue.bbox) when given."""
+    roles = {role: TextureValue(textures[target], swizzle, bbox) for role, (target, swizzle) in LAYOUT.items()}
+    for role, texture, swizzle in (("silhouette", silhouette, "x"), ("silhouette_proximity", proximity, "x"),
+                                   ("beauty", beauty, "xyzw"), ("albedo", albedo, "xyz")):
+        if texture is not None:
+            roles[role] = TextureValue(texture, swizzle, bbox)
     return roles
 
 
@@ -175,10 +172,8 @@ def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
         for texture in owned:
             device.pool.release(texture)
         raise
-    roles = role_values({name: textures[name] for name in TARGETS}, textures.get("silhouette"),
-                        textures.get("beauty"), textures.get("albedo"), textures.get("silhouette_proximity"))
-    if box is not None:
-        roles = {name: replace(value, bbox=box) for name, value in roles.items()}
+    roles = role_values(textures, textures.get("silhouette"), textures.get("beauty"), textures.get("albedo"),
+                        textures.get("silhouette_proximity"), bbox=box)
     ids = gbuffer.id if known is None else gbuffer.id[known[1]:known[3] + 1, known[0]:known[2] + 1]
     return GpuGBuffer(Frame.of(gbuffer), roles,
                       gbuffer.world_to_camera,
