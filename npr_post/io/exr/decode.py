@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
+from npr_post.core.bbox import outside
 from npr_post.core.budget import require
 from npr_post.core.console import CONSOLE, flush_held
 from npr_post.core.errors import InputError, first_line
@@ -542,12 +543,11 @@ def _stored_in_display(pixels: np.ndarray, data, display) -> tuple[np.ndarray, t
 
 
 def _around(inside: tuple[slice, slice] | None, shape) -> list[tuple[slice, slice]]:
-    """(rows, columns) of an array of `shape` outside its part (rows, columns) `inside`: at most
-    four rectangles (above, below, left, right), none overlapping."""
+    """(rows, columns) of an array of `shape` outside its part (rows, columns) `inside`: the
+    strips of core.bbox.outside (rows as texel y, as everywhere in npr_post's arrays)."""
     height, width = shape
     if inside is None:
         return [(slice(0, height), slice(0, width))]
     rows, columns = inside
-    boxes = [(slice(0, rows.start), slice(0, width)), (slice(rows.stop, height), slice(0, width)),
-             (rows, slice(0, columns.start)), (rows, slice(columns.stop, width))]
-    return [(r, c) for r, c in boxes if r.stop > r.start and c.stop > c.start]
+    box = (columns.start, rows.start, columns.stop - columns.start, rows.stop - rows.start)
+    return [(slice(y, y + h), slice(x, x + w)) for x, y, w, h in outside(box, (width, height))]
