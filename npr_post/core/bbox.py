@@ -82,23 +82,21 @@ def of_arrays(arrays, size: tuple[int, int], known: tuple[int, int, int, int] | 
     without a search."""
     width, height = size
     if known is not None and not (known[0] <= 0 <= known[2] and known[1] <= 0 <= known[3]):
-        x0, y0 = max(known[0], 0), max(known[1], 0)
-        x1, y1 = min(known[2], width - 1), min(known[3], height - 1)
-        if x0 > x1 or y0 > y1:
-            return grow((0, 0, 0, 0), 1, size)
-        return grow((x0, y0, x1 - x0 + 1, y1 - y0 + 1), 1, size)
-    top = right = -1
-    bottom, left = height, width
-    for array in arrays:
-        flat = np.ascontiguousarray(array, dtype=np.float32).reshape(height, -1).view(np.uint32)
-        channels = flat.shape[1] // width
-        differs = flat != np.tile(flat[0, :channels], width)
-        rows = np.flatnonzero(differs.any(axis=1))
-        if rows.size == 0:
-            continue
-        columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels
-        bottom, top = min(bottom, int(rows[0])), max(top, int(rows[-1]))
-        left, right = min(left, int(columns[0])), max(right, int(columns[-1]))
-    if top < 0:  # every texel the background's
+        left, bottom = max(known[0], 0), max(known[1], 0)
+        right, top = min(known[2], width - 1), min(known[3], height - 1)
+    else:
+        top = right = -1
+        bottom, left = height, width
+        for array in arrays:
+            flat = np.ascontiguousarray(array, dtype=np.float32).reshape(height, -1).view(np.uint32)
+            channels = flat.shape[1] // width
+            differs = flat != np.tile(flat[0, :channels], width)
+            rows = np.flatnonzero(differs.any(axis=1))
+            if rows.size == 0:
+                continue
+            columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels
+            bottom, top = min(bottom, int(rows[0])), max(top, int(rows[-1]))
+            left, right = min(left, int(columns[0])), max(right, int(columns[-1]))
+    if top < bottom or right < left:  # every texel the background's
         return grow((0, 0, 0, 0), 1, size)
     return grow((left, bottom, right - left + 1, top - bottom + 1), 1, size)

@@ -174,7 +174,8 @@ def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
         raise
     roles = role_values(textures, textures.get("silhouette"), textures.get("beauty"), textures.get("albedo"),
                         textures.get("silhouette_proximity"), bbox=box)
-    ids = gbuffer.id if known is None else gbuffer.id[known[1]:known[3] + 1, known[0]:known[2] + 1]
+    ids = gbuffer.id if known is None else gbuffer.id[max(known[1], 0):max(known[3] + 1, 0),
+                                                       max(known[0], 0):max(known[2] + 1, 0)]
     return GpuGBuffer(Frame.of(gbuffer), roles,
                       gbuffer.world_to_camera,
                       gbuffer.world_to_ndc, np.asarray(gbuffer.light, dtype=np.float64), gbuffer.uv_source,
