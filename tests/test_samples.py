@@ -170,8 +170,11 @@ def test_the_rim_drawn_over_the_outline_edges_is_the_rim_drawn_over_the_box(devi
         np.testing.assert_array_equal(images[name], box_images[name], err_msg=name)
 
 
-def test_the_rim_is_drawn_over_the_box_where_a_clip_plane_cuts_the_mesh(device):
-    """A clip plane cuts an outline of its own into the picture, on no edge of the mesh."""
+def test_unclipped_says_whether_a_clip_plane_cuts_the_mesh(device):
+    """A clip plane cuts an outline of its own into the picture, on no edge of the mesh: the
+    area pass then draws its rim over the whole box (GpuMesh.unclipped is False). (That the box
+    path matters there is not shown by a picture: the near plane's hole in a sphere shows its
+    inside, covered, and no test has a clip-plane outline against the background.)"""
     from dataclasses import replace
 
     vertices, faces = sphere_mesh([0, 0, 0], 1.0, subdivisions=3)
