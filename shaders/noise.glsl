@@ -10,13 +10,18 @@ uint npr_hash(ivec3 p, uint seed) {
     return h;
 }
 
-const vec3 NPR_GRADIENTS[12] = vec3[12](
-    vec3(1, 1, 0), vec3(-1, 1, 0), vec3(1, -1, 0), vec3(-1, -1, 0),
-    vec3(1, 0, 1), vec3(-1, 0, 1), vec3(1, 0, -1), vec3(-1, 0, -1),
-    vec3(0, 1, 1), vec3(0, -1, 1), vec3(0, 1, -1), vec3(0, -1, -1));
-
+// Gradient g_h of corner hash h mod 12 (Perlin's 12 edges of the cube, the CPU twin's table):
+// h < 4: (±1, ±1, 0), 4 ≤ h < 8: (±1, 0, ±1), h ≥ 8: (0, ±1, ±1); bit 0 negates the first
+// non-zero component, bit 1 the second. g·f is then the sum of two signed components of f:
+// exact products, so the same float as the table's dot product. Selects, not a table: llvmpipe
+// reads a dynamically indexed constant array through memory (sketch's hatching pass 68 → 62 ms
+// at 1080p, hand-timed; the same bytes).
 float npr_corner(ivec3 cell, ivec3 corner, vec3 f, uint seed) {
-    return dot(NPR_GRADIENTS[npr_hash(cell + corner, seed) % 12u], f - vec3(corner));
+    uint h = npr_hash(cell + corner, seed) % 12u;
+    vec3 g = f - vec3(corner);
+    float first = h < 8u ? g.x : g.y;
+    float second = h < 4u ? g.y : g.z;
+    return ((h & 1u) != 0u ? -first : first) + ((h & 2u) != 0u ? -second : second);
 }
 
 float npr_noise(vec3 p, uint seed) {

@@ -203,6 +203,41 @@ def test_noise_is_seeded_and_smooth():
     assert np.abs(step).max() < 0.01  # continuous
 
 
+def test_gpu_noise_equals_its_cpu_twin(device):
+    """shaders/noise.glsl's npr_noise against noise.py's gradient_noise at the same float32
+    points: every corner gradient of the 12 (the shader selects them by the hash's bits, the
+    twin indexes a table), across cells of both signs."""
+    from npr_post.core.resources import shader_source
+
+    height, width = 64, 64
+    points = np.random.default_rng(3).uniform(-40, 40, (height, width, 3)).astype(np.float32)
+    points[0, :12] = np.float32([0.5, 0.25, 0.75]) + np.arange(12, dtype=np.float32)[:, None]  # many cells
+    source = ("#version 450 core\n" + shader_source("noise.glsl") + """
+        in vec2 uv;
+        uniform sampler2D points;
+        uniform uint seed;
+        out vec4 value;
+        void main() { value = vec4(npr_noise(texelFetch(points, ivec2(gl_FragCoord.xy), 0).xyz, seed)); }""")
+    ctx = device.ctx
+    program = ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)
+    texture = ctx.texture((width, height), 3, points.tobytes(), dtype="f4")
+    target = ctx.texture((width, height), 4, dtype="f4")
+    framebuffer = ctx.framebuffer([target])
+    vao = ctx.vertex_array(program, [])
+    try:
+        for seed in (1, 77):
+            framebuffer.use()
+            texture.use(location=0)
+            program["points"].value = 0
+            program["seed"].value = seed
+            vao.render(vertices=3)
+            gpu = np.frombuffer(framebuffer.read(components=4, dtype="f4"), np.float32).reshape(height, width, 4)[..., 0]
+            np.testing.assert_allclose(gpu, gradient_noise(points, seed), atol=2e-6)
+    finally:
+        for resource in (vao, framebuffer, target, texture, program):
+            resource.release()
+
+
 def test_strokes_stay_on_the_surface_when_the_camera_moves(device):
     """Two views of spot with the same world-space light: surface points seen in both
     (matched by Pref) carry the same strokes; a screen-space pattern would not."""
