@@ -13,7 +13,7 @@ from node_harness import assert_twins_agree, random_gbuffer, run_cpu, run_gpu
 from scipy.stats import spearmanr
 
 from npr_post.nodes.hatching import DIRECTIONS, stroke_phase
-from npr_post.nodes.noise import gradient_noise
+from npr_post.nodes.noise import gradient_noise, gradient_noise_2d
 
 MODES = sorted(DIRECTIONS.items())
 
@@ -204,9 +204,9 @@ def test_noise_is_seeded_and_smooth():
 
 
 def test_gpu_noise_equals_its_cpu_twin(device):
-    """shaders/noise.glsl's npr_noise against noise.py's gradient_noise at the same float32
-    points: every corner gradient of the 12 (the shader selects them by the hash's bits, the
-    twin indexes a table), across cells of both signs."""
+    """shaders/noise.glsl's npr_noise and npr_noise_2d against noise.py's gradient_noise and
+    gradient_noise_2d at the same float32 points: every corner gradient (the shader selects
+    them by the hash's bits, the twin indexes a table), across cells of both signs."""
     from npr_post.core.resources import shader_source
 
     height, width = 64, 64
@@ -217,7 +217,10 @@ def test_gpu_noise_equals_its_cpu_twin(device):
         uniform sampler2D points;
         uniform uint seed;
         out vec4 value;
-        void main() { value = vec4(npr_noise(texelFetch(points, ivec2(gl_FragCoord.xy), 0).xyz, seed)); }""")
+        void main() {
+            vec3 p = texelFetch(points, ivec2(gl_FragCoord.xy), 0).xyz;
+            value = vec4(npr_noise(p, seed), npr_noise_2d(p.xy, 5, seed), 0.0, 0.0);
+        }""")
     ctx = device.ctx
     program = ctx.program(vertex_shader=shader_source("fullscreen.vert"), fragment_shader=source)
     texture = ctx.texture((width, height), 3, points.tobytes(), dtype="f4")
@@ -231,8 +234,9 @@ def test_gpu_noise_equals_its_cpu_twin(device):
             program["points"].value = 0
             program["seed"].value = seed
             vao.render(vertices=3)
-            gpu = np.frombuffer(framebuffer.read(components=4, dtype="f4"), np.float32).reshape(height, width, 4)[..., 0]
-            np.testing.assert_allclose(gpu, gradient_noise(points, seed), atol=2e-6)
+            gpu = np.frombuffer(framebuffer.read(components=4, dtype="f4"), np.float32).reshape(height, width, 4)
+            np.testing.assert_allclose(gpu[..., 0], gradient_noise(points, seed), atol=2e-6)
+            np.testing.assert_allclose(gpu[..., 1], gradient_noise_2d(points[..., :2], 5, seed), atol=2e-6)
     finally:
         for resource in (vao, framebuffer, target, texture, program):
             resource.release()
