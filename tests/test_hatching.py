@@ -238,6 +238,7 @@ def test_gpu_noise_equals_its_cpu_twin(device):
             np.testing.assert_allclose(gpu[..., 0], gradient_noise(points, seed), atol=2e-6)
             np.testing.assert_allclose(gpu[..., 1], gradient_noise_2d(points[..., :2], 5, seed), atol=2e-6)
     finally:
+        device.bind_idle_framebuffer()  # (a released framebuffer left bound breaks the next one made)
         for resource in (vao, framebuffer, target, texture, program):
             resource.release()
 
