@@ -525,8 +525,8 @@ def _refuse_sequence_flags(args) -> None:
     given = [flag for flag, on in (("--force", args.force), ("--workers", args.workers),
                                    ("--scheduler", args.scheduler is not None)) if on]
     if given:
-        raise UsageError(f"{', '.join(given)} only apply to a sequence (a frame pattern such as #### in INPUT "
-                         "and the outputs, or --frames)")
+        raise UsageError(f"{' and '.join(given)} only appl{'ies' if len(given) == 1 else 'y'} to a sequence "
+                         "(a frame pattern such as #### in INPUT and the outputs, or --frames)")
 
 
 def _run_sequence(args, command: str, spec, jobs, pipeline_digest: str | None) -> int:

@@ -190,7 +190,9 @@ def test_usage_errors_stop_before_any_frame(cli, exr_sequence, tmp_path, args, f
 @pytest.mark.parametrize("args, fragment", [
     (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--azimuth", "0:90"], "needs a sequence"),
     (["stylize", "spot", "-p", "comic", "-o", "{out}/c.####.png"], "--frames"),
-    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--workers", "2"], "only apply to a sequence"),
+    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--workers", "2"], "--workers only applies to a sequence"),
+    (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--force", "--workers", "2"],
+     "--force and --workers only apply to a sequence"),
     (["render", "spot", "-o", "{out}/g.####.exr", "--frames", "1-2", "--light", "1,0,0:-1,0,0"], "zero length"),
     (["render", "spot", "-o", "{out}/g.####.exr", "--frames", "1-2", "--azimuth", "0:nan"], "finite"),
     (["stylize", "spot", "-p", "comic", "-o", "{out}/c.####.png", "--frames", "1-3", "--elevation", "1:2:3"],
