@@ -149,6 +149,7 @@ class AreaPass:
                     scissor(device.framebuffer(targets), box, mask).use()
                     ctx.enable_only(ctx.BLEND if name == "area_lines.frag" else 0)
                     ctx.blend_equation = ctx.MAX  # (the lines only: the others do not blend)
+                    device.wait_before_draw()  # (it samples the union draw's and the G-buffer pass's targets)
                     if outline is None:
                         vao.render(vertices=3)
                     else:

@@ -30,6 +30,7 @@ def resolve(device, value: TextureValue, samples: int, mode: int, encode: bool =
         device.ctx.enable_only(0)
         program["source"].value = 0
         value.texture.use(location=0)
+        device.wait_before_draw()  # (it samples the supersampled pass's target)
         vao.render(vertices=3)
         device.check_error("resolving the samples")
     except BaseException:
