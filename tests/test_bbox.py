@@ -303,6 +303,29 @@ def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch)
             np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
 
 
+def test_completing_some_roles_fills_only_their_textures(device):
+    """GpuGBuffer.complete(names) fills the textures of the roles named and no other: the
+    coverage's texture (pref_coverage) is filled, so pref, which shares it, is whole too, and
+    reads back as uploaded over every texel (the poisoned stale ones included); the depth's
+    texture is not drawn into, and depth still says it is stale outside the box."""
+    stylizer = Stylizer(device)
+    gbuffer = _sphere_gbuffer(stylizer)
+    _poison_free_textures(device.pool)
+    with stylizer.upload(gbuffer) as gpu:
+        box = gpu.bbox
+        assert box is not None
+        gpu.complete(["coverage"])
+        assert gpu.roles["coverage"].bbox is None and gpu.roles["pref"].bbox is None
+        assert gpu.roles["depth"].bbox == box and gpu.roles["normal"].bbox == box
+        np.testing.assert_array_equal(read_value(gpu.roles["coverage"], "float"), gbuffer.coverage)
+        np.testing.assert_array_equal(read_value(gpu.roles["pref"], "vec3"), gbuffer.pref)
+        with pytest.raises(ValueError, match="stale"):
+            read_value(gpu.roles["depth"], "float")
+        gpu.complete()
+        assert all(value.bbox is None for value in gpu.roles.values())
+        np.testing.assert_array_equal(read_value(gpu.roles["depth"], "float"), gbuffer.depth)
+
+
 def test_a_covered_border_uploads_whole(device):
     """A G-buffer whose border is on the surface and the same everywhere (an opaque backdrop
     facing the camera, no UVs or rest positions): a box of what differs would say nothing of

@@ -342,8 +342,8 @@ class Executor:
                     if value is not None and id(value.texture) in pooled:
                         self.pool.release(pooled.pop(id(value.texture)))
             self.device.check_error("a pipeline pass")
-            if any(ref.node == SOURCE for ref in plan.outputs.values()):
-                gbuffer.complete()  # a role as an output: filled once, for this run and the next
+            # A role as an output: filled once, for this run and the next.
+            gbuffer.complete([ref.socket for ref in plan.outputs.values() if ref.node == SOURCE])
             outputs = fill_all(self.device, {
                 name: values.get(f"{name}#srgb8") or values[str(ref)] if ref.node != SOURCE
                 else gbuffer.roles[ref.socket] for name, ref in plan.outputs.items()})
@@ -554,7 +554,7 @@ class Executor:
             if ref is not None and ref.node == SOURCE and ref.socket in DERIVED:
                 raise InputError(f"{step.node.name}.{name}: a host pass cannot read the derived role {ref.socket}")
             if ref is not None and ref.node == SOURCE:  # (filled once, for this run and the next: tune's many)
-                value = gbuffer.complete().roles[ref.socket]
+                value = gbuffer.complete([ref.socket]).roles[ref.socket]
             else:
                 value = filled(values[key])
             arrays[name] = read_value(value, step.node.type.socket(name).format)

@@ -167,7 +167,7 @@ class Stylizer:
     def coverage(self, gbuffer: GpuGBuffer) -> np.ndarray:
         """The coverage role at the texture size (N× the output size when supersampled): 0/1, or
         with samples > 1 each supersample's covered share of its 4 multisamples (the area pass)."""
-        return read_value(gbuffer.complete().roles["coverage"], "float")
+        return read_value(gbuffer.complete(["coverage"]).roles["coverage"], "float")
 
     def close(self) -> None:
         """Nothing to release of its own: the device owns the GPU objects (GpuDevice.close)."""

@@ -7,7 +7,7 @@ render never overwrites a G-buffer somebody still holds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,11 +65,18 @@ class GpuGBuffer:
         """The size of the textures (N× the output size when supersampled)."""
         return self.frame.width, self.frame.height
 
-    def complete(self) -> "GpuGBuffer":
-        """Every role with every texel its own: the stale texels outside a role's box filled
-        with its edge's (the background) value, once per texture. Before a read-back."""
+    def complete(self, names=None) -> "GpuGBuffer":
+        """The roles `names` (None: every role) with every texel their own: the stale texels
+        outside a role's box filled with its edge's (the background) value, once per texture;
+        the roles that share a filled texture are whole too. Before a read-back."""
         if self.fill is not None:
-            self.roles.update(self.fill(self.roles))
+            wanted = {name: self.roles[name] for name in (self.roles if names is None else names)
+                      if name in self.roles}
+            filled = {id(value.texture) for value in wanted.values() if value.bbox is not None}
+            if filled:
+                self.fill(wanted)
+                self.roles.update({name: replace(value, bbox=None) for name, value in self.roles.items()
+                                   if id(value.texture) in filled})
         return self
 
     def release(self) -> None:

@@ -54,7 +54,7 @@ def twin_outputs(node: NodeSpec, gpu) -> dict:
     if any(ref.node != SOURCE for ref in node.inputs.values()):
         raise UsageError(f"node '{node.name}' reads other nodes; its CPU twin needs an edge node that reads "
                          "the G-buffer directly")
-    gpu.complete()
+    gpu.complete([ref.socket for ref in node.inputs.values()])
     arrays = {socket: read_value(gpu.roles[ref.socket], GBUFFER_SOCKETS[ref.socket])
               for socket, ref in node.inputs.items() if ref.socket in gpu.roles}
     return node.type.cpu(arrays, node.params, gpu.frame)
