@@ -443,4 +443,7 @@ def normals_from_depth(depth, covered, world_to_camera, world_to_ndc, notes, sol
 def _proximity(proximity: np.ndarray | None) -> np.ndarray | None:
     """The silhouette proximity as stored, kept in [0, 1] (a hand-edited file cannot make the
     re-drawn silhouette cover more than a pixel)."""
-    return None if proximity is None else np.clip(np.nan_to_num(proximity, nan=0.0), 0.0, 1.0).astype(np.float32)
+    if proximity is None:
+        return None
+    kept = np.nan_to_num(np.asarray(proximity, np.float32), nan=0.0)  # (a copy: ±Inf → ±max, clipped next)
+    return np.clip(kept, 0.0, 1.0, out=kept)
