@@ -16,8 +16,9 @@ from npr_post.core.resources import shader_source
 from npr_post.gpu.textures import TextureValue
 
 
-def fill_outside(device, value: TextureValue) -> TextureValue:
-    """`value` with every texel its own (its texture filled in place; None bbox: as it is)."""
+def fill_outside(device, value: TextureValue, wait: bool = True) -> TextureValue:
+    """`value` with every texel its own (its texture filled in place; None bbox: as it is).
+    wait=False: the caller has waited for the passes before (fill_all, once for all)."""
     if value.bbox is None:
         return value
     ctx, texture, box = device.ctx, value.texture, value.bbox
@@ -28,7 +29,8 @@ def fill_outside(device, value: TextureValue) -> TextureValue:
     framebuffer = device.framebuffer([texture])
     framebuffer.use()
     ctx.enable_only(0)
-    device.wait_before_draw()
+    if wait:
+        device.wait_before_draw()
     try:
         for strip in outside(box, tuple(texture.size)):
             framebuffer.scissor = strip
@@ -43,9 +45,11 @@ def fill_all(device, values: dict) -> dict:
     many values share it (a G-buffer's depth and normal, two outputs of one pass)."""
     filled = set()
     whole = {}
+    if any(value.bbox is not None for value in values.values()):
+        device.wait_before_draw()  # (the fills read only what earlier passes wrote, never each other)
     for name, value in values.items():
         if value.bbox is not None and id(value.texture) not in filled:
-            fill_outside(device, value)
+            fill_outside(device, value, wait=False)
             filled.add(id(value.texture))
         whole[name] = replace(value, bbox=None)
     return whole
