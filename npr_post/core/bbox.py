@@ -70,6 +70,18 @@ def outside(box: BBox, size: tuple[int, int]) -> list[BBox]:
     return [strip for strip in strips if strip[2] > 0 and strip[3] > 0]
 
 
+def differing_extent(bits: np.ndarray, reference, channels: int = 1) -> tuple[int, int, int, int] | None:
+    """(x0, y0, x1, y1), inclusive array indices, of the texels of `bits` ((H, W·channels)
+    uint32: float arrays' bit patterns, so NaN and −0 compare as bits) where any channel
+    differs from `reference` (one value, or a row of W·channels); None where none does."""
+    differs = bits != reference
+    rows = np.flatnonzero(differs.any(axis=1))
+    if rows.size == 0:
+        return None
+    columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels
+    return int(columns[0]), int(rows[0]), int(columns[-1]), int(rows[-1])
+
+
 def of_arrays(arrays, size: tuple[int, int], known: tuple[int, int, int, int] | None = None) -> BBox | None:
     """The bbox of images uploaded as they are: outside it each of `arrays` ((H, W) or
     (H, W, C) float32, rows = texel y) holds the value of its first texel, bit for bit (NaN
@@ -90,13 +102,10 @@ def of_arrays(arrays, size: tuple[int, int], known: tuple[int, int, int, int] | 
         for array in arrays:
             flat = np.ascontiguousarray(array, dtype=np.float32).reshape(height, -1).view(np.uint32)
             channels = flat.shape[1] // width
-            differs = flat != np.tile(flat[0, :channels], width)
-            rows = np.flatnonzero(differs.any(axis=1))
-            if rows.size == 0:
-                continue
-            columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0)) // channels
-            bottom, top = min(bottom, int(rows[0])), max(top, int(rows[-1]))
-            left, right = min(left, int(columns[0])), max(right, int(columns[-1]))
+            extent = differing_extent(flat, np.tile(flat[0, :channels], width), channels)
+            if extent is not None:
+                left, bottom = min(left, extent[0]), min(bottom, extent[1])
+                right, top = max(right, extent[2]), max(top, extent[3])
     if top < bottom or right < left:  # every texel the background's
         return grow((0, 0, 0, 0), 1, size)
     return grow((left, bottom, right - left + 1, top - bottom + 1), 1, size)

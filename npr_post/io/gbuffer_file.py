@@ -21,6 +21,7 @@ import numpy as np
 
 from npr_post.core.version import __version__
 from npr_post.core.errors import InputError, UsageError, first_line
+from npr_post.core.bbox import differing_extent
 from npr_post.core.camera import camera_problem, from_exr_matrices, to_exr_matrices
 from npr_post.io.atomic import atomic_output
 from npr_post.io.exr import load_gbuffer
@@ -82,21 +83,13 @@ def _foreground_window(channels: dict[str, np.ndarray]) -> tuple[int, int, int, 
     """(x0, y0, x1, y1), inclusive, rows top first: the smallest box outside which every
     channel holds its role's background bit for bit (−0 and NaN count as foreground); the
     top-left texel when there is none (EXR has no empty data window)."""
-    top = left = None
-    bottom = right = -1
-    for name, array in channels.items():
-        background = np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32)
-        differs = array.view(np.uint32) != background
-        rows = np.flatnonzero(differs.any(axis=1))
-        if rows.size == 0:
-            continue
-        columns = np.flatnonzero(differs[rows[0]:rows[-1] + 1].any(axis=0))
-        top = rows[0] if top is None else min(top, rows[0])
-        left = columns[0] if left is None else min(left, columns[0])
-        bottom, right = max(bottom, rows[-1]), max(right, columns[-1])
-    if top is None:
+    extents = [differing_extent(array.view(np.uint32), np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32))
+               for name, array in channels.items()]
+    extents = [extent for extent in extents if extent is not None]
+    if not extents:
         return 0, 0, 0, 0
-    return int(left), int(top), int(right), int(bottom)
+    return (min(e[0] for e in extents), min(e[1] for e in extents),
+            max(e[2] for e in extents), max(e[3] for e in extents))
 
 
 def _imath_matrix(matrix: np.ndarray) -> np.ndarray:
