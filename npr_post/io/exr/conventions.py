@@ -54,14 +54,10 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
             packed = _packed_windows(layout, planes)
             extra = _role_with_background(layout, planes)
         else:
-            components = {name: [None] * 4 for name in PLANES}
-            for name, (target, swizzle) in LAYOUT.items():
-                first = "xyzw".index(swizzle[0])
-                for offset, channel in enumerate(layout.roles[name]):
-                    components[target][first + offset] = np.ascontiguousarray(planes[channel.qualified])
             # cv2.merge interleaves the four channels of a plane in one SIMD pass: 6–9 ms for
             # the three 1080p planes, where writing each channel into every fourth float took 23.
-            packed = {name: cv2.merge(arrays) for name, arrays in components.items()}
+            packed = {name: cv2.merge([np.ascontiguousarray(planes[channel.qualified]) for _, channel in components])
+                      for name, components in _plane_components(layout).items()}
             extra = role
         silhouette, beauty, albedo = extra("silhouette"), extra("beauty"), extra("albedo")
         proximity = _proximity(extra("silhouette_proximity"))
@@ -148,6 +144,16 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
     )
 
 
+def _plane_components(layout: Layout) -> dict[str, list]:
+    """{plane: its four (role, channel), in component order} of a file of ours (LAYOUT)."""
+    components: dict[str, list] = {name: [None] * 4 for name in PLANES}
+    for role, (target, swizzle) in LAYOUT.items():
+        first = "xyzw".index(swizzle[0])
+        for offset, channel in enumerate(layout.roles[role]):
+            components[target][first + offset] = (role, channel)
+    return components
+
+
 def _packed_windows(layout: Layout, planes: DisplayChannels) -> dict[str, np.ndarray]:
     """The LAYOUT planes of a windowed file of ours: each filled with its roles' backgrounds,
     then its channels' data windows merged in, NaN there made background too. Placing every
@@ -156,16 +162,9 @@ def _packed_windows(layout: Layout, planes: DisplayChannels) -> dict[str, np.nda
     display = planes.display
     shape = (display[3] - display[1] + 1, display[2] - display[0] + 1, 4)
     packed = {}
-    for plane in PLANES:
-        background = np.zeros(4, np.float32)
-        windows: list = [None] * 4
-        for role, (target, swizzle) in LAYOUT.items():
-            if target != plane:
-                continue
-            first = "xyzw".index(swizzle[0])
-            for offset, channel in enumerate(layout.roles[role]):
-                background[first + offset] = ROLES[role][1]
-                windows[first + offset] = planes.window(channel.qualified)
+    for plane, components in _plane_components(layout).items():
+        background = np.float32([ROLES[role][1] for role, _ in components])
+        windows = [planes.window(channel.qualified) for _, channel in components]
         out = np.empty(shape, np.float32)
         out[0] = background
         out[1:] = out[0]  # (row by row: broadcasting the 4-vector over the image took 4× longer)
