@@ -16,7 +16,7 @@ import numpy as np
 
 from npr_post.core.camera import Camera
 from npr_post.core.resources import shader_source
-from npr_post.gpu.context import restore_state
+from npr_post.gpu.context import restore_state, show_front_faces
 from npr_post.gpu.gbuffer_pass import write_camera
 
 GL_SRGB8_ALPHA8 = 0x8C43
@@ -71,9 +71,7 @@ class AlbedoPass:
         framebuffer.depth_mask = False
         try:
             framebuffer.clear(0.0, 0.0, 0.0, 0.0)
-            ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if cull else 0))
-            ctx.cull_face = "back"
-            ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding, as in the G-buffer pass
+            show_front_faces(ctx, cull, ctx.DEPTH_TEST)  # (as the G-buffer pass)
             ctx.depth_func = "=="
             for (first, count), index in zip(gpu_mesh.object_faces, gpu_mesh.object_texture):
                 texture = textures[index] if index >= 0 else self.white

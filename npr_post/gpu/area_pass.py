@@ -50,7 +50,7 @@ from __future__ import annotations
 
 from npr_post.core.camera import Camera
 from npr_post.core.resources import shader_source, with_define
-from npr_post.gpu.context import restore_state, scissoring
+from npr_post.gpu.context import restore_state, scissoring, show_front_faces
 from npr_post.gpu.gbuffer_pass import write_camera
 from npr_post.gpu.pool import MSAA4
 from npr_post.gpu.textures import TARGETS
@@ -127,28 +127,28 @@ class AreaPass:
                     ctx.enable_only(0)
                     self._draw_quads(program, vao, camera, outline, OUTLINE_REACH + 1.0)
                 # A closed mesh seen from outside: its front faces cover what all of them do.
-                ctx.enable_only(ctx.CULL_FACE if culls else 0)
-                ctx.cull_face = "back"
-                ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding, as in the G-buffer pass
+                show_front_faces(ctx, culls)
                 gpu_mesh.area_vao.render()
                 ctx.front_face = "ccw"
 
                 planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
                 names = [*TARGETS] + (["albedo"] if albedo is not None else [])
-                draws = [("area_spread.frag", planes, dict(zip(names, planes)), None)]
+                # (shader, its targets, the textures it reads, colour mask, whether it reads the
+                # albedo, whether it blends by MAX: the lines over what is there)
+                draws = [("area_spread.frag", planes, dict(zip(names, planes)), None, albedo is not None, False)]
                 if silhouette is not None:
-                    draws.append(("area_lines.frag", [silhouette], {"silhouette": silhouette}, None))
-                draws.append(("area_share.frag", [textures["pref_coverage"]], {}, (False, False, False, True)))
-                for name, targets, reads, mask in draws:
-                    program, vao = self._program(name, name == "area_spread.frag" and albedo is not None,
-                                                 outline is not None)
+                    draws.append(("area_lines.frag", [silhouette], {"silhouette": silhouette}, None, False, True))
+                draws.append(("area_share.frag", [textures["pref_coverage"]], {}, (False, False, False, True), False,
+                              False))
+                for name, targets, reads, mask, reads_albedo, blends in draws:
+                    program, vao = self._program(name, reads_albedo, outline is not None)
                     for unit, (uniform, texture) in enumerate([("multisampled", multisampled), ("centre", centre),
                                                               *reads.items()]):
                         program[uniform].value = unit
                         texture.use(location=unit)
                     scissor(device.framebuffer(targets), box, mask).use()
-                    ctx.enable_only(ctx.BLEND if name == "area_lines.frag" else 0)
-                    ctx.blend_equation = ctx.MAX  # (the lines only: the others do not blend)
+                    ctx.enable_only(ctx.BLEND if blends else 0)
+                    ctx.blend_equation = ctx.MAX
                     device.wait_before_draw()  # (it samples the union draw's and the G-buffer pass's targets)
                     if outline is None:
                         vao.render(vertices=3)

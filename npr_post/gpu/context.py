@@ -264,6 +264,16 @@ def scissoring():
             framebuffer.use()
 
 
+def show_front_faces(ctx, cull: bool, flags: int = 0) -> None:
+    """Enable `flags`, with back faces culled when `cull` (a closed mesh seen from outside;
+    open ones are two-sided), for a mesh drawn through GL_FLIP_Y: the flip mirrors the
+    winding, so its counter-clockwise front faces arrive clockwise (restore_state puts the
+    winding back)."""
+    ctx.enable_only(flags | (ctx.CULL_FACE if cull else 0))
+    ctx.cull_face = "back"
+    ctx.front_face = "cw"
+
+
 def restore_state(ctx) -> None:
     """Put back the GL state every pass starts from: nothing enabled, counter-clockwise
     front faces, depth test `<`, additive blending. Passes call it in `finally`, so an

@@ -38,7 +38,7 @@ from npr_post.core.bbox import MARGIN, grow
 from npr_post.core.camera import DEFAULT_LIGHT, GL_FLIP_Y, Camera, box_points, screen_box, unit_light
 from npr_post.core.gbuffer import BACKGROUND_DEPTH, Frame
 from npr_post.core.resources import shader_source
-from npr_post.gpu.context import restore_state, scissoring
+from npr_post.gpu.context import restore_state, scissoring, show_front_faces
 from npr_post.gpu.fill import fill_all
 from npr_post.gpu.pool import DEPTH, MSAA4, R8
 from npr_post.gpu.textures import TARGETS, GpuGBuffer, check_size, role_values
@@ -283,10 +283,7 @@ class GBufferPass:
                 # Depth only: the background pass fills colour.
                 scissor(device.framebuffer([], depth), drawn).clear(depth=1.0)
                 framebuffer.use()
-                # Open meshes are two-sided; closed ones seen from outside show only front faces.
-                ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if culls else 0))
-                ctx.cull_face = "back"
-                ctx.front_face = "cw"  # GL_FLIP_Y mirrors the winding of counter-clockwise front faces
+                show_front_faces(ctx, culls, ctx.DEPTH_TEST)
                 ctx.depth_func = "<"
                 gpu_mesh.vao.render()
                 # Background: far-plane triangle, passes where depth is still the cleared 1.0
