@@ -392,6 +392,52 @@ def test_dask_unreachable_scheduler_is_a_usage_error(cli, exr_sequence, tmp_path
     assert_one_line_error(code, err, 2, "cannot reach the Dask scheduler")
 
 
+@pytest.mark.parametrize("service, fragment", [
+    (b"", "no Dask scheduler answered"),  # accepts and stays silent (a wrong port's other service)
+    (b"\xff" * 64, "cannot reach the Dask scheduler"),  # answers bytes whose length asks for exabytes
+    (None, "needs Dask's TLS settings"),  # tls:// without Dask's TLS configuration
+])
+def test_a_scheduler_address_that_is_not_dask_is_a_usage_error_in_time(cli, exr_sequence, tmp_path, monkeypatch,
+                                                                       service, fragment):
+    """Found by trying: a silent listener hung the run (the Client bounds only the connection),
+    garbage made Dask allocate exabytes (reported as out of memory, exit 3) and tls:// crashed
+    (exit 1). Each is exit 2 within the connection limit (here 2 s), before any frame."""
+    pytest.importorskip("distributed", reason="the [dask] extra is not installed")
+    import socket
+    import threading
+
+    import npr_post.tools.dask_run as dask_run
+
+    monkeypatch.setattr(dask_run, "CONNECT_SECONDS", 2)
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(4)
+    accepted = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = listener.accept()
+            except OSError:
+                return
+            accepted.append(conn)
+            conn.sendall(service)
+
+    threading.Thread(target=serve, daemon=True).start()
+    scheme = "tls" if service is None else "tcp"
+    started = time.monotonic()
+    try:
+        code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png",
+                             "--scheduler", f"{scheme}://127.0.0.1:{listener.getsockname()[1]}")
+    finally:
+        listener.close()
+        for conn in accepted:
+            conn.close()
+    assert time.monotonic() - started < 8
+    assert_one_line_error(code, err, 2, fragment)
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.fixture
 def dask_processes(tmp_path):
     """`dask scheduler` and `dask worker --nworkers 2` as separate processes on 127.0.0.1."""

@@ -21,7 +21,8 @@ from npr_post.tools.frame_worker import BatchSpec, FrameJob, close_workers, fail
 log = logging.getLogger("npr_post")
 
 PLUGIN_NAME = "npr-post-gl"
-CONNECT_TIMEOUT = "10s"
+CONNECT_SECONDS = 10  # to reach the scheduler and hear it say so
+CONNECT_TIMEOUT = f"{CONNECT_SECONDS}s"
 
 try:
     from distributed import Client, WorkerPlugin, as_completed, get_worker
@@ -66,6 +67,7 @@ def run_on_dask(address: str, spec: BatchSpec, split):
     `split(workers)` cuts the frames into chunks for that many workers."""
     if Client is None:
         raise UsageError("--scheduler needs Dask: pip install 'npr_post[dask]' (dask and distributed)")
+    check_scheduler(address)
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -91,3 +93,34 @@ def run_on_dask(address: str, spec: BatchSpec, split):
             future.release()
     finally:
         client.close()
+
+
+def check_scheduler(address: str) -> None:
+    """Ask whatever listens at `address` who it is, within CONNECT_SECONDS in all (the Client
+    bounds only the connection, not the handshake after it): a closed port, a service that is
+    not Dask (silent, or answering bytes whose length prefix asks for exabytes) or a tls://
+    address without Dask's TLS settings is a usage error here, never a hang or a crash later."""
+    import asyncio
+
+    from distributed.comm import connect
+    from distributed.security import Security
+
+    async def identity():
+        comm = await connect(address, timeout=CONNECT_TIMEOUT, **Security().get_connection_args("client"))
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    hint = "; start one with 'dask scheduler' and workers with 'dask worker ADDRESS'"
+    try:
+        answer = asyncio.run(asyncio.wait_for(identity(), CONNECT_SECONDS))
+    except (TimeoutError, asyncio.TimeoutError):
+        raise UsageError(f"no Dask scheduler answered at '{address}' within {CONNECT_SECONDS} s" + hint) from None
+    except Exception as exc:  # refused, unresolvable, garbage on the wire (MemoryError), TLS unset (TypeError)
+        detail = "tls:// needs Dask's TLS settings (distributed.comm.tls in the Dask config)" \
+            if address.startswith("tls://") and isinstance(exc, TypeError) else f"{type(exc).__name__}: {exc}"
+        raise UsageError(f"cannot reach the Dask scheduler at '{address}': {detail}" + hint) from None
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise UsageError(f"'{address}' answers, but not as a Dask scheduler" + hint)
