@@ -187,6 +187,26 @@ def test_usage_errors_stop_before_any_frame(cli, exr_sequence, tmp_path, args, f
     assert sorted(p.name for p in exr_sequence.iterdir()) == before
 
 
+@pytest.mark.parametrize("layout", ["dot-dot", "links"])
+def test_frames_whose_outputs_resolve_to_one_file_are_a_usage_error(cli, exr_sequence, tmp_path, layout):
+    """Found by trying: `c/####/../x.png` (with the frame folders there) and frame folders that
+    are links to one folder each name one file for every frame; both ran, every frame writing
+    over the last (exit 0, one record entry). They are refused before any frame, as two equal
+    paths are, and nothing is written."""
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    for frame in range(1, FRAMES + 1):
+        folder = tmp_path / f"{frame:04d}"
+        if layout == "links":
+            folder.symlink_to(shared, target_is_directory=True)
+        else:
+            folder.mkdir()
+    output = tmp_path / "####" / ("../x.png" if layout == "dot-dot" else "x.png")
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "toon", "-o", output)
+    assert_one_line_error(code, err, 2, "would both write")
+    assert not any(p.is_file() for p in tmp_path.rglob("*"))
+
+
 @pytest.mark.parametrize("args, fragment", [
     (["stylize", "spot", "-p", "comic", "-o", "{out}/c.png", "--azimuth", "0:90"], "needs a sequence"),
     (["stylize", "spot", "-p", "comic", "-o", "{out}/c.####.png"], "--frames"),

@@ -106,16 +106,22 @@ def _camera_at(camera: CameraOptions, ramps: dict[str, Ramp], k: int, n: int) ->
 
 
 def _check_outputs(jobs: list[FrameJob]) -> None:
+    """No two frames write one file, none writes over an input frame: paths compared once
+    resolved (`f.####/../c.png`, or frame folders that are links to one folder, name one file
+    for every frame)."""
     seen: dict[str, int] = {}
-    inputs = {job.input for job in jobs}
+    inputs = {os.path.realpath(job.input) for job in jobs}
     for job in jobs:
         for path in job.outputs.values():
-            if path in seen:
-                raise UsageError(f"frames {seen[path]} and {job.frame} would both write '{path}'")
-            seen[path] = job.frame
-            if path in inputs:
+            real = os.path.realpath(path)
+            if real in seen:
+                same = f"'{path}'" + (f" (that is '{real}')" if real != path else "")
+                raise UsageError(f"frames {seen[real]} and {job.frame} would both write {same}; give each frame "
+                                 "its own file")
+            seen[real] = job.frame
+            if real in inputs:
                 raise UsageError(f"refusing to write '{path}' over an input frame; choose another output pattern")
-    for folder in {str(Path(path).parent) for path in seen}:
+    for folder in {str(Path(path).parent) for job in jobs for path in job.outputs.values()}:
         check_output(Path(folder) / "npr_post_batch.json", [])
 
 
