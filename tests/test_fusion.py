@@ -55,6 +55,23 @@ def test_a_chain_of_per_pixel_nodes_is_one_pass():
     assert len(labels(parse_pipeline(gooch_chain(6)), fuse=False)) == 7
 
 
+def test_a_long_chain_is_cut_into_passes_of_at_most_max_fused_steps(device):
+    """Found by trying: a chain of 900 composites fused into one shader that llvmpipe compiled
+    for minutes in 24 GB; 1990 of them (under the file's 2000-table limit) overflowed Python's
+    recursion in Pipeline.only. A 40-node chain is cut into ceil(40/16) passes, every full one
+    the same program, and gives what the unfused plan gives; a 1990-node chain plans."""
+    from npr_post.graph.fusion import MAX_FUSED_STEPS
+
+    pipeline = parse_pipeline(gooch_chain(39))  # gooch, 38 composites and `out`: 40 nodes
+    passes = plan_passes(pipeline.plan())
+    assert [len(p.steps) for p in passes] == [16, 16, 8] and MAX_FUSED_STEPS == 16
+    fused, unfused = _both(device, pipeline, random_gbuffer(23, 17, seed=5))
+    assert_twins_agree(fused["color"], unfused["color"], "composite")
+    deep = parse_pipeline(gooch_chain(1989))
+    cut = deep.only(["color"])
+    assert len(cut.nodes) == 1990 and len(plan_passes(cut.plan())) == 125
+
+
 def _both(device, pipeline, gbuffer):
     fused, unfused = Stylizer(device, fuse=True), Stylizer(device, fuse=False)
     with fused.upload(gbuffer) as gpu:

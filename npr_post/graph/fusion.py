@@ -23,6 +23,11 @@ from npr_post.graph.node_types import Socket, Stage
 from npr_post.graph.pipeline import SOURCE, NodeSpec, Plan
 
 MAX_WRITES = 8  # colour attachments every GL 4.5 implementation offers
+# Node passes fused into one shader at most: a chain of 900 per-pixel nodes made one shader
+# that llvmpipe's LLVM compiled for minutes in 24 GB (deaf to SIGTERM inside the draw call);
+# cut into passes of 16, it compiles one program that every full pass reuses. No bundled
+# pipeline fuses more than 4.
+MAX_FUSED_STEPS = 16
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,7 @@ def plan_passes(plan: Plan, fuse: bool = True, encoded: set[str] = frozenset(), 
             # A one-pass node joins whatever pass is before it; a node's later pass joins only its
             # own previous pass (a pass of another node may sit between: toon moved to its reader).
             joins = (fuse and current is not None and not reads_neighbours(step)
-                     and stage.host is None and not current.host
+                     and stage.host is None and not current.host and len(current.steps) < MAX_FUSED_STEPS
                      and (len(stages) == 1 or (index > 0 and current.steps[-1].node is node))
                      and not (sweep and all(s.stage.params == () and not s.final for s in current.steps)))
             if joins:

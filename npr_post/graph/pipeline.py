@@ -136,15 +136,12 @@ class Pipeline:
     def only(self, outputs: list[str]) -> "Pipeline":
         """The same pipeline cut down to `outputs` and the nodes that feed them."""
         needed: set[str] = set()
-
-        def visit(name: str) -> None:
+        waiting = [self.outputs[name].node for name in outputs]  # (a stack: a chain of any length)
+        while waiting:
+            name = waiting.pop()
             if name != SOURCE and name not in needed:
                 needed.add(name)
-                for ref in self.nodes[name].inputs.values():
-                    visit(ref.node)
-
-        for name in outputs:
-            visit(self.outputs[name].node)
+                waiting.extend(ref.node for ref in self.nodes[name].inputs.values())
         return Pipeline(self.name, self.doc, self.source, {n: s for n, s in self.nodes.items() if n in needed},
                         {name: self.outputs[name] for name in outputs}, [n for n in self.order if n in needed])
 
