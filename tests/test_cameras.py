@@ -342,6 +342,8 @@ def camera_files(tmp_path, cli):
     (("--up", "0,nan,1"), "--up"),
     (("--up", "x,y,z"), "--up"),
     (("--camera-from", "{dir}/missing.exr"), "does not exist"),
+    (("--camera-from", "{dir}"), "is a folder, not a file"),
+    (("--camera-from", "/dev/null"), "is not a regular file"),
     (("--camera-from", "{dir}/text.exr"), "not an EXR"),
     (("--camera-from", "{dir}/no_camera.exr"), "worldToCamera"),
     (("--camera-from", "{dir}/scaled.exr"), "not a rigid camera"),

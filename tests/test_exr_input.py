@@ -404,6 +404,19 @@ def test_the_batch_runner_names_a_crashed_job_and_runs_the_rest():
     assert results["last"].crashed is None and results["last"].out == "three\n"
 
 
+@pytest.mark.parametrize("command", ["inspect", "stylize"])
+def test_an_input_that_is_not_a_regular_file_says_what_it_is(cli, tmp_path, command):
+    """A folder or a device given as the EXR is not called missing (found by trying
+    `inspect /dev/zero`: "does not exist")."""
+    (tmp_path / "shot.exr").mkdir()
+    for path, fragment in ((tmp_path / "shot.exr", "is a folder, not a file"), ("/dev/zero", "is not a regular file"),
+                           (tmp_path / "gone.exr", "does not exist")):
+        args = [command, path] + (["-p", "comic", "-o", tmp_path / "c.png"] if command == "stylize" else [])
+        code, _, err = cli(*args)
+        assert_one_line_error(code, err, 3, fragment)
+    assert not (tmp_path / "c.png").exists()
+
+
 def test_map_checks_its_channel_count(cli, tmp_path, native):
     path, _ = native
     code, _, err = cli("inspect", path, "--map", "normal=N.X")

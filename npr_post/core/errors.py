@@ -40,3 +40,13 @@ def first_line(exc: BaseException) -> str:
     """The first line of an exception's message (library messages can run long)."""
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
+
+
+def not_a_file(path) -> str:
+    """Why `path`, which is not a regular file, cannot be read as one: 'does not exist', 'is a
+    folder' or 'is not a regular file' (a device, a FIFO), for a message."""
+    import os
+
+    if not os.path.lexists(path) or (os.path.islink(path) and not os.path.exists(path)):
+        return "does not exist"
+    return "is a folder, not a file" if os.path.isdir(path) else "is not a regular file"

@@ -72,6 +72,7 @@ class Stylizer:
         gpass = self.device.gbuffer_pass
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
         if samples > 1:
+            check_size(self.ctx, camera.width * samples, camera.height * samples, samples)
             camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
         area = samples > 1  # the covered share of each supersample too: 4N² samples a pixel
         reach = float(silhouette_reach) * samples

@@ -93,14 +93,16 @@ class GpuGBuffer:
         self.release()
 
 
-def check_size(ctx, width: int, height: int) -> None:
-    """Refuse render sizes the context or the machine cannot hold, before allocating."""
+def check_size(ctx, width: int, height: int, samples: int = 1) -> None:
+    """Refuse render sizes the context or the machine cannot hold, before allocating.
+    samples: the N of N×N supersampling that made this size (named in the refusal)."""
     if width < 1 or height < 1:
         raise UsageError(f"image size must be at least 1x1, got {width}x{height}")
     max_w, max_h = max_framebuffer_size(ctx)
     if width > max_w or height > max_h:
-        raise UsageError(f"image size {width}x{height} exceeds this OpenGL context's limit of "
-                         f"{max_w}x{max_h}; choose a smaller --size")
+        made = f" (--size {width // samples}x{height // samples} at --samples {samples})" if samples > 1 else ""
+        raise UsageError(f"image size {width}x{height}{made} exceeds this OpenGL context's limit of "
+                         f"{max_w}x{max_h}; choose a smaller --size" + (" or fewer --samples" if samples > 1 else ""))
     # The targets, and about as much again for the pipeline's intermediates and the read-back.
     require(width * height * BYTES_PER_PIXEL * 2, f"an image of {width}x{height}",
             "choose a smaller --size (or fewer --samples), or raise --max-memory", UsageError)

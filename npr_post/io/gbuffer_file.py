@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from npr_post.core.version import __version__
-from npr_post.core.errors import InputError, UsageError, first_line
+from npr_post.core.errors import InputError, UsageError, first_line, not_a_file
 from npr_post.core.bbox import differing_extent
 from npr_post.core.camera import camera_problem, from_exr_matrices, to_exr_matrices
 from npr_post.io.atomic import atomic_output
@@ -117,7 +117,7 @@ def read_camera(path: str | Path, max_megapixels: float | None = None) -> tuple[
     """
     path = Path(path)
     if not path.is_file():
-        raise UsageError(f"--camera-from '{path}' does not exist")
+        raise UsageError(f"--camera-from '{path}' {not_a_file(path)}")
     if not is_exr_file(path):
         raise UsageError(f"--camera-from '{path}' is not an EXR file")
     part = read_header(path)[0]

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from npr_post.core.budget import require
-from npr_post.core.errors import InputError, first_line
+from npr_post.core.errors import InputError, first_line, not_a_file
 from npr_post.core.resources import bundled_mesh
 
 log = logging.getLogger("npr_post")
@@ -118,7 +118,7 @@ def load_mesh(path: str | Path, crease_angle: float | None = None) -> Mesh:
     """
     path = resolve_mesh_path(path)
     if not path.is_file():
-        raise InputError(f"mesh '{path}' is not a file")
+        raise InputError(f"mesh '{path}' {not_a_file(path)}")
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise InputError(f"mesh '{path}': unsupported format '{suffix or path.name}' "

@@ -31,7 +31,7 @@ import moderngl
 
 from npr_post.core.allocator import keep_freed_memory
 from npr_post.core.camera import DEFAULT_LIGHT
-from npr_post.core.errors import GLContextError, NprError, first_line
+from npr_post.core.errors import GLContextError, NprError, first_line, not_a_file
 from npr_post.graph.pipeline import parse_pipeline
 from npr_post.gpu.context import check_thread
 from npr_post.gpu.stylizer import Stylizer, render_gbuffer
@@ -162,7 +162,7 @@ class FrameWorker:
         `header` gets the G-buffer's (size, roles) as soon as its header is read (preparable)."""
         started = time.perf_counter()
         if not os.path.isfile(job.input):
-            raise _FrameFailed(f"input '{job.input}' does not exist")
+            raise _FrameFailed(f"input '{job.input}' {not_a_file(job.input)}")
         try:
             if job.is_exr:
                 state = file_state(job.input)

@@ -22,7 +22,7 @@ import numpy as np
 
 from npr_post.core.camera import (DEFAULT_AZIMUTH, DEFAULT_ELEVATION, DEFAULT_FOV, DEFAULT_LIGHT, DEFAULT_SIZE,
                                   Camera, camera_from, orbit_camera)
-from npr_post.core.errors import InputError, UsageError
+from npr_post.core.errors import InputError, UsageError, not_a_file
 from npr_post.core.gbuffer import ROLES, GBuffer
 from npr_post.core.units import DEFAULT_LINE_WIDTH
 from npr_post.graph.pipeline import SOURCE, Pipeline
@@ -131,7 +131,7 @@ def read_exr(path: Path, options: ExrOptions, relight: bool = False, roles: set[
     roles: those the pipeline reads (the silhouette, beauty and albedo are skipped unless read).
     on_layout: see npr_post.io.exr.load_gbuffer."""
     if not path.is_file():
-        raise InputError(f"G-buffer file '{path}' does not exist")
+        raise InputError(f"G-buffer file '{path}' {not_a_file(path)}")
     notes: list[str] = []
     gbuffer = read_gbuffer(path, view=options.view, mapping=options.mapping,
                            depth_convention=options.depth_convention, normal_space=options.normal_space,

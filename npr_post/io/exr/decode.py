@@ -25,7 +25,7 @@ import OpenEXR
 from npr_post.core.bbox import outside
 from npr_post.core.budget import require
 from npr_post.core.console import CONSOLE, flush_held
-from npr_post.core.errors import InputError, first_line
+from npr_post.core.errors import InputError, first_line, not_a_file
 
 # OpenEXR decodes a file's chunks on its global thread pool, which has no threads unless asked:
 # one per core halves a 1080p zip G-buffer's decode on two cores (150 → 80 ms).
@@ -231,7 +231,7 @@ def read_header(path: str | Path) -> list[PartInfo]:
     """Every part's header, checked against the raw bytes. No pixels are decoded."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"EXR file '{path}' does not exist")
+        raise InputError(f"EXR file '{path}' {not_a_file(path)}")
     if not is_exr_file(path):
         raise InputError(f"'{path}' is not an EXR file (no EXR magic number)")
     try:
