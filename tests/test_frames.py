@@ -57,7 +57,8 @@ def test_frames_240_with_a_step_of_two():
     ("5-1", "ends before it starts"), ("1-5x0", "at least 1"), ("-3", "not N"), ("a-b", "not N"),
     ("", "not N"), ("1-999999999", "more than"), ("1..5", "not N"),
     ("1 2 3", "not N"),  # not frame 123
-    ("1" * 11, "not N"), ("9" * 5000, "not N"),  # bounded digits: a usage error, not a crash
+    ("1" * 11, "go up to 1,000,000,000"), ("5-" + "9" * 30, "go up to"),  # too big, said so
+    ("9" * 31, "not N"), ("9" * 5000, "not N"),  # bounded digits: a usage error, not a crash
 ])
 def test_bad_frames_lists(text, fragment):
     with pytest.raises(UsageError, match=fragment):

@@ -82,18 +82,18 @@ def parse_frames(text: str) -> list[int]:
     `1-240x2,300`. Sorted, each frame once."""
     frames: set[int] = set()
     for item in (part.strip() for part in text.split(",")):
-        match = re.fullmatch(r"(\d{1,10})(?:-(\d{1,10})(?:x(\d{1,10}))?)?", item)
+        match = re.fullmatch(r"(\d{1,30})(?:-(\d{1,30})(?:x(\d{1,30}))?)?", item)
         if not match:
             raise UsageError(f"--frames '{text}': '{item}' is not N, A-B or A-BxSTEP (whole numbers, not negative)")
         first = int(match.group(1))
         last = int(match.group(2)) if match.group(2) is not None else first
         step = int(match.group(3)) if match.group(3) is not None else 1
+        if max(first, last) > MAX_FRAME_NUMBER:
+            raise UsageError(f"--frames '{text}': frame numbers go up to {MAX_FRAME_NUMBER:,}")
         if last < first:
             raise UsageError(f"--frames '{text}': '{item}' ends before it starts")
         if step < 1:
             raise UsageError(f"--frames '{text}': the step in '{item}' must be at least 1")
-        if last > MAX_FRAME_NUMBER:
-            raise UsageError(f"--frames '{text}': frame numbers go up to {MAX_FRAME_NUMBER:,}")
         if (last - first) // step + 1 > MAX_FRAMES:
             raise UsageError(f"--frames '{text}' chooses more than {MAX_FRAMES:,} frames")
         frames.update(range(first, last + 1, step))
