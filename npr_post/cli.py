@@ -598,11 +598,12 @@ def _check_edges_sequence(args, pipeline) -> int:
     if save is not None and save.exists() and not save.is_dir():
         raise UsageError(f"--save '{save}' exists and is not a folder")
     _log_driver(args)
-    reports, failed = [], []
+    reports, failed, unreadable = [], [], []
     for frame, report, error in check_edges_tool.check_frames(jobs, pipeline, _exr_options(args), args.node,
                                                               args.tolerance, save, args.fuse):
         if report is None:
             failed.append(frame)
+            unreadable.append(frame)
             print(f"npr-post: frame {frame} failed: {_one_line(error)}", file=sys.stderr)
             continue
         report["frame"] = frame
@@ -618,6 +619,9 @@ def _check_edges_sequence(args, pipeline) -> int:
         worst = f", f1 worst {min(scores):.4f} median {sorted(scores)[len(scores) // 2]:.4f}" if scores else ""
         print(f"check-edges: {len(jobs)} frames, {len(jobs) - len(failed)} passed{worst}"
               + (f"; failed: {', '.join(map(str, failed))}" if failed else ""))
+    if unreadable:  # (as a stylize batch ends; a frame below the threshold is the check's answer, not an error)
+        print(f"npr-post: error: {len(unreadable)} of {len(jobs)} frames could not be checked: "
+              f"{', '.join(map(str, unreadable))} (each is named above)", file=sys.stderr)
     return 1 if failed else 0
 
 

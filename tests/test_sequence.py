@@ -531,6 +531,7 @@ def test_check_edges_on_a_sequence(cli, exr_sequence, tmp_path):
     assert [r["frame"] for r in report["frames"]] == [1, 3] and report["failed"] == [2]
     assert all(r["f1"] >= 0.99 for r in report["frames"])
     assert "frame 2 failed" in err
+    assert err.strip().splitlines()[-1].startswith("npr-post: error: 1 of 3 frames could not be checked: 2")
     assert sorted(p.name for p in (tmp_path / "maps" / "0003").iterdir()) == ["cpu_edges.png", "difference.png",
                                                                             "gpu_edges.png"]
     assert not (tmp_path / "maps" / "0002").exists()
