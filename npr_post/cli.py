@@ -632,6 +632,9 @@ def _tune(args) -> int:
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")
     folder = Path(args.output)  # tune_input checks it (check_results_folder) before any GL work
+    if FramePattern.find(args.input) is not None and not Path(args.input).exists():
+        raise UsageError(f"tune sweeps one frame; '{args.input}' is a sequence: give one frame's file "
+                         "(the thresholds found serve the shot)")
     tune_tool.check_reference(args.reference)
     _log_driver(args)
     outcome = tune_tool.tune_input(args.input, pipeline, sweeps, folder, _camera_options(args), _exr_options(args),

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import OpenEXR
 import pytest
-from conftest import run_subprocess
+from conftest import assert_one_line_error, run_subprocess
 from node_harness import random_gbuffer
 
 from npr_post.tools.edge_metrics import edge_scores
@@ -145,6 +145,15 @@ def test_bad_sweeps_exit_2_before_any_gl(tmp_path):
     for fragment in ("did you mean 'edges'", "did you mean 'depth_threshold'", "empty", "reversed",
                      "outside [0, 180]", "at least 1", "non-whole"):
         assert fragment in text, fragment
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_frame_pattern_is_a_usage_error_naming_one_frame(cli, tmp_path):
+    """tune sweeps one frame: a sequence's pattern is a usage error (exit 2) that says so, not
+    a missing file (exit 3). A file whose name holds #### is still read."""
+    code, _, err = cli("tune", tmp_path / "gb.####.exr", "-o", tmp_path / "x", "--sweep",
+                       "edges.depth_threshold=0.1:0.2:2")
+    assert_one_line_error(code, err, 2, "give one frame's file")
     assert not (tmp_path / "x").exists()
 
 
