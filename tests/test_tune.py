@@ -150,7 +150,7 @@ def test_bad_sweeps_exit_2_before_any_gl(tmp_path):
 
 def test_a_frame_pattern_is_a_usage_error_naming_one_frame(cli, tmp_path):
     """tune sweeps one frame: a sequence's pattern is a usage error (exit 2) that says so, not
-    a missing file (exit 3). A file whose name holds #### is still read."""
+    a missing file (exit 3)."""
     code, _, err = cli("tune", tmp_path / "gb.####.exr", "-o", tmp_path / "x", "--sweep",
                        "edges.depth_threshold=0.1:0.2:2")
     assert_one_line_error(code, err, 2, "give one frame's file")
