@@ -110,6 +110,13 @@ def _ramp(parse_one):
     return parse
 
 
+def _path(text: str) -> str:
+    """A file or folder argument: not empty (Path('') is '.', the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; give a file name")
+    return text
+
+
 def _positive(text: str) -> float:
     value = _number(text)
     if not value > 0:
@@ -229,7 +236,7 @@ def _camera_flags() -> argparse.ArgumentParser:
                             "bounding-sphere centre)")
     group.add_argument("--up", type=_light, default=None, metavar="X,Y,Z",
                        help="world direction that is up in the image; the orbit turns around it (default 0,1,0)")
-    group.add_argument("--camera-from", default=None, metavar="FILE.exr",
+    group.add_argument("--camera-from", default=None, metavar="FILE.exr", type=_path,
                        help="use the camera of a G-buffer EXR (ours or another tool's worldToCamera/worldToNDC), "
                             "so the mesh lands on the same pixels; the size defaults to the file's")
     group.add_argument("--crease-angle", type=_angle, default=None, metavar="DEG",
@@ -327,7 +334,7 @@ def _common_flags() -> argparse.ArgumentParser:
 
 def _input_and_pipeline(parser, default_pipeline: str | None) -> None:
     """INPUT, -p and --set: shared by the commands that run a pipeline."""
-    parser.add_argument("input", metavar="INPUT", help="a mesh (or bundled mesh name) or a G-buffer .exr")
+    parser.add_argument("input", metavar="INPUT", type=_path, help="a mesh (or bundled mesh name) or a G-buffer .exr")
     parser.add_argument("-p", "--pipeline", required=default_pipeline is None, default=default_pipeline,
                         metavar="PIPELINE", help="a pipeline .toml file or a bundled pipeline name"
                         + (f" (default {default_pipeline})" if default_pipeline else ""))
@@ -370,9 +377,9 @@ def build_parser() -> argparse.ArgumentParser:
     render = commands.add_parser("render", parents=[common, _camera_flags(), _sequence_flags()],
                                  help="render a mesh's G-buffer to an EXR file",
                                  description="Render a mesh's G-buffer (SPEC §2) to an EXR file.")
-    render.add_argument("mesh", metavar="MESH",
+    render.add_argument("mesh", metavar="MESH", type=_path,
                         help="OBJ, PLY, STL, OFF, glTF or GLB file, or a bundled mesh name (spot)")
-    render.add_argument("-o", "--output", required=True, metavar="OUT.exr", help="EXR file to write")
+    render.add_argument("-o", "--output", required=True, metavar="OUT.exr", type=_path, help="EXR file to write")
     render.add_argument("--compression", choices=COMPRESSIONS, default="zip",
                         help="lossless EXR compression (default zip)")
     render.add_argument("--autocrop", action="store_true",
@@ -387,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run a pipeline on a mesh (rendered in the same process) or a G-buffer EXR and write its "
                     "outputs. PNG/JPEG are 8-bit sRGB with alpha from coverage; EXR is linear float.")
     _input_and_pipeline(stylize, None)
-    stylize.add_argument("-o", dest="output", required=True, metavar="OUT",
+    stylize.add_argument("-o", dest="output", required=True, metavar="OUT", type=_path,
                          help="where the pipeline's 'color' output goes (.png, .jpg or .exr)")
     stylize.add_argument("--output", dest="extra_outputs", action="append", default=[], metavar="NAME=PATH",
                          help="also write the pipeline output NAME to PATH (repeatable)")
@@ -406,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--tolerance", type=_tolerance, default=1, metavar="PX",
                        help="match tolerance in pixels (default 1)")
     check.add_argument("--json", action="store_true", help="print the report as JSON")
-    check.add_argument("--save", metavar="DIR", help="write gpu_edges.png, cpu_edges.png and difference.png "
+    check.add_argument("--save", metavar="DIR", type=_path, help="write gpu_edges.png, cpu_edges.png and difference.png "
                                                      "(a sequence: into DIR/NNNN/ per frame)")
     check.add_argument("--frames", default=None, metavar="LIST",
                        help="a sequence (a frame pattern such as #### in INPUT, or a mesh turntable): the frames "
@@ -421,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     _input_and_pipeline(tune, "comic")
     tune.add_argument("--sweep", action="append", default=[], metavar="NODE.PARAM=SPEC",
                       help="LO:HI:N (linear), LO:HI:N:log, or a,b,c (repeatable: the product is swept)")
-    tune.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the results")
+    tune.add_argument("-o", "--output", required=True, metavar="DIR", type=_path, help="folder for the results")
     tune.add_argument("--max-settings", type=_count, default=tune_tool.MAX_SETTINGS, metavar="N",
                       help=f"refuse sweeps of more settings than this (default {tune_tool.MAX_SETTINGS:,})")
     tune.add_argument("--reference", default=None, metavar="REF",
@@ -457,7 +464,7 @@ def build_parser() -> argparse.ArgumentParser:
                                   description="Describe an EXR file: parts, views, channels with types and "
                                               "windows, the G-buffer roles found and what was assumed. Exit 3 "
                                               "for a damaged file, after printing what could be read.")
-    inspect.add_argument("file", metavar="FILE.exr")
+    inspect.add_argument("file", metavar="FILE.exr", type=_path)
     inspect.add_argument("--json", action="store_true", help="print JSON")
     inspect.set_defaults(run=_inspect)
 

@@ -202,6 +202,20 @@ def test_extreme_flags_exit_2_before_any_gl(cli, tmp_path, flags, fragment, monk
     assert_one_line_error(code, err, 2, fragment)
 
 
+@pytest.mark.parametrize("args", [
+    ["stylize", "spot", "-p", "comic", "-o", ""], ["stylize", "", "-p", "comic", "-o", "{out}/x.png"],
+    ["render", "spot", "-o", " "], ["inspect", ""], ["check-edges", "spot", "--save", ""],
+    ["tune", "spot", "-o", "", "--sweep", "edges.depth_threshold=0.1:0.2:2"],
+    ["render", "spot", "-o", "{out}/g.exr", "--camera-from", ""],
+])
+def test_an_empty_path_is_a_usage_error_that_says_so(cli, tmp_path, args):
+    """Path('') is '.': an empty -o was reported as 'cannot tell the image format of .' and an
+    empty FILE as a missing '.' (found by the adversarial run)."""
+    code, _, err = cli(*[a.format(out=tmp_path) for a in args])
+    assert_one_line_error(code, err, 2, "an empty path")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("flags,fragment", [
     (["--tolerance", "100000"], "tolerance"), (["--sweep", "edges.depth_threshold=0:1:1000000"], "too many"),
     (["--sweep", "toon.levels=2,3"], "does not feed"),
