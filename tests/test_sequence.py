@@ -413,7 +413,7 @@ def test_dask_unreachable_scheduler_is_a_usage_error(cli, exr_sequence, tmp_path
 
 
 @pytest.mark.parametrize("service, fragment", [
-    (b"", "no Dask scheduler answered"),  # accepts and stays silent (a wrong port's other service)
+    (b"", "no answer within 2 s"),  # accepts and stays silent (a wrong port's other service)
     (b"\xff" * 64, "cannot reach the Dask scheduler"),  # answers bytes whose length asks for exabytes
     (None, "needs Dask's TLS settings"),  # tls:// without Dask's TLS configuration
 ])

@@ -117,7 +117,8 @@ def check_scheduler(address: str) -> None:
     try:
         answer = asyncio.run(asyncio.wait_for(identity(), CONNECT_SECONDS))
     except (TimeoutError, asyncio.TimeoutError):
-        raise UsageError(f"no Dask scheduler answered at '{address}' within {CONNECT_SECONDS} s" + hint) from None
+        raise UsageError(f"cannot reach the Dask scheduler at '{address}': no answer within {CONNECT_SECONDS} s"
+                         + hint) from None
     except Exception as exc:  # refused, unresolvable, garbage on the wire (MemoryError), TLS unset (TypeError)
         detail = "tls:// needs Dask's TLS settings (distributed.comm.tls in the Dask config)" \
             if address.startswith("tls://") and isinstance(exc, TypeError) else f"{type(exc).__name__}: {exc}"
