@@ -9,11 +9,13 @@ Playwright or /usr/bin/chromium is missing (.ci/run installs both)."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import shutil
 import signal
 import subprocess
 import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -220,6 +222,8 @@ def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
         b'{"frame": "one"}': "whole number",
         b'{"path": "/etc/passwd"}': "unknown request keys: path",
         b"\xff\xfe": "not valid JSON",
+        # Found by an adversarial run: a 500, with a traceback on the server's stderr.
+        b'{"settings": ' + b"[" * 100_000 + b"]" * 100_000 + b"}": "nested too deeply",
     }
     for body, fragment in cases.items():
         answer = client.post("/api/render", params=ok, content=body)
@@ -228,6 +232,17 @@ def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
         assert client.get("/api/schema", params=ok).status_code == 200  # still up
     too_big = client.post("/api/render", params=ok, content=b"{" + b" " * (2 << 20) + b"}")
     assert too_big.status_code == 400
+
+    def chunked():  # no Content-Length: the limit is counted as the body comes, not after all of it
+        for _ in range(3):
+            yield b" " * (1 << 20)
+
+    assert client.post("/api/render", params=ok, content=chunked()).status_code == 400
+    long_path = client.get("/x" * 10_000, params=ok)
+    assert long_path.status_code == 404 and len(long_path.text) <= 502  # the path is not echoed whole
+    for route in ("/api/render", "/api/pipeline.toml"):
+        nested = client.post(route, params=ok, content=b'{"settings": ' + b"[" * 100_000 + b"]" * 100_000 + b"}")
+        assert nested.status_code == 400 and "nested too deeply" in nested.text, route
     assert client.get("/no/such/file", params=ok).status_code == 404
     assert client.get("/api/render", params=ok).status_code == 405
     saved = client.post("/api/pipeline.toml", params=ok, json={"settings": {"toon.levels": 3}})
@@ -313,6 +328,24 @@ def test_the_real_server_refuses_and_survives(server):
             raw.sendall(garbage)
             answer = raw.recv(200)
         assert answer == b"" or answer.startswith(b"HTTP/1.1 4"), answer
+    # A chunked body (no Content-Length) over the limit is refused once the limit is read, not
+    # after all of it: found by an adversarial run, 1.5 GB in 1 MiB chunks grew the server to 3 GB.
+    with socket.create_connection((host, int(port)), timeout=20) as raw:
+        raw.sendall(f"POST /api/render?token={server.token} HTTP/1.1\r\nHost: {host}:{port}\r\n"
+                    "Transfer-Encoding: chunked\r\nContent-Type: application/json\r\n\r\n".encode())
+        raw.setblocking(False)
+        sent, answer = 0, b""
+        chunk = b"%x\r\n" % (1 << 20) + b" " * (1 << 20) + b"\r\n"
+        while sent < 64 and not answer:
+            try:
+                raw.sendall(chunk)
+                sent += 1
+            except (BlockingIOError, BrokenPipeError, ConnectionResetError):
+                pass
+            with contextlib.suppress(BlockingIOError):
+                answer = raw.recv(200)
+            time.sleep(0.01)
+        assert answer.startswith(b"HTTP/1.1 400") and sent < 16, (sent, answer)
     with httpx.Client(base_url=server.base, timeout=30) as http:
         assert http.get("/api/schema", params={"token": server.token}).status_code == 200  # still up
     from websockets.exceptions import InvalidStatus
@@ -325,6 +358,11 @@ def test_the_real_server_refuses_and_survives(server):
     with pytest.raises(InvalidStatus) as refused:
         connect(ws_url.split("?")[0], open_timeout=20)
     assert refused.value.response.status_code == 403
+    with connect(ws_url, open_timeout=20, max_size=None) as live:  # over the limit: an error, the socket open
+        live.send(json.dumps({"id": 1, "settings": {}, "pad": " " * (2 << 20)}))
+        assert "over 1048576 bytes" in json.loads(live.recv(timeout=30))["error"]
+        live.send(json.dumps({"id": 2, "settings": {"toon.levels": 2}, "stage": "preview"}))
+        assert live.recv(timeout=60) is not None  # (it answers: the socket is still open)
 
 
 @pytest.fixture(scope="module")

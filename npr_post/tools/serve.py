@@ -59,6 +59,7 @@ ASSETS = {"/": ("index.html", "text/html; charset=utf-8"),
           "/app.js": ("app.js", "text/javascript; charset=utf-8"),
           "/style.css": ("style.css", "text/css; charset=utf-8")}
 MAX_BODY = 1 << 20  # a request is a few hundred bytes of settings; more is malformed
+WS_MAX_SIZE = 16 * MAX_BODY  # a WebSocket message over MAX_BODY gets an error; over this, the socket closes (1009)
 REST_SECONDS = 0.25  # the full image is drawn once the slider has rested this long (a full
 # render cannot be stopped once begun, so the next preview waits for it: a hand that pauses
 # less than this between moves never waits behind one)
@@ -317,10 +318,12 @@ def create_app(session, token: str, hosts: set[str] | None, on_ready=None):
         length = request.headers.get("content-length")
         if length is not None and (not length.isdigit() or int(length) > MAX_BODY):
             raise SettingError(f"the request body is over {MAX_BODY} bytes")
-        data = await request.body()
-        if len(data) > MAX_BODY:
-            raise SettingError(f"the request body is over {MAX_BODY} bytes")
-        return parse_request(data)
+        data = bytearray()
+        async for chunk in request.stream():  # (a chunked body has no length: counted as it comes)
+            data += chunk
+            if len(data) > MAX_BODY:
+                raise SettingError(f"the request body is over {MAX_BODY} bytes")
+        return parse_request(bytes(data))
 
     async def render(request):
         try:
@@ -360,7 +363,12 @@ def create_app(session, token: str, hosts: set[str] | None, on_ready=None):
                 message = await websocket.receive()
                 if message["type"] == "websocket.disconnect":
                     raise WebSocketDisconnect(message.get("code", 1000))
-                state["latest"] = message.get("text") or message.get("bytes") or b""
+                raw = message.get("text") or message.get("bytes") or b""
+                size = len(raw.encode("utf-8", "surrogatepass")) if isinstance(raw, str) else len(raw)
+                if size > MAX_BODY:  # (refused here, the socket open; past WS_MAX_SIZE the server closes it)
+                    await websocket.send_text(json.dumps({"id": None, "error": f"the message is over {MAX_BODY} bytes"}))
+                    continue
+                state["latest"] = raw
                 wake.set()
 
         async def answer():
@@ -426,6 +434,8 @@ def parse_request(data) -> dict:
         wanted = json.loads(data) if data else {}
     except (ValueError, UnicodeDecodeError) as exc:
         raise SettingError(f"the request is not valid JSON: {exc}") from None
+    except RecursionError:  # (json's decoder recurses once per level of nesting)
+        raise SettingError("the request's JSON is nested too deeply") from None
     if not isinstance(wanted, dict):
         raise SettingError("the request must be a JSON object {settings, view, frame}")
     unknown = set(wanted) - {"settings", "view", "frame", "id", "stage"}
@@ -458,8 +468,16 @@ async def send_image(websocket, request_id, stage: str, result: Rendered) -> Non
     await websocket.send_bytes(struct.pack(">I", len(header)) + header + result.png)
 
 
+MAX_MESSAGE = 500  # characters of a refusal: a request's 100 KB path or key is not echoed whole
+
+
 def _one_line(message: str) -> str:
-    return " ".join(str(message).split())
+    """`message` as one line of at most MAX_MESSAGE characters that UTF-8 can carry (a lone
+    surrogate from a request's JSON is written as its escape)."""
+    text = " ".join(str(message).split())
+    if len(text) > MAX_MESSAGE:
+        text = text[:MAX_MESSAGE - 1] + "…"
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def open_socket(host: str, port: int) -> socket.socket:
@@ -506,7 +524,7 @@ def serve(session: Session, sock: socket.socket, stream=sys.stdout) -> int:
 
     app = create_app(session, token, hosts, ready)
     config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="on", ws="websockets",
-                            timeout_graceful_shutdown=2, ws_max_size=MAX_BODY)
+                            timeout_graceful_shutdown=2, ws_max_size=WS_MAX_SIZE)
     server = _server_class()(config)
     try:
         server.run(sockets=[sock])
