@@ -365,6 +365,23 @@ def test_the_real_server_refuses_and_survives(server):
         assert live.recv(timeout=60) is not None  # (it answers: the socket is still open)
 
 
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_with_a_request_in_flight_stops_cleanly_without_a_traceback(sig):
+    """Found by an adversarial run: a request whose body was still arriving when SIGTERM or
+    Ctrl-C came left uvicorn's CancelledError traceback and 'timeout graceful shutdown
+    exceeded' on stderr. The stop is clean: exit 0, nothing on stderr."""
+    import socket
+
+    started = Server("spot", "-p", "toon", "--size", SIZE)
+    host, port = started.base.split("//")[1].split(":")
+    with socket.create_connection((host, int(port)), timeout=20) as raw:
+        raw.sendall(f"POST /api/render?token={started.token} HTTP/1.1\r\nHost: {host}:{port}\r\n"
+                    "Content-Length: 1000\r\nContent-Type: application/json\r\n\r\n{".encode())
+        time.sleep(0.5)  # (the request is in the app, waiting for the rest of its body)
+        code, err = started.stop(sig)
+    assert code == 0 and err.strip() == "", err
+
+
 @pytest.fixture(scope="module")
 def browser():
     if not CHROMIUM.exists():

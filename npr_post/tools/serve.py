@@ -525,12 +525,22 @@ def serve(session: Session, sock: socket.socket, stream=sys.stdout) -> int:
     app = create_app(session, token, hosts, ready)
     config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="on", ws="websockets",
                             timeout_graceful_shutdown=2, ws_max_size=WS_MAX_SIZE)
+    logging.getLogger("uvicorn.error").addFilter(_cut_short)  # (after Config, which sets uvicorn's logging up)
     server = _server_class()(config)
     try:
         server.run(sockets=[sock])
     finally:
         sock.close()
     return 0
+
+
+def _cut_short(record: logging.LogRecord) -> bool:
+    """uvicorn's account of the requests a Ctrl-C or SIGTERM cut short (a traceback each, and
+    their count): left out, since the stop is the user's and clean, and a traceback is for
+    --debug only (SPEC §4). Everything else uvicorn says is kept."""
+    if record.exc_info and isinstance(record.exc_info[1], asyncio.CancelledError):
+        return False
+    return "timeout graceful shutdown exceeded" not in record.getMessage()
 
 
 def _server_class():
