@@ -251,6 +251,57 @@ def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
     assert client.post("/api/pipeline.toml", params=ok, json={"settings": {"toon.x": 1}}).status_code == 400
 
 
+def test_a_render_whose_client_left_is_dropped_from_the_gl_queue():
+    """Found by an adversarial run: 20 clients that gave up on 2048² renders left them all
+    queued on the one GL thread, and a /api/schema after them took 67 s. Here each render takes
+    0.4 s and six clients leave after 0.15 s: the first render, already running, finishes; the
+    others never start (measured at 2048²: a schema after 12 abandoned renders 27.6 → 0.5 s)."""
+    import socket
+    import threading
+
+    import httpx
+    import uvicorn
+
+    from npr_post.tools.serve import create_app
+
+    class Slow(StandIn):
+        started = 0
+
+        def render(self, *args):
+            self.started += 1
+            time.sleep(0.4)
+            return super().render(*args)
+
+    stand_in = Slow()
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    app = create_app(stand_in, "secret", {f"127.0.0.1:{port}"})
+    server = uvicorn.Server(uvicorn.Config(app, log_level="critical", lifespan="off"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [listener]}, daemon=True)
+    thread.start()
+    try:
+        deadline = time.monotonic() + 20
+        while not server.started and time.monotonic() < deadline:
+            time.sleep(0.02)
+
+        def give_up(levels):
+            with contextlib.suppress(httpx.TimeoutException):
+                httpx.post(f"http://127.0.0.1:{port}/api/render", params={"token": "secret"},
+                           json={"settings": {"toon.levels": levels}}, timeout=0.15)
+
+        with ThreadPoolExecutor(6) as clients:
+            list(clients.map(give_up, range(2, 8)))
+        time.sleep(1.3)  # (long enough for three more renders to start, had they been left queued)
+        assert 1 <= stand_in.started <= 2, stand_in.started
+        schema = httpx.get(f"http://127.0.0.1:{port}/api/schema", params={"token": "secret"}, timeout=20)
+        assert schema.status_code == 200
+    finally:
+        server.should_exit = True
+        thread.join(timeout=20)
+        stand_in.gl.shutdown()
+
+
 def test_missing_server_libraries_are_one_line(monkeypatch, capfd):
     from npr_post.cli import main
 

@@ -59,6 +59,7 @@ ASSETS = {"/": ("index.html", "text/html; charset=utf-8"),
           "/app.js": ("app.js", "text/javascript; charset=utf-8"),
           "/style.css": ("style.css", "text/css; charset=utf-8")}
 MAX_BODY = 1 << 20  # a request is a few hundred bytes of settings; more is malformed
+DISCONNECT_POLL_SECONDS = 0.1  # how often a queued HTTP render looks whether its client is still there
 WS_MAX_SIZE = 16 * MAX_BODY  # a WebSocket message over MAX_BODY gets an error; over this, the socket closes (1009)
 REST_SECONDS = 0.25  # the full image is drawn once the slider has rested this long (a full
 # render cannot be stopped once begun, so the next preview waits for it: a hand that pauses
@@ -308,6 +309,19 @@ def create_app(session, token: str, hosts: set[str] | None, on_ready=None):
     async def on_gl(function, *args):
         return await asyncio.wrap_future(session.gl.submit(function, *args))
 
+    async def on_gl_for(request, function, *args):
+        """on_gl for an HTTP request, dropped from the GL thread's queue if its client leaves
+        before it starts (a client's timeout, an aborted fetch): the GL thread is the server's
+        only one, and 20 abandoned 2048² renders had held a /api/schema for 67 s. A render
+        already running finishes, unread. None when the client has gone."""
+        future = session.gl.submit(function, *args)
+        waiting = asyncio.wrap_future(future)
+        while not (await asyncio.wait([waiting], timeout=DISCONNECT_POLL_SECONDS))[0]:
+            if await request.is_disconnected():
+                future.cancel()
+                return None
+        return waiting.result()
+
     async def schema(request):
         def build():
             return {**pipeline_schema(session.base, session.views), "size": list(session.size),
@@ -328,7 +342,9 @@ def create_app(session, token: str, hosts: set[str] | None, on_ready=None):
     async def render(request):
         try:
             wanted = await body_of(request)
-            result = await on_gl(render_request, session, wanted)
+            result = await on_gl_for(request, render_request, session, wanted)
+            if result is None:
+                return refuse("the client left before its render started", 499)
         except (SettingError, UsageError, InputError) as exc:
             return refuse(str(exc))
         except Exception as exc:  # a GPU failure: this request fails, the server goes on
