@@ -76,7 +76,8 @@ def test_settings_are_checked_like_a_pipeline_file():
                                         "edges.merge_outline": False}
     refused = {
         "[]": "must be an object",
-        '{"toon": 3}': "no node 'toon'",  # no dot
+        '{"toon": 3}': "'toon' is a node: name one of its parameters",  # no dot (it said 'no node')
+        '{"tone": 3}': "no node 'tone'",
         '{"tone.levels": 3}': "did you mean 'toon'",
         '{"toon.levelz": 3}': "did you mean 'levels'",
         '{"toon.levels": 300}': "out of range",

@@ -83,6 +83,9 @@ def apply_settings(pipeline: Pipeline, settings) -> Pipeline:
     for key, value in settings.items():
         node, dot, name = str(key).partition(".")
         spec = pipeline.nodes.get(node)
+        if not dot and spec is not None:
+            raise SettingError(f"'{key}' is a node: name one of its parameters, \"{node}.PARAM\" "
+                               f"({', '.join(p.name for p in spec.type.params)})")
         if not dot or spec is None:
             raise SettingError(f"'{key}': no node '{node}' in pipeline '{pipeline.name}'"
                                f"{suggest(node, pipeline.nodes)} (expected \"node.param\")")
