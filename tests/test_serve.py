@@ -322,6 +322,9 @@ def test_bad_input_and_a_port_in_use_are_one_line(tmp_path):
         port = taken.getsockname()[1]
         busy = run_subprocess("serve", "spot", "-p", "comic", "--port", port, timeout=60)
     assert_one_line_error(busy.returncode, busy.stderr, 2, f"port {port} on 127.0.0.1 is in use")
+    # An address no interface has (TEST-NET-3, RFC 5737) is the address's fault, not the port's.
+    foreign = run_subprocess("serve", "spot", "-p", "comic", "--host", "203.0.113.77", "--port", "0", timeout=60)
+    assert_one_line_error(foreign.returncode, foreign.stderr, 2, "--host 203.0.113.77 is not an address of this machine")
 
 
 # ---------------------------------------------------------------- the real server, in a child process

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import ipaddress
 import json
 import logging
@@ -506,6 +507,9 @@ def open_socket(host: str, port: int) -> socket.socket:
         sock.listen(64)
     except OSError as exc:
         sock.close()
+        if exc.errno == errno.EADDRNOTAVAIL:  # the address, not the port: no interface of this machine has it
+            raise UsageError(f"--host {host} is not an address of this machine ({exc.strerror}); choose one of "
+                             "its own, 127.0.0.1 for this machine only") from None
         what = "is in use" if exc.errno in (98, 48) else f"cannot be opened ({exc.strerror or exc})"
         raise UsageError(f"port {port} on {host} {what}: choose another --port, or --port 0 for a free one") from None
     return sock
