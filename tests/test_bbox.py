@@ -350,9 +350,19 @@ def test_a_covered_border_uploads_whole(device):
         assert_twins_agree(run_gpu(device, gbuffer, name)["color"], run_cpu(gbuffer, name)["color"], name)
 
 
-def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):
+def _whole_or_boxed_upload(patch, whole: bool) -> None:
+    """An upload with no box at all (every texel written, no role boxed) when `whole`: setting
+    GpuGBuffer.bbox to None no longer does it, since each role carries its own box."""
+    import npr_post.gpu.textures as textures
+
+    if whole:
+        patch.setattr(textures, "of_arrays", lambda arrays, size, known=None: None)
+
+
+def test_an_uploaded_gbuffers_bbox_changes_no_byte(device, monkeypatch):
     """An EXR's G-buffer (here one read back from a render) gets its bbox from its arrays; every
-    bundled pipeline gives the same bytes with it as over the whole image."""
+    bundled pipeline gives the same bytes with it (the upload's textures poisoned outside it)
+    as over the whole image."""
     stylizer = Stylizer(device)
     gbuffer = _sphere_gbuffer(stylizer)
     # (and comic drawing the saved silhouette again, 10 px out, from its proximity)
@@ -360,19 +370,20 @@ def test_an_uploaded_gbuffers_bbox_changes_no_byte(device):
         pipeline = load_pipeline(name, overrides)
         encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
         results = []
-        for keep in (False, True):  # (the whole image first: the boxed run then gets its poisoned textures)
-            with stylizer.upload(gbuffer) as gpu:
-                assert gpu.bbox is not None and gpu.bbox[2] * gpu.bbox[3] < 0.5 * 300 * 200
-                if not keep:
-                    gpu.bbox = None
-                _poison_free_textures(device.pool)
-                results.append(stylizer.run(pipeline, gpu, encoded=encoded))
+        for whole in (True, False):
+            with monkeypatch.context() as patch:
+                _whole_or_boxed_upload(patch, whole)
+                _poison_free_textures(device.pool)  # (the upload's own texels outside its box too)
+                with stylizer.upload(gbuffer) as gpu:
+                    assert whole == (gpu.bbox is None) == all(v.bbox is None for v in gpu.roles.values())
+                    assert whole or gpu.bbox[2] * gpu.bbox[3] < 0.5 * 300 * 200
+                    results.append(stylizer.run(pipeline, gpu, encoded=encoded))
         for output in results[1]:
             np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
 
 
 @pytest.mark.shared_data
-def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_data):
+def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_data, monkeypatch):
     """Every real file of ../shared/data/exr/gbuffer that stylises, through toon and comic (and
     lines_over_beauty where it has a beauty pass): the same bytes with the bbox of its arrays
     as over the whole image."""
@@ -392,13 +403,14 @@ def test_other_tools_files_give_the_same_bytes_with_their_bbox(device, shared_da
         for pipeline_name in names:
             pipeline = load_pipeline(pipeline_name)
             results = []
-            for keep in (False, True):  # (the whole image first: the boxed run then gets its poisoned textures)
-                with stylizer.upload(gbuffer) as gpu:
-                    bounded += keep and gpu.bbox is not None
-                    if not keep:
-                        gpu.bbox = None
+            for whole in (True, False):
+                with monkeypatch.context() as patch:
+                    _whole_or_boxed_upload(patch, whole)
                     _poison_free_textures(device.pool)
-                    results.append(stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"}))
+                    with stylizer.upload(gbuffer) as gpu:
+                        assert not whole or all(v.bbox is None for v in gpu.roles.values())
+                        bounded += not whole and gpu.bbox is not None
+                        results.append(stylizer.run(pipeline, gpu, names={"color"}, encoded={"color"}))
             np.testing.assert_array_equal(results[0]["color"], results[1]["color"], err_msg=f"{name} {pipeline_name}")
     assert bounded > 0  # some of them are bounded
 
