@@ -639,7 +639,7 @@ def _tune(args) -> int:
     if "edges" not in pipeline.outputs:
         raise UsageError(f"pipeline '{pipeline.name}' has no 'edges' output to tune")
     folder = Path(args.output)  # tune_input checks it (check_results_folder) before any GL work
-    if FramePattern.find(args.input) is not None and not Path(args.input).exists():
+    if is_sequence(args.input, {}, None):
         raise UsageError(f"tune sweeps one frame; '{args.input}' is a sequence: give one frame's file "
                          "(the thresholds found serve the shot)")
     tune_tool.check_reference(args.reference)

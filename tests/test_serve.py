@@ -223,8 +223,6 @@ def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
         b'{"frame": "one"}': "whole number",
         b'{"path": "/etc/passwd"}': "unknown request keys: path",
         b"\xff\xfe": "not valid JSON",
-        # Found by an adversarial run: a 500, with a traceback on the server's stderr.
-        b'{"settings": ' + b"[" * 100_000 + b"]" * 100_000 + b"}": "nested too deeply",
     }
     for body, fragment in cases.items():
         answer = client.post("/api/render", params=ok, content=body)
@@ -241,7 +239,7 @@ def test_malformed_requests_get_a_4xx_line_and_the_server_goes_on(client):
     assert client.post("/api/render", params=ok, content=chunked()).status_code == 400
     long_path = client.get("/x" * 10_000, params=ok)
     assert long_path.status_code == 404 and len(long_path.text) <= 502  # the path is not echoed whole
-    for route in ("/api/render", "/api/pipeline.toml"):
+    for route in ("/api/render", "/api/pipeline.toml"):  # (found by an adversarial run: a 500, and a traceback)
         nested = client.post(route, params=ok, content=b'{"settings": ' + b"[" * 100_000 + b"]" * 100_000 + b"}")
         assert nested.status_code == 400 and "nested too deeply" in nested.text, route
     assert client.get("/no/such/file", params=ok).status_code == 404

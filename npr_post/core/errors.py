@@ -47,6 +47,6 @@ def not_a_file(path) -> str:
     folder' or 'is not a regular file' (a device, a FIFO), for a message."""
     import os
 
-    if not os.path.lexists(path) or (os.path.islink(path) and not os.path.exists(path)):
+    if not os.path.exists(path):  # (follows links: a dangling one does not exist)
         return "does not exist"
     return "is a folder, not a file" if os.path.isdir(path) else "is not a regular file"

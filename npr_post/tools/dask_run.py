@@ -23,6 +23,7 @@ log = logging.getLogger("npr_post")
 PLUGIN_NAME = "npr-post-gl"
 CONNECT_SECONDS = 10  # to reach the scheduler and hear it say so
 CONNECT_TIMEOUT = f"{CONNECT_SECONDS}s"
+START_ONE = "; start one with 'dask scheduler' and workers with 'dask worker ADDRESS'"
 
 try:
     from distributed import Client, WorkerPlugin, as_completed, get_worker
@@ -71,8 +72,7 @@ def run_on_dask(address: str, spec: BatchSpec, split):
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError) as exc:
-        raise UsageError(f"cannot reach the Dask scheduler at '{address}': {exc}; start one with "
-                         "'dask scheduler' and workers with 'dask worker ADDRESS'") from None
+        raise UsageError(f"cannot reach the Dask scheduler at '{address}': {exc}" + START_ONE) from None
     try:
         workers = len(client.scheduler_info().get("workers", {}))
         if not workers:
@@ -113,15 +113,14 @@ def check_scheduler(address: str) -> None:
         finally:
             comm.abort()
 
-    hint = "; start one with 'dask scheduler' and workers with 'dask worker ADDRESS'"
     try:
         answer = asyncio.run(asyncio.wait_for(identity(), CONNECT_SECONDS))
     except (TimeoutError, asyncio.TimeoutError):
         raise UsageError(f"cannot reach the Dask scheduler at '{address}': no answer within {CONNECT_SECONDS} s"
-                         + hint) from None
+                         + START_ONE) from None
     except Exception as exc:  # refused, unresolvable, garbage on the wire (MemoryError), TLS unset (TypeError)
         detail = "tls:// needs Dask's TLS settings (distributed.comm.tls in the Dask config)" \
             if address.startswith("tls://") and isinstance(exc, TypeError) else f"{type(exc).__name__}: {exc}"
-        raise UsageError(f"cannot reach the Dask scheduler at '{address}': {detail}" + hint) from None
+        raise UsageError(f"cannot reach the Dask scheduler at '{address}': {detail}" + START_ONE) from None
     if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
-        raise UsageError(f"'{address}' answers, but not as a Dask scheduler" + hint)
+        raise UsageError(f"'{address}' answers, but not as a Dask scheduler" + START_ONE)

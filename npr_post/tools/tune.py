@@ -622,7 +622,7 @@ def tune_input(input_text: str, pipeline: Pipeline, sweeps: list[Sweep], folder:
         target, name, drop_silhouette = choose_reference(reference, loaded.gpu, loaded.source, loaded.mesh,
                                                          camera.crease_angle)
         progress = Progress(math.prod(len(s.values) for s in sweeps))
-        subject = subject_box(read_value(loaded.gpu.complete(["coverage"]).roles["coverage"], "float"))
+        subject = subject_box(loaded.stylizer.coverage(loaded.gpu))
         result = run_sweeps(loaded.stylizer, pipeline, loaded.gpu, sweeps, target, name, tolerance,
                             drop_silhouette, progress, subject=subject)
         size = list(loaded.gpu.size)
