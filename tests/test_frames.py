@@ -188,8 +188,9 @@ def test_the_batch_record_serialises_each_entry_once(tmp_path, monkeypatch):
     for frame in range(1, 6):
         record.frames[f"/shot/c.{frame:04d}.png"] = {"frame": frame, "status": "done", "outputs": {"color": "x"}}
         record.save()
-    entries = [value for value in dumped if isinstance(value, dict)]
-    assert len(entries) == 5  # one per frame, not 1 + 2 + … + 5
+        record.save()  # (twice: without the cache every save dumps every entry again, 30 in all)
+    entries = [value for value in dumped if isinstance(value, dict) and "status" in value]
+    assert len(entries) == 5  # one per frame, not one per frame and save
     record.frames["/shot/c.0003.png"] = {"frame": 3, "status": "failed", "error": "bad"}
     record.save()
     assert [value for value in dumped if isinstance(value, dict)][-1]["status"] == "failed"
