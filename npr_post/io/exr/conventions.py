@@ -49,7 +49,8 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         # the planes the GPU packs them in (an upload then copies nothing more).
         if assumptions is not None:
             assumptions.extend(notes)
-        if any(part.data_window != part.display_window for part in layout.parts):
+        windowed = any(part.data_window != part.display_window for part in layout.parts)
+        if windowed:
             # Pixels of the display window outside the data are background (SPEC §2: never NaN).
             packed = _packed_windows(layout, planes)
             extra = _role_with_background(layout, planes)
@@ -64,7 +65,7 @@ def gbuffer_from(layout: Layout, planes: dict[str, np.ndarray], depth_convention
         others = {"silhouette": silhouette, "beauty": beauty, "albedo": albedo, "silhouette_proximity": proximity}
         return packed_gbuffer(packed, silhouette=silhouette, beauty=beauty, albedo=albedo,
                               silhouette_proximity=proximity,
-                              foreground=(_foreground(layout), others) if extra is not role else None,
+                              foreground=(_foreground(layout), others) if windowed else None,
                               albedo_source=str(header.get("npr_post/albedoSource", "default")),
                               world_to_camera=world_to_camera if world_to_camera is not None else np.eye(4),
                               world_to_ndc=world_to_ndc if world_to_ndc is not None else np.zeros((4, 4)),
