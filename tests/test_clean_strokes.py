@@ -216,11 +216,22 @@ def test_pixels_without_lines_keep_nothing_whether_or_not_a_speck_went(speck):
         assert (out["edge_type"][20:22, 5:75, 1] == 0.5).all()
 
 
+def _poison_outside(value) -> None:
+    """Every texel of `value`'s texture outside its box set to 1 (a line, were it read)."""
+    texture = value.texture
+    texels = np.frombuffer(texture.read(), np.float32).reshape(texture.height, texture.width, -1).copy()
+    x, y, width, height = value.bbox
+    inside = texels[y:y + height, x:x + width].copy()
+    texels[:] = 1.0
+    texels[y:y + height, x:x + width] = inside
+    texture.write(texels)
+
+
 def test_a_host_pass_reads_a_rendered_role_whole(device):
     """A G-buffer role fed straight to clean_strokes' host pass (here the silhouette of a
     render, which is drawn only inside its box, the rest stale): the pass reads it filled
     (GpuGBuffer.complete), so the map is the one from the same G-buffer read back whole and
-    uploaded, and the stale texels never reach the host."""
+    uploaded, and the stale texels (here lines: 1 in every channel) never reach the host."""
     import npr_post
     from npr_post.core.resources import bundled_mesh
     from npr_post.gpu.stylizer import Stylizer
@@ -233,7 +244,9 @@ def test_a_host_pass_reads_a_rendered_role_whole(device):
     camera = npr_post.orbit_camera(*mesh.bounding_sphere(), size=(240, 180), azimuth=200)
     stylizer = Stylizer(device)
     with stylizer.render(mesh, camera, silhouette_width="2", samples=1) as gpu:
-        assert gpu.roles["silhouette"].bbox is not None  # (drawn inside its box only)
+        silhouette = gpu.roles["silhouette"]
+        assert silhouette.bbox is not None  # (drawn inside its box only)
+        _poison_outside(silhouette)
         rendered = stylizer.run(pipeline, gpu)["edges"]
         gbuffer = stylizer.read(gpu)
     with stylizer.upload(gbuffer) as gpu:
