@@ -89,6 +89,19 @@ def _poison_free_textures(pool) -> None:
                     texture.write(b"\xff" * (width * height * texture.components))
 
 
+def _stale_outside(value) -> bool:
+    """Whether every texel of `value`'s texture outside its box still holds the poison the
+    pool handed over (_poison_free_textures), and some texel inside does not."""
+    texture = value.texture
+    texels = np.frombuffer(texture.read(), np.float32 if texture.dtype == "f4" else np.uint8)
+    texels = texels.reshape(texture.height, texture.width, texture.components)
+    poison = 1000 if texture.dtype == "f4" else 255
+    x, y, width, height = value.bbox
+    outside = np.ones(texels.shape[:2], bool)
+    outside[y:y + height, x:x + width] = False
+    return bool((texels[outside] == poison).all() and (texels[~outside] != poison).any())
+
+
 def _runnable_on_a_mesh():
     return [name for name in bundled_pipelines() if name != "lines_over_beauty"]  # (a foreign render's beauty)
 
@@ -145,6 +158,9 @@ def test_a_rendered_gbuffer_reads_back_whole(device, samples):
             with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=samples, albedo=True) as gpu:
                 assert (gpu.bbox is None) == (gpu_mesh is whole)
                 if gpu_mesh is boxed:  # a read that skips the fill is refused, not wrong
+                    boxed_roles = {name: value for name, value in gpu.roles.items() if value.bbox is not None}
+                    assert {"depth", "normal", "coverage", "silhouette"} <= set(boxed_roles)
+                    assert [name for name, value in boxed_roles.items() if not _stale_outside(value)] == []
                     with pytest.raises(ValueError, match="stale"):
                         read_value(gpu.roles["depth"], "float")
                 coverage = stylizer.coverage(gpu)
@@ -267,13 +283,12 @@ def _sphere_gbuffer(stylizer):
         return stylizer.read(gpu)
 
 
-def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch):
-    """An upload writes each texture only inside the bbox of its arrays; the texels outside
-    (here poisoned) are stale, each role says so (TextureValue.bbox), reads clamp to the box
-    and a read-back fills them first: every role reads back as uploaded, and every bundled
-    pipeline gives the bytes of an upload that writes every texel."""
-    import npr_post.gpu.textures as textures
-
+def test_an_upload_writes_only_its_box_and_reads_back_whole(device):
+    """An upload writes each texture only inside the bbox of its arrays: the texels outside
+    keep the poison the pool handed over (read from the textures themselves), each role says
+    they are stale (TextureValue.bbox), and a read-back fills them first, so every role reads
+    back as uploaded. (That the pipelines give the bytes of an upload that writes every texel
+    is test_an_uploaded_gbuffers_bbox_changes_no_byte.)"""
     stylizer = Stylizer(device)
     gbuffer = _sphere_gbuffer(stylizer)
     _poison_free_textures(device.pool)
@@ -281,26 +296,14 @@ def test_an_upload_writes_only_its_box_and_reads_back_whole(device, monkeypatch)
         box = gpu.bbox
         assert box is not None and box[2] * box[3] < 0.5 * 300 * 200
         assert {value.bbox for value in gpu.roles.values()} == {box}
+        for name, value in gpu.roles.items():
+            assert _stale_outside(value), name
         with pytest.raises(ValueError, match="stale"):
             read_value(gpu.roles["depth"], "float")
         back = stylizer.read(gpu)
     for role in ("depth", "normal", "pref", "uv", "ndotl", "id", "coverage", "silhouette", "albedo",
                  "silhouette_proximity"):
         np.testing.assert_array_equal(getattr(back, role), getattr(gbuffer, role), err_msg=role)
-    for name in _runnable_on_a_mesh():
-        pipeline = load_pipeline(name)
-        encoded = {n for n in pipeline.outputs if pipeline.output_is_color(n)}
-        results = []
-        for whole in (True, False):
-            with monkeypatch.context() as patch:
-                if whole:
-                    patch.setattr(textures, "of_arrays", lambda arrays, size, known=None: None)
-                _poison_free_textures(device.pool)
-                with stylizer.upload(gbuffer) as gpu:
-                    assert (gpu.bbox is None) == whole
-                    results.append(stylizer.run(pipeline, gpu, encoded=encoded))
-        for output in results[1]:
-            np.testing.assert_array_equal(results[0][output], results[1][output], err_msg=f"{name}.{output}")
 
 
 def test_completing_some_roles_fills_only_their_textures(device):
