@@ -323,6 +323,11 @@ def test_bad_input_and_a_port_in_use_are_one_line(tmp_path):
     # An address no interface has (TEST-NET-3, RFC 5737) is the address's fault, not the port's.
     foreign = run_subprocess("serve", "spot", "-p", "comic", "--host", "203.0.113.77", "--port", "0", timeout=60)
     assert_one_line_error(foreign.returncode, foreign.stderr, 2, "--host 203.0.113.77 is not an address of this machine")
+    # --samples on saved buffers, one file or a sequence, as stylize refuses it (before any port).
+    assert run_subprocess("render", "spot", "-o", tmp_path / "gb.####.exr", "--frames", "1-2", "--size", "32x24").returncode == 0
+    for exr in ("gb.0001.exr", "gb.####.exr"):
+        sampled = run_subprocess("serve", tmp_path / exr, "-p", "comic", "--samples", "2", "--port", "0", timeout=60)
+        assert_one_line_error(sampled.returncode, sampled.stderr, 2, "--samples 2 needs a mesh input")
 
 
 # ---------------------------------------------------------------- the real server, in a child process

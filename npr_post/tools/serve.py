@@ -98,9 +98,10 @@ class Session:
         else:
             source, is_exr = input_path(input_text)
             self.jobs = {None: sequence.FrameJob(None, str(source), {}, camera, is_exr)}
-            if is_exr and camera.samples not in (None, 1):
-                raise UsageError(f"--samples {camera.samples} needs a mesh input: '{source}' holds one sample "
-                                 "per pixel")
+        first = next(iter(self.jobs.values()))
+        if first.is_exr and camera.samples not in (None, 1):  # (a sequence too, as stylize refuses it)
+            raise UsageError(f"--samples {camera.samples} needs a mesh input: '{input_text if first.frame is not None else first.input}' "
+                             "holds one sample per pixel")
         self.gl = ThreadPoolExecutor(1, thread_name_prefix="npr-serve-gl")
         self._frame = _UNLOADED
         self._full = self._preview = self._mesh = self._gpu_mesh = self._silhouette = None
