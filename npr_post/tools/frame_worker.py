@@ -23,7 +23,7 @@ import os
 import pickle
 import socket
 import time
-from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,7 +39,7 @@ from npr_post.io.batch_record import file_state
 from npr_post.io.gbuffer_file import write_gbuffer
 from npr_post.io.mesh import load_mesh
 from npr_post.nodes import REGISTRY
-from npr_post.tools.inputs import CameraOptions, ExrOptions, preparable, read_exr, render_mesh
+from npr_post.tools.inputs import CameraOptions, ExrOptions, preparable, read_exr, render_mesh, when_header
 from npr_post.tools.stylize import encoded_outputs, write_images
 
 
@@ -150,12 +150,9 @@ class FrameWorker:
         stylizer = self.stylizer
         if self.spec.command != "stylize" or not job.is_exr:
             return
-        wait([header, read], return_when=FIRST_COMPLETED)
-        if header.done() and header.result() is not None:  # (a file that failed first: no textures)
-            size, roles = header.result()
-            targets = {name: Path(path) for name, path in job.outputs.items()}
-            stylizer.reserve(self.pipeline, size, set(targets), encoded_outputs(self.pipeline, targets),
-                             upload_roles=roles)
+        targets = {name: Path(path) for name, path in job.outputs.items()}
+        when_header(header, read, lambda size, roles: stylizer.reserve(
+            self.pipeline, size, set(targets), encoded_outputs(self.pipeline, targets), upload_roles=roles))
 
     def _read(self, job: FrameJob, header: Future | None = None):
         """(payload, input state, seconds): a decoded G-buffer, or the mesh and its upload.

@@ -181,11 +181,7 @@ def load_input(text: str, pipeline: Pipeline, camera: CameraOptions = CameraOpti
                                      on_layout=lambda layout: header.set_result(preparable(layout)))
             stylizer = Stylizer(device, fuse)
             if prepare is not None:
-                wait([header, decoding], return_when=FIRST_COMPLETED)
-                # (a file that fails before its header is checked, or one not worth it: no textures)
-                if header.done() and header.result() is not None:
-                    size, upload_roles = header.result()
-                    prepare(stylizer, size, upload_roles=upload_roles)
+                when_header(header, decoding, lambda size, roles: prepare(stylizer, size, upload_roles=roles))
             gbuffer = decoding.result()
         return LoadedInput(stylizer, stylizer.upload(gbuffer, camera.light), source, True)
     # The mesh loads on a thread too (trimesh's parsing, the normals), while this one makes the
@@ -220,6 +216,15 @@ def preparable(layout, windowed: bool = False) -> tuple[tuple[int, int], set[str
             not windowed and any(p.data_window != p.display_window for p in layout.parts)):
         return None
     return layout.size, set(layout.roles)
+
+
+def when_header(header: Future, reading: Future, reserve) -> None:
+    """Wait until the reader has an EXR's header (`header`: preparable's answer) or has
+    finished, then `reserve(size, roles)`: not for a file that failed before its header was
+    checked, nor one not worth it (None)."""
+    wait([header, reading], return_when=FIRST_COMPLETED)
+    if header.done() and header.result() is not None:
+        reserve(*header.result())
 
 
 def render_mesh(stylizer: Stylizer, mesh: Mesh, pipeline: Pipeline, camera: CameraOptions,
