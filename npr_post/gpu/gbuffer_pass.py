@@ -243,22 +243,24 @@ class GBufferPass:
 
     def draw(self, gpu_mesh: GpuMesh, camera: Camera, light=DEFAULT_LIGHT,
              silhouette_width: float | None = None, silhouette_method: str = "adjacency",
-             albedo: bool = False, area: bool = False, silhouette_reach: float = 0.0,
+             albedo: bool = False, samples: int = 1, silhouette_reach: float = 0.0,
              silhouette_by_depth: tuple[float, float, float] | None = None) -> GpuGBuffer:
         """Render the G-buffer into pooled GPU textures (nothing is read back).
 
         The caller owns the result until it releases it. silhouette_width: line width in
         pixels for the silhouette pass; None skips it. silhouette_method: see
         `SilhouettePass.draw` (`brute` is the tests' reference). albedo: also run the albedo
-        pass (`gbuffer.albedo`). area: `gbuffer.coverage` becomes each texel's covered share
-        from 4x multisampling (`AreaPass`; for supersampled renders). silhouette_reach: with
+        pass (`gbuffer.albedo`). samples: N when the camera is N×N samples per output pixel
+        (Stylizer.render): above 1, `gbuffer.coverage` becomes each texel's covered share
+        from 4x multisampling (`AreaPass`), and a size past the limits names --samples. silhouette_reach: with
         the silhouette pass, also draw `gbuffer.silhouette_proximity` that many pixels out
         (what a saved G-buffer needs to have its silhouette drawn again at another width).
         silhouette_by_depth: (near_depth, far_depth, far_width), the silhouette's width by depth.
         """
         device, ctx = self.device, self.device.ctx
         size = (camera.width, camera.height)
-        check_size(ctx, *size)
+        check_size(ctx, *size, samples)
+        area = samples > 1  # the covered share of each supersample too: 4N² samples a pixel
         light = unit_light(light)
         pool = device.pool
         culls = gpu_mesh.culls(camera)
@@ -334,7 +336,7 @@ class GBufferPass:
         return GpuGBuffer(frame, roles, camera.world_to_camera.copy(),
                           camera.world_to_ndc.copy(), light, gpu_mesh.uv_source, pool, owned,
                           albedo_source=gpu_mesh.albedo_source, objects=gpu_mesh.objects, bbox=bbox,
-                          fill=functools.partial(fill_all, device))
+                          fill=functools.partial(fill_all, device), samples=samples)
 
     @staticmethod
     def _bbox(box, camera: Camera, silhouette_width, silhouette_reach, silhouette_by_depth):

@@ -72,18 +72,15 @@ class Stylizer:
         gpass = self.device.gbuffer_pass
         width = None if silhouette_width is None else line_width_pixels(silhouette_width, camera.height) * samples
         if samples > 1:
-            check_size(self.ctx, camera.width * samples, camera.height * samples, samples)
             camera = replace(camera, width=camera.width * samples, height=camera.height * samples)
-        area = samples > 1  # the covered share of each supersample too: 4N² samples a pixel
         reach = float(silhouette_reach) * samples
         if isinstance(mesh, GpuMesh):
-            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach,
+            gpu = gpass.draw(mesh, camera, light, width, albedo=albedo, samples=samples, silhouette_reach=reach,
                              silhouette_by_depth=silhouette_by_depth)
         else:
             with gpass.upload(mesh) as gpu_mesh:  # GL keeps the buffers until the queued draw has used them
-                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, area=area, silhouette_reach=reach,
-                                 silhouette_by_depth=silhouette_by_depth)
-        gpu.samples = samples
+                gpu = gpass.draw(gpu_mesh, camera, light, width, albedo=albedo, samples=samples,
+                                 silhouette_reach=reach, silhouette_by_depth=silhouette_by_depth)
         return gpu
 
     def upload(self, gbuffer: GBuffer, light=None) -> GpuGBuffer:
