@@ -48,6 +48,8 @@ speed drifts between runs, hence its 11.5 above).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 from npr_post.core.camera import Camera
 from npr_post.core.resources import shader_source, with_define
 from npr_post.gpu.context import restore_state, scissoring, show_front_faces
@@ -61,6 +63,17 @@ from npr_post.gpu.textures import TARGETS
 # 1 also holds an edge-on sliver's far edge, which the edge test may not count as contour.
 # (The tests see 0.5 suffice and 0.25 miss texels.)
 OUTLINE_REACH = 1.0
+
+
+class _Draw(NamedTuple):
+    """One of the area pass's full-box draws after the union draw."""
+
+    shader: str
+    targets: list  # the textures it writes
+    reads: dict  # {sampler uniform: texture}, besides the multisampled coverage and centre flags
+    mask: tuple | None = None  # colour mask; None: every channel
+    reads_albedo: bool = False
+    blends: bool = False  # by MAX over what the targets hold
 
 
 class AreaPass:
@@ -133,21 +146,18 @@ class AreaPass:
 
                 planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
                 names = [*TARGETS] + (["albedo"] if albedo is not None else [])
-                # (shader, its targets, the textures it reads, colour mask, whether it reads the
-                # albedo, whether it blends by MAX: the lines over what is there)
-                draws = [("area_spread.frag", planes, dict(zip(names, planes)), None, albedo is not None, False)]
-                if silhouette is not None:
-                    draws.append(("area_lines.frag", [silhouette], {"silhouette": silhouette}, None, False, True))
-                draws.append(("area_share.frag", [textures["pref_coverage"]], {}, (False, False, False, True), False,
-                              False))
-                for name, targets, reads, mask, reads_albedo, blends in draws:
-                    program, vao = self._program(name, reads_albedo, outline is not None)
+                draws = [_Draw("area_spread.frag", planes, dict(zip(names, planes)), reads_albedo=albedo is not None)]
+                if silhouette is not None:  # (the lines by MAX over what is there)
+                    draws.append(_Draw("area_lines.frag", [silhouette], {"silhouette": silhouette}, blends=True))
+                draws.append(_Draw("area_share.frag", [textures["pref_coverage"]], {}, mask=(False, False, False, True)))
+                for draw in draws:
+                    program, vao = self._program(draw.shader, draw.reads_albedo, outline is not None)
                     for unit, (uniform, texture) in enumerate([("multisampled", multisampled), ("centre", centre),
-                                                              *reads.items()]):
+                                                              *draw.reads.items()]):
                         program[uniform].value = unit
                         texture.use(location=unit)
-                    scissor(device.framebuffer(targets), box, mask).use()
-                    ctx.enable_only(ctx.BLEND if blends else 0)
+                    scissor(device.framebuffer(draw.targets), box, draw.mask).use()
+                    ctx.enable_only(ctx.BLEND if draw.blends else 0)
                     ctx.blend_equation = ctx.MAX
                     device.wait_before_draw()  # (it samples the union draw's and the G-buffer pass's targets)
                     if outline is None:
