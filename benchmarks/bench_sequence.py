@@ -78,13 +78,8 @@ def threads_versus_one(function, items, repeats: int = 3) -> tuple[float, float]
     ones, twos = [], []
     with ThreadPoolExecutor(2) as pool:
         for _ in range(repeats):
-            start = time.perf_counter()
-            for item in items:
-                function(item)
-            ones.append(time.perf_counter() - start)
-            start = time.perf_counter()
-            list(pool.map(function, items))
-            twos.append(time.perf_counter() - start)
+            ones.append(_seconds(lambda: [function(item) for item in items]))
+            twos.append(_seconds(lambda: list(pool.map(function, items))))
     return statistics.median(ones), statistics.median(twos)
 
 
