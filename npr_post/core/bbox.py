@@ -82,6 +82,16 @@ def differing_extent(bits: np.ndarray, reference, channels: int = 1) -> tuple[in
     return int(columns[0]), int(rows[0]), int(columns[-1]), int(rows[-1])
 
 
+def united(extents) -> tuple[int, int, int, int] | None:
+    """The smallest (x0, y0, x1, y1), inclusive, holding every one of `extents` (None ones
+    skipped); None where there is none."""
+    extents = [extent for extent in extents if extent is not None]
+    if not extents:
+        return None
+    x0, y0, x1, y1 = zip(*extents)
+    return min(x0), min(y0), max(x1), max(y1)
+
+
 def of_arrays(arrays, size: tuple[int, int], known: tuple[int, int, int, int] | None = None) -> BBox | None:
     """The bbox of images uploaded as they are: outside it each of `arrays` ((H, W) or
     (H, W, C) float32, rows = texel y) holds the value of its first texel, bit for bit (NaN
@@ -94,18 +104,15 @@ def of_arrays(arrays, size: tuple[int, int], known: tuple[int, int, int, int] | 
     without a search."""
     width, height = size
     if known is not None and not (known[0] <= 0 <= known[2] and known[1] <= 0 <= known[3]):
-        left, bottom = max(known[0], 0), max(known[1], 0)
-        right, top = min(known[2], width - 1), min(known[3], height - 1)
+        extent = max(known[0], 0), max(known[1], 0), min(known[2], width - 1), min(known[3], height - 1)
     else:
-        top = right = -1
-        bottom, left = height, width
+        extents = []
         for array in arrays:
             flat = np.ascontiguousarray(array, dtype=np.float32).reshape(height, -1).view(np.uint32)
             channels = flat.shape[1] // width
-            extent = differing_extent(flat, np.tile(flat[0, :channels], width), channels)
-            if extent is not None:
-                left, bottom = min(left, extent[0]), min(bottom, extent[1])
-                right, top = max(right, extent[2]), max(top, extent[3])
-    if top < bottom or right < left:  # every texel the background's
+            extents.append(differing_extent(flat, np.tile(flat[0, :channels], width), channels))
+        extent = united(extents)
+    if extent is None or extent[3] < extent[1] or extent[2] < extent[0]:  # every texel the background's
         return grow((0, 0, 0, 0), 1, size)
+    left, bottom, right, top = extent
     return grow((left, bottom, right - left + 1, top - bottom + 1), 1, size)

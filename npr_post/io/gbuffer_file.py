@@ -21,7 +21,7 @@ import numpy as np
 
 from npr_post.core.version import __version__
 from npr_post.core.errors import InputError, UsageError, first_line, not_a_file
-from npr_post.core.bbox import differing_extent
+from npr_post.core.bbox import differing_extent, united
 from npr_post.core.camera import camera_problem, from_exr_matrices, to_exr_matrices
 from npr_post.io.atomic import atomic_output
 from npr_post.io.exr import load_gbuffer
@@ -83,13 +83,9 @@ def _foreground_window(channels: dict[str, np.ndarray]) -> tuple[int, int, int, 
     """(x0, y0, x1, y1), inclusive, rows top first: the smallest box outside which every
     channel holds its role's background bit for bit (−0 and NaN count as foreground); the
     top-left texel when there is none (EXR has no empty data window)."""
-    extents = [differing_extent(array.view(np.uint32), np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32))
-               for name, array in channels.items()]
-    extents = [extent for extent in extents if extent is not None]
-    if not extents:
-        return 0, 0, 0, 0
-    return (min(e[0] for e in extents), min(e[1] for e in extents),
-            max(e[2] for e in extents), max(e[3] for e in extents))
+    extent = united(differing_extent(array.view(np.uint32), np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32))
+                    for name, array in channels.items())
+    return (0, 0, 0, 0) if extent is None else extent
 
 
 def _imath_matrix(matrix: np.ndarray) -> np.ndarray:
