@@ -22,7 +22,7 @@ from npr_post.io.exr.roles import check_usable, find_roles, qualify, views_of
 EXTRA_ROLES = ("silhouette", "silhouette_proximity", "beauty", "albedo")  # what no G-buffer needs; every other role the nodes' defaults use
 
 __all__ = ["DEPTH_CONVENTIONS", "MAX_MEGAPIXELS", "NORMAL_SPACES", "Layout", "check_usable", "gbuffer_from",
-           "is_exr_file", "keep_roles", "load_gbuffer", "read_layout", "read_pixels"]
+           "is_exr_file", "load_gbuffer", "read_layout", "read_pixels"]
 
 
 def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, str] | None = None,
@@ -43,7 +43,7 @@ def read_layout(path: str | Path, view: str | None = None, mapping: dict[str, st
     return layout
 
 
-def keep_roles(layout: Layout, roles: set[str] | None) -> None:
+def _keep_roles(layout: Layout, roles: set[str] | None) -> None:
     """Drop from the layout the extra roles (EXTRA_ROLES) that `roles` does not name; None
     keeps them all."""
     if roles is not None:
@@ -62,7 +62,7 @@ def load_gbuffer(path: str | Path, view: str | None = None, mapping: dict[str, s
     on_layout: called with the checked Layout before any pixel is decoded (a caller on another
     thread learns the size and the roles early: npr_post.tools.inputs.load_input)."""
     layout = read_layout(path, view, mapping, max_megapixels)
-    keep_roles(layout, roles)
+    _keep_roles(layout, roles)
     try:
         check_usable(layout, relight)
     except InputError:
