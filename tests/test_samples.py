@@ -172,9 +172,9 @@ def test_the_rim_drawn_over_the_outline_edges_is_the_rim_drawn_over_the_box(devi
 
 def test_unclipped_says_whether_a_clip_plane_cuts_the_mesh(device):
     """A clip plane cuts an outline of its own into the picture, on no edge of the mesh: the
-    area pass then draws its rim over the whole box (GpuMesh.unclipped is False). (That the box
-    path matters there is not shown by a picture: the near plane's hole in a sphere shows its
-    inside, covered, and no test has a clip-plane outline against the background.)"""
+    area pass then draws its rim over the whole box (GpuMesh.unclipped is False). (The near
+    plane's hole in a sphere shows its inside, covered: that the box path matters is shown on
+    a cut against the background, test_a_near_plane_cut_against_the_background_gets_its_covered_share.)"""
     from dataclasses import replace
 
     vertices, faces = sphere_mesh([0, 0, 0], 1.0, subdivisions=3)
@@ -183,6 +183,67 @@ def test_unclipped_says_whether_a_clip_plane_cuts_the_mesh(device):
         assert gpu_mesh.unclipped(camera)
         assert not gpu_mesh.unclipped(replace(camera, near=2.5))
         assert not gpu_mesh.unclipped(replace(camera, far=3.5))
+
+
+def _floor_area(camera, rotation, half: float = 1.0, margin: float = 0.03):
+    """(covered share, whether every ray of the pixel meets the floor's plane inside |x|, |z| ≤
+    half − margin) of each pixel, for the square |x|, |z| ≤ half of y = 0 turned by `rotation`
+    (world = rotation @ floor), cut by the camera's near plane: K×K rays through the pixel,
+    built from the camera's own matrices, kept where they meet the square at a view depth past
+    `camera.near` (independent of the renderer)."""
+    width, height = camera.width, camera.height
+    inverse = np.linalg.inv(camera.world_to_ndc)
+    origin = np.linalg.inv(camera.world_to_camera)[:3, 3]
+    offsets = (np.arange(K) + 0.5) / K
+    x, y = np.meshgrid((np.arange(width)[:, None] + offsets).ravel() / width * 2 - 1,
+                       1 - (np.arange(height)[:, None] + offsets).ravel() / height * 2)
+    far = np.stack([x, y, np.ones_like(x), np.ones_like(x)], -1) @ inverse.T
+    direction = far[..., :3] / far[..., 3:] - origin
+    local_origin, local_direction = rotation.T @ origin, direction @ rotation  # (floor coordinates)
+    t = -local_origin[1] / local_direction[..., 1]
+    hit, local = origin + t[..., None] * direction, local_origin + t[..., None] * local_direction
+    depth = -(np.concatenate([hit, np.ones_like(t)[..., None]], -1) @ camera.world_to_camera.T)[..., 2]
+    inside = (t > 0) & (np.abs(local[..., 0]) <= half) & (np.abs(local[..., 2]) <= half)
+    away = (t > 0) & (np.abs(local[..., 0]) <= half - margin) & (np.abs(local[..., 2]) <= half - margin)
+    covered = inside & (depth >= camera.near)
+    return (covered.reshape(height, K, width, K).mean(axis=(1, 3)),
+            away.reshape(height, K, width, K).all(axis=(1, 3)))
+
+
+def test_a_near_plane_cut_against_the_background_gets_its_covered_share(device, monkeypatch):
+    """The near plane cuts a tilted floor seen from above: the cut is an outline against the
+    background on no edge of the mesh, so the area pass draws its rim over the box
+    (GpuMesh.unclipped is False), and the cut's pixels get their covered share as the mesh's
+    own boundary's do. Drawn over the outline edges' quads instead, the cut keeps the N×N grid's
+    stair-steps (mean error 0.057 at N = 2 against 0.020 over the box; analytic area, K² rays)."""
+    from dataclasses import replace
+
+    from npr_post.gpu.gbuffer_pass import GpuMesh
+
+    n = 8
+    u, v = np.meshgrid(np.linspace(-1, 1, n), np.linspace(-1, 1, n))
+    tilt = np.radians(25.0)  # (turned about the view's forward axis, so that the cut is a slant in the image)
+    rotation = np.array([[np.cos(tilt), -np.sin(tilt), 0], [np.sin(tilt), np.cos(tilt), 0], [0, 0, 1]])
+    vertices = (np.stack([u, np.zeros_like(u), v], -1).reshape(-1, 3) @ rotation.T).astype(np.float32)
+    index = np.arange(n * n).reshape(n, n)
+    a, b, c, d = index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, 1:].ravel(), index[1:, :-1].ravel()
+    floor = mesh_from_arrays(vertices, np.concatenate([np.stack([a, b, c], -1), np.stack([a, c, d], -1)]))
+    camera = orbit_camera([0, 0, 0], 1.5, size=(W, H), distance=2.0, azimuth=0, elevation=40)
+    camera = replace(camera, near=2.8)  # (the eye 3 from the centre: the near part of the floor cut off)
+    area, away = _floor_area(camera, rotation)
+    cut = away & (area > 0) & (area < 1)  # partly covered only for the near plane
+    assert cut.sum() > 100
+    stylizer = Stylizer(device)
+    errors = {}
+    with stylizer.upload_mesh(floor) as gpu_mesh:
+        assert not gpu_mesh.unclipped(camera)
+        for path in ("box", "quads"):
+            if path == "quads":
+                monkeypatch.setattr(GpuMesh, "unclipped", lambda self, camera: True)
+            with stylizer.render(gpu_mesh, camera, silhouette_width="2", samples=2) as gpu:
+                shares = stylizer.coverage(gpu).reshape(H, 2, W, 2).mean(axis=(1, 3))  # (the box resolve)
+                errors[path] = float(np.abs(shares - area)[cut].mean())
+    assert errors["box"] < 0.03 and errors["box"] < 0.5 * errors["quads"], errors
 
 
 def test_the_built_in_path_beats_rendering_bigger_and_area_downscaling(device, sphere):
