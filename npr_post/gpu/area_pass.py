@@ -146,7 +146,8 @@ class AreaPass:
 
                 planes = [textures[name] for name in TARGETS] + ([albedo] if albedo is not None else [])
                 names = [*TARGETS] + (["albedo"] if albedo is not None else [])
-                draws = [_Draw("area_spread.frag", planes, dict(zip(names, planes)), reads_albedo=albedo is not None)]
+                draws = [_Draw("area_spread.frag", planes, dict(zip(names, planes)),
+                               reads_albedo=albedo is not None)]
                 if silhouette is not None:  # (the lines by MAX over what is there)
                     draws.append(_Draw("area_lines.frag", [silhouette], {"silhouette": silhouette}, blends=True))
                 draws.append(_Draw("area_share.frag", [textures["pref_coverage"]], {}, mask=(False, False, False, True)))

@@ -252,9 +252,10 @@ class GBufferPass:
         `SilhouettePass.draw` (`brute` is the tests' reference). albedo: also run the albedo
         pass (`gbuffer.albedo`). samples: N when the camera is N×N samples per output pixel
         (Stylizer.render): above 1, `gbuffer.coverage` becomes each texel's covered share
-        from 4x multisampling (`AreaPass`), and a size past the limits names --samples. silhouette_reach: with
-        the silhouette pass, also draw `gbuffer.silhouette_proximity` that many pixels out
-        (what a saved G-buffer needs to have its silhouette drawn again at another width).
+        from 4x multisampling (`AreaPass`), and a size past the limits names --samples.
+        silhouette_reach: with the silhouette pass, also draw `gbuffer.silhouette_proximity`
+        that many pixels out (what a saved G-buffer needs to have its silhouette drawn again
+        at another width).
         silhouette_by_depth: (near_depth, far_depth, far_width), the silhouette's width by depth.
         """
         device, ctx = self.device, self.device.ctx

@@ -83,8 +83,8 @@ def _foreground_window(channels: dict[str, np.ndarray]) -> tuple[int, int, int, 
     """(x0, y0, x1, y1), inclusive, rows top first: the smallest box outside which every
     channel holds its role's background bit for bit (−0 and NaN count as foreground); the
     top-left texel when there is none (EXR has no empty data window)."""
-    extent = united(differing_extent(array.view(np.uint32), np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32))
-                    for name, array in channels.items())
+    background = {name: np.float32(ROLES[CHANNELS[name][0]][1]).view(np.uint32) for name in channels}
+    extent = united(differing_extent(array.view(np.uint32), background[name]) for name, array in channels.items())
     return (0, 0, 0, 0) if extent is None else extent
 
 

@@ -100,8 +100,8 @@ class Session:
             self.jobs = {None: sequence.FrameJob(None, str(source), {}, camera, is_exr)}
         first = next(iter(self.jobs.values()))
         if first.is_exr and camera.samples not in (None, 1):  # (a sequence too, as stylize refuses it)
-            raise UsageError(f"--samples {camera.samples} needs a mesh input: '{input_text if first.frame is not None else first.input}' "
-                             "holds one sample per pixel")
+            named = input_text if first.frame is not None else first.input
+            raise UsageError(f"--samples {camera.samples} needs a mesh input: '{named}' holds one sample per pixel")
         self.gl = ThreadPoolExecutor(1, thread_name_prefix="npr-serve-gl")
         self._frame = _UNLOADED
         self._full = self._preview = self._mesh = self._gpu_mesh = self._silhouette = None
