@@ -128,6 +128,49 @@ def test_set_overrides_take_toml_values_and_are_validated():
                                         "bad-override"]
 
 
+def test_parameter_values_are_held_to_their_declared_type_and_range():
+    """At the ends of a declared range (toon.ambient in [0, 1]) and just past them; a boolean
+    is no number (TOML keeps them apart, Python's bool is an int); a colour is three numbers."""
+    assert parse_pipeline(CHAIN, overrides=["b.ambient=1.0"]).nodes["b"].params["ambient"] == 1.0
+    assert parse_pipeline(CHAIN, overrides=["b.ambient=0"]).nodes["b"].params["ambient"] == 0.0
+    for override, kind, fragment in [("b.ambient=1.01", "out-of-range", "out of range [0, 1]"),
+                                     ("b.ambient=-0.01", "out-of-range", "out of range [0, 1]"),
+                                     ("b.ambient=nan", "out-of-range", "nan"),
+                                     ("b.levels=true", "bad-value", "expected a whole number"),
+                                     ("b.levels=2.5", "bad-value", "expected a whole number"),
+                                     ("b.ambient=true", "bad-value", "expected a number"),
+                                     ("b.base_color=[1, 0, 0, 1]", "bad-value", "expected a colour"),
+                                     ("b.base_color=[1, 0]", "bad-value", "expected a colour"),
+                                     ("b.base_color=[1, true, 0]", "bad-value", "expected a colour")]:
+        issues = issues_of(CHAIN, overrides=[override])
+        assert [i.kind for i in issues] == [kind], override
+        assert fragment in str(issues[0]), (override, str(issues[0]))
+
+
+def test_culled_nodes_are_checked_for_cycles_too():
+    """Two composites feeding each other that no output reaches: still a cycle, reported."""
+    text = CHAIN + ('[nodes.x]\ntype = "composite"\ninputs = { base = "y.color" }\n'
+                    '[nodes.y]\ntype = "composite"\ninputs = { base = "x.color" }\n')
+    cycles = [i for i in issues_of(text) if i.kind == "cycle"]
+    assert len(cycles) == 1
+    assert "x -> y -> x" in cycles[0].message or "y -> x -> y" in cycles[0].message
+
+
+def test_the_pipeline_hash_sees_every_output_and_parameter_but_not_the_name():
+    """What a batch record compares (graph.writer.pipeline_hash): two outputs swapped between
+    sockets, or a parameter, change it; the name and the doc do not, nor a parameter set to
+    its default."""
+    from npr_post.graph.writer import pipeline_hash
+
+    two = CHAIN.replace('outputs = { color = "c.color" }', 'outputs = { a = "b.color", b = "c.color" }')
+    swapped = CHAIN.replace('outputs = { color = "c.color" }', 'outputs = { a = "c.color", b = "b.color" }')
+    hashes = [pipeline_hash(parse_pipeline(text)) for text in (two, swapped)]
+    assert hashes[0] != hashes[1]
+    assert pipeline_hash(parse_pipeline(two.replace('name = "chain"', 'name = "other"\ndoc = "a doc"'))) == hashes[0]
+    assert pipeline_hash(parse_pipeline(two, overrides=["b.levels=5"])) == hashes[0]  # (5: the default)
+    assert pipeline_hash(parse_pipeline(two, overrides=["b.levels=3"])) != hashes[0]
+
+
 def test_syntax_errors_are_one_issue():
     assert [i.kind for i in issues_of("[pipeline\nname=")] == ["syntax"]
 

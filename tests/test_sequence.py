@@ -117,6 +117,90 @@ def test_rerun_skips_what_is_done_and_redoes_what_changed(cli, exr_sequence, tmp
     assert run("--frames", "2-4x2", "--force")["done"] == [2, 4]
 
 
+@pytest.fixture
+def rerun(cli, exr_sequence, tmp_path):
+    """(run, inputs, out): run(*extra) stylises a 4-frame copy of the sequence (in `inputs`)
+    through comic into `out` and returns the --json summary, asserting exit 0 (its stderr
+    in run.err)."""
+    inputs, out = tmp_path / "in", tmp_path / "out"
+    inputs.mkdir()
+    out.mkdir()
+    for frame in (1, 2, 3, 4):
+        (inputs / f"gb.{frame:04d}.exr").write_bytes((exr_sequence / f"gb.{frame:04d}.exr").read_bytes())
+
+    def run(*extra):
+        code, stdout, err = cli("stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png",
+                                "--json", *extra)
+        assert code == 0, err
+        run.err = err
+        return json.loads(stdout)
+
+    assert run()["done"] == [1, 2, 3, 4]
+    return run, inputs, out
+
+
+def test_a_changed_file_is_seen_whatever_its_size_and_mtime_keep(exr_sequence, rerun):
+    """A file's recorded state is trusted without hashing only while its size and mtime both
+    match: an input changed in place at the same size (a re-render of an uncompressed EXR; here
+    one character of its version attribute), one copied in with the recorded mtime kept (cp -p,
+    rsync -t), an output overwritten rather than deleted: each frame is redone, and only it."""
+    import npr_post
+
+    run, inputs, out = rerun
+    version = npr_post.__version__.encode()
+    data = (inputs / "gb.0002.exr").read_bytes()
+    assert data.count(version) == 1
+    same_size = data.replace(version, version[:-1] + (b"0" if version[-1:] != b"0" else b"1"))
+    (inputs / "gb.0002.exr").write_bytes(same_size)
+    assert run()["done"] == [2]
+
+    recorded = os.stat(inputs / "gb.0003.exr").st_mtime_ns
+    (inputs / "gb.0003.exr").write_bytes((exr_sequence / "gb.0009.exr").read_bytes())
+    os.utime(inputs / "gb.0003.exr", ns=(recorded, recorded))
+    assert run()["done"] == [3]
+
+    before = (out / "c.0004.png").read_bytes()
+    (out / "c.0004.png").write_bytes(b"junk")
+    assert run()["done"] == [4]
+    assert (out / "c.0004.png").read_bytes() == before
+    assert run()["done"] == []
+
+
+def test_a_new_version_or_another_camera_or_exr_option_redoes_every_frame(rerun):
+    """What a frame depends on besides its input and the pipeline (options_hash, the version)."""
+    run, _, out = rerun
+    record = json.loads((out / "npr_post_batch.json").read_text())
+    for entry in record["frames"].values():
+        entry["version"] = "0.0.0"
+    (out / "npr_post_batch.json").write_text(json.dumps(record))
+    assert run()["done"] == [1, 2, 3, 4]
+    assert run("--light", "1,0,0")["done"] == [1, 2, 3, 4]
+    assert run("--light", "1,0,0")["done"] == []
+    assert run("--light", "1,0,0", "--normal-space", "camera")["done"] == [1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "another format", "an entry edited by hand"])
+def test_a_damaged_record_is_a_warning_and_its_frames_are_redone(rerun, damage):
+    """A record cut short, of another format, or with an entry of the wrong shape is not a
+    reason to stop: a warning, the frames it cannot vouch for redone, a valid record after."""
+    run, _, out = rerun
+    path = out / "npr_post_batch.json"
+    record = json.loads(path.read_text())
+    if damage == "truncated":
+        path.write_text(path.read_text()[:40])
+    elif damage == "another format":
+        path.write_text(json.dumps(dict(record, format=99)))
+    else:
+        entry = record["frames"][str(out / "c.0003.png")]
+        entry["input_state"] = 5  # (its outputs still match: the state is read, and is no mapping)
+        path.write_text(json.dumps(record))
+    summary, err = run(), run.err
+    assert summary["done"] == ([3] if damage == "an entry edited by hand" else [1, 2, 3, 4])
+    assert ("ignoring the batch record" in err) == (damage != "an entry edited by hand")
+    assert "Traceback" not in err
+    assert sorted(_record(out)) == sorted(str(out / f"c.{frame:04d}.png") for frame in (1, 2, 3, 4))
+
+
 def test_one_damaged_frame_fails_alone(cli, exr_sequence, tmp_path):
     inputs = tmp_path / "in"
     inputs.mkdir()
@@ -602,3 +686,33 @@ def test_a_record_that_cannot_be_saved_is_said_once_and_the_frames_go_on(cli, ex
     assert summary["done"] == [1, 2, 3] and summary["unsaved_records"] == [str(tmp_path / "npr_post_batch.json")]
     assert err.count("cannot save the batch record") == 1
     assert not _leftovers(tmp_path)
+
+
+@pytest.mark.parametrize("failing", ["first", "last"])
+def test_a_record_saved_later_is_not_listed_as_unsaved_and_holds_every_frame(cli, exr_sequence, tmp_path, monkeypatch,
+                                                                           failing):
+    """One save that fails (the disk full for a moment): the warning once, and the record
+    saved at the next frame or, when the last frame's save failed, once more at the end; so
+    it lists every frame, and the summary names no unsaved record."""
+    import errno
+
+    from npr_post.io.batch_record import BatchRecord
+
+    save, calls = BatchRecord.save, []
+
+    def save_but_once(self):
+        calls.append(len(self.frames))
+        if (failing == "first" and len(calls) == 1) or (failing == "last" and len(self.frames) == 3 and
+                                                        calls.count(3) == 1):
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        save(self)
+
+    monkeypatch.setattr(BatchRecord, "save", save_but_once)
+    code, out, err = cli("stylize", exr_sequence / "gb.####.exr", "-p", "comic", "-o", tmp_path / "c.####.png",
+                         "--frames", "1-3", "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["done"] == [1, 2, 3] and summary["unsaved_records"] == []
+    assert err.count("cannot save the batch record") == 1
+    assert sorted(_record(tmp_path)) == [str(tmp_path / f"c.{frame:04d}.png") for frame in (1, 2, 3)]
+
