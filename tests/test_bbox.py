@@ -8,7 +8,7 @@ import pytest
 from helpers import sphere_mesh
 
 from npr_post import Stylizer, load_pipeline, orbit_camera
-from npr_post.core.bbox import downscaled, grow, outside, union
+from npr_post.core.bbox import downscaled, edge_texels, grow, outside, union
 from npr_post.core.camera import ChunkedPoints, box_points, screen_box
 from npr_post.gpu.executor import Executor, reads_position
 from npr_post.gpu.textures import read_value
@@ -24,6 +24,9 @@ def test_grow_clamps_to_the_image_and_gives_none_for_all_of_it():
     assert grow((0, 0, 0, 0), 2, (100, 50)) == (0, 0, 2, 2)
     assert grow((100, 50, 0, 0), 1, (100, 50)) == (99, 49, 1, 1)  # an empty box at the far edges
     assert grow((100, 10, 0, 5), 0, (100, 50)) == (100, 10, 0, 5)
+    assert grow((0, 10, 100, 40), 0, (100, 50)) == (0, 10, 100, 40)  # all but the bottom rows: a box
+    assert edge_texels((5, 7, 3, 2)) == (5, 7, 7, 8)
+    assert edge_texels((5, 7, 0, 0)) == (5, 7, 5, 7)  # an empty box reads its corner texel
 
 
 def test_union_and_downscaled():
@@ -31,6 +34,9 @@ def test_union_and_downscaled():
     # Samples 8..17 of a 2× image are output pixels 4..8; one more each side: 3..9.
     assert downscaled((8, 8, 10, 10), 2, (50, 50)) == (3, 3, 7, 7)
     assert downscaled((9, 9, 9, 9), 2, (50, 50)) == (3, 3, 7, 7)
+    # Samples 9..18 are output pixels 4..9 (sample 18 is pixel 9's): 3..10, grown.
+    assert downscaled((9, 9, 10, 10), 2, (50, 50)) == (3, 3, 8, 8)
+    assert downscaled((0, 0, 7, 7), 3, (50, 50)) == (0, 0, 4, 4)  # samples 0..6: pixels 0..2
 
 
 @pytest.mark.parametrize("box", [(10, 20, 5, 6), (0, 0, 5, 50), (0, 0, 100, 6), (95, 44, 5, 6), (30, 10, 0, 0)])

@@ -25,6 +25,9 @@ def test_paths_without_a_pattern_and_mixed_patterns():
     assert parse_frames("1-60000,1-60000") == list(range(1, 60001))  # counted once
     with pytest.raises(UsageError, match="more than one kind"):
         FramePattern.find("a.####.%04d.exr")
+    assert FramePattern.find("a.#########.exr").width == 9
+    with pytest.raises(UsageError, match="at most 9"):  # (printf's and Houdini's take one digit)
+        FramePattern.find("a.##########.exr")
 
 
 def test_frames_on_disk_are_the_exact_matches(tmp_path):
@@ -59,6 +62,7 @@ def test_frames_240_with_a_step_of_two():
     ("1 2 3", "not N"),  # not frame 123
     ("1" * 11, "go up to 1,000,000,000"), ("5-" + "9" * 30, "go up to"),  # too big, said so
     ("9" * 31, "not N"), ("9" * 5000, "not N"),  # bounded digits: a usage error, not a crash
+    ("1-60000,60001-120000", "more than 100,000"),  # each list under the limit, together over it
 ])
 def test_bad_frames_lists(text, fragment):
     with pytest.raises(UsageError, match=fragment):
