@@ -36,6 +36,9 @@ HAND = [
     ((0.0, 0.0, 0.0, 0.0), 0.5, 0.0, (0.05, 0.1, 0.15, 0.5)),    # half a line off it: line colour, alpha 0.5
     ((0.25, 0.2, 0.15, 0.5), 0.5, 1.0, (0.4, 0.4, 0.4, 1.0)),    # half surface, half line, opaque background
     ((0.0, 0.0, 0.0, 0.0), 0.0, 0.5, (0.45, 0.4, 0.35, 0.5)),    # the background at half alpha
+    # A foreign beauty's alpha past [0, 1] counts as its end (S.a 1.5 would weigh B by −0.5):
+    ((0.5, 0.4, 0.3, 1.5), 0.0, 1.0, (0.5, 0.4, 0.3, 1.0)),
+    ((0.5, 0.4, 0.3, -0.5), 0.0, 1.0, (1.4, 1.2, 1.0, 1.0)),
 ]
 
 

@@ -60,3 +60,9 @@ def test_the_albedo_input_replaces_diffuse_color_per_pixel(device):
     params = {"specular": 0.0}
     assert_twins_agree(run_gpu(device, g, "gooch", params, inputs)["color"],
                        run_cpu(g, "gooch", params, inputs)["color"], "gooch")
+    # A foreign albedo below 0, infinite or NaN: clamped to [0, 1e30] on both sides, finite.
+    g.coverage[0, :3] = 1.0
+    g.albedo[0, :3] = [[-0.5, -0.5, -0.5], [np.inf, 0.5, 0.5], [np.nan, -np.inf, 0.5]]
+    colors = [run_gpu(device, g, "gooch", params, inputs)["color"], run_cpu(g, "gooch", params, inputs)["color"]]
+    assert_twins_agree(*colors, "gooch")
+    assert all(np.isfinite(color).all() for color in colors)

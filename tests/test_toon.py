@@ -78,6 +78,17 @@ def test_the_albedo_input_replaces_base_color_per_pixel(device):
     with_param = run_gpu(device, g, "toon", {"levels": 3},
                          {"ndotl": "gbuffer.ndotl", "coverage": "gbuffer.coverage"})["color"]
     np.testing.assert_array_equal(plain, with_param)
+    # A foreign albedo below 0, infinite or NaN: clamped to [0, 1e30] on both sides (Inf·0 would
+    # be NaN), so the colour is finite, and a negative albedo shades as black does.
+    g.coverage[0, :4] = 1.0
+    g.albedo[0, :4] = [[-0.5, -0.5, -0.5], [np.inf, 0.5, 0.5], [np.nan, 0.5, 0.5], [-np.inf, 1.0, 0.0]]
+    colors = [run_gpu(device, g, "toon", {"levels": 3}, inputs)["color"],
+              run_cpu(g, "toon", {"levels": 3}, inputs)["color"]]
+    assert_twins_agree(*colors, "toon")
+    for color in colors:
+        assert np.isfinite(color).all()
+        np.testing.assert_array_equal(color[0, 0, :3], 0.0)
+        assert color[0, 2, 0] == 0.0 and color[0, 3, 0] == 0.0
 
 
 RAMP = [[0.0, 0.1, 0.1, 0.3], [0.4, 0.8, 0.4, 0.2], [0.6, 1.0, 0.9, 0.7]]
