@@ -368,3 +368,21 @@ def test_camera_flags_are_checked_before_the_gl_context(camera_files):
     result = run_subprocess("render", "spot", "-o", camera_files / "x.exr", "--camera-from",
                             camera_files / "no_camera.exr", env={"NPR_POST_EGL_DEVICE": "999"})
     assert_one_line_error(result.returncode, result.stderr, 2, "worldToCamera")
+
+
+def test_clip_planes_around_the_bounding_sphere():
+    """depth ∓ 1.01 r around the sphere's centre; a perspective near plane stays in front of the
+    eye (far · 1e-5), an orthographic one may lie behind it; a sphere wholly behind the eye
+    gets valid planes. The eye's distance is radii times the given distance, from the target."""
+    from npr_post.core.camera import clip_planes
+
+    eye_at_origin = look_at((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0))
+    near, far = clip_planes(eye_at_origin, (0, 0, -5), 1.0, "perspective")
+    assert (near, far) == pytest.approx((5 - 1.01, 5 + 1.01))
+    near, far = clip_planes(eye_at_origin, (0, 0, -0.5), 1.0, "perspective")  # the eye inside the sphere
+    assert near == pytest.approx(1.51e-5) and far == pytest.approx(1.51)
+    assert clip_planes(eye_at_origin, (0, 0, -0.5), 1.0, "orthographic") == pytest.approx((-0.51, 1.51))
+    assert clip_planes(eye_at_origin, (0, 0, 5), 1.0, "perspective") == (1e-3, 1.0)  # behind the eye
+    camera = orbit_camera((0, 0, 0), 1.0, size=(64, 48), distance=2.0, target=(3.0, 0.0, 0.0))
+    eye = np.linalg.inv(camera.world_to_camera)[:3, 3]
+    assert np.linalg.norm(eye - (3.0, 0.0, 0.0)) == pytest.approx(2.0)

@@ -62,6 +62,11 @@ def test_missing_mesh(cli, tmp_path):
     (["--size", "99999x10"], "limit"),
     (["--fov", "180"], "180 degrees"),
     (["--distance", "-1"], "greater than 0"),
+    (["--distance", "0.0005"], "between 0.001 and 10000"),
+    (["--azimuth", "2e6"], "within ±1e6 degrees"),
+    (["--crease-angle", "200"], "between 0 and 180"),
+    (["--silhouette-width", "-1"], "between 0 and 32"),
+    (["--ortho-height", "0"], "greater than 0"),
     (["--light", "1,2"], "X,Y,Z"),
     (["--light", "0,0,0"], "non-zero"),
     (["--compression", "dwaa"], "invalid choice"),
@@ -70,6 +75,14 @@ def test_missing_mesh(cli, tmp_path):
 def test_bad_flags_exit_2(cli, tmp_path, flags, fragment):
     code, _, err = cli("render", "spot", "-o", tmp_path / "out.exr", *flags)
     assert_one_line_error(code, err, 2, fragment)
+
+
+def test_a_size_takes_either_case_of_x(cli, tmp_path):
+    code, _, err = cli("render", "spot", "-o", tmp_path / "out.exr", "--size", "64X48")
+    assert code == 0, err
+    from npr_post.io.gbuffer_file import read_camera
+
+    assert read_camera(tmp_path / "out.exr")[2] == (64, 48)
 
 
 def test_output_must_be_exr(cli, tmp_path):

@@ -435,3 +435,14 @@ def test_a_full_disk_behind_stdout_is_one_line_and_exit_2(tmp_path):
         result = subprocess.run([sys.executable, "-m", "npr_post", "nodes"], stdout=full, stderr=subprocess.PIPE,
                                 text=True, timeout=60)
     assert_one_line_error(result.returncode, result.stderr, 2, "no space")
+
+
+def test_memory_sizes_are_binary_whatever_the_suffix_says():
+    from npr_post.core.budget import parse_size
+
+    assert parse_size("512M") == parse_size("512MiB") == parse_size("512mb") == 512 * 2**20
+    assert parse_size("1.5GiB") == 3 * 2**29 and parse_size("8G") == 8 * 2**30
+    assert parse_size("1000000") == 1_000_000
+    for text in ("", "G", "-1G", "lots"):
+        with pytest.raises(ValueError):
+            parse_size(text)

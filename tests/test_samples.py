@@ -322,7 +322,7 @@ def test_samples_on_an_exr_input_is_a_usage_error(cli, tmp_path):
 @pytest.mark.parametrize("value", ["0", "9", "-1", "2.5", "nan"])
 def test_bad_samples_exit_2(cli, tmp_path, value):
     code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "x.png", f"--samples={value}")
-    assert_one_line_error(code, err, 2, "samples")
+    assert_one_line_error(code, err, 2, "between 1 and 8" if value in ("0", "9", "-1") else "expected a whole number")
 
 
 def test_a_rim_pixel_has_the_surface_colour_not_the_background_data(device, sphere):

@@ -251,3 +251,24 @@ def test_check_and_tune_from_python_with_default_camera_options(tmp_path):
     outcome = tune_input("spot", pipeline, parse_sweeps(["edges.depth_threshold=0.1,0.2"], pipeline),
                          tmp_path / "t", CameraOptions(size=(64, 64)))
     assert len(outcome.result.rows) == 2
+
+
+def test_edge_scores_on_maps_worked_out_by_hand():
+    """Precision, recall and F1 of line maps whose answers are counted by hand: a line one pixel
+    off is found within a tolerance of 1 and not of 0; empty against empty agrees; nothing
+    drawn finds nothing; a coverage equal to the threshold is a line."""
+    reference = np.zeros((20, 20), np.float32)
+    reference[2:18, 5] = 1.0
+    shifted = np.roll(reference, 1, axis=1)  # the line at column 6
+    near = edge_scores(shifted, reference, tolerance=1)
+    assert (near.precision, near.recall, near.f1) == (1.0, 1.0, 1.0)
+    exact = edge_scores(shifted, reference, tolerance=0)
+    assert (exact.precision, exact.recall, exact.f1) == (0.0, 0.0, 0.0)
+    half = np.zeros_like(reference)
+    half[2:10, 5] = 1.0  # half the line, in place: every pixel right, half the line found
+    scores = edge_scores(half, reference, tolerance=0)
+    assert (scores.precision, scores.recall) == (1.0, 0.5) and abs(scores.f1 - 2 / 3) < 1e-12
+    empty = np.zeros_like(reference)
+    assert edge_scores(empty, empty).f1 == 1.0
+    assert edge_scores(empty, reference).precision == 0.0 and edge_scores(empty, reference).recall == 0.0
+    assert edge_scores(np.full((4, 4), 0.5), np.full((4, 4), 0.5), threshold=0.5).predicted == 16
