@@ -119,6 +119,47 @@ def test_packed_and_world_normals_and_euclidean_depth(tmp_path, native):
     assert any("packed" in n for n in notes) and any("euclidean depth converted" in n for n in notes)
 
 
+@pytest.mark.parametrize("convention", ["inverse", "ndc"])
+def test_inverse_and_ndc_depth_read_back_as_planar(tmp_path, native, convention):
+    """1/z (inverse) and GL's window depth d = (z_ndc + 1)/2, z_ndc = (P22·(−z) + P23)/z for a
+    planar depth z (ndc), computed here from the camera: both read back as the planar depth,
+    and the background (no surface, Z = 0 or d = 1 past the far plane) as 1e10."""
+    _, g = native
+    covered = g.coverage == 1
+    projection = g.world_to_ndc @ np.linalg.inv(g.world_to_camera)
+    if convention == "inverse":
+        stored = np.where(covered, 1.0 / g.depth, 0.0)
+    else:
+        stored = np.where(covered, ((projection[2, 2] * -g.depth + projection[2, 3]) / g.depth + 1) / 2, 1.0)
+    write_exr(tmp_path / "depth.exr", {"A": g.coverage, "Z": stored.astype(np.float32), "N.X": g.normal[..., 0],
+                                       "N.Y": g.normal[..., 1], "N.Z": g.normal[..., 2]}, _exr_header(g))
+    notes = []
+    back = read_gbuffer(tmp_path / "depth.exr", depth_convention=convention, assumptions=notes)
+    assert np.abs(back.depth[covered] / g.depth[covered] - 1).max() < 1e-4
+    assert (back.depth[~covered] == 1e10).all()
+    assert any("ndc depth converted" in n for n in notes) == (convention == "ndc")
+    # Our own file read with --depth-convention is read that way too, not as stored.
+    own = read_gbuffer(native[0], depth_convention="inverse")
+    assert np.abs(own.depth[covered] * g.depth[covered] - 1).max() < 1e-4
+
+
+def test_coverage_without_alpha_is_where_the_depth_is_a_surface(tmp_path):
+    """No A channel: a texel is covered where Z is finite, positive and short of the 1e10
+    background; Z = 0, −1, NaN or 1e10 there is background depth, and an A past 1 is 1."""
+    z = np.full((4, 4), 2.0, np.float32)
+    z[:, 2:] = 1e10
+    normal = np.zeros((4, 4), np.float32)
+    write_exr(tmp_path / "z.exr", {"Z": z, "N.X": normal, "N.Y": normal, "N.Z": normal + 1})
+    assert read_gbuffer(tmp_path / "z.exr").coverage.sum() == 8
+    z[0, :] = [0.0, -1.0, np.nan, 3.0]
+    alpha = np.full((4, 4), 1.5, np.float32)
+    write_exr(tmp_path / "za.exr", {"A": alpha, "Z": z, "N.X": normal, "N.Y": normal, "N.Z": normal + 1})
+    back = read_gbuffer(tmp_path / "za.exr")
+    assert back.coverage.max() == 1.0
+    np.testing.assert_array_equal(back.depth[0, :3], 1e10)
+    assert back.depth[0, 3] == 3.0
+
+
 def test_native_files_read_back_with_no_assumptions(native):
     path, g = native
     notes = []
