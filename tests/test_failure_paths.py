@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -44,8 +45,8 @@ def test_several_outputs_are_replaced_together_or_not_at_all(cli, tmp_path, monk
 @pytest.mark.parametrize("failure", [OSError(28, "No space left on device"), KeyboardInterrupt()],
                          ids=["disk-full", "interrupted"])
 def test_a_rename_failing_midway_puts_every_target_back(tmp_path, monkeypatch, failure):
-    """The renames themselves: the second fails, so the first target is restored from its
-    backup, the new file beside it removed, and no temporary is left."""
+    """The renames themselves: the last one (into c) fails, so a is restored from its backup,
+    b, new, is removed again, c keeps its old bytes, and no temporary is left."""
     import npr_post.io.atomic as atomic
     from npr_post.core.errors import UsageError
 
@@ -55,7 +56,7 @@ def test_a_rename_failing_midway_puts_every_target_back(tmp_path, monkeypatch, f
 
     def flaky(source, target):
         calls.append(target)
-        if len(calls) == 2 and str(source).endswith(atomic.SUFFIX) and not str(target).endswith(atomic.SUFFIX):
+        if Path(target).name == "c" and str(source).endswith(atomic.SUFFIX):
             raise failure
         return real(source, target)
 
@@ -67,6 +68,7 @@ def test_a_rename_failing_midway_puts_every_target_back(tmp_path, monkeypatch, f
                     temp.write_bytes(b"new " + name.encode())
     assert (tmp_path / "a").read_bytes() == b"old a" and (tmp_path / "c").read_bytes() == b"old c"
     assert not (tmp_path / "b").exists() and _leftovers(tmp_path) == []
+    assert [Path(target).name for target in calls].count("b") == 1  # (b was in place before c failed)
 
 
 def test_check_edges_save_over_a_file_fails_before_any_work(cli, tmp_path):
@@ -446,3 +448,25 @@ def test_memory_sizes_are_binary_whatever_the_suffix_says():
     for text in ("", "G", "-1G", "lots"):
         with pytest.raises(ValueError):
             parse_size(text)
+
+
+def test_a_stray_temporary_of_another_shape_is_left_alone(cli, tmp_path):
+    """A file that only looks like one of our temporaries (fewer fields: an older release's,
+    a hand-made one) is not ours to judge: the next write to the folder works and keeps it."""
+    import npr_post.io.atomic as atomic
+
+    stray = tmp_path / f"{atomic.PREFIX}{atomic._HOST}.12345{atomic.SUFFIX}"
+    stray.write_bytes(b"stray")
+    code, _, err = cli("render", "spot", "-o", tmp_path / "x.exr", "--size", "32x24")
+    assert code == 0, err
+    assert stray.read_bytes() == b"stray"
+
+
+def test_a_name_as_long_as_the_file_system_takes_is_written(cli, tmp_path):
+    name = "n" * 251 + ".exr"  # 255 bytes: NAME_MAX on Linux's file systems
+    code, _, err = cli("render", "spot", "-o", tmp_path / name, "--size", "32x24")
+    assert code == 0, err
+    assert (tmp_path / name).is_file()
+    code, _, err = cli("render", "spot", "-o", tmp_path / ("n" + name), "--size", "32x24")
+    assert_one_line_error(code, err, 2, "longer than the 255 bytes")
+
