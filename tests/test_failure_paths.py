@@ -296,8 +296,9 @@ def _exr_with(path, **attributes):
 
 @pytest.mark.parametrize("attributes", [
     {"npr_post/light": "up and to the right"}, {"npr_post/light": np.array([1.0, 2.0], np.float32)},
+    {"npr_post/light": np.zeros(3, np.float32)}, {"npr_post/light": np.array([1.0, np.inf, 0.0], np.float32)},
     {"worldToCamera": "identity"},
-], ids=["light-string", "light-2-vector", "matrix-string"])
+], ids=["light-string", "light-2-vector", "light-zero", "light-infinite", "matrix-string"])
 def test_bad_header_attributes_exit_3_and_inspect_still_prints(cli, tmp_path, attributes):
     path = _exr_with(tmp_path / "f.exr", **attributes)
     code, _, err = cli("stylize", path, "-p", "toon", "-o", tmp_path / "x.png")
@@ -469,4 +470,11 @@ def test_a_name_as_long_as_the_file_system_takes_is_written(cli, tmp_path):
     assert (tmp_path / name).is_file()
     code, _, err = cli("render", "spot", "-o", tmp_path / ("n" + name), "--size", "32x24")
     assert_one_line_error(code, err, 2, "longer than the 255 bytes")
+
+
+def test_two_outputs_on_one_file_are_a_usage_error(cli, tmp_path):
+    code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "a.png", "--output",
+                       f"edges={tmp_path / 'a.png'}", *FAST)
+    assert_one_line_error(code, err, 2, "same file")
+    assert list(tmp_path.iterdir()) == []
 
