@@ -123,6 +123,22 @@ def test_check_edges_exits_1_when_the_twins_disagree(cli, monkeypatch):
     assert json.loads(out)["f1"] < 0.99
 
 
+def test_check_edges_scores_within_its_tolerance_and_without_the_silhouette(cli, monkeypatch):
+    """A twin one pixel off agrees within --tolerance 2 and not within 0; both sides draw
+    without gbuffer.silhouette (the same channel merged on both would only inflate the score)."""
+    from npr_post.nodes import load_pipeline, sobel_edges
+    from npr_post.tools.check_edges import edge_node_pipeline
+
+    assert "silhouette" in load_pipeline("comic").nodes["edges"].inputs
+    assert "silhouette" not in edge_node_pipeline(load_pipeline("comic"), "edges").nodes["edges"].inputs
+    real = sobel_edges.detect
+    monkeypatch.setattr(sobel_edges, "detect", lambda *args: np.roll(real(*args), 1, axis=1))
+    for tolerance, expected in (("0", 1), ("2", 0)):
+        code, out, err = cli("check-edges", "spot", "--size", "96x96", "--azimuth", "215", "--json",
+                             "--tolerance", tolerance)
+        assert code == expected, (tolerance, out, err)
+
+
 def test_check_edges_usage_errors(cli):
     code, _, err = cli("check-edges", "spot", "-p", "toon")
     assert_one_line_error(code, err, 2, "no node 'edges'")
