@@ -101,6 +101,15 @@ def test_mesh_input_scores_against_its_silhouette(cli, tmp_path):
     assert "scored against silhouette" in out
     report = json.loads((tmp_path / "m" / "results.json").read_text())
     assert report["reference"] == "silhouette" and report["best"]["f1"] > 0.7
+    # Scored without the silhouette it is scored against (else it is found by construction):
+    # a setting that draws no depth, crease or id line finds none of it.
+    code, _, err = cli("tune", "spot", "--size", "120x100", "--azimuth", "215", "--set", "edges.normal_threshold=180",
+                       "--set", "edges.id_edges=false", "--sweep", "edges.depth_threshold=0.05,100",
+                       "-o", tmp_path / "n")
+    assert code == 0, err
+    settings = json.loads((tmp_path / "n" / "results.json").read_text())["settings"]
+    assert settings[1]["predicted_pixels"] == 0 and settings[1]["recall"] == 0 and settings[1]["f1"] == 0
+    assert settings[0]["f1"] > 0.7
 
 
 def test_tune_scores_the_line_node_behind_a_clean_up(cli, tmp_path):
@@ -167,6 +176,7 @@ def test_warnings_for_an_idle_parameter_an_edge_of_range_best_and_a_blank_refere
     report = json.loads((tmp_path / "a" / "results.json").read_text())
     warnings = report["warnings"]
     assert any(w.startswith("sweeping edges.softness never changed the score") for w in warnings), warnings
+    assert report["best"]["edges.softness"] == 0.1  # (a tie: the earliest setting, reproducibly)
     # 0.2 still finds the 1.5x block (ln 1.5 / 2 = 0.20), 0.3 and 0.4 do not: the best is at the end.
     assert any("edges.depth_threshold = 0.2 lies at the low end" in w for w in warnings), warnings
     assert all(f"npr-post: warning: {w}" in err for w in warnings)
