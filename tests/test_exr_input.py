@@ -160,6 +160,22 @@ def test_coverage_without_alpha_is_where_the_depth_is_a_surface(tmp_path):
     assert back.depth[0, 3] == 3.0
 
 
+@pytest.mark.parametrize("channels, roles", [
+    (["N.R", "N.G", "N.B", "P.R", "P.G", "P.B"], {"normal": ["N.R", "N.G", "N.B"], "pref": ["P.R", "P.G", "P.B"]}),
+    (["normals.X", "normals.Y", "normals.Z"], {"normal": ["normals.X", "normals.Y", "normals.Z"]}),
+    (["Normal.R", "Normal.G", "Normal.B", "layer.IndexOB.R"],
+     {"normal": ["Normal.R", "Normal.G", "Normal.B"], "id": ["layer.IndexOB.R"]}),
+    (["diffuse_albedo.R", "diffuse_albedo.G", "diffuse_albedo.B"],
+     {"albedo": ["diffuse_albedo.R", "diffuse_albedo.G", "diffuse_albedo.B"]}),
+], ids=["arnold-N-P", "normals-xyz", "normal-rgb-index", "arnold-albedo"])
+def test_other_tools_channel_names_get_their_roles(tmp_path, channels, roles):
+    """Names as Arnold, Nuke and Blender write them (roles.py's table), besides the depth Z."""
+    plane = np.ones((4, 4), np.float32)
+    write_exr(tmp_path / "names.exr", {"Z": plane, **{name: plane for name in channels}})
+    found = {role: [c.name for c in infos] for role, infos in read_layout(tmp_path / "names.exr").roles.items()}
+    assert found == {"depth": ["Z"], **roles}
+
+
 def test_native_files_read_back_with_no_assumptions(native):
     path, g = native
     notes = []
