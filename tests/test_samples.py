@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 from conftest import assert_one_line_error
-from helpers import sphere_mesh
+from helpers import pixel_rays, sphere_mesh
 
 from npr_post import Stylizer, load_mesh, load_pipeline, orbit_camera
 from npr_post.io.mesh import mesh_from_arrays
@@ -38,16 +38,9 @@ def covered_area(camera) -> np.ndarray:
 
 def _covered_area(world_to_camera, world_to_ndc) -> np.ndarray:
     """Each pixel's covered share of the analytic unit sphere: K×K rays through the pixel, built
-    from the camera's own matrices, tested against |p| = 1 (independent of the renderer)."""
-    inverse = np.linalg.inv(world_to_ndc)
-    origin = np.linalg.inv(world_to_camera)[:3, 3]
-    offsets = (np.arange(K) + 0.5) / K
-    cols = (np.arange(W)[:, None] + offsets).ravel()
-    rows = (np.arange(H)[:, None] + offsets).ravel()
-    x, y = np.meshgrid(cols / W * 2 - 1, 1 - rows / H * 2)
-    far = np.stack([x, y, np.ones_like(x), np.ones_like(x)], -1) @ inverse.T
-    direction = far[..., :3] / far[..., 3:] - origin
-    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+    from the camera's own matrices (the centres of a K× finer grid), tested against |p| = 1
+    (independent of the renderer)."""
+    origin, direction = pixel_rays(world_to_camera, world_to_ndc, W * K, H * K)
     b = direction @ origin
     hit = b * b - (origin @ origin - 1.0) > 0  # the ray's closest approach is inside the sphere
     return hit.reshape(H, K, W, K).mean(axis=(1, 3))
@@ -192,13 +185,7 @@ def _floor_area(camera, rotation, half: float = 1.0, margin: float = 0.03):
     built from the camera's own matrices, kept where they meet the square at a view depth past
     `camera.near` (independent of the renderer)."""
     width, height = camera.width, camera.height
-    inverse = np.linalg.inv(camera.world_to_ndc)
-    origin = np.linalg.inv(camera.world_to_camera)[:3, 3]
-    offsets = (np.arange(K) + 0.5) / K
-    x, y = np.meshgrid((np.arange(width)[:, None] + offsets).ravel() / width * 2 - 1,
-                       1 - (np.arange(height)[:, None] + offsets).ravel() / height * 2)
-    far = np.stack([x, y, np.ones_like(x), np.ones_like(x)], -1) @ inverse.T
-    direction = far[..., :3] / far[..., 3:] - origin
+    origin, direction = pixel_rays(camera.world_to_camera, camera.world_to_ndc, width * K, height * K)
     local_origin, local_direction = rotation.T @ origin, direction @ rotation  # (floor coordinates)
     t = -local_origin[1] / local_direction[..., 1]
     hit, local = origin + t[..., None] * direction, local_origin + t[..., None] * local_direction
