@@ -85,38 +85,6 @@ def test_sequence_gives_the_bytes_of_single_frame_runs(cli, exr_sequence, single
     assert not _leftovers(tmp_path)
 
 
-def test_rerun_skips_what_is_done_and_redoes_what_changed(cli, exr_sequence, tmp_path):
-    inputs = tmp_path / "in"
-    inputs.mkdir()
-    for frame in (1, 2, 3, 4):
-        (inputs / f"gb.{frame:04d}.exr").write_bytes((exr_sequence / f"gb.{frame:04d}.exr").read_bytes())
-    out = tmp_path / "out"
-    out.mkdir()
-    args = ["stylize", inputs / "gb.####.exr", "-p", "comic", "-o", out / "c.####.png", "--json"]
-
-    def run(*extra):
-        code, stdout, err = cli(*args, *extra)
-        assert code == 0, err
-        return json.loads(stdout)
-
-    assert run()["done"] == [1, 2, 3, 4]
-    finished = {key: entry["finished"] for key, entry in _record(out).items()}
-    summary = run()
-    assert summary["done"] == [] and summary["skipped"] == [1, 2, 3, 4]
-    assert {key: entry["finished"] for key, entry in _record(out).items()} == finished
-
-    # A changed input frame, a changed or deleted output: only those frames again.
-    (inputs / "gb.0002.exr").write_bytes((exr_sequence / "gb.0009.exr").read_bytes())
-    (out / "c.0004.png").unlink()
-    assert run()["done"] == [2, 4]
-    # A changed parameter or camera option: every frame; --force: every frame.
-    assert run("--set", "edges.line_width=3")["done"] == [1, 2, 3, 4]
-    assert run("--set", "edges.line_width=3")["done"] == []
-    assert run("--set", "edges.line_width=3", "--force")["done"] == [1, 2, 3, 4]
-    # Only the frames asked for.
-    assert run("--frames", "2-4x2", "--force")["done"] == [2, 4]
-
-
 @pytest.fixture
 def rerun(cli, exr_sequence, tmp_path):
     """(run, inputs, out): run(*extra) stylises a 4-frame copy of the sequence (in `inputs`)
@@ -137,6 +105,25 @@ def rerun(cli, exr_sequence, tmp_path):
 
     assert run()["done"] == [1, 2, 3, 4]
     return run, inputs, out
+
+
+def test_rerun_skips_what_is_done_and_redoes_what_changed(exr_sequence, rerun):
+    run, inputs, out = rerun  # (its first run did every frame)
+    finished = {key: entry["finished"] for key, entry in _record(out).items()}
+    summary = run()
+    assert summary["done"] == [] and summary["skipped"] == [1, 2, 3, 4]
+    assert {key: entry["finished"] for key, entry in _record(out).items()} == finished
+
+    # A changed input frame, a changed or deleted output: only those frames again.
+    (inputs / "gb.0002.exr").write_bytes((exr_sequence / "gb.0009.exr").read_bytes())
+    (out / "c.0004.png").unlink()
+    assert run()["done"] == [2, 4]
+    # A changed parameter or camera option: every frame; --force: every frame.
+    assert run("--set", "edges.line_width=3")["done"] == [1, 2, 3, 4]
+    assert run("--set", "edges.line_width=3")["done"] == []
+    assert run("--set", "edges.line_width=3", "--force")["done"] == [1, 2, 3, 4]
+    # Only the frames asked for.
+    assert run("--frames", "2-4x2", "--force")["done"] == [2, 4]
 
 
 def test_a_changed_file_is_seen_whatever_its_size_and_mtime_keep(exr_sequence, rerun):
