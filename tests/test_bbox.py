@@ -79,6 +79,9 @@ def test_which_nodes_look_at_the_pixel_position():
         assert not reads_position(NODE_TYPES[name]), name
 
 
+POISON, BYTE_POISON = 1000.0, 0xFF  # what _poison_free_textures writes into float and 8-bit texels
+
+
 def _poison_free_textures(pool) -> None:
     """Every free float or 8-bit texture of the pool set to 1000 (0xFF bytes for 8 bits): a
     run that reads a texel it did not write then differs from one that writes all of them.
@@ -90,9 +93,9 @@ def _poison_free_textures(pool) -> None:
             if isinstance(texture, moderngl.Texture) and texture.samples == 0:
                 width, height = texture.size
                 if texture.dtype == "f4":
-                    texture.write(np.full(width * height * texture.components, 1000.0, np.float32).tobytes())
+                    texture.write(np.full(width * height * texture.components, POISON, np.float32).tobytes())
                 elif texture.dtype == "f1":
-                    texture.write(b"\xff" * (width * height * texture.components))
+                    texture.write(bytes([BYTE_POISON]) * (width * height * texture.components))
 
 
 def _stale_outside(value) -> bool:
@@ -101,7 +104,7 @@ def _stale_outside(value) -> bool:
     texture = value.texture
     texels = np.frombuffer(texture.read(), np.float32 if texture.dtype == "f4" else np.uint8)
     texels = texels.reshape(texture.height, texture.width, texture.components)
-    poison = 1000 if texture.dtype == "f4" else 255
+    poison = POISON if texture.dtype == "f4" else BYTE_POISON
     x, y, width, height = value.bbox
     outside = np.ones(texels.shape[:2], bool)
     outside[y:y + height, x:x + width] = False

@@ -5,6 +5,8 @@ Library code raises these; `npr_post.cli` turns them into one line on stderr
 where, and what to do.
 """
 
+import os
+
 
 class NprError(Exception):
     """Base class: `exit_code` is what the command line returns for it."""
@@ -45,8 +47,6 @@ def first_line(exc: BaseException) -> str:
 def not_a_file(path) -> str:
     """Why `path`, which is not a regular file, cannot be read as one: 'does not exist', 'is a
     folder' or 'is not a regular file' (a device, a FIFO), for a message."""
-    import os
-
     if not os.path.exists(path):  # (follows links: a dangling one does not exist)
         return "does not exist"
     return "is a folder, not a file" if os.path.isdir(path) else "is not a regular file"
