@@ -226,6 +226,49 @@ def test_deep_sample_sizes_are_checked_before_decoding(tmp_path, monkeypatch):
         read_layout(tmp_path / "deep.exr", max_megapixels=1e-3)  # 3600 samples over 4 x 1000
 
 
+def _deep_file_bytes(tmp_path) -> tuple[bytearray, int]:
+    """A valid 40-line deep scanline file (ZIPS: a chunk a line) and where its offset table starts."""
+    from pathlib import Path
+
+    from npr_post.io.exr.decode import raw_header
+
+    samples = {(y, x): {"Z": [1.0 + y, 2.0 + y], "A": [0.5, 0.5], "R": [0.1, 0.2]} for y in range(40) for x in range(3)}
+    path = Path(tmp_path / "valid_deep.exr")
+    OpenEXR.File({"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline},
+                 _deep(samples, shape=(40, 3))).write(str(path))
+    return bytearray(path.read_bytes()), raw_header(path).end
+
+
+@pytest.mark.parametrize("damage, fragment", [
+    ("offset past the end", "deep chunk offset"),
+    ("unpacked size of 2^51 bytes", "declares a deep chunk of 2251799813685248 bytes"),
+    ("chunk count past the file", "chunk count 1073741824 does not fit the file"),
+])
+def test_damaged_deep_chunk_tables_are_refused_before_decoding(cli, tmp_path, damage, fragment):
+    """A deep file's offset table, chunk headers and chunkCount are read by hand before the
+    binding sees the file (it would allocate what they claim): each lie is one line, exit 3."""
+    data, table = _deep_file_bytes(tmp_path)
+    offsets = np.frombuffer(bytes(data[table:table + 8 * 40]), "<u8")
+    assert np.all(np.diff(offsets.astype(np.int64)) > 0) and offsets[-1] < len(data)  # the table we think it is
+    if damage == "offset past the end":
+        data[table + 8 * 7:table + 8 * 8] = (len(data) + 1000).to_bytes(8, "little")
+    elif damage.startswith("unpacked size"):
+        # A single-part deep scanline chunk: y (4 bytes), then three 64-bit sizes, the last the
+        # unpacked sample data's.
+        start = int(offsets[3]) + 4 + 16
+        assert int.from_bytes(data[start:start + 8], "little") == 3 * (2 * 4 + 2 * 4 + 2 * 4)  # Z, A, R floats
+        data[start:start + 8] = (1 << 51).to_bytes(8, "little")
+    else:
+        at = data.find(b"chunkCount\0int\0") + len(b"chunkCount\0int\0") + 4
+        assert int.from_bytes(data[at:at + 4], "little") == 40
+        data[at:at + 4] = (1 << 30).to_bytes(4, "little")
+    (tmp_path / "damaged.exr").write_bytes(bytes(data))
+    for command in (("inspect",), ("stylize", "-p", "toon", "-o", tmp_path / "out.png")):
+        code, _, err = cli(command[0], tmp_path / "damaged.exr", *command[1:])
+        assert_one_line_error(code, err, 3, fragment)
+    assert not (tmp_path / "out.png").exists()
+
+
 # ---- every real file ----------------------------------------------------------------------
 # Every file under ../shared/data/exr/gbuffer stylising through toon to covered pixels (deep ones
 # flattened; the Cryptomatte-only multichannel.exr refused: no depth or normals) is checked in
