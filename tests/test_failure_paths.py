@@ -367,7 +367,7 @@ def test_our_file_with_a_wider_display_window_has_no_nan(tmp_path):
 
 # ------------------------------------------------------------------ the memory budget
 
-def test_a_tiny_exr_claiming_a_huge_display_window_is_refused_before_decoding(cli, tmp_path):
+def _tiny_exr_claiming_a_huge_display_window(tmp_path):
     import OpenEXR
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
@@ -377,12 +377,36 @@ def test_a_tiny_exr_claiming_a_huge_display_window_is_refused_before_decoding(cl
     path = tmp_path / "wide.exr"
     OpenEXR.File(header, channels).write(str(path))
     assert path.stat().st_size < 2000
-    start = time.perf_counter()
-    code, _, err = cli("inspect", path, "--max-memory", "4G")
-    assert_one_line_error(code, err, 3, "max-memory")
-    code, _, err = cli("stylize", path, "-p", "toon", "-o", tmp_path / "x.png", "--max-memory", "4G")
-    assert_one_line_error(code, err, 3, "max-memory")
-    assert time.perf_counter() - start < 5
+    return path
+
+
+def _run_in_3_gib(*args):
+    """`npr-post ARGS…` in a child whose address space is limited to 3 GiB: what would fill this
+    machine fails fast there, as a MemoryError."""
+    limited = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30)); "
+               "from npr_post.cli import main; sys.exit(main(sys.argv[1:]))")
+    return subprocess.run([sys.executable, "-c", limited, *map(str, args)], capture_output=True, text=True,
+                          timeout=60)
+
+
+def test_a_tiny_exr_claiming_a_huge_display_window_is_refused_before_decoding(tmp_path):
+    """Refused by the memory estimate, before any 16000² plane is placed (an estimate that forgot
+    the display window would end as "out of memory" in the limited child)."""
+    path = _tiny_exr_claiming_a_huge_display_window(tmp_path)
+    for command in (["inspect", path], ["stylize", path, "-p", "toon", "-o", tmp_path / "x.png"]):
+        start = time.perf_counter()
+        result = _run_in_3_gib(*command, "--max-memory", "4G")
+        assert_one_line_error(result.returncode, result.stderr, 3, "read fewer channels")
+        assert time.perf_counter() - start < 10
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_running_out_of_memory_past_the_estimate_is_one_line_and_exit_3(tmp_path):
+    """A --max-memory above what the system gives: the estimate passes, the allocation fails."""
+    path = _tiny_exr_claiming_a_huge_display_window(tmp_path)
+    result = _run_in_3_gib("stylize", path, "-p", "toon", "-o", tmp_path / "x.png", "--max-memory", "100G")
+    assert_one_line_error(result.returncode, result.stderr, 3, "out of memory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["wide.exr"]
 
 
 def test_an_image_over_the_budget_is_a_usage_error(cli, tmp_path):
@@ -438,6 +462,17 @@ def test_a_full_disk_behind_stdout_is_one_line_and_exit_2(tmp_path):
         result = subprocess.run([sys.executable, "-m", "npr_post", "nodes"], stdout=full, stderr=subprocess.PIPE,
                                 text=True, timeout=60)
     assert_one_line_error(result.returncode, result.stderr, 2, "no space")
+
+
+@pytest.mark.parametrize("args", [["nodes"], ["nodes", "--json"], ["pipelines"]])
+def test_a_reader_that_goes_away_is_exit_0_and_silent(args):
+    """`npr-post nodes | head -1`: the pipe closes before the output is written. Nothing more to
+    say: exit 0, no traceback, no "Exception ignored" at shutdown."""
+    child = subprocess.Popen([sys.executable, "-m", "npr_post", *args], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    child.stdout.close()  # before the child has started up, let alone written
+    err = child.stderr.read()
+    assert child.wait(timeout=60) == 0 and err == ""
 
 
 def test_memory_sizes_are_binary_whatever_the_suffix_says():
