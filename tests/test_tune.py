@@ -180,11 +180,15 @@ def test_warnings_for_an_idle_parameter_an_edge_of_range_best_and_a_blank_refere
     # 0.2 still finds the 1.5x block (ln 1.5 / 2 = 0.20), 0.3 and 0.4 do not: the best is at the end.
     assert any("edges.depth_threshold = 0.2 lies at the low end" in w for w in warnings), warnings
     assert all(f"npr-post: warning: {w}" in err for w in warnings)
-    # A plateau at the end is no reason to widen: 0.02-0.05 all find both blocks alike.
+    # A plateau at the end is no reason to widen. g_d is ln(1.3)/2 = 0.13 and ln(1.5)/2 = 0.20 at
+    # the blocks, ln(1.05) = 0.049 on the slope: 0.07 and 0.09 find both blocks and not the slope
+    # alike (the best, 0.07, at the low end, ties its neighbour), 0.25 finds neither.
     code, _, err = cli(*common, "--reference", tmp_path / "truth.png", "--sweep",
-                       "edges.normal_threshold=30,40,50", "-o", tmp_path / "b")
-    warnings = json.loads((tmp_path / "b" / "results.json").read_text())["warnings"]
-    assert not any("end of the sweep" in w for w in warnings), warnings
+                       "edges.depth_threshold=0.07,0.09,0.25", "-o", tmp_path / "b")
+    report = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert report["best"]["edges.depth_threshold"] == 0.07
+    assert report["settings"][0]["f1"] == report["settings"][1]["f1"] > report["settings"][2]["f1"]
+    assert report["warnings"] == []  # neither "never changed" nor "the low end"
     # A reference with no line pixel: every score is 0, and tune says so.
     cv2.imwrite(str(tmp_path / "blank.png"), np.full((SIZE[1], SIZE[0]), 255, np.uint8))
     code, _, err = cli(*common, "--reference", tmp_path / "blank.png", "--sweep", "edges.depth_threshold=0.1,0.2",
