@@ -44,6 +44,25 @@ def test_highlight_peaks_at_the_mirror_direction(device):
     assert np.degrees(np.arccos(np.clip(g.normal[row, col] @ half, -1, 1))) < 8
 
 
+def test_no_highlight_where_n_dot_l_is_exactly_0_even_backlit(device):
+    """R = 2(N·L)N − L is −L at N·L = 0: with the light straight behind the subject, R = V there,
+    so only the "where N·L > 0" rule keeps the terminator dark. Just past it, the highlight is full."""
+    from npr_post.core.gbuffer import Frame, view_vectors
+
+    for x in (0.0, 1e-3):
+        g = random_gbuffer(1, 1, seed=3, background_share=0.0)
+        view = view_vectors(Frame.of(g))[0, 0].astype(np.float64)
+        g.light = -view.astype(np.float32)  # away from the camera
+        g.ndotl[0, 0] = x
+        t = (1 + x) / 2  # the RenderMan defaults: k_warm = (0.3, 0.3, 0) + 0.5 kd, k_cool = (0, 0, 0.55) + 0.25 kd
+        shade = t * (np.array([0.3, 0.3, 0.0]) + 0.5 * 0.55) + (1 - t) * (np.array([0.0, 0.0, 0.55]) + 0.25 * 0.55)
+        n = g.normal[0, 0] / np.linalg.norm(g.normal[0, 0])
+        highlight = 0.5 * (1 + 2 * x * (n @ view)) ** 32 if x > 0 else 0.0  # R·V = V·V + 2x N·V
+        for color in (run_gpu(device, g, "gooch")["color"][0, 0], run_cpu(g, "gooch")["color"][0, 0]):
+            np.testing.assert_allclose(color[:3], shade + highlight, atol=1e-4)
+    assert highlight > 0.45
+
+
 def test_nan_and_inf_never_produce_nan(device):
     g = random_gbuffer(4, 1, seed=2, background_share=0.0)
     g.ndotl[0] = [np.nan, np.inf, 0.5, 0.5]
