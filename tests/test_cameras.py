@@ -319,7 +319,12 @@ def camera_files(tmp_path, cli):
     exr_camera, exr_ndc = to_exr_matrices(g.world_to_camera, g.world_to_ndc)
     skewed = exr_ndc.copy()
     skewed[3] = [0.3, 0.0, 0.2, 1.0]  # w depends on x: neither perspective nor orthographic
-    for name, camera, ndc in (("scaled.exr", 2 * exr_camera, exr_ndc), ("skewed.exr", exr_camera, skewed)):
+    mirrored = exr_camera.copy()
+    mirrored[0] *= -1  # orthonormal, but det −1: a reflection, not a rotation
+    projective = exr_camera.copy()
+    projective[3] = [0.0, 0.0, 0.1, 1.0]  # no longer a rotation and a translation
+    for name, camera, ndc in (("scaled.exr", 2 * exr_camera, exr_ndc), ("skewed.exr", exr_camera, skewed),
+                              ("mirrored.exr", mirrored, exr_ndc), ("projective.exr", projective, exr_ndc)):
         OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
                       "worldToCamera": np.ascontiguousarray(camera.T, dtype=np.float32),
                       "worldToNDC": np.ascontiguousarray(ndc.T, dtype=np.float32)},
@@ -347,6 +352,8 @@ def camera_files(tmp_path, cli):
     (("--camera-from", "{dir}/text.exr"), "not an EXR"),
     (("--camera-from", "{dir}/no_camera.exr"), "worldToCamera"),
     (("--camera-from", "{dir}/scaled.exr"), "not a rigid camera"),
+    (("--camera-from", "{dir}/mirrored.exr"), "not a rigid camera"),
+    (("--camera-from", "{dir}/projective.exr"), "not a rigid camera"),
     (("--camera-from", "{dir}/skewed.exr"), "not a perspective or orthographic"),
     (("--camera-from", "{dir}/cam.exr", "--azimuth", "10"), "--azimuth"),
     (("--camera-from", "{dir}/cam.exr", "--projection", "orthographic"), "--projection"),
