@@ -409,6 +409,28 @@ def test_running_out_of_memory_past_the_estimate_is_one_line_and_exit_3(tmp_path
     assert sorted(p.name for p in tmp_path.iterdir()) == ["wide.exr"]
 
 
+def test_max_megapixels_limits_the_display_window_and_the_samples_stored(cli, tmp_path):
+    """--max-megapixels MP: a display window over MP megapixels, or parts storing over 4·MP
+    million samples, exit 3 before decoding; values that are no limit exit 2."""
+    import OpenEXR
+
+    wide = _tiny_exr_claiming_a_huge_display_window(tmp_path)  # 16000² = 256 MP, under the default 268
+    code, _, err = cli("inspect", wide, "--max-megapixels", "255.9")
+    assert_one_line_error(code, err, 3, "display window 16000x16000 is over the 255.9-megapixel limit")
+    many = tmp_path / "many.exr"  # 200 × 100 pixels, 60 channels: 1.2 million samples
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                 {f"c{k:02d}": np.zeros((100, 200), np.float32) for k in range(59)}
+                 | {"Z": np.ones((100, 200), np.float32)}).write(str(many))
+    for command in (["inspect", many], ["stylize", many, "-p", "toon", "-o", tmp_path / "x.png"]):
+        code, _, err = cli(*command, "--max-megapixels", "0.29")  # 4 · 0.29 = 1.16 million
+        assert_one_line_error(code, err, 3, "its parts hold 1 million samples, over 4 x the 0.29-megapixel limit")
+        code, _, err = cli(*command, "--max-megapixels", "0.3")
+        assert code == 0, err
+    for value in ("0", "-1", "nan", "inf", "lots"):
+        code, _, err = cli("inspect", many, "--max-megapixels", value)
+        assert_one_line_error(code, err, 2, "--max-megapixels")
+
+
 def test_an_image_over_the_budget_is_a_usage_error(cli, tmp_path):
     code, _, err = cli("stylize", "spot", "-p", "comic", "-o", tmp_path / "x.png", "--size", "2000x2000",
                        "--max-memory", "200M")
