@@ -163,6 +163,76 @@ def test_own_files_keep_their_coverage_bit_for_bit(tmp_path, sphere_gbuffer):
     np.testing.assert_array_equal(back.normal, sphere_gbuffer.normal)
 
 
+# ---- normal spaces and camera matrices ----------------------------------------------------
+
+# worldToCamera (OpenGL's): a quarter turn about X (world +Y turns to camera +Z), the eye 5 units back.
+QUARTER_TURN = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, -5], [0, 0, 0, 1]], np.float64)
+
+
+def _normals_facing(share: float, shape=(10, 20)) -> np.ndarray:
+    """Unit normals of which the first `share` of the pixels face +Z, the rest away."""
+    n = np.empty(shape + (3,), np.float32)
+    n[...] = (0.0, 0.8, -0.6)
+    n.reshape(-1, 3)[:round(share * n.size / 3)] = (0.0, 0.6, 0.8)
+    return n
+
+
+def _read_normals(tmp_path, name, normal, channel_names=("N.X", "N.Y", "N.Z"), header=None):
+    channels = dict(zip(channel_names, np.moveaxis(normal, -1, 0)))
+    from npr_post.core.camera import to_exr_matrices
+
+    camera, _ = to_exr_matrices(QUARTER_TURN, np.eye(4))  # the file's conventions: the reader undoes them
+    write_exr(tmp_path / name, {"Z": np.full(normal.shape[:2], 5.0, np.float32), **channels},
+              {"worldToCamera": _imath(camera), **(header or {})})
+    notes = []
+    return read_gbuffer(tmp_path / name, assumptions=notes).normal, notes
+
+
+@pytest.mark.parametrize("share, space", [(0.65, "camera"), (0.55, "world")])
+def test_the_normal_space_is_guessed_from_how_many_face_the_camera(tmp_path, share, space):
+    """No attribute and no Blender name: more than 60 % of the normals facing +Z are camera space."""
+    n = _normals_facing(share)
+    normal, notes = _read_normals(tmp_path, "n.exr", n)
+    expected = n if space == "camera" else n @ QUARTER_TURN[:3, :3].T.astype(np.float32)
+    np.testing.assert_allclose(normal, expected, atol=1e-6)
+    assert f"{space}-space normals ({share:.0%} of them face +Z; override with --normal-space)" in notes, notes
+
+
+def test_the_normal_space_attribute_and_blender_names_outrank_the_guess(tmp_path):
+    n = _normals_facing(1.0)  # all facing +Z: the guess would say camera space
+    turned = n @ QUARTER_TURN[:3, :3].T.astype(np.float32)
+    normal, notes = _read_normals(tmp_path, "attr.exr", n, header={"npr_post/normalSpace": "world"})
+    np.testing.assert_allclose(normal, turned, atol=1e-6)
+    assert "world-space normals turned into camera space with worldToCamera" in notes, notes
+    normal, notes = _read_normals(tmp_path, "blender.exr", n, ("ViewLayer.Normal.X", "ViewLayer.Normal.Y",
+                                                               "ViewLayer.Normal.Z"))
+    np.testing.assert_allclose(normal, turned, atol=1e-6)
+    assert "Blender normals are world space" in notes, notes
+    normal, notes = _read_normals(tmp_path, "kept.exr", _normals_facing(0.0), header={"npr_post/normalSpace": "camera"})
+    np.testing.assert_allclose(normal, _normals_facing(0.0), atol=1e-6)  # the guess would have said world
+
+
+@pytest.mark.parametrize("matrices, note", [
+    ({"worldToNDC": np.eye(4)}, "ignored worldToNDC: it is only usable with worldToCamera"),
+    ({"worldToCamera": np.diag([1.0, 0.0, 1.0, 1.0]), "worldToNDC": np.eye(4)}, "ignored worldToCamera: not invertible"),
+    ({"worldToCamera": np.full((4, 4), np.inf)}, "ignored worldToCamera: not a finite 4x4 matrix"),
+])
+def test_unusable_camera_matrices_are_ignored_and_said(cli, tmp_path, matrices, note):
+    """Such a file reads as one without a camera (the same G-buffer), and a depth convention that
+    needs the camera is refused."""
+    z = np.full((6, 8), 5.0, np.float32)
+    write_exr(tmp_path / "plain.exr", {"Z": z})
+    write_exr(tmp_path / "odd.exr", {"Z": z}, {name: _imath(m) for name, m in matrices.items()})
+    notes = []
+    odd, plain = read_gbuffer(tmp_path / "odd.exr", assumptions=notes), read_gbuffer(tmp_path / "plain.exr")
+    assert note in notes, notes
+    np.testing.assert_array_equal(odd.world_to_camera, plain.world_to_camera)
+    np.testing.assert_array_equal(odd.world_to_ndc, plain.world_to_ndc)
+    code, _, err = cli("stylize", tmp_path / "odd.exr", "-p", "toon", "-o", tmp_path / "o.png",
+                       "--depth-convention", "ndc")
+    assert_one_line_error(code, err, 3, "needs the worldToCamera and worldToNDC")
+
+
 # ---- deep files ---------------------------------------------------------------------------
 
 
