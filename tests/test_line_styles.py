@@ -232,6 +232,21 @@ def test_a_file_without_the_proximity_is_no_reason_to_warn(cli, tmp_path):
     assert code == 0 and "no silhouette" in err and "proximity" not in err
 
 
+def test_a_hand_edited_proximity_reads_back_in_0_1(tmp_path):
+    """silhouetteProximity p re-draws the silhouette at distance 1/p − 1 from the contour: a value
+    past 1 (or NaN, ±Inf) from an edited file must not widen the silhouette past its pixel."""
+    from npr_post import read_gbuffer
+    from npr_post.io.gbuffer_file import write_gbuffer
+
+    g = random_gbuffer(6, 1, seed=2, background_share=0.0)
+    g.silhouette = np.zeros((1, 6), np.float32)
+    stored = np.array([[5.0, -1.0, np.inf, -np.inf, np.nan, 0.25]], np.float32)
+    g.silhouette_proximity = stored
+    write_gbuffer(g, tmp_path / "edited.exr")
+    back = read_gbuffer(tmp_path / "edited.exr").silhouette_proximity
+    np.testing.assert_array_equal(back, [[1.0, 0.0, 1.0, 0.0, 0.0, 0.25]])
+
+
 def _three_depth_creases(size: int = 480):
     """Three vertical 90° creases, one in each third of the image, on surfaces at planar depths
     2, 6 and 10 (the steps between the thirds are depth lines, which the tests turn off)."""
