@@ -365,6 +365,28 @@ def test_our_file_with_a_wider_display_window_has_no_nan(tmp_path):
     np.testing.assert_array_equal(holes.depth[kept], back.depth[kept])
 
 
+def test_our_file_with_overscan_reads_as_its_display_window(cli, tmp_path):
+    """Data past the display window (overscan) is cut off: the roles are the display window's
+    part of the data, and the foreground box the upload trusts stays inside the image."""
+    import OpenEXR
+
+    from npr_post import load_mesh, orbit_camera, read_gbuffer, render_gbuffer, write_gbuffer
+
+    mesh = load_mesh("spot")
+    g = render_gbuffer(mesh, orbit_camera(*mesh.bounding_sphere(), size=(24, 20)))
+    write_gbuffer(g, tmp_path / "full.exr")
+    source = OpenEXR.File(str(tmp_path / "full.exr"), separate_channels=True)
+    header = dict(source.header())
+    header["displayWindow"] = (np.array([4, 3], np.int32), np.array([17, 14], np.int32))  # 14 × 12 inside
+    OpenEXR.File(header, {name: c.pixels for name, c in source.channels().items()}).write(str(tmp_path / "over.exr"))
+    back = read_gbuffer(tmp_path / "over.exr")
+    for role, array in back.roles().items():
+        np.testing.assert_array_equal(array, getattr(g, role)[3:15, 4:18], err_msg=role)
+    assert back.known_foreground() == (0, 0, 13, 11)  # the data covers the whole display window
+    code, _, err = cli("stylize", tmp_path / "over.exr", "-p", "comic", "-o", tmp_path / "over.png")
+    assert code == 0, err
+
+
 # ------------------------------------------------------------------ the memory budget
 
 def _tiny_exr_claiming_a_huge_display_window(tmp_path):
