@@ -186,6 +186,31 @@ def test_a_killed_runs_temporary_is_removed_by_the_next_run(cli, tmp_path):
     assert _leftovers(tmp_path) == [elsewhere.name]
 
 
+def test_only_temporaries_of_dead_owners_are_swept_and_once_unless_again(tmp_path):
+    """A temporary is named by its owner (host, pid, the pid's start time): a living owner's is
+    kept, whether it is this process or another; a dead one's goes. A folder is swept once per
+    process, again only when asked (a batch's last sweep)."""
+    from npr_post.io.atomic import _HOST, _start_time, remove_stale_temporaries, temporary_name
+
+    mine = temporary_name(tmp_path)
+    mine.write_bytes(b"x")
+    sleeper = subprocess.Popen(["sleep", "60"])
+    try:
+        theirs = tmp_path / f".npr-{_HOST}.{sleeper.pid}-{_start_time(sleeper.pid)}-0.partial"
+        theirs.write_bytes(b"x")
+        reused = tmp_path / f".npr-{_HOST}.{sleeper.pid}-1-0.partial"  # the same pid, another start: dead
+        reused.write_bytes(b"x")
+        remove_stale_temporaries(tmp_path)
+        assert _leftovers(tmp_path) == sorted([mine.name, theirs.name])
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    remove_stale_temporaries(tmp_path)  # swept already in this process: nothing happens
+    assert theirs.exists()
+    remove_stale_temporaries(tmp_path, again=True)
+    assert _leftovers(tmp_path) == [mine.name]
+
+
 # ------------------------------------------------------------------ flags refused before any work
 
 @pytest.mark.parametrize("flags,fragment", [
