@@ -126,6 +126,25 @@ def test_tune_writes_a_new_folder_whole(cli, tmp_path):
     assert _leftovers(tmp_path / "new") == []
 
 
+def test_tune_leaves_nothing_when_its_new_folder_cannot_be_put_in_place(cli, tmp_path, monkeypatch):
+    """The results are built in a temporary folder renamed into place: when the rename fails
+    (here ENOSPC, as from a full disk), exit 2 with an error line, and the half-built folder is gone."""
+    import errno
+
+    real_rename = os.rename
+
+    def refuse(source, target, *args, **kwargs):
+        if Path(target) == tmp_path / "out":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+        return real_rename(source, target, *args, **kwargs)
+
+    monkeypatch.setattr(os, "rename", refuse)
+    code, _, err = cli("tune", "spot", "--sweep", "edges.depth_threshold=0.1,0.2", "-o", tmp_path / "out", *FAST[:2])
+    assert code == 2 and "Traceback" not in err, err  # (after tune's progress lines)
+    assert err.splitlines()[-1] == f"npr-post: error: cannot write '{tmp_path / 'out'}': No space left on device"
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
 # ------------------------------------------------------------------ signals and kills
 
 def _start(tmp_path, output, *extra):
