@@ -215,6 +215,8 @@ def test_the_normal_space_attribute_and_blender_names_outrank_the_guess(tmp_path
 @pytest.mark.parametrize("matrices, note", [
     ({"worldToNDC": np.eye(4)}, "ignored worldToNDC: it is only usable with worldToCamera"),
     ({"worldToCamera": np.diag([1.0, 0.0, 1.0, 1.0]), "worldToNDC": np.eye(4)}, "ignored worldToCamera: not invertible"),
+    # invertible as a 4×4 (a permutation), but its rotation part is singular
+    ({"worldToCamera": np.eye(4)[[0, 3, 2, 1]]}, "ignored worldToCamera: not invertible"),
     ({"worldToCamera": np.full((4, 4), np.inf)}, "ignored worldToCamera: not a finite 4x4 matrix"),
 ])
 def test_unusable_camera_matrices_are_ignored_and_said(cli, tmp_path, matrices, note):
