@@ -440,6 +440,26 @@ def test_a_signal_with_a_request_in_flight_stops_cleanly_without_a_traceback(sig
     assert code == 0 and err.strip() == "", err
 
 
+def test_ctrl_c_during_a_long_start_up_ends_the_process_at_once():
+    """A 4096² start-up draws an 8192² supersampled G-buffer (about 10 s on llvmpipe), a draw
+    that cannot be stopped. The GL thread is left to it: exit 130 within seconds, one line."""
+    child = subprocess.Popen([sys.executable, "-m", "npr_post", "serve", "spot", "-p", "comic", "--size", "4096x4096",
+                              "--port", "0", "--debug"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "OpenGL" in child.stderr.readline()  # --debug: the context is made, the draw begins
+        time.sleep(0.5)
+        child.send_signal(signal.SIGINT)
+        start = time.perf_counter()
+        out, err = child.communicate(timeout=60)
+        waited = time.perf_counter() - start
+    finally:
+        child.kill()
+    if out.startswith("serving "):
+        pytest.skip("the start-up finished before the signal came (a fast GPU)")
+    assert child.returncode == 130 and err.strip().splitlines()[-1] == "npr-post: error: interrupted", err
+    assert waited < 3, f"{waited:.1f} s after Ctrl-C"
+
+
 @pytest.fixture(scope="module")
 def browser():
     if not CHROMIUM.exists():

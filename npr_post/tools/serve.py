@@ -30,12 +30,14 @@ import errno
 import ipaddress
 import json
 import logging
+import queue
 import secrets
 import socket
 import struct
 import sys
+import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, replace
 from pathlib import Path
 from urllib.parse import parse_qs
@@ -84,6 +86,43 @@ class Rendered:
     ms: float  # on the GL thread: the passes, the read-back and the PNG encoding
 
 
+class _GLThread:
+    """One thread that runs the calls submitted to it in order, as a one-thread
+    ThreadPoolExecutor does, except that it is a daemon: the process need not wait for it. A
+    Ctrl-C during a 4096² start-up (a supersampled 8192² render) used to end the process 7–10 s
+    later, once the draw it could not stop had finished."""
+
+    def __init__(self):
+        self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self._stopped = False
+        self._thread = threading.Thread(target=self._work, name="npr-serve-gl", daemon=True)
+        self._thread.start()
+
+    def submit(self, function, *args) -> Future:
+        if self._stopped:
+            raise RuntimeError("the GL thread has stopped")
+        future = Future()
+        self._calls.put((future, function, args))
+        return future
+
+    def _work(self) -> None:
+        while (call := self._calls.get()) is not None:
+            future, function, args = call
+            if future.set_running_or_notify_cancel():  # (False: cancelled while it waited)
+                try:
+                    future.set_result(function(*args))
+                except BaseException as exc:
+                    future.set_exception(exc)
+            del call, future  # (a finished call's result is not kept alive by this frame)
+
+    def shutdown(self, wait: bool = True) -> None:
+        """No more calls; with `wait`, once those queued have run."""
+        self._stopped = True
+        self._calls.put(None)
+        if wait:
+            self._thread.join()
+
+
 class Session:
     """The GL side of the server: the context's thread, the G-buffer(s) on the GPU and the
     base pipeline. Every method that touches GL runs on `self.gl` (call them through `call`)."""
@@ -102,14 +141,15 @@ class Session:
         if first.is_exr and camera.samples not in (None, 1):  # (a sequence too, as stylize refuses it)
             named = input_text if first.frame is not None else first.input
             raise UsageError(f"--samples {camera.samples} needs a mesh input: '{named}' holds one sample per pixel")
-        self.gl = ThreadPoolExecutor(1, thread_name_prefix="npr-serve-gl")
+        self.gl = _GLThread()
         self._frame = _UNLOADED
         self._full = self._preview = self._mesh = self._gpu_mesh = self._silhouette = None
         self._cache = contextlib.ExitStack()
         try:
             self.call(self._open)
-        except BaseException:
-            self.gl.shutdown(wait=True)
+        except BaseException as exc:
+            # An error ended the call; a Ctrl-C or SIGTERM did not: the draw goes on, unwaited.
+            self.gl.shutdown(wait=isinstance(exc, Exception))
             raise
         self.size = self._full.size[0] // self._full.samples, self._full.size[1] // self._full.samples
         self.views = [*self.base.outputs, *(r for r in self._full.roles if r not in self.base.outputs)]
