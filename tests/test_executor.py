@@ -472,11 +472,11 @@ def test_each_draw_waits_first_only_on_a_cpu_rasteriser(device, monkeypatch, sof
 
 
 @pytest.mark.parametrize("through_ctypes", [True, False])
-@pytest.mark.parametrize("components", [1, 4])
-def test_write_texels_writes_the_box_and_only_it(ctx, monkeypatch, through_ctypes, components):
+@pytest.mark.parametrize("components, stored", [(1, 1), (4, 4), (3, 4)])
+def test_write_texels_writes_the_box_and_only_it(ctx, monkeypatch, through_ctypes, components, stored):
     """context.write_texels: the texels of the box from the array as it is (GL reads the
     rectangle with the array's row length, through ctypes; or moderngl's write of a copy
-    where no libGL loads), the rest of the texture untouched."""
+    where no libGL loads), the rest of the texture untouched. RGB into RGBA: alpha 1."""
     import npr_post.gpu.context as context
 
     if not through_ctypes:
@@ -484,15 +484,16 @@ def test_write_texels_writes_the_box_and_only_it(ctx, monkeypatch, through_ctype
     elif not context._gl_library():
         pytest.skip("no libGL loads here: the ctypes path cannot run")
     width, height = 37, 23
-    texture = ctx.texture((width, height), components, dtype="f4")
-    texture.write(np.full((height, width, components), 7.0, np.float32))
+    texture = ctx.texture((width, height), stored, dtype="f4")
+    texture.write(np.full((height, width, stored), 7.0, np.float32))
     array = np.random.default_rng(4).random((height, width, components), dtype=np.float32)
     box = (5, 3, 20, 11)
     context.write_texels(texture, array if components > 1 else array[..., 0].copy(), box)
-    back = np.frombuffer(texture.read(), np.float32).reshape(height, width, components)
+    back = np.frombuffer(texture.read(), np.float32).reshape(height, width, stored)
     x, y, w, h = box
-    expected = np.full_like(array, 7.0)
-    expected[y:y + h, x:x + w] = array[y:y + h, x:x + w]
+    expected = np.full((height, width, stored), 7.0, np.float32)
+    expected[y:y + h, x:x + w, :components] = array[y:y + h, x:x + w]
+    expected[y:y + h, x:x + w, components:] = 1.0
     np.testing.assert_array_equal(back, expected)
     texture.release()
 
@@ -502,7 +503,12 @@ def test_write_texels_refuses_an_array_of_another_size(ctx):
     from npr_post.gpu.context import write_texels
 
     texture = ctx.texture((8, 6), 4, dtype="f4")
-    for wrong in (np.zeros((6, 8, 3), np.float32), np.zeros((6, 7, 4), np.float32), np.zeros((6, 8, 4), np.float16)):
+    for wrong in (np.zeros((6, 8, 2), np.float32), np.zeros((6, 7, 4), np.float32), np.zeros((6, 8, 4), np.float16),
+                  np.zeros((6, 8, 3), np.float16)):
         with pytest.raises(ValueError, match="texture"):
             write_texels(texture, wrong, (0, 0, 4, 4))
+    texture.release()
+    texture = ctx.texture((8, 6), 1, dtype="f4")  # RGB fills only an RGBA texture
+    with pytest.raises(ValueError, match="texture"):
+        write_texels(texture, np.zeros((6, 8, 3), np.float32), (0, 0, 4, 4))
     texture.release()

@@ -116,19 +116,27 @@ def write_texels(texture, array: np.ndarray, box=None) -> None:
     texel y) into the texture: only the texels of `box` = (x, y, w, h), None for all. Through
     ctypes, GL reads the rectangle straight out of the array (GL_UNPACK_ROW_LENGTH: nothing is
     copied out first) without holding the GIL, which moderngl's write holds through its copy
-    (a sequence's decoder waits meanwhile). Where no libGL loads: moderngl's write of a copy."""
+    (a sequence's decoder waits meanwhile). Where no libGL loads: moderngl's write of a copy.
+    An (H, W, 3) float32 array may fill an RGBA32F texture, its alpha 1 (GL's conversion of
+    GL_RGB data): an RGB role needs no RGBA copy (at 1080p 5 ms, where building one took 21)."""
     width, height = texture.size
-    if array.shape[:2] != (height, width) or array.size != width * height * texture.components \
+    components = array.shape[2] if array.ndim == 3 else 1
+    rgb_into_rgba = (components, texture.components, texture.dtype) == (3, 4, "f4")
+    if array.shape[:2] != (height, width) or array.size != width * height * components \
+            or (components != texture.components and not rgb_into_rgba) \
             or array.itemsize != (1 if texture.dtype == "f1" else 4):
         raise ValueError(f"an array of {array.shape} {array.dtype} for a {width}x{height} texture of "
                          f"{texture.components} {texture.dtype} components")  # (GL would read past its end)
     x, y, w, h = box if box is not None else (0, 0, width, height)
-    gl, key = _gl_library(), (texture.dtype, texture.components)
+    gl, key = _gl_library(), (texture.dtype, components)
     if not gl or key not in _GL_FORMATS or texture.samples or not array.flags.c_contiguous:
-        texture.write(np.ascontiguousarray(array[y:y + h, x:x + w]), viewport=(x, y, w, h))
+        part = array[y:y + h, x:x + w]
+        if rgb_into_rgba:
+            part = np.concatenate([part, np.ones((h, w, 1), np.float32)], axis=-1)
+        texture.write(np.ascontiguousarray(part), viewport=(x, y, w, h))
         return
-    _, pixel_format, pixel_type = _GL_FORMATS[key]
-    first = (y * width + x) * texture.components * array.itemsize  # byte offset of texel (x, y)
+    _, pixel_format, pixel_type = _GL_FORMATS[key]  # the array's format: GL converts to the texture's
+    first = (y * width + x) * components * array.itemsize  # byte offset of texel (x, y)
     gl.glBindTexture(_TEXTURE_2D, texture.glo)
     gl.glPixelStorei(_UNPACK_ROW_LENGTH, width)
     gl.glPixelStorei(_UNPACK_ALIGNMENT, 1)

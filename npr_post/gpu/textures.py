@@ -163,12 +163,8 @@ def upload_gbuffer(device, gbuffer: GBuffer, fill) -> GpuGBuffer:
         array = getattr(gbuffer, role)
         if array is None:
             continue
-        if role == "albedo":  # RGB in an RGBA texture (RGB32F need not be renderable)
-            plane = np.zeros((height, width, 4), dtype=np.float32)
-            plane[..., :3] = array
-            arrays[role] = plane
-        else:
-            arrays[role] = np.ascontiguousarray(array, dtype=np.float32)
+        # (albedo: RGB written into an RGBA texture, as RGB32F need not be renderable; alpha 1)
+        arrays[role] = np.ascontiguousarray(array, dtype=np.float32)
     known = gbuffer.known_foreground()
     box = of_arrays(list(arrays.values()), (width, height), known) if gbuffer.coverage[0, 0] == 0 else None
     owned, textures = [], {}
