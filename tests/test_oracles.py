@@ -40,6 +40,26 @@ def test_a_png_colour_output_holds_the_standard_codes(tmp_path):
     np.testing.assert_array_equal(png[0, :, 3], 255)  # alpha stays linear
 
 
+@pytest.mark.parametrize("suffix", [".jpg", ".jpeg", ".JPG"])
+def test_a_jpeg_colour_output_is_flattened_over_white(tmp_path, suffix):
+    """JPEG has no alpha: premultiplied colour goes over an opaque white plate, c + (1 − a), then
+    sRGB. Three flat 16 × 16 blocks (whole JPEG blocks, grey, so the lossy coding keeps them):
+      opaque 0.18             → 0.18                      → 118 (the table above)
+      transparent             → 0 + 1 = 1                 → 255
+      0.5 straight at a = 0.5 → 0.25 + 0.5 = 0.75 → 1.055 · 0.75^(1/2.4) − 0.055 = 0.880827
+                                                          → 224.61 → 225"""
+    rgba = np.zeros((16, 48, 4), np.float32)
+    rgba[:, :16] = (0.18, 0.18, 0.18, 1.0)
+    rgba[:, 32:] = (0.25, 0.25, 0.25, 0.5)
+    path = tmp_path / f"c{suffix}"
+    write_output(path, rgba, "vec4", color=True)
+    assert path.read_bytes()[:2] == b"\xff\xd8"  # a JPEG, whatever the case of its suffix
+    jpeg = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert jpeg.shape == (16, 48, 3)
+    for block, code in enumerate((118, 255, 225)):
+        np.testing.assert_allclose(jpeg[:, 16 * block:16 * (block + 1)], code, atol=2, err_msg=f"block {block}")
+
+
 # ---------------------------------------------------------------- view vectors
 
 W, H = 24, 16
