@@ -60,6 +60,38 @@ def test_a_jpeg_colour_output_is_flattened_over_white(tmp_path, suffix):
         np.testing.assert_allclose(jpeg[:, 16 * block:16 * (block + 1)], code, atol=2, err_msg=f"block {block}")
 
 
+def test_data_outputs_are_written_as_they_are(tmp_path):
+    """A data output (no transfer function, no alpha handling): 8-bit clamp(x, 0, 1)·255 per
+    channel, float → grey, vec2 → R, G (B 0), vec3 → R, G, B, vec4 → R, G, B, A (JPEG: R, G, B);
+    EXR keeps the floats, vec2 as R and G. 0.2, 0.4, 0.6, 0.8 are the codes 51, 102, 153, 204."""
+    values = np.array([0.2, 0.4, 0.6, 0.8], np.float32)
+    image = np.broadcast_to(values, (16, 16, 4))
+    rgba_codes = [51, 102, 153, 204]
+
+    def read_rgb(name):  # cv2 reads BGR(A): back to R, G, B(, A)
+        pixels = cv2.imread(str(tmp_path / name), cv2.IMREAD_UNCHANGED)
+        return np.concatenate([pixels[..., 2::-1], pixels[..., 3:]], axis=-1) if pixels.ndim == 3 else pixels
+
+    write_output(tmp_path / "f.png", image[..., 0], "float")
+    np.testing.assert_array_equal(read_rgb("f.png"), 51)
+    write_output(tmp_path / "v2.png", image[..., :2], "vec2")
+    np.testing.assert_array_equal(read_rgb("v2.png"), np.broadcast_to([51, 102, 0], (16, 16, 3)))
+    write_output(tmp_path / "v3.png", image[..., :3], "vec3")
+    np.testing.assert_array_equal(read_rgb("v3.png"), np.broadcast_to(rgba_codes[:3], (16, 16, 3)))
+    write_output(tmp_path / "v4.png", image, "vec4")
+    np.testing.assert_array_equal(read_rgb("v4.png"), np.broadcast_to(rgba_codes, (16, 16, 4)))
+    write_output(tmp_path / "v4.jpg", image, "vec4")
+    np.testing.assert_allclose(read_rgb("v4.jpg"), np.broadcast_to(rgba_codes[:3], (16, 16, 3)), atol=2)
+
+    import OpenEXR
+
+    write_output(tmp_path / "v2.exr", image[..., :2], "vec2")
+    channels = OpenEXR.File(str(tmp_path / "v2.exr"), separate_channels=True).channels()
+    assert sorted(channels) == ["G", "R"]
+    np.testing.assert_array_equal(channels["R"].pixels, np.float32(0.2))
+    np.testing.assert_array_equal(channels["G"].pixels, np.float32(0.4))
+
+
 # ---------------------------------------------------------------- view vectors
 
 W, H = 24, 16
