@@ -148,3 +148,15 @@ def test_crease_angle_refuses_meshes_that_would_exhaust_memory(monkeypatch):
     sphere = trimesh.creation.icosphere(2)
     with pytest.raises(InputError, match="leave --crease-angle out"):
         mesh_from_arrays(sphere.vertices, sphere.faces, crease_angle=30.0)
+
+
+@pytest.mark.parametrize("faces,vertex,message", [
+    ([[0, 1, 3]], None, "face index 3 outside its 3 vertices"),  # one past the last vertex
+    ([[0, 1, 2]], [1e19, 0.0, 0.0], "rescale the mesh"),  # beyond 1e18: float32 squares overflow
+])
+def test_a_face_one_past_the_last_vertex_or_a_vast_coordinate_is_an_input_error(faces, vertex, message):
+    from npr_post.core.errors import InputError
+
+    vertices = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], vertex or [0.0, 1.0, 0.0]]
+    with pytest.raises(InputError, match=message):
+        mesh_from_arrays(vertices, faces)
