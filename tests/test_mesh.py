@@ -160,3 +160,22 @@ def test_a_face_one_past_the_last_vertex_or_a_vast_coordinate_is_an_input_error(
     vertices = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], vertex or [0.0, 1.0, 0.0]]
     with pytest.raises(InputError, match=message):
         mesh_from_arrays(vertices, faces)
+
+
+def test_file_normals_follow_a_non_uniform_node_scale(tmp_path):
+    """Normals transform by the inverse transpose: the plane x + y = 1 with file normals
+    (1, 1, 0)/√2, stretched ×2 along x by its node, is the plane x/2 + y = 1, whose unit normal
+    (from the world triangle's own edges) is (1, 2, 0)/√5 — not (2, 1, 0)/√5, the normals
+    stretched with the positions."""
+    vertices = np.array([[1, 0, 0], [0, 1, 0], [0, 1, 1], [1, 0, 1]], float)
+    normals = np.tile([[1.0, 1.0, 0.0]], (4, 1)) / np.sqrt(2)
+    quad = trimesh.Trimesh(vertices, [[0, 1, 2], [0, 2, 3]], vertex_normals=normals, process=False)
+    scene = trimesh.Scene()
+    scene.add_geometry(quad, node_name="slant", transform=np.diag([2.0, 1.0, 1.0, 1.0]))
+    scene.export(tmp_path / "slant.glb")
+    mesh = load_mesh(tmp_path / "slant.glb")
+    tri = mesh.positions[mesh.faces[0]].astype(np.float64)
+    face = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    face /= np.linalg.norm(face) * np.sign(face @ [1.0, 1.0, 0.0])
+    np.testing.assert_allclose(face, np.array([1.0, 2.0, 0.0]) / np.sqrt(5), atol=1e-6)  # the geometry
+    np.testing.assert_allclose(mesh.normals, np.broadcast_to(face, mesh.normals.shape), atol=1e-6)
