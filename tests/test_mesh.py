@@ -179,3 +179,21 @@ def test_file_normals_follow_a_non_uniform_node_scale(tmp_path):
     face /= np.linalg.norm(face) * np.sign(face @ [1.0, 1.0, 0.0])
     np.testing.assert_allclose(face, np.array([1.0, 2.0, 0.0]) / np.sqrt(5), atol=1e-6)  # the geometry
     np.testing.assert_allclose(mesh.normals, np.broadcast_to(face, mesh.normals.shape), atol=1e-6)
+
+
+def test_a_scene_with_uvs_on_only_some_objects_gets_the_generated_mapping_on_all(tmp_path):
+    """The box has UVs, the ball none: both get planar UVs over the scene's bounding box, here
+    x in [−0.5, 4] (the longest, 4.5), y in [−1, 1] (the second): u = (x + 0.5)/4.5,
+    v = (y + 1)/4.5 — each axis from its own minimum, both over the longest extent."""
+    box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    box.visual = trimesh.visual.TextureVisuals(uv=np.random.default_rng(0).uniform(size=(len(box.vertices), 2)))
+    scene = trimesh.Scene()
+    scene.add_geometry(box, node_name="box")
+    scene.add_geometry(trimesh.creation.icosphere(2), node_name="ball",
+                       transform=trimesh.transformations.translation_matrix([3.0, 0.0, 0.0]))
+    scene.export(tmp_path / "mixed.glb")
+    mesh = load_mesh(tmp_path / "mixed.glb")
+    assert mesh.uv_source == "planar_xy"
+    x, y = mesh.positions[:, 0].astype(np.float64), mesh.positions[:, 1].astype(np.float64)
+    np.testing.assert_allclose([x.min(), x.max(), y.min(), y.max()], [-0.5, 4.0, -1.0, 1.0], atol=1e-6)
+    np.testing.assert_allclose(mesh.uvs, np.stack([(x + 0.5) / 4.5, (y + 1.0) / 4.5], axis=1), atol=1e-6)
