@@ -197,3 +197,18 @@ def test_a_scene_with_uvs_on_only_some_objects_gets_the_generated_mapping_on_all
     x, y = mesh.positions[:, 0].astype(np.float64), mesh.positions[:, 1].astype(np.float64)
     np.testing.assert_allclose([x.min(), x.max(), y.min(), y.max()], [-0.5, 4.0, -1.0, 1.0], atol=1e-6)
     np.testing.assert_allclose(mesh.uvs, np.stack([(x + 0.5) / 4.5, (y + 1.0) / 4.5], axis=1), atol=1e-6)
+
+
+@pytest.mark.parametrize("crease_angle", [None, 100.0])
+def test_corner_normals_are_angle_weighted_even_where_faces_are_split_unevenly(crease_angle):
+    """A cube corner at the origin whose z = 0 face is two triangles there (45° + 45°) and whose
+    x = 0 and y = 0 faces are one each (90°): angle weighting gives (1, 1, 1)/√3; weighting each
+    triangle alike would give the split face twice the say, (1, 1, 2)/√6. (In
+    test_smooth_normals_are_angle_weighted every face is split in two, so the two weightings
+    agree there.) Smooth, and with a crease angle that keeps all three faces (they meet at 90°)."""
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], float)
+    faces = np.array([[0, 2, 4], [0, 4, 1], [0, 3, 2], [0, 1, 3]])  # normals −z, −z, −x, −y
+    mesh = mesh_from_arrays(vertices, faces, crease_angle=crease_angle)
+    corner = np.all(mesh.positions == 0, axis=1)
+    assert corner.sum() == 1  # one normal shared by every face there
+    np.testing.assert_allclose(mesh.normals[corner][0], -np.ones(3) / np.sqrt(3), atol=1e-6)
