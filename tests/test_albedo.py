@@ -68,6 +68,28 @@ def test_no_material_is_the_default_grey(tmp_path):
     np.testing.assert_allclose(mesh.albedo, 0.8)
 
 
+def test_a_gltf_base_color_factor_is_the_linear_albedo_and_the_scene_takes_its_strongest_source(tmp_path):
+    """glTF's baseColorFactor is linear (no sRGB decoding); trimesh holds it as 8-bit, so
+    (0.5, 0.25, 1) comes back within 1/255. The uncoloured ball keeps the default 0.8 grey, and the
+    scene's albedo source is the strongest of its objects': material over default."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    material = trimesh.visual.material.PBRMaterial(baseColorFactor=[0.5, 0.25, 1.0, 1.0])
+    box.visual = trimesh.visual.TextureVisuals(material=material)
+    scene = trimesh.Scene()
+    scene.add_geometry(box, node_name="box")
+    scene.add_geometry(trimesh.creation.icosphere(1), node_name="ball",
+                       transform=trimesh.transformations.translation_matrix([3.0, 0.0, 0.0]))
+    scene.export(tmp_path / "two.glb")
+    mesh = load_mesh(tmp_path / "two.glb")
+    assert mesh.albedo_source == "material"
+    for name, colour in (("box", [0.5, 0.25, 1.0]), ("ball", [0.8, 0.8, 0.8])):
+        mine = mesh.object_id == mesh.object_names.index(name) + 1
+        np.testing.assert_allclose(mesh.albedo[mine], np.broadcast_to(colour, (mine.sum(), 3)), atol=1 / 255,
+                                   err_msg=name)
+
+
 OPENED: list[str] = []  # the files Python opens while WATCHING is set (an audit hook cannot be removed)
 WATCHING = [False]
 sys.addaudithook(lambda event, args: OPENED.append(str(args[0]))
