@@ -30,6 +30,22 @@ def test_gpu_matches_cpu_twin(device, seed, size, params):
                        "hatching")
 
 
+@pytest.mark.parametrize("direction", [0, 1, 2])
+def test_a_fractional_coverage_premultiplies_the_strokes(device, direction):
+    """A foreign G-buffer's anti-aliased rim: coverage in (0, 1). The colour is premultiplied by
+    it, so its alpha is the coverage wherever the coverage is above 0, on both sides, and the
+    GPU agrees with the twin there too."""
+    g = random_gbuffer(67, 43, seed=0)
+    ramp = np.linspace(0.05, 1.0, 67, dtype=np.float32)[None, :]
+    g.coverage = np.ascontiguousarray(g.coverage * ramp, dtype=np.float32)
+    assert ((g.coverage > 0) & (g.coverage <= 0.5)).sum() > 300
+    params = {"direction": direction}
+    gpu, cpu = run_gpu(device, g, "hatching", params)["color"], run_cpu(g, "hatching", params)["color"]
+    for side, color in (("gpu", gpu), ("cpu", cpu)):
+        np.testing.assert_allclose(color[..., 3], g.coverage, atol=1e-6, err_msg=side)
+    assert_twins_agree(gpu, cpu, "hatching")
+
+
 def _ink(color):
     """Ink share of a black-ink, white-paper picture (premultiplied colour over coverage)."""
     a = color[..., 3]
