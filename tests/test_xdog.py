@@ -182,6 +182,26 @@ def test_nan_and_inf_never_produce_nan(device):
             assert np.isfinite(out["color"]).all() and np.isfinite(out["wash"]).all(), (side, params)
 
 
+@pytest.mark.parametrize("outline", [True, False])
+def test_colour_below_0_and_alpha_outside_0_1_read_as_their_clamped_values(device, outline):
+    """A foreign beauty may hold colour below 0 (a denoiser's undershoot) and alpha outside
+    [0, 1]: the tone is the luminance of the colour clamped to [0, 1e30] and alpha clamped to
+    [0, 1], so the raw and the clamped input give the same picture, each side on its own."""
+    raw = random_gbuffer(seed=1)
+    raw.beauty[:, :20, :3] -= 0.6  # colour below 0 on a third of the image
+    raw.beauty[10:30, 25:45, 3] = 1.7  # alpha above 1
+    raw.beauty[30:, 45:, 3] = -0.8  # and below 0
+    clamped = random_gbuffer(seed=1)
+    clamped.beauty = np.concatenate([np.clip(raw.beauty[..., :3], 0, None), np.clip(raw.beauty[..., 3:], 0, 1)],
+                                    axis=-1).astype(np.float32)
+    params = {"sigma": 10.0, "outline": outline}
+    for run in (lambda g: run_gpu(device, g, "xdog", params), lambda g: run_cpu(g, "xdog", params)):
+        a, b = run(raw), run(clamped)
+        assert 0.05 < b["wash"].mean() < 0.95  # neither all paper nor all ink
+        for output in ("color", "wash"):
+            np.testing.assert_allclose(a[output], b[output], atol=1e-6, err_msg=output)
+
+
 TOON_INK = """
 [pipeline]
 outputs = { color = "ink.color", wash = "ink.wash", shade = "toon.color" }
