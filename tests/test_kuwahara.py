@@ -54,6 +54,25 @@ def test_the_sector_weights_partition_the_disk():
 
 
 @pytest.mark.parametrize("node", NODES)
+def test_an_opaque_black_surface_stays_opaque_black(device, node):
+    """Premultiplied black at alpha 1 is paint, not nothing: a flat patch is its own mean, so an
+    opaque black surface with a transparent hole is (0, 0, 0, 1) farther than the reach from the
+    hole, and 0 farther than the reach inside it, on both sides (reach K ≤ 8 px here)."""
+    rgba = np.zeros((H, W, 4), np.float32)
+    rgba[..., 3] = 1
+    rgba[12:36, 16:48, 3] = 0  # the hole
+    g = scene(rgba)
+    away = np.ones((H, W), bool)
+    away[12 - 9:36 + 9, 16 - 9:48 + 9] = False
+    deep = np.zeros((H, W), bool)
+    deep[12 + 9:36 - 9, 16 + 9:48 - 9] = True
+    for side, out in both(device, g, NODES[node][0], node):
+        np.testing.assert_allclose(out[away], np.broadcast_to([0, 0, 0, 1], (away.sum(), 4)), atol=1e-6,
+                                   err_msg=side)
+        np.testing.assert_allclose(out[deep], 0, atol=1e-6, err_msg=side)
+
+
+@pytest.mark.parametrize("node", NODES)
 @pytest.mark.parametrize("setting", ["R4", "q 0", "radius 0"])
 def test_a_flat_image_stays_flat(device, node, setting):
     r4 = NODES[node][0]
