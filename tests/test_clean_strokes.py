@@ -177,6 +177,25 @@ def test_smooth_takes_the_teeth_off_a_line_and_keeps_the_line():
     np.testing.assert_array_equal(unsmoothed, lines)
 
 
+def test_smooth_keeps_a_faint_line_at_its_own_coverage(device):
+    """The band and teeth above at coverage 0.6 (a grey line map): the opening of a flat 0.6 band
+    wider than the disc is that band, so the kept lines are 0.6 on it, not 0.6 · 0.6, and the
+    teeth's outer row goes, on both sides."""
+    lines = np.zeros((120, 240), np.float32)
+    lines[40:48, 10:230] = 0.6
+    for x in range(20, 220, 12):
+        lines[38:40, x:x + 2] = 0.6
+    params = {"min_length": 0.0, "smooth": 2.0 * 480 / 120}
+    g = _gbuffer(lines)
+    for side, out in (("gpu", run_gpu(device, g, "clean_strokes", params, INPUTS)),
+                      ("cpu", run_cpu(g, "clean_strokes", params, INPUTS))):
+        np.testing.assert_allclose(out["edges"][40:48, 12:228], 0.6, atol=1e-6, err_msg=side)
+        assert out["edges"][38].max() == 0, side
+        # edge_type (beauty: lines, lines / 2, lines, 1) is kept by the same share
+        np.testing.assert_allclose(out["edge_type"][40:48, 12:228], np.broadcast_to((0.6, 0.3, 0.6, 1.0), (8, 216, 4)),
+                                   atol=1e-6, err_msg=side)
+
+
 def test_a_small_image_keeps_its_thin_lines():
     """At 100 rows comic's lines are 2 × 100/480 = 0.42 px: each core pixel covers 0.21, under
     ink_level. The level is then half the highest coverage, so the long lines stay (and a speck
