@@ -46,6 +46,18 @@ def test_a_thin_line_grows_by_the_round_brush_exactly(device):
     np.testing.assert_allclose(column, expected, atol=1e-6)
 
 
+def test_a_wide_line_grows_by_the_round_brush_up_to_sixteen_pixels_a_side(device):
+    """width 30 at H = 400 with no pressure: ρ = ½ · 30 · 400 / 480 = 12.5 px, under the 16-px cap,
+    so a one-pixel line's profile is clamp(ρ + 1 − |i|, 0, 1): full to 12 px, 0.5 at 13, none at 14."""
+    height = 400
+    g = random_gbuffer(24, height, seed=1, background_share=0.0)
+    g.beauty[:] = 0
+    g.beauty[height // 2, :, 0] = 1
+    lines = _ink(device, g, width=30.0, pressure=0.0, opacity=1.0)
+    distance = np.abs(np.arange(height) - height // 2)
+    np.testing.assert_allclose(lines[:, 12], np.clip(12.5 + 1 - distance, 0, 1), atol=1e-6)
+
+
 def _width_along(lines, opacity):
     return lines.sum(axis=0) / opacity
 
