@@ -53,6 +53,26 @@ def test_the_sector_weights_partition_the_disk():
     assert radius_pixels({"radius": 100.0}, 1080) == MAX_RADIUS
 
 
+@pytest.mark.parametrize("radius", [2.5, 4.0])
+def test_the_sector_kernels_are_the_radial_gaussian_times_cos_squared_lobes(radius):
+    """The module's formula, written out here: lobe a_i = cos²(2φ) within π/4 of sector i's centre
+    iπ/4 (φ the angle from it, wrapped by a modulo), which sum to 1 at every offset (the test of
+    the partition above checks only the normalised kernels); the centre 1/8 each; times
+    exp(−ρ²/2(R/2)²) inside the disk; each sector normalised to sum 1."""
+    reach = int(np.ceil(radius))
+    y, x = np.mgrid[-reach:reach + 1, -reach:reach + 1].astype(np.float64)
+    radial = np.where(np.hypot(x, y) <= radius, np.exp(-(x * x + y * y) / (2 * (radius / 2) ** 2)), 0.0)
+    lobes = []
+    for i in range(SECTORS):
+        phi = np.mod(np.arctan2(y, x) - i * np.pi / 4 + np.pi, 2 * np.pi) - np.pi
+        lobe = np.where(np.abs(phi) < np.pi / 4, np.cos(2 * phi) ** 2, 0.0)
+        lobe[reach, reach] = 1 / SECTORS
+        lobes.append(lobe)
+    np.testing.assert_allclose(np.sum(lobes, axis=0), 1.0, atol=1e-12)
+    expected = np.stack([radial * lobe / (radial * lobe).sum() for lobe in lobes])
+    np.testing.assert_allclose(sector_kernels(radius), expected, atol=1e-9)
+
+
 @pytest.mark.parametrize("node", NODES)
 def test_an_opaque_black_surface_stays_opaque_black(device, node):
     """Premultiplied black at alpha 1 is paint, not nothing: a flat patch is its own mean, so an
