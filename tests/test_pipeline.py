@@ -159,7 +159,7 @@ def test_culled_nodes_are_checked_for_cycles_too():
 def test_the_pipeline_hash_sees_every_output_and_parameter_but_not_the_name():
     """What a batch record compares (graph.writer.pipeline_hash): two outputs swapped between
     sockets, or a parameter, change it; the name and the doc do not, nor a parameter set to
-    its default."""
+    its default, nor the order the outputs or the nodes are listed in."""
     from npr_post.graph.writer import pipeline_hash
 
     two = CHAIN.replace('outputs = { color = "c.color" }', 'outputs = { a = "b.color", b = "c.color" }')
@@ -169,6 +169,12 @@ def test_the_pipeline_hash_sees_every_output_and_parameter_but_not_the_name():
     assert pipeline_hash(parse_pipeline(two.replace('name = "chain"', 'name = "other"\ndoc = "a doc"'))) == hashes[0]
     assert pipeline_hash(parse_pipeline(two, overrides=["b.levels=5"])) == hashes[0]  # (5: the default)
     assert pipeline_hash(parse_pipeline(two, overrides=["b.levels=3"])) != hashes[0]
+    reordered = CHAIN.replace('outputs = { color = "c.color" }', 'outputs = { b = "c.color", a = "b.color" }')
+    assert pipeline_hash(parse_pipeline(reordered)) == hashes[0]
+    c_node = '[nodes.c]\ntype = "composite"\ninputs = { base = "b.color", lines = "gbuffer.ndotl" }\n\n'
+    b_node = '[nodes.b]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n\n'
+    assert c_node + b_node in two
+    assert pipeline_hash(parse_pipeline(two.replace(c_node + b_node, b_node + c_node))) == hashes[0]
 
 
 def test_syntax_errors_are_one_issue():

@@ -40,8 +40,9 @@ def pipeline_toml(pipeline: Pipeline, comment: str = "") -> str:
 
 
 def pipeline_hash(pipeline: Pipeline) -> str:
-    """sha256 of the canonical TOML of the nodes, parameters and outputs (name and doc left out:
-    they do not change a pixel)."""
+    """sha256 of the canonical TOML of the nodes, parameters and outputs (name and doc left out,
+    and the order the outputs are listed in: they do not change a pixel; outputs are written by
+    name, and the nodes are in run order already)."""
     document = pipeline_document(pipeline)
-    document["pipeline"] = {"outputs": document["pipeline"]["outputs"]}
+    document["pipeline"] = {"outputs": dict(sorted(document["pipeline"]["outputs"].items()))}
     return "sha256:" + hashlib.sha256(tomli_w.dumps(document).encode()).hexdigest()
