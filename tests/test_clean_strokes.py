@@ -96,6 +96,17 @@ def test_a_speck_joined_to_a_line_by_a_faint_haze_is_a_speck():
     assert (joined[65:68, 100:103] == 1).all()
 
 
+def test_a_stroke_exactly_min_length_long_stays():
+    """A stroke's length is its bounding box's diagonal: a 3 × 4 ink box measures 5 px, kept at
+    min_length 5 (at 480 rows: 5 px); a 3 × 3 box, 4.24 px, goes."""
+    lines = np.zeros((480, 200), np.float32)
+    lines[100:103, 50:54] = 1.0  # 3 rows × 4 columns: √(3² + 4²) = 5
+    lines[300:303, 50:53] = 1.0  # 3 × 3: √18
+    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 5.0}, INPUTS)["edges"]
+    np.testing.assert_array_equal(cleaned[100:103, 50:54], 1.0)
+    assert cleaned[300:303, 50:53].max() == 0
+
+
 def test_min_length_scales_with_the_image():
     """The same drawing at twice the size keeps the same strokes at the same min_length (their
     ink: the fringe reaches a whole number of pixels, 1 at both sizes)."""
