@@ -86,3 +86,30 @@ def test_rim_and_band_areas_on_a_sphere(device, tmp_path, rim, spec):
     rows, cols = np.nonzero(green)
     centre = (np.array(color.shape[:2]) - 1) / 2
     assert np.abs([rows.mean() - centre[0], cols.mean() - centre[1]]).max() < 1.5  # the band faces the light
+
+
+def test_the_antialiased_band_is_as_soft_at_every_sample_count(device, tmp_path):
+    """antialias softens the band's edge by its derivative, over an output pixel whatever
+    --samples is: a supersample's derivative is scaled by N (NPR_DERIVATIVE_SCALE) before the
+    N × N supersamples are averaged. The band's partly green ring on the sphere above (spec_size
+    0.2, softness 0) then holds as many pixels at N = 2 and 3 as at 1 (584 and 580 against 588
+    here; unscaled, 876 and 924)."""
+    import npr_post
+    from npr_post.gpu.stylizer import Stylizer
+
+    vertices, faces = sphere_mesh((0.0, 0.0, 0.0), 1.0, subdivisions=6)
+    write_obj(tmp_path / "sphere.obj", vertices, faces, normals=vertices)
+    mesh = npr_post.load_mesh(tmp_path / "sphere.obj")
+    camera = npr_post.orbit_camera((0.0, 0.0, 0.0), 1.0, size=(400, 400), azimuth=0, elevation=0,
+                                   projection="orthographic", ortho_height=2.2)
+    pipeline = parse_pipeline((PIPELINE % {"rim": 0.3, "spec": 0.2}).replace("antialias = false", "antialias = true"))
+    stylizer = Stylizer(device)
+    ring = {}
+    for samples in (1, 2, 3):
+        with stylizer.render(mesh, camera, light=(0.0, 0.0, 1.0), samples=samples) as gpu:
+            color = stylizer.run(pipeline, gpu)["color"]
+        green, covered = color[..., 1], color[..., 3] > 0.999
+        ring[samples] = int(((green > 0.05) & (green < 0.95) & covered).sum())
+    assert ring[1] > 400  # (a ring of about 2π · 0.6 · 182 px)
+    for samples in (2, 3):
+        assert ring[samples] == pytest.approx(ring[1], rel=0.1), ring
