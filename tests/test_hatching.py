@@ -23,6 +23,10 @@ MODES = sorted(DIRECTIONS.items())
     {"direction": 0}, {"direction": 1}, {"direction": 2},
     {"direction": 1, "spacing": 1.0, "noise_amount": 1.5, "seed": 9, "angle": -30.0, "pressure": 0.9},
     {"direction": 2, "angle": 70.0, "stroke_length": 3.0, "stroke_gap": 0.5},
+    # the widest, most pressed strokes (a level's ink capped at 1 where strokes overlap), and
+    # the crossing and third layers off (a tone of 0 inks nothing)
+    {"direction": 0, "stroke_width": 1.0, "pressure": 1.0, "spacing": 1.0},
+    {"direction": 1, "cross_tone": 0.0, "third_tone": 0.0},
 ])
 def test_gpu_matches_cpu_twin(device, seed, size, params):
     g = random_gbuffer(*size, seed=seed)
