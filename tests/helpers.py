@@ -74,6 +74,18 @@ def instanced_gltf(path, geometry, count: int, columns: int, name: str, spacing:
     scene.export(str(path))
 
 
+def box_and_ball_gltf(path, box, ball_subdivisions: int = 1) -> None:
+    """Write a glTF scene of two nodes: `box` (a trimesh) at the origin, named "box", and a
+    plain icosphere (no material, no UVs) 3 units along x, named "ball"."""
+    import trimesh
+
+    scene = trimesh.Scene()
+    scene.add_geometry(box, node_name="box")
+    scene.add_geometry(trimesh.creation.icosphere(ball_subdivisions), node_name="ball",
+                       transform=trimesh.transformations.translation_matrix([3.0, 0.0, 0.0]))
+    scene.export(str(path))
+
+
 def readme_scene(folder) -> Path:
     """The README's three-object scene as a GLB in `folder`: spot on a box beside a torus (three
     ids; the box has flat faces and hard edges)."""

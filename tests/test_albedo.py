@@ -8,6 +8,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
+from helpers import box_and_ball_gltf
 
 from npr_post.io.mesh import load_mesh
 
@@ -77,11 +78,7 @@ def test_a_gltf_base_color_factor_is_the_linear_albedo_and_the_scene_takes_its_s
     box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
     material = trimesh.visual.material.PBRMaterial(baseColorFactor=[0.5, 0.25, 1.0, 1.0])
     box.visual = trimesh.visual.TextureVisuals(material=material)
-    scene = trimesh.Scene()
-    scene.add_geometry(box, node_name="box")
-    scene.add_geometry(trimesh.creation.icosphere(1), node_name="ball",
-                       transform=trimesh.transformations.translation_matrix([3.0, 0.0, 0.0]))
-    scene.export(tmp_path / "two.glb")
+    box_and_ball_gltf(tmp_path / "two.glb", box)
     mesh = load_mesh(tmp_path / "two.glb")
     assert mesh.albedo_source == "material"
     for name, colour in (("box", [0.5, 0.25, 1.0]), ("ball", [0.8, 0.8, 0.8])):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from helpers import write_obj
+from helpers import box_and_ball_gltf, write_obj
 
 from npr_post.io.mesh import load_mesh, mesh_from_arrays
 
@@ -187,11 +187,7 @@ def test_a_scene_with_uvs_on_only_some_objects_gets_the_generated_mapping_on_all
     v = (y + 1)/4.5 — each axis from its own minimum, both over the longest extent."""
     box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
     box.visual = trimesh.visual.TextureVisuals(uv=np.random.default_rng(0).uniform(size=(len(box.vertices), 2)))
-    scene = trimesh.Scene()
-    scene.add_geometry(box, node_name="box")
-    scene.add_geometry(trimesh.creation.icosphere(2), node_name="ball",
-                       transform=trimesh.transformations.translation_matrix([3.0, 0.0, 0.0]))
-    scene.export(tmp_path / "mixed.glb")
+    box_and_ball_gltf(tmp_path / "mixed.glb", box, ball_subdivisions=2)
     mesh = load_mesh(tmp_path / "mixed.glb")
     assert mesh.uv_source == "planar_xy"
     x, y = mesh.positions[:, 0].astype(np.float64), mesh.positions[:, 1].astype(np.float64)
