@@ -446,32 +446,23 @@ def _tiny_exr_claiming_a_huge_display_window(tmp_path):
     return path
 
 
-def _run_in_3_gib(*args):
-    """`npr-post ARGS…` in a child whose address space is limited to 3 GiB: what would fill this
-    machine fails fast there, as a MemoryError."""
-    limited = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30)); "
-               "from npr_post.cli import main; sys.exit(main(sys.argv[1:]))")
-    return subprocess.run([sys.executable, "-c", limited, *map(str, args)], capture_output=True, text=True,
-                          timeout=60)
-
-
 def test_a_tiny_exr_claiming_a_huge_display_window_is_refused_before_decoding(tmp_path):
-    """Refused by the memory estimate, before any 16000² plane is placed (an estimate that forgot
-    the display window would end as "out of memory" in the limited child)."""
-    path = _tiny_exr_claiming_a_huge_display_window(tmp_path)
-    for command in (["inspect", path], ["stylize", path, "-p", "toon", "-o", tmp_path / "x.png"]):
-        start = time.perf_counter()
-        result = _run_in_3_gib(*command, "--max-memory", "4G")
-        assert_one_line_error(result.returncode, result.stderr, 3, "read fewer channels")
-        assert time.perf_counter() - start < 10
-    assert not (tmp_path / "x.png").exists()
+    """Refused by the memory estimate, before any 16000² plane is placed. The commands run in a
+    child limited to 3 GiB of address space (child_batch), so an estimate that forgot the
+    display window ends there as "out of memory", not by filling this machine; and a
+    --max-memory above what the system gives passes the estimate, and the allocation's
+    MemoryError is one line and exit 3 too, leaving no file."""
+    from child_batch import run_batch
 
-
-def test_running_out_of_memory_past_the_estimate_is_one_line_and_exit_3(tmp_path):
-    """A --max-memory above what the system gives: the estimate passes, the allocation fails."""
     path = _tiny_exr_claiming_a_huge_display_window(tmp_path)
-    result = _run_in_3_gib("stylize", path, "-p", "toon", "-o", tmp_path / "x.png", "--max-memory", "100G")
-    assert_one_line_error(result.returncode, result.stderr, 3, "out of memory")
+    results = run_batch({
+        "inspect": ["inspect", path, "--max-memory", "4G"],
+        "stylize": ["stylize", path, "-p", "toon", "-o", tmp_path / "x.png", "--max-memory", "4G"],
+        "past the estimate": ["stylize", path, "-p", "toon", "-o", tmp_path / "x.png", "--max-memory", "100G"],
+    }, seconds=20, env={"LP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
+    for job in ("inspect", "stylize"):
+        assert_one_line_error(results[job].code, results[job].err, 3, "read fewer channels")
+    assert_one_line_error(results["past the estimate"].code, results["past the estimate"].err, 3, "out of memory")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["wide.exr"]
 
 

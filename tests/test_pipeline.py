@@ -171,10 +171,14 @@ def test_the_pipeline_hash_sees_every_output_and_parameter_but_not_the_name():
     assert pipeline_hash(parse_pipeline(two, overrides=["b.levels=3"])) != hashes[0]
     reordered = CHAIN.replace('outputs = { color = "c.color" }', 'outputs = { b = "c.color", a = "b.color" }')
     assert pipeline_hash(parse_pipeline(reordered)) == hashes[0]
-    c_node = '[nodes.c]\ntype = "composite"\ninputs = { base = "b.color", lines = "gbuffer.ndotl" }\n\n'
+    # Two nodes that do not depend on each other, listed either way: run in name order both times.
+    d_node = '[nodes.d]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\nparams = { levels = 2 }\n\n'
     b_node = '[nodes.b]\ntype = "toon"\ninputs = { ndotl = "gbuffer.ndotl" }\n\n'
-    assert c_node + b_node in two
-    assert pipeline_hash(parse_pipeline(two.replace(c_node + b_node, b_node + c_node))) == hashes[0]
+    assert b_node in two
+    both = two.replace('b = "c.color" }', 'b = "c.color", d = "d.color" }')
+    listed = [both + "\n" + d_node, both.replace("[nodes.c]", d_node + "[nodes.c]")]  # d last, d first
+    assert [parse_pipeline(text).order for text in listed] == [["b", "d", "c"]] * 2
+    assert pipeline_hash(parse_pipeline(listed[0])) == pipeline_hash(parse_pipeline(listed[1]))
 
 
 def test_syntax_errors_are_one_issue():

@@ -122,11 +122,42 @@ def test_data_views_are_drawn_for_the_eye():
 # ---------------------------------------------------------------- the guard and the API (no GPU)
 
 
+def test_the_gl_thread_runs_calls_in_order_and_can_be_left():
+    """serve's GL thread: results and errors come back through the futures; a call cancelled
+    while it waits never runs; nothing is queued after shutdown; shutdown(wait=False) returns
+    while a call still runs (Ctrl-C during a start-up), and the thread is a daemon."""
+    import threading
+
+    from npr_post.tools.serve import _GLThread
+
+    gl = _GLThread()
+    ran, started, release = [], threading.Event(), threading.Event()
+    assert gl.submit(lambda a, b: a + b, 2, 3).result(timeout=10) == 5
+    with pytest.raises(ZeroDivisionError):
+        gl.submit(lambda: 1 / 0).result(timeout=10)
+    blocking = gl.submit(lambda: (started.set(), release.wait(10)))
+    dropped = gl.submit(ran.append, "dropped")
+    kept = gl.submit(ran.append, "kept")
+    assert started.wait(10)
+    assert dropped.cancel() and not blocking.cancel()  # (queued: cancellable; running: not)
+    start = time.perf_counter()
+    gl.shutdown(wait=False)
+    assert time.perf_counter() - start < 1 and gl._thread.daemon and gl._thread.is_alive()
+    with pytest.raises(RuntimeError, match="stopped"):
+        gl.submit(ran.append, "late")
+    release.set()
+    kept.result(timeout=10)
+    gl.shutdown()  # (a second shutdown waits for the thread, which has ended)
+    assert ran == ["kept"] and not gl._thread.is_alive()
+
+
 class StandIn:
     """Session's interface for create_app, without GL: renders a 1x1 PNG and records requests."""
 
     def __init__(self):
-        self.gl = ThreadPoolExecutor(1)
+        from npr_post.tools.serve import _GLThread
+
+        self.gl = _GLThread()  # the server's own: what the tests of a dropped render rely on
         self.base = load_pipeline("comic")
         self.views = ["color", "edges", "edge_type", "depth"]
         self.frames = []
@@ -442,11 +473,16 @@ def test_a_signal_with_a_request_in_flight_stops_cleanly_without_a_traceback(sig
 
 def test_ctrl_c_during_a_long_start_up_ends_the_process_at_once():
     """A 4096² start-up draws an 8192² supersampled G-buffer (about 10 s on llvmpipe), a draw
-    that cannot be stopped. The GL thread is left to it: exit 130 within seconds, one line."""
+    that cannot be stopped. The GL thread is left to it: exit 130 within seconds, stderr ending
+    with the one error line (--debug, which shows when the draw begins, prints a traceback before it)."""
+    import select
+
     child = subprocess.Popen([sys.executable, "-m", "npr_post", "serve", "spot", "-p", "comic", "--size", "4096x4096",
-                              "--port", "0", "--debug"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              "--port", "0", "--debug", "--max-memory", "12G"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert "OpenGL" in child.stderr.readline()  # --debug: the context is made, the draw begins
+        assert select.select([child.stderr], [], [], 60)[0], "no output from serve in 60 s"
+        assert "OpenGL" in child.stderr.readline()  # the context is made, the draw begins
         time.sleep(0.5)
         child.send_signal(signal.SIGINT)
         start = time.perf_counter()

@@ -112,12 +112,12 @@ _UNPACK_ROW_LENGTH, _UNPACK_ALIGNMENT = 0x0CF2, 0x0CF5
 
 
 def write_texels(texture, array: np.ndarray, box=None) -> None:
-    """Write `array` ((H, W) or (H, W, C) of the texture's size, components and dtype, rows =
-    texel y) into the texture: only the texels of `box` = (x, y, w, h), None for all. Through
-    ctypes, GL reads the rectangle straight out of the array (GL_UNPACK_ROW_LENGTH: nothing is
-    copied out first) without holding the GIL, which moderngl's write holds through its copy
-    (a sequence's decoder waits meanwhile). Where no libGL loads: moderngl's write of a copy.
-    An (H, W, 3) float32 array may fill an RGBA32F texture, its alpha 1 (GL's conversion of
+    """Write `array` ((H, W) or (H, W, C) of the texture's size, components and dtype, or RGB
+    for an RGBA32F texture; rows = texel y) into the texture: only the texels of `box` =
+    (x, y, w, h), None for all. Through ctypes, GL reads the rectangle straight out of the
+    array (GL_UNPACK_ROW_LENGTH: nothing is copied out first) without holding the GIL, which
+    moderngl's write holds through its copy (a sequence's decoder waits meanwhile). Where no
+    libGL loads: moderngl's write of a copy. RGB into RGBA gets alpha 1 (GL's conversion of
     GL_RGB data): an RGB role needs no RGBA copy (at 1080p 5 ms, where building one took 21)."""
     width, height = texture.size
     components = array.shape[2] if array.ndim == 3 else 1

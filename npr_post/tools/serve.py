@@ -94,15 +94,17 @@ class _GLThread:
 
     def __init__(self):
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self._lock = threading.Lock()  # no call queued behind the stop
         self._stopped = False
         self._thread = threading.Thread(target=self._work, name="npr-serve-gl", daemon=True)
         self._thread.start()
 
     def submit(self, function, *args) -> Future:
-        if self._stopped:
-            raise RuntimeError("the GL thread has stopped")
         future = Future()
-        self._calls.put((future, function, args))
+        with self._lock:
+            if self._stopped:
+                raise RuntimeError("the GL thread has stopped")
+            self._calls.put((future, function, args))
         return future
 
     def _work(self) -> None:
@@ -113,12 +115,14 @@ class _GLThread:
                     future.set_result(function(*args))
                 except BaseException as exc:
                     future.set_exception(exc)
-            del call, future  # (a finished call's result is not kept alive by this frame)
+            del call, future, function, args  # (nothing of a finished call is kept alive here)
 
     def shutdown(self, wait: bool = True) -> None:
         """No more calls; with `wait`, once those queued have run."""
-        self._stopped = True
-        self._calls.put(None)
+        with self._lock:
+            if not self._stopped:
+                self._stopped = True
+                self._calls.put(None)
         if wait:
             self._thread.join()
 
