@@ -79,6 +79,16 @@ def test_degenerate_faces_among_good_ones_are_dropped_and_counted(tmp_path, capl
     assert "dropped 2 degenerate faces" in caplog.text
 
 
+def test_a_thin_triangle_is_not_degenerate():
+    """A sliver 1e-7 as tall as it is long is a real (if thin) triangle, its doubled area 1e-7
+    of its longest edge squared where the noise floor is 1e-12: kept, beside a collinear one
+    that goes."""
+    vertices = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1e-7, 0.0], [2.0, 0.0, 0.0]]
+    mesh = mesh_from_arrays(vertices, [[0, 1, 2], [0, 1, 3]])
+    assert mesh.triangle_count == 1 and mesh.dropped_faces == 1
+    assert mesh.positions[mesh.faces[0]][:, 1].max() == np.float32(1e-7)
+
+
 @pytest.mark.parametrize("suffix", [".ply", ".stl", ".glb", ".off"])
 def test_other_formats_load(tmp_path, suffix):
     box = trimesh.creation.box(extents=(1, 2, 3))
