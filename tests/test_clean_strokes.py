@@ -231,6 +231,18 @@ def test_a_faint_stroke_is_judged_by_its_own_length():
     assert cleaned[90].max() == 0 and (cleaned[20:24, 10:190] == 1).all()
 
 
+def test_a_faint_stroke_exactly_min_length_long_stays():
+    """The faint strokes' own length test at its limit: a 3 × 4 patch of coverage 0.2 (diagonal
+    5 px, min_length 20 at 120 rows: 5 px) stays, a 3 × 3 one goes."""
+    lines = np.zeros((120, 200), np.float32)
+    lines[20:24, 10:190] = 1.0  # full coverage: the ink level stays 0.25
+    lines[60:63, 50:54] = 0.2
+    lines[90:93, 50:53] = 0.2
+    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 20.0}, INPUTS)["edges"]
+    np.testing.assert_array_equal(cleaned[60:63, 50:54], np.float32(0.2))
+    assert cleaned[90:93].max() == 0
+
+
 @pytest.mark.parametrize("speck", [False, True])
 def test_pixels_without_lines_keep_nothing_whether_or_not_a_speck_went(speck):
     """keep is 0 where there is no line, on the short cuts (nothing to remove, min_length 0) as
