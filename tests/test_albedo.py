@@ -51,6 +51,18 @@ def test_texture_times_material_colour(tmp_path):
     np.testing.assert_allclose(mesh.albedo, 0.5)
 
 
+def test_a_16_bit_texture_is_rounded_to_8_bits(tmp_path):
+    """A 16-bit PNG texture becomes 8-bit codes by rounding c · 255 / 65535 = c / 257: 32768 →
+    127.502 → 128, 16577 → 64.502 → 65, 65535 → 255, 0 → 0 (truncating gives 127 and 64)."""
+    image = np.zeros((1, 4, 3), np.uint16)  # BGR
+    image[0, :, 2] = [32768, 16577, 65535, 0]  # red
+    image[0, :, 1] = 65535
+    mesh = load_mesh(_quad_obj(tmp_path, "newmtl paint\nKd 1 1 1\nmap_Kd deep.png\n", ("deep.png", image)))
+    assert mesh.textures[0].dtype == np.uint8
+    np.testing.assert_array_equal(mesh.textures[0][0], [[128, 255, 0, 255], [65, 255, 0, 255], [255, 255, 0, 255],
+                                                         [0, 255, 0, 255]])
+
+
 def test_vertex_colours_are_decoded_from_srgb(tmp_path):
     ply = tmp_path / "c.ply"
     ply.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
