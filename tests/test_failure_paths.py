@@ -88,13 +88,16 @@ def test_an_unwritable_second_output_fails_before_any_work(cli, tmp_path, where)
     assert not (tmp_path / "x.png").exists() and _leftovers(tmp_path) == []
 
 
-def test_a_long_legal_name_is_written(cli, tmp_path):
-    name = "n" * 245 + ".png"  # 249 characters: legal on every common file system
-    code, _, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / name, *FAST)
-    assert code == 0, err
-    assert (tmp_path / name).is_file()
-    code, _, err = cli("stylize", "spot", "-p", "toon", "-o", tmp_path / ("n" * 300 + ".png"), *FAST)
-    assert_one_line_error(code, err, 2, "longer than")
+def test_a_name_as_long_as_the_file_system_takes_is_written(cli, tmp_path):
+    """255 bytes (NAME_MAX on Linux's file systems) is written, by stylize and by render; 256 is
+    a usage error before any work."""
+    for command, suffix in ((("stylize", "spot", "-p", "toon"), ".png"), (("render", "spot"), ".exr")):
+        name = "n" * 251 + suffix
+        code, _, err = cli(*command, "-o", tmp_path / name, *FAST[:2])
+        assert code == 0, err
+        assert (tmp_path / name).is_file()
+        code, _, err = cli(*command, "-o", tmp_path / ("n" + name), *FAST[:2])
+        assert_one_line_error(code, err, 2, "longer than the 255 bytes")
 
 
 def test_tune_refuses_a_pipeline_inside_its_own_results_before_the_sweep(cli, tmp_path):
@@ -575,15 +578,6 @@ def test_a_stray_temporary_of_another_shape_is_left_alone(cli, tmp_path):
     code, _, err = cli("render", "spot", "-o", tmp_path / "x.exr", "--size", "32x24")
     assert code == 0, err
     assert stray.read_bytes() == b"stray"
-
-
-def test_a_name_as_long_as_the_file_system_takes_is_written(cli, tmp_path):
-    name = "n" * 251 + ".exr"  # 255 bytes: NAME_MAX on Linux's file systems
-    code, _, err = cli("render", "spot", "-o", tmp_path / name, "--size", "32x24")
-    assert code == 0, err
-    assert (tmp_path / name).is_file()
-    code, _, err = cli("render", "spot", "-o", tmp_path / ("n" + name), "--size", "32x24")
-    assert_one_line_error(code, err, 2, "longer than the 255 bytes")
 
 
 def test_two_outputs_on_one_file_are_a_usage_error(cli, tmp_path):
