@@ -96,15 +96,18 @@ def test_a_speck_joined_to_a_line_by_a_faint_haze_is_a_speck():
     assert (joined[65:68, 100:103] == 1).all()
 
 
-def test_a_stroke_exactly_min_length_long_stays():
-    """A stroke's length is its bounding box's diagonal: a 3 × 4 ink box measures 5 px, kept at
-    min_length 5 (at 480 rows: 5 px); a 3 × 3 box, 4.24 px, goes."""
-    lines = np.zeros((480, 200), np.float32)
-    lines[100:103, 50:54] = 1.0  # 3 rows × 4 columns: √(3² + 4²) = 5
-    lines[300:303, 50:53] = 1.0  # 3 × 3: √18
-    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 5.0}, INPUTS)["edges"]
-    np.testing.assert_array_equal(cleaned[100:103, 50:54], 1.0)
-    assert cleaned[300:303, 50:53].max() == 0
+@pytest.mark.parametrize("coverage", [1.0, 0.2], ids=["ink", "faint"])
+def test_a_stroke_exactly_min_length_long_stays(coverage):
+    """A stroke's length is its bounding box's diagonal, by the ink's test or (coverage 0.2,
+    under ink_level 0.25 beside a full-coverage line) by the faint strokes' own: a 3 × 4 box
+    measures 5 px and stays at min_length 5 px (20 at 120 rows); a 3 × 3 box, 4.24 px, goes."""
+    lines = np.zeros((120, 200), np.float32)
+    lines[20:24, 10:190] = 1.0  # full coverage: the ink level stays 0.25
+    lines[60:63, 50:54] = coverage  # 3 rows × 4 columns: √(3² + 4²) = 5
+    lines[90:93, 50:53] = coverage  # 3 × 3: √18
+    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 20.0}, INPUTS)["edges"]
+    np.testing.assert_array_equal(cleaned[60:63, 50:54], np.float32(coverage))
+    assert cleaned[90:93].max() == 0
 
 
 def test_min_length_scales_with_the_image():
@@ -229,18 +232,6 @@ def test_a_faint_stroke_is_judged_by_its_own_length():
     cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 40.0}, INPUTS)["edges"]  # 10 px
     np.testing.assert_array_equal(cleaned[60, 10:190], np.float32(0.2))
     assert cleaned[90].max() == 0 and (cleaned[20:24, 10:190] == 1).all()
-
-
-def test_a_faint_stroke_exactly_min_length_long_stays():
-    """The faint strokes' own length test at its limit: a 3 × 4 patch of coverage 0.2 (diagonal
-    5 px, min_length 20 at 120 rows: 5 px) stays, a 3 × 3 one goes."""
-    lines = np.zeros((120, 200), np.float32)
-    lines[20:24, 10:190] = 1.0  # full coverage: the ink level stays 0.25
-    lines[60:63, 50:54] = 0.2
-    lines[90:93, 50:53] = 0.2
-    cleaned = run_cpu(_gbuffer(lines), "clean_strokes", {"min_length": 20.0}, INPUTS)["edges"]
-    np.testing.assert_array_equal(cleaned[60:63, 50:54], np.float32(0.2))
-    assert cleaned[90:93].max() == 0
 
 
 @pytest.mark.parametrize("speck", [False, True])

@@ -78,10 +78,10 @@ def test_bad_flags_exit_2(cli, tmp_path, flags, fragment):
 
 
 def test_a_size_takes_either_case_of_x(cli, tmp_path):
-    code, _, err = cli("render", "spot", "-o", tmp_path / "out.exr", "--size", "64X48")
-    assert code == 0, err
     from npr_post.io.gbuffer_file import read_camera
 
+    code, _, err = cli("render", "spot", "-o", tmp_path / "out.exr", "--size", "64X48")
+    assert code == 0, err
     assert read_camera(tmp_path / "out.exr")[2] == (64, 48)
 
 

@@ -585,4 +585,3 @@ def test_two_outputs_on_one_file_are_a_usage_error(cli, tmp_path):
                        f"edges={tmp_path / 'a.png'}", *FAST)
     assert_one_line_error(code, err, 2, "same file")
     assert list(tmp_path.iterdir()) == []
-

@@ -178,9 +178,9 @@ def _normals_facing(share: float, shape=(10, 20)) -> np.ndarray:
 
 
 def _read_normals(tmp_path, name, normal, channel_names=("N.X", "N.Y", "N.Z"), header=None):
-    channels = dict(zip(channel_names, np.moveaxis(normal, -1, 0)))
     from npr_post.core.camera import to_exr_matrices
 
+    channels = dict(zip(channel_names, np.moveaxis(normal, -1, 0)))
     camera, _ = to_exr_matrices(QUARTER_TURN, np.eye(4))  # the file's conventions: the reader undoes them
     write_exr(tmp_path / name, {"Z": np.full(normal.shape[:2], 5.0, np.float32), **channels},
               {"worldToCamera": _imath(camera), **(header or {})})
@@ -300,12 +300,10 @@ def test_deep_sample_sizes_are_checked_before_decoding(tmp_path, monkeypatch):
 
 def _deep_file_bytes(tmp_path) -> tuple[bytearray, int]:
     """A valid 40-line deep scanline file (ZIPS: a chunk a line) and where its offset table starts."""
-    from pathlib import Path
-
     from npr_post.io.exr.decode import raw_header
 
     samples = {(y, x): {"Z": [1.0 + y, 2.0 + y], "A": [0.5, 0.5], "R": [0.1, 0.2]} for y in range(40) for x in range(3)}
-    path = Path(tmp_path / "valid_deep.exr")
+    path = tmp_path / "valid_deep.exr"
     OpenEXR.File({"compression": OpenEXR.ZIPS_COMPRESSION, "type": OpenEXR.deepscanline},
                  _deep(samples, shape=(40, 3))).write(str(path))
     return bytearray(path.read_bytes()), raw_header(path).end

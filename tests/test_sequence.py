@@ -702,4 +702,3 @@ def test_a_record_saved_later_is_not_listed_as_unsaved_and_holds_every_frame(cli
     assert summary["done"] == [1, 2, 3] and summary["unsaved_records"] == []
     assert err.count("cannot save the batch record") == 1
     assert sorted(_record(tmp_path)) == [str(tmp_path / f"c.{frame:04d}.png") for frame in (1, 2, 3)]
-
