@@ -118,7 +118,8 @@ def write_texels(texture, array: np.ndarray, box=None) -> None:
     array (GL_UNPACK_ROW_LENGTH: nothing is copied out first) without holding the GIL, which
     moderngl's write holds through its copy (a sequence's decoder waits meanwhile). Where no
     libGL loads: moderngl's write of a copy. RGB into RGBA gets alpha 1 (GL's conversion of
-    GL_RGB data): an RGB role needs no RGBA copy (at 1080p 5 ms, where building one took 21)."""
+    GL_RGB data): an RGB role needs no RGBA copy (at 1080p 5 ms, where building one took 21,
+    hand-timed)."""
     width, height = texture.size
     components = array.shape[2] if array.ndim == 3 else 1
     rgb_into_rgba = (components, texture.components, texture.dtype) == (3, 4, "f4")
